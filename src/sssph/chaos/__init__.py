@@ -1,0 +1,1 @@
+"""Hermite polynomial chaos: multi-indices, norms and Galerkin tensors."""

@@ -1,0 +1,1 @@
+"""Random conductivity fields: covariance functions and Karhunen–Loève expansions."""
