@@ -1,3 +1,35 @@
-"""sssph: stochastic spectral smoothed particle hydrodynamics for heat conduction."""
+"""sssph: stochastic spectral smoothed particle hydrodynamics for heat conduction.
 
-__version__ = "0.1.0"
+Heat conduction on fixed SPH particles with a random (Karhunen–Loève) conductivity,
+the temperature expanded in Hermite polynomial chaos and projected onto the chaos
+basis (intrusive stochastic Galerkin).
+
+Examples
+--------
+>>> import sssph
+>>> res = sssph.run("paper-dirichlet", overrides=["domain.resolution=12", "time.end=15"],
+...                 progress=False)
+>>> sorted(res.dataset["std"].dims)
+['particle', 'time']
+"""
+
+from .case import Case, builtin_cases, load_case
+from .errors import CaseError, IllPosedError, SssphError
+from .result import Result
+from .simulation import Problem, build_problem, run
+
+from ._version import __version__
+
+__all__ = [
+    "Case",
+    "CaseError",
+    "IllPosedError",
+    "Problem",
+    "Result",
+    "SssphError",
+    "__version__",
+    "build_problem",
+    "builtin_cases",
+    "load_case",
+    "run",
+]

@@ -1,0 +1,169 @@
+"""Command-line tool: ``sssph run|cases|show|plot|compare``.
+
+Argument parsing only; the work is done by :func:`sssph.run` and the output writers.
+Errors the user can fix are printed on one line (``sssph: error: ...``) with exit
+status 2 and no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from ._version import __version__
+from .errors import SssphError
+
+__all__ = ["main", "build_parser"]
+
+EXIT_USAGE = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``sssph`` argument parser."""
+    from .case import METHODS
+
+    p = argparse.ArgumentParser(
+        prog="sssph",
+        description="Stochastic spectral SPH: heat conduction with a random conductivity, "
+                    "solved by intrusive stochastic Galerkin on SPH particles.")
+    p.add_argument("--version", action="version", version=f"sssph {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    def add_case_args(sp: argparse.ArgumentParser, optional: bool) -> None:
+        if optional:
+            sp.add_argument("case", nargs="?", default="paper-dirichlet", metavar="CASE",
+                            help="TOML case file or built-in case name (default: "
+                                 "paper-dirichlet; see 'sssph cases')")
+        else:
+            sp.add_argument("case", metavar="CASE", help="TOML case file or built-in case name")
+        sp.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE",
+                        help="override a case key with a TOML value, e.g. "
+                             "--set domain.resolution=100 (repeatable; the later wins)")
+
+    r = sub.add_parser("run", help="run a case and write results.nc, VTK and figures")
+    add_case_args(r, optional=True)
+    r.add_argument("--out", metavar="DIR", help="output directory (default results/<case>)")
+    r.add_argument("--method", choices=METHODS, help="shorthand for --set method.name=NAME")
+    r.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask scheduler address for monte-carlo/collocation runs")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+
+    sub.add_parser("cases", help="list the built-in cases")
+
+    s = sub.add_parser("show", help="print the fully resolved case as TOML")
+    add_case_args(s, optional=False)
+
+    pl = sub.add_parser("plot", help="draw the figures of an existing results.nc")
+    pl.add_argument("results", metavar="RESULTS", help="results.nc or the directory holding it")
+    pl.add_argument("--out", metavar="DIR", help="figure directory (default: beside results.nc)")
+
+    c = sub.add_parser("compare", help="Galerkin vs collocation vs Monte Carlo on one case")
+    add_case_args(c, optional=True)
+    c.add_argument("--out", metavar="DIR", help="output directory (default results/compare-<case>)")
+    c.add_argument("--quick", action="store_true", help="fewer orders/levels/samples")
+    return p
+
+
+def _cmd_cases() -> int:
+    from .case import builtin_cases
+
+    cases = builtin_cases()
+    width = max(len(n) for n in cases)
+    for name, desc in cases.items():
+        print(f"{name:<{width}}  {desc}")
+    return 0
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    from .case import load_case
+
+    case = load_case(args.case, args.overrides)
+    sys.stdout.write(case.to_toml())
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .case import load_case
+    from .simulation import run
+
+    overrides = list(args.overrides)
+    if args.method:
+        overrides.append(f"method.name={args.method}")
+    if args.scheduler:
+        overrides.append(f'method.scheduler="{args.scheduler}"')
+    case = load_case(args.case, overrides)
+    out = Path(args.out) if args.out else Path("results") / case.name
+    if out.exists() and not out.is_dir():
+        raise SssphError(f"--out {out}: exists and is not a directory")
+    result = run(case, progress=not args.quiet and sys.stderr.isatty())
+    paths = result.write(str(out))
+    if not args.quiet:
+        ds = result.dataset
+        t = float(ds["time"][-1])
+        mean = ds["mean"].isel(time=-1)
+        std = ds["std"].isel(time=-1)
+        print(f"{case.name}: {ds.sizes['particle']} particles, {ds.sizes['mode']} chaos "
+              f"term(s), {ds.attrs.get('n_steps', '?')} steps of "
+              f"{float(ds.attrs.get('dt', float('nan'))):.4g} s "
+              f"({case.time.integrator}), {result.timings.get('total', 0.0):.2f} s wall")
+        print(f"  t = {t:g} s: mean T in [{float(mean.min()):.3f}, {float(mean.max()):.3f}] °C, "
+              f"max std {float(std.max()):.4f} °C")
+        print(f"  wrote {len(paths)} file(s) to {out}{os.sep}")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from .io import read_results
+    from .plots import write_figures
+
+    src = Path(args.results)
+    try:
+        ds = read_results(src)
+    except (FileNotFoundError, ValueError, OSError) as err:
+        raise SssphError(f"RESULTS {src}: {err}") from None
+    out = Path(args.out) if args.out else (src if src.is_dir() else src.parent) / "figures"
+    paths = write_figures(ds, out)
+    print(f"wrote {len(paths)} figure(s) to {out}{os.sep}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from .case import load_case
+    from .compare import run_comparison
+
+    case = load_case(args.case, args.overrides)
+    out = Path(args.out) if args.out else Path("results") / f"compare-{case.name}"
+    run_comparison(case, out, quick=args.quick)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``sssph`` and ``python -m sssph``; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_USAGE
+    try:
+        if args.command == "cases":
+            return _cmd_cases()
+        if args.command == "show":
+            return _cmd_show(args)
+        if args.command == "run":
+            return _cmd_run(args)
+        if args.command == "plot":
+            return _cmd_plot(args)
+        if args.command == "compare":
+            return _cmd_compare(args)
+    except SssphError as err:
+        print(f"sssph: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("sssph: interrupted", file=sys.stderr)
+        return 130
+    parser.error(f"unknown command {args.command!r}")
+    return EXIT_USAGE  # pragma: no cover

@@ -1,0 +1,183 @@
+r"""Post-processing of chaos coefficients and the :class:`Result` of a run.
+
+For :math:`T(x,\xi) = \sum_\alpha T_\alpha(x) \Psi_\alpha(\xi)` with unnormalised
+Hermite Ψ (E[Ψ_α²] = α!):
+
+- mean :math:`E[T] = T_0`, variance :math:`D = \sum_{\alpha\ne0} T_\alpha^2 E[\Psi_\alpha^2]`;
+- first-order Sobol index of ξ_m: :math:`S_m = \sum_{\alpha \in A_m} T_\alpha^2
+  E[\Psi_\alpha^2] / D`, A_m the non-zero multi-indices with only component m non-zero;
+- total index: :math:`S^T_m = \sum_{\alpha_m > 0} T_\alpha^2 E[\Psi_\alpha^2] / D`
+  (Sudret 2008);
+- exceedance P(T > T*) by sampling the chaos surrogate (seeded), with the binomial
+  standard error √(p(1-p)/n).
+
+Examples
+--------
+>>> import numpy as np
+>>> c = np.array([[[10.0, 1.0, 2.0]]])           # (time, particle, mode): T = 10 + ξ1 + 2ξ2
+>>> mi = np.array([[0, 0], [1, 0], [0, 1]]); norms = np.ones(3)
+>>> mean, std = moments(c, norms)
+>>> float(std[0, 0]) ** 2
+5.0
+>>> first, total = sobol_indices(c, mi, norms)
+>>> first[0, 0].tolist()
+[0.2, 0.8]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+import xarray as xr
+from numpy.typing import NDArray
+
+from .case import Case
+
+__all__ = ["Result", "moments", "sobol_indices", "exceedance_probability", "build_dataset"]
+
+FloatArray = NDArray[np.float64]
+
+
+def moments(coefficients: FloatArray, norms: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Mean and standard deviation from chaos coefficients (..., P)."""
+    c = np.asarray(coefficients, np.float64)
+    var = np.einsum("...p,p->...", c[..., 1:] ** 2, norms[1:]) if c.shape[-1] > 1 \
+        else np.zeros(c.shape[:-1])
+    return c[..., 0].copy(), np.sqrt(var)
+
+
+def sobol_indices(coefficients: FloatArray, multi_index: NDArray[np.int64],
+                  norms: FloatArray, tiny: float = 1e-300) -> tuple[FloatArray, FloatArray]:
+    """First-order and total Sobol indices (..., M) of each KL variable.
+
+    NaN where the variance is zero (e.g. at t = 0).
+    """
+    c = np.asarray(coefficients, np.float64)
+    mi = np.asarray(multi_index)
+    M = mi.shape[1]
+    contrib = c**2 * norms                                  # (..., P)
+    contrib[..., 0] = 0.0
+    var = contrib.sum(axis=-1, keepdims=True)
+    nonzero = mi > 0                                        # (P, M)
+    only = nonzero & (nonzero.sum(axis=1, keepdims=True) == 1)
+    first = contrib @ only.astype(np.float64)
+    total = contrib @ nonzero.astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        bad = var <= tiny
+        first = np.where(bad, np.nan, first / np.where(bad, 1.0, var))
+        total = np.where(bad, np.nan, total / np.where(bad, 1.0, var))
+    if M == 0:
+        return first[..., :0], total[..., :0]
+    return first, total
+
+
+def exceedance_probability(coefficients: FloatArray, evaluate: Callable[[FloatArray], FloatArray],
+                           dim: int, threshold: float, samples: int, seed: int,
+                           chunk: int = 2000) -> tuple[FloatArray, FloatArray]:
+    """P(T > threshold) per (time, particle) from ``samples`` draws ξ ~ N(0, I_dim).
+
+    ``evaluate(xi) -> (n, P)`` evaluates the chaos basis. Returns the probability and
+    its standard error √(p(1-p)/n), both of shape coefficients.shape[:-1].
+    """
+    c = np.asarray(coefficients, np.float64)
+    rng = np.random.default_rng(seed)
+    count = np.zeros(c.shape[:-1])
+    done = 0
+    while done < samples:
+        n = min(chunk, samples - done)
+        psi = evaluate(rng.standard_normal((n, dim)))       # (n, P)
+        values = np.einsum("...p,sp->s...", c, psi)          # (n, ...)
+        count += np.sum(values > threshold, axis=0)
+        done += n
+    p = count / samples
+    return p, np.sqrt(p * (1.0 - p) / samples)
+
+
+def build_dataset(*, case: Case, positions: FloatArray, volumes: FloatArray, times: FloatArray,
+                  coefficients: FloatArray, multi_index: NDArray[np.int64], norms: FloatArray,
+                  kl_eigenvalues: FloatArray, kl_terms: FloatArray, conductivity_mean: FloatArray,
+                  attrs: dict[str, Any], extra: dict[str, Any] | None = None) -> xr.Dataset:
+    """Assemble the labelled results (the layout of ``results.nc``, a public contract)."""
+    P = coefficients.shape[-1]
+    M = multi_index.shape[1]
+    mean, std = moments(coefficients, norms)
+    ds = xr.Dataset(
+        {
+            "position": (("particle", "dim"), positions, {"units": "m", "long_name": "particle position"}),
+            "volume": ("particle", volumes, {"units": "m2", "long_name": "particle volume (area)"}),
+            "coefficients": (("time", "particle", "mode"), coefficients,
+                             {"units": "degC", "long_name": "chaos coefficients of temperature "
+                              "(unnormalised probabilists' Hermite basis; mode 0 = mean)"}),
+            "mean": (("time", "particle"), mean, {"units": "degC", "long_name": "mean temperature"}),
+            "std": (("time", "particle"), std,
+                    {"units": "degC", "long_name": "standard deviation of temperature"}),
+            "multi_index": (("mode", "kl"), np.asarray(multi_index, np.int64),
+                            {"long_name": "Hermite degree of each KL variable in each chaos term"}),
+            "mode_norm": ("mode", np.asarray(norms, np.float64), {"long_name": "E[Psi^2]"}),
+            "mode_degree": ("mode", np.asarray(multi_index, np.int64).sum(axis=1),
+                            {"long_name": "total degree of each chaos term"}),
+            "kl_eigenvalues": ("kl", np.asarray(kl_eigenvalues, np.float64),
+                               {"units": "W2 m-2 K-2 m2", "long_name": "KL eigenvalues lambda_m"}),
+            "kl_terms": (("particle", "kl"), np.asarray(kl_terms, np.float64).reshape(positions.shape[0], M),
+                         {"units": "W m-1 K-1", "long_name": "sqrt(lambda_m) phi_m at particles"}),
+            "conductivity_mean": ("particle", conductivity_mean,
+                                  {"units": "W m-1 K-1", "long_name": "mean conductivity"}),
+            "conductivity_std": ("particle",
+                                 np.sqrt(np.sum(np.asarray(kl_terms).reshape(positions.shape[0], M) ** 2, axis=1)),
+                                 {"units": "W m-1 K-1",
+                                  "long_name": "std of the truncated conductivity field"}),
+        },
+        coords={
+            "time": ("time", np.asarray(times, np.float64), {"units": "s", "long_name": "time"}),
+            "particle": np.arange(positions.shape[0]),
+            "dim": ["x", "y", "z"][: positions.shape[1]],
+            "mode": np.arange(P),
+            "kl": np.arange(1, M + 1),
+        },
+        attrs={"case": case.to_toml(), "case_name": case.name, **attrs},
+    )
+    if M > 0:
+        first, total = sobol_indices(coefficients, multi_index, norms)
+        ds["sobol_first"] = (("time", "particle", "kl"), first,
+                             {"long_name": "first-order Sobol index of T per KL variable"})
+        ds["sobol_total"] = (("time", "particle", "kl"), total,
+                             {"long_name": "total Sobol index of T per KL variable"})
+    for name, value in (extra or {}).items():
+        ds[name] = value
+    return ds
+
+
+@dataclass
+class Result:
+    """The outcome of :func:`sssph.run`.
+
+    Attributes
+    ----------
+    dataset : xarray.Dataset
+        Everything written to ``results.nc`` (coordinates time, particle, mode, kl).
+    case : Case
+        The resolved case.
+    timings : dict
+        Wall time per phase [s].
+    """
+
+    dataset: xr.Dataset
+    case: Case
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def mean(self) -> xr.DataArray:
+        """Mean temperature (time, particle) [°C]."""
+        return self.dataset["mean"]
+
+    @property
+    def std(self) -> xr.DataArray:
+        """Standard deviation of temperature (time, particle) [°C]."""
+        return self.dataset["std"]
+
+    def write(self, directory: str, formats: tuple[str, ...] | None = None) -> list[Any]:
+        """Write the requested output formats (default ``case.output.formats``)."""
+        from .io import write_outputs
+        return write_outputs(self.dataset, directory, formats or self.case.output.formats)
