@@ -150,15 +150,18 @@ def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cub
     F = pair_geometry(nbrs, kernel, h, dim, eta_ratio)
     j = nbrs.indices
     is_ghost = j >= n
-    gidx = np.where(is_ghost, j - n, 0)
-    col = np.where(is_ghost, ghosts.source[gidx], j)
+    gidx = j[is_ghost] - n
+    col = j.copy()
+    col[is_ghost] = ghosts.source[gidx]
     if correction:
         c = correction_factors(nbrs, F, vol_all, dim)
         F = F * 0.5 * (c[nbrs.rows()] + c[col])
     vj = vol_all[j]
     weight = 2.0 * vj * np.abs(F)
-    sign = np.where(is_ghost, ghosts.sign[gidx], 1.0)
-    offset = np.where(is_ghost, ghosts.offset[gidx], 0.0)
+    sign = np.ones(j.size)
+    sign[is_ghost] = ghosts.sign[gidx]
+    offset = np.zeros(j.size)
+    offset[is_ghost] = ghosts.offset[gidx]
     dweight = vj * np.abs(kernel.dwdr(nbrs.r, h, dim))
     return ConductionPattern(nbrs.indptr, col.astype(np.int64), weight, sign, offset, dweight)
 

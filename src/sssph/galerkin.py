@@ -330,6 +330,22 @@ class GalerkinOperator:
             L0 = (L0 + self._art[4]).tocsr()
         return L0
 
+    def assembled(self) -> sp.csr_matrix:
+        r"""The full (NP, NP) matrix of G in row-major order (index i P + β):
+        :math:`\sum_k L_k \otimes C_k^T` (plus the artificial diffusion). For small N."""
+        A = sum(sp.kron(L, sp.csr_matrix(self._Cdense[k].T))
+                for k, L in enumerate(self.matrices()))
+        if self._art is not None:
+            A = A + sp.kron(self._art[4], sp.diags(self.norms))
+        return sp.csr_matrix(A)
+
+    def steady_state(self) -> FloatArray:
+        """Solve G T + s = 0 for the steady chaos coefficients (N, P) (direct solve)."""
+        import scipy.sparse.linalg as spla
+
+        x = spla.spsolve(self.assembled().tocsc(), -self.source.ravel())
+        return np.asarray(x).reshape(self.n, self.P)
+
     @property
     def symmetric(self) -> bool:
         """True when V·G is symmetric (arithmetic form), so CG applies."""

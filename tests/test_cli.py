@@ -1,0 +1,92 @@
+"""The command-line tool, run as a user would (subprocesses)."""
+
+import subprocess
+import sys
+
+import pytest
+import xarray as xr
+
+
+def sssph(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "sssph", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+SMALL = ["--set", "domain.resolution=12", "--set", "time.end=30"]
+
+
+def test_cases_lists_builtins():
+    r = sssph("cases")
+    assert r.returncode == 0
+    lines = r.stdout.strip().splitlines()
+    assert any(line.startswith("paper-dirichlet ") for line in lines)
+    assert any(line.startswith("paper-neumann ") for line in lines)
+
+
+def test_show_prints_resolved_toml():
+    import tomllib
+    r = sssph("show", "paper-neumann", "--set", "domain.resolution=77")
+    assert r.returncode == 0
+    data = tomllib.loads(r.stdout)
+    assert data["domain"]["resolution"] == 77
+    assert data["time"]["courant"] == 0.1          # defaults are filled in
+
+
+def test_run_writes_all_outputs(tmp_path):
+    out = tmp_path / "out"
+    r = sssph("run", *SMALL, "--set", "chaos.order=0", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    ds = xr.open_dataset(out / "results.nc", engine="h5netcdf")
+    assert ds["coefficients"].dims == ("time", "particle", "mode")
+    assert ds.sizes["kl"] == 0 and ds.sizes["particle"] == 144
+    assert "case" in ds.attrs
+    ds.close()
+    assert (out / "vtk" / "results.pvd").exists()
+    assert list((out / "figures").glob("*.png"))
+
+
+def test_default_output_directory_is_results_case(tmp_path):
+    r = sssph("run", "paper-dirichlet", *SMALL, "--set", "chaos.order=0",
+              "--set", "output.formats=[\"netcdf\"]", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "results" / "paper-dirichlet" / "results.nc").exists()
+
+
+@pytest.mark.parametrize("args,key", [
+    (["run", "--set", "domain.resolution=-4"], "domain.resolution"),
+    (["run", "--set", "time.integrator=euler"], "time.integrator"),
+    (["run", "--set", "boundary.left.type=robin"], "boundary.left.type"),
+    (["run", "nonexistent-case"], "CASE"),
+    (["run", "--set", "noequals"], "noequals"),
+    (["show", "paper-dirichlet", "--set", "chaos.orderr=2"], "chaos.orderr"),
+])
+def test_bad_input_one_line_error_no_traceback_no_output(tmp_path, args, key):
+    out = tmp_path / "never"
+    r = sssph(*args, "--out", str(out)) if args[0] == "run" else sssph(*args)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and key in lines[0] and lines[0].startswith("sssph: error:")
+    assert not out.exists()
+
+
+def test_existing_results_survive_a_failed_run(tmp_path):
+    out = tmp_path / "keep"
+    ok = sssph("run", *SMALL, "--set", "chaos.order=0", "--set", "output.formats=[\"netcdf\"]",
+               "--out", str(out))
+    assert ok.returncode == 0
+    before = (out / "results.nc").read_bytes()
+    bad = sssph("run", *SMALL, "--set", "time.dt=-1", "--out", str(out))
+    assert bad.returncode == 2
+    assert (out / "results.nc").read_bytes() == before
+
+
+def test_plot_command_redraws_figures(tmp_path):
+    out = tmp_path / "p"
+    assert sssph("run", *SMALL, "--set", "chaos.order=0", "--set", "output.formats=[\"netcdf\"]",
+                 "--out", str(out)).returncode == 0
+    r = sssph("plot", str(out))
+    assert r.returncode == 0, r.stderr
+    assert list((out / "figures").glob("*.png"))
+    bad = sssph("plot", str(tmp_path / "nothing"))
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
