@@ -75,6 +75,11 @@ class ModeCoupling:
     radius : float
         r_{p+1}, the spectral radius of the normalised first-order coupling per unit
         ‖a‖ (largest root of He_{p+1}; 0 for a deterministic run).
+    unit : (P,) float64 or None
+        Coefficients of the constant function 1 (default e_0): deterministic boundary
+        data enter through it.
+    samples : (S, M) float64 or None
+        For a batch of deterministic samples (:meth:`batch`), their ξ.
     """
 
     k: NDArray[np.int64]
@@ -84,6 +89,31 @@ class ModeCoupling:
     norms: FloatArray
     n_terms: int
     radius: float
+    unit: FloatArray | None = None
+    samples: FloatArray | None = None
+
+    @property
+    def constant(self) -> FloatArray:
+        """(P,) coefficients of the constant 1."""
+        if self.unit is not None:
+            return self.unit
+        u = np.zeros(self.size)
+        u[0] = 1.0
+        return u
+
+    @classmethod
+    def batch(cls, xi: FloatArray) -> "ModeCoupling":
+        r"""S independent deterministic samples as "modes": c[k, s, s] = ξ_{s,k}
+        (ξ_{s,0} = 1), norms 1, so column s of the state is the run with the
+        conductivity :math:`\sum_k \kappa_k \xi_{s,k}` (Monte Carlo, collocation)."""
+        xi = np.atleast_2d(np.asarray(xi, np.float64))
+        S, M = xi.shape
+        full = np.column_stack([np.ones(S), xi])                 # (S, K)
+        kk, ss = np.meshgrid(np.arange(M + 1), np.arange(S), indexing="ij")
+        keep = full.T != 0.0
+        return cls(kk[keep].astype(np.int64), ss[keep].astype(np.int64),
+                   ss[keep].astype(np.int64), full.T[keep], np.ones(S), M + 1, 0.0,
+                   unit=np.ones(S), samples=xi)
 
     @property
     def size(self) -> int:
@@ -181,6 +211,32 @@ def _spmm_add(indptr, col, val, diag, norms, T, out):  # pragma: no cover - comp
             out[i, a] += norms[a] * acc
 
 
+def _precompute(pattern: ConductionPattern, kappa: FloatArray, form: str,
+                diffusion: float) -> dict[str, Any]:
+    """Coupling-independent pair data: pair conductivities, diagonal coefficients
+    d_{k,i} = Σ_p w_p κ_{k,p}, boundary sums b_{k,i} = Σ_p w_p κ_{k,p} a_p, and the
+    artificial-diffusion matrix."""
+    n, K = kappa.shape
+    rows = pattern.rows()
+    pair_k = pattern.pair_conductivity(kappa, form)               # (nnz, K)
+    wk = pattern.weight[:, None] * pair_k
+    dcoef = np.ascontiguousarray(np.stack(
+        [np.bincount(rows, weights=wk[:, k], minlength=n) for k in range(K)], axis=1))
+    bk = np.stack([np.bincount(rows, weights=wk[:, k] * pattern.offset, minlength=n)
+                   for k in range(K)], axis=1)
+    art = None
+    if diffusion > 0.0:
+        La, ba = laplacian_matrix(pattern, np.full(pattern.nnz, diffusion),
+                                  weight=pattern.diffusion_weight)
+        d = La.diagonal().copy()
+        off = La.copy()
+        off.setdiag(0.0)
+        off.eliminate_zeros()
+        art = (off.indptr.astype(np.int64), off.indices.astype(np.int64), off.data.copy(), d,
+               La.tocsr(), ba)
+    return {"pair_k": pair_k, "dcoef": dcoef, "bk": bk, "art": art, "matrices": None}
+
+
 class GalerkinOperator:
     r"""Apply the stochastic Galerkin conduction operator to (N, P) states.
 
@@ -231,48 +287,56 @@ class GalerkinOperator:
                              f"{', '.join(sorted(OPERATOR_BACKENDS))}")
         self.pattern = pattern
         self.kappa = kappa
-        self.coupling = coupling
         self.form = form
         self.backend = backend
         self.n = pattern.n
-        self.P = coupling.size
-        self.norms = coupling.norms
         self.volumes = np.asarray(volumes, np.float64)
         self.rho_c = np.broadcast_to(np.asarray(rho_c, np.float64), (self.n,)).copy()
         self.diffusion = float(diffusion)
 
-        rows = pattern.rows()
-        pair_k = pattern.pair_conductivity(kappa, form)            # (nnz, K)
-        self._pair_k = pair_k
-        wk = pattern.weight[:, None] * pair_k
-        self._dcoef = np.ascontiguousarray(
-            np.stack([np.bincount(rows, weights=wk[:, k], minlength=self.n)
-                      for k in range(coupling.n_terms)], axis=1))
-        bk = np.stack([np.bincount(rows, weights=wk[:, k] * pattern.offset, minlength=self.n)
-                       for k in range(coupling.n_terms)], axis=1)   # (N, K)
-        source = np.zeros((self.n, self.P))
-        zero_in = coupling.alpha == 0
-        for k, b, v in zip(coupling.k[zero_in], coupling.beta[zero_in], coupling.value[zero_in]):
-            source[:, b] += v * bk[:, k]
-        if flux_source is not None:
-            source[:, 0] += flux_source
+        self.flux_source = None if flux_source is None else np.asarray(flux_source, np.float64)
+        self._shared = _precompute(pattern, kappa, form, self.diffusion)
+        self._pair_k = self._shared["pair_k"]
+        self._dcoef = self._shared["dcoef"]
+        self._art = self._shared["art"]
         self._ws = np.ascontiguousarray(pattern.weight * pattern.sign)
         self._half = (0.5, 0.5) if form == "arithmetic" else (0.0, 1.0)
-        self._Y = np.empty((self.n, self.P))
-        self._matrices: list[sp.csr_matrix] | None = None
-        self._Cdense = coupling.dense()
-        self._art: tuple[Any, ...] | None = None
-        if self.diffusion > 0.0:
-            ones = np.full(pattern.nnz, self.diffusion)
-            La, ba = laplacian_matrix(pattern, ones, weight=pattern.diffusion_weight)
-            d = La.diagonal().copy()
-            off = La.copy()
-            off.setdiag(0.0)
-            off.eliminate_zeros()
-            self._art = (off.indptr.astype(np.int64), off.indices.astype(np.int64),
-                         off.data.copy(), d, La.tocsr(), ba)
-            source[:, 0] += ba
+        self._setup_coupling(coupling)
+
+    def _setup_coupling(self, coupling: ModeCoupling) -> None:
+        self.coupling = coupling
+        self.P = coupling.size
+        self.norms = coupling.norms
+        bk = self._shared["bk"]                                   # (N, K)
+        u = coupling.constant
+        source = np.zeros((self.n, self.P))
+        m = u[coupling.alpha] != 0.0
+        np.add.at(source.T, coupling.beta[m],
+                  (coupling.value[m] * u[coupling.alpha[m]])[:, None] * bk[:, coupling.k[m]].T)
+        un = u * coupling.norms
+        if self.flux_source is not None:
+            source += self.flux_source[:, None] * un[None, :]
+        if self._art is not None:
+            source += self._art[5][:, None] * un[None, :]
         self.source = source
+        self._Y = np.empty((self.n, self.P))
+        self._Cdense_cache: FloatArray | None = None
+
+    @property
+    def _Cdense(self) -> FloatArray:
+        if self._Cdense_cache is None:
+            self._Cdense_cache = self.coupling.dense()
+        return self._Cdense_cache
+
+    def with_coupling(self, coupling: ModeCoupling) -> "GalerkinOperator":
+        """The same particles and conductivity terms with another coupling (e.g. a batch
+        of deterministic samples, :meth:`ModeCoupling.batch`); pair data are shared,
+        not rebuilt."""
+        new = object.__new__(GalerkinOperator)
+        new.__dict__.update({k: v for k, v in self.__dict__.items()
+                             if k not in ("_Y", "_Cdense_cache", "source")})
+        new._setup_coupling(coupling)
+        return new
 
     # ------------------------------------------------------------------ application
     def apply(self, T: FloatArray, out: FloatArray | None = None) -> FloatArray:
@@ -317,10 +381,10 @@ class GalerkinOperator:
     # ------------------------------------------------------------------ matrices
     def matrices(self) -> list[sp.csr_matrix]:
         """The N x N SPH conduction matrices L_k, k = 0..M (built on first use)."""
-        if self._matrices is None:
-            self._matrices = [laplacian_matrix(self.pattern, self._pair_k[:, k])[0]
-                              for k in range(self.coupling.n_terms)]
-        return self._matrices
+        if self._shared["matrices"] is None:
+            self._shared["matrices"] = [laplacian_matrix(self.pattern, self._pair_k[:, k])[0]
+                                        for k in range(self.kappa.shape[1])]
+        return self._shared["matrices"]  # type: ignore[no-any-return]
 
     def mean_matrix(self) -> sp.csr_matrix:
         """The deterministic part acting on each mode (per unit E[Ψ²]): L_0 plus the
@@ -359,10 +423,19 @@ class GalerkinOperator:
         k0 = self._pair_k[:, 0]
         sig = np.sqrt(np.sum(self._pair_k[:, 1:] ** 2, axis=1)) if self._pair_k.shape[1] > 1 \
             else np.zeros_like(k0)
+        rows = self.pattern.rows()
+        if self.coupling.samples is not None:
+            # a batch of deterministic samples: the extreme sampled pair conductivities
+            xi = self.coupling.samples
+            full = np.column_stack([np.ones(xi.shape[0]), xi])
+            kp = self._pair_k @ full.T                                   # (nnz, S)
+            lo, hi = kp.min(axis=1), kp.max(axis=1)
+            p = int(np.argmin(lo))
+            return WellPosedness(float(lo[p]), float(hi.max()), int(rows[p]) if rows.size else 0,
+                                 0.0, float(np.inf))
         lo = k0 - r * sig
         hi = k0 + r * sig
         p = int(np.argmin(lo))
-        rows = self.pattern.rows()
         with np.errstate(divide="ignore"):
             factor = float(np.min(np.where(sig > 0, k0 / (r * sig + 1e-300), np.inf)))
         return WellPosedness(float(lo[p]), float(hi.max()), int(rows[p]) if rows.size else 0,
