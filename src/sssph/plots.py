@@ -21,7 +21,7 @@ Examples
 ...                           {"units": "degC", "long_name": "mean temperature"})},
 ...                 coords={"time": [15.0, 30.0]})
 >>> fig = plot_field(ds, "mean", time=30.0)
->>> [ax.get_label() for ax in fig.axes], fig.axes[1].get_ylabel()
+>>> [ax.get_label() for ax in fig.axes], fig.axes[1].get_xlabel()
 (['', '<colorbar>'], 'mean temperature [°C]')
 """
 
@@ -344,7 +344,8 @@ def _grid(
         span = (b - a) * width + (b - a - 1) * wgap
         bar_w = 0.86 * width if b - a == 1 else 0.6 * span
         x0 = left + a * (width + wgap) + (span - bar_w) / 2
-        cax = fig.add_axes((x0 / fig_w, bar_y / fig_h, bar_w / fig_w, bar_height / fig_h))
+        cax = fig.add_axes((x0 / fig_w, bar_y / fig_h, bar_w / fig_w, bar_height / fig_h),
+                           label="<colorbar>")  # the label matplotlib gives the bars it makes
         cax.tick_params(labelsize=fontsize)
         bars.append(cax)
     if suptitle:
