@@ -486,13 +486,14 @@ def write_vtk(ds: xr.Dataset, directory: str | os.PathLike[str], stem: str = "re
     """Write one ParaView ``.vtu`` file per output time and a ``.pvd`` collection.
 
     Each ``{stem}_{i:04d}.vtu`` (written with meshio) holds the particles as points
-    (z = 0 in 2-D) with one ``vertex`` cell each, the output time as field data
-    ``TimeValue``, and these point-data arrays where the dataset has them:
+    (z = 0 in 2-D) with one ``vertex`` cell each, and these point-data arrays where
+    the dataset has them:
     ``mean``, ``std``, ``mode_m`` (the first-order chaos coefficient of ξ_m, see
     :func:`first_order_modes`), ``conductivity_mean``, ``conductivity_std``,
     ``sobol_first_m``, ``sobol_total_m`` (NaN where std = 0), ``exceedance``,
     ``mean_stderr`` and ``std_stderr``. ``{stem}.pvd`` lists every file with its time,
-    by a name relative to `directory`; open it in ParaView to step through time
+    by a name relative to `directory` (meshio's VTU writer stores no field data, so
+    the times live only there); open it in ParaView to step through time
     (render with the "Point Gaussian" representation). Each file is written
     atomically.
 
@@ -531,7 +532,7 @@ def write_vtk(ds: xr.Dataset, directory: str | os.PathLike[str], stem: str = "re
     entries: list[tuple[float, str]] = []
     for step, time in enumerate(times):
         data = _vtk_point_data(ds, step)
-        mesh = meshio.Mesh(points, cells, point_data=data, field_data={"TimeValue": np.array([time])})
+        mesh = meshio.Mesh(points, cells, point_data=data)
         target = out_dir / f"{stem}_{step:04d}.vtu"
         with atomic_path(target) as tmp:
             meshio.write(tmp, mesh, file_format="vtu")

@@ -1,0 +1,392 @@
+"""Tests of sssph.io: netCDF round trips, atomic writes, VTK/PVD output, output directory."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import h5py
+import meshio
+import numpy as np
+import pytest
+import xarray as xr
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import special
+
+import sssph.io as sio
+from sssph.errors import SssphError
+
+# --------------------------------------------------------------------------- synthetic results
+LX, LY = 0.1, 0.075
+TIMES = (0.0, 15.0, 30.0, 45.0, 60.0)
+CASE_TOML = 'name = "synthetic"\n\n[domain]\nsize = [0.1, 0.075]\nresolution = 20\n'
+
+
+def _multi_indices(n_kl: int, order: int) -> np.ndarray:
+    """Total-degree multi-indices in graded reverse-lexicographic order, shape (P, M)."""
+    alphas = [a for a in itertools.product(range(order + 1), repeat=n_kl) if sum(a) <= order]
+    alphas.sort(key=lambda a: (sum(a), tuple(-v for v in a)))
+    return np.array(alphas, dtype=np.int64).reshape(len(alphas), n_kl)
+
+
+def _cloud(kind: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    if kind == "lattice":
+        nx, ny = 20, 15
+        dx = LX / nx
+        xs = (np.arange(nx) + 0.5) * dx - LX / 2
+        ys = (np.arange(ny) + 0.5) * dx - LY / 2
+        x, y = np.meshgrid(xs, ys)
+        return np.column_stack([x.ravel(), y.ravel()]), np.full(nx * ny, dx * dx)
+    if kind == "disk":  # jittered lattice clipped to a disk, in random order
+        rng = np.random.default_rng(seed)
+        radius, dx = 0.05, 0.005
+        axis = np.arange(-radius + dx / 2, radius, dx)
+        x, y = (a.ravel() for a in np.meshgrid(axis, axis))
+        pts = np.column_stack([x, y]) + rng.uniform(-0.3 * dx, 0.3 * dx, size=(x.size, 2))
+        pts = rng.permutation(pts[np.hypot(pts[:, 0], pts[:, 1]) < radius])
+        return pts, np.full(len(pts), np.pi * radius**2 / len(pts))
+    raise ValueError(kind)
+
+
+def make_results(
+    cloud: str = "lattice",
+    n_kl: int = 4,
+    order: int = 2,
+    times: tuple[float, ...] = TIMES,
+    optional: bool = True,
+    seed: int = 0,
+) -> xr.Dataset:
+    """Analytic stand-in for a solver result with the public Dataset layout.
+
+    P = 15 modes for M = 4, order 2; all chaos coefficients vanish at t = 0 (so std = 0
+    and the Sobol indices are NaN there). ``n_kl=0`` gives a deterministic run.
+    """
+    pos, vol = _cloud(cloud, seed)
+    x, y = pos[:, 0], pos[:, 1]
+    n = len(x)
+    t = np.asarray(times, dtype=float)
+    growth = 1.0 - np.exp(-t / 20.0)  # (time,)
+    multi = _multi_indices(n_kl, order)
+    n_modes = multi.shape[0]
+    degree = multi.sum(axis=1)
+    norm = np.prod([[math.factorial(int(a)) for a in row] for row in multi], axis=1).astype(float)
+    norm = norm.reshape(n_modes)
+    coeff = np.zeros((len(t), n, n_modes))
+    coeff[:, :, 0] = 20.0 + 80.0 * growth[:, None] * (0.5 - x / LX)[None, :]
+    for beta in range(1, n_modes):
+        shape = np.sin(np.pi * (beta + 1) * (x / LX + 0.5)) * np.cos(np.pi * degree[beta] * y / LY)
+        coeff[:, :, beta] = growth[:, None] * (6.0 / beta) * shape[None, :]
+    weighted = coeff[:, :, 1:] ** 2 * norm[1:]
+    variance = weighted.sum(axis=2)
+    mean = coeff[:, :, 0]
+    std = np.sqrt(variance)
+    kl = np.arange(1, n_kl + 1)
+    eigen = 0.5 ** np.arange(n_kl)
+    kl_terms = np.sqrt(eigen)[None, :] * np.cos(np.pi * kl[None, :] * (x[:, None] / LX + 0.5)) * 0.1
+    ds = xr.Dataset(
+        {
+            "position": (("particle", "dim"), pos, {"units": "m", "long_name": "particle position"}),
+            "volume": ("particle", vol, {"units": "m^2", "long_name": "particle volume"}),
+            "coefficients": (("time", "particle", "mode"), coeff,
+                             {"units": "degC", "long_name": "chaos coefficients"}),
+            "mean": (("time", "particle"), mean, {"units": "degC", "long_name": "mean temperature"}),
+            "std": (("time", "particle"), std,
+                    {"units": "degC", "long_name": "standard deviation of temperature"}),
+            "multi_index": (("mode", "kl"), multi, {"long_name": "chaos multi-indices"}),
+            "mode_norm": ("mode", norm, {"long_name": "E[Psi^2]"}),
+            "mode_degree": ("mode", degree, {"long_name": "total degree"}),
+            "kl_eigenvalues": ("kl", eigen, {"units": "W2/(m2 K2)", "long_name": "KL eigenvalues"}),
+            "kl_terms": (("particle", "kl"), kl_terms, {"units": "W/(m K)", "long_name": "KL terms"}),
+            "conductivity_mean": ("particle", 1.0 + 0.2 * x / LX,
+                                  {"units": "W/(m K)", "long_name": "mean conductivity"}),
+            "conductivity_std": ("particle", np.sqrt((kl_terms**2).sum(axis=1)),
+                                 {"units": "W/(m K)", "long_name": "conductivity std"}),
+        },
+        coords={
+            "time": ("time", t, {"units": "s", "long_name": "time"}),
+            "particle": np.arange(n),
+            "dim": ["x", "y"],
+            "mode": np.arange(n_modes),
+            "kl": kl,
+        },
+        attrs={
+            "case": CASE_TOML, "case_name": "synthetic", "sssph_version": "0.1.0",
+            "method": "galerkin", "integrator": "predictor-corrector", "dt": 0.25,
+            "n_steps": 240, "wall_time_s": 1.5, "kl_captured_fraction": 0.93,
+            "stochastic": n_kl > 0, "seed": None,
+        },
+    )
+    if optional and n_kl > 0:
+        first = np.full((len(t), n, n_kl), np.nan)
+        total = np.full((len(t), n, n_kl), np.nan)
+        positive = variance > 0
+        for m in range(n_kl):
+            only_m = (multi[1:, m] > 0) & (multi[1:].sum(axis=1) == multi[1:, m])
+            has_m = multi[1:, m] > 0
+            first[..., m][positive] = weighted[..., only_m].sum(axis=2)[positive] / variance[positive]
+            total[..., m][positive] = weighted[..., has_m].sum(axis=2)[positive] / variance[positive]
+        sd = np.where(std > 0, std, 1.0)
+        prob = np.where(std > 0, 0.5 * special.erfc((50.0 - mean) / (sd * np.sqrt(2))), (mean > 50.0) * 1.0)
+        ds["sobol_first"] = (("time", "particle", "kl"), first, {"units": "1", "long_name": "first-order Sobol index"})
+        ds["sobol_total"] = (("time", "particle", "kl"), total, {"units": "1", "long_name": "total Sobol index"})
+        ds["exceedance"] = (("time", "particle"), prob, {
+            "units": "1", "long_name": "probability that T > 50 degC",
+            "threshold": 50.0, "samples": 20000, "standard_error": 0.0035})
+        ds["cg_iterations"] = ("step", np.arange(240) % 7 + 3, {"long_name": "CG iterations per step"})
+    return ds
+
+
+def _nan_equal(a: np.ndarray, b: np.ndarray) -> None:
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+@pytest.fixture(scope="module")
+def results() -> xr.Dataset:
+    return make_results()
+
+
+@pytest.fixture(scope="module")
+def deterministic() -> xr.Dataset:
+    return make_results(n_kl=0, optional=False)
+
+
+# --------------------------------------------------------------------------- netCDF
+@pytest.mark.parametrize("kind", ["lattice", "disk", "deterministic"])
+def test_netcdf_roundtrip_preserves_every_variable(tmp_path: Path, kind: str) -> None:
+    ds = make_results(n_kl=0, optional=False) if kind == "deterministic" else make_results(kind)
+    path = sio.write_netcdf(ds, tmp_path / "results.nc")
+    assert path == tmp_path / "results.nc"
+    back = sio.read_results(path)
+    assert set(back.variables) == set(ds.variables)
+    assert dict(back.sizes) == dict(ds.sizes)
+    for name, var in ds.variables.items():
+        assert back[name].dims == var.dims, name
+        _nan_equal(back[name].values, var.values)
+        assert back[name].attrs.get("units") == var.attrs.get("units"), name
+    assert back["dim"].values.tolist() == ["x", "y"]
+    assert back["time"].dtype == np.float64  # "s" units must not decode as timedelta
+
+
+def test_netcdf_attributes_are_sanitised(tmp_path: Path, results: xr.Dataset) -> None:
+    back = sio.read_results(sio.write_netcdf(results, tmp_path / "results.nc"))
+    assert back.attrs["stochastic"] == 1 and type(back.attrs["stochastic"]) is int
+    assert "seed" not in back.attrs  # None is dropped
+    assert back.attrs["case"] == CASE_TOML
+    assert back.attrs["dt"] == 0.25 and back.attrs["n_steps"] == 240
+    assert back["exceedance"].attrs["threshold"] == 50.0
+    # the caller's dataset is not modified
+    assert results.attrs["stochastic"] is True and results.attrs["seed"] is None
+
+
+def test_netcdf_is_plain_hdf5_with_compression(tmp_path: Path, results: xr.Dataset) -> None:
+    path = sio.write_netcdf(results, tmp_path / "results.nc")
+    with h5py.File(path, "r") as f:
+        assert f["coefficients"].shape == results["coefficients"].shape
+        assert f["coefficients"].compression == "gzip"
+        assert f["coefficients"].compression_opts == 4
+        np.testing.assert_array_equal(f["mean"][...], results["mean"].values)
+        assert int(np.ravel(f.attrs["stochastic"])[0]) == 1
+        assert f["dim"].asstr()[...].tolist() == ["x", "y"]
+    # and xarray opens it directly, too
+    with xr.open_dataset(path, engine="h5netcdf") as opened:
+        assert opened.attrs["case_name"] == "synthetic"
+
+
+def test_netcdf_rejects_nested_attributes_and_writes_nothing(tmp_path: Path, results: xr.Dataset) -> None:
+    bad = results.copy()
+    bad.attrs = {**results.attrs, "solver": {"tol": 1e-8}}
+    with pytest.raises(sio.OutputError, match=r"'solver'.*dict.*str, int, float or bool"):
+        sio.write_netcdf(bad, tmp_path / "results.nc")
+    assert list(tmp_path.iterdir()) == []
+    nested = results.copy()
+    nested["mean"] = nested["mean"].assign_attrs(bounds=[[0, 1], [2, 3]])
+    with pytest.raises(ValueError, match="variable 'mean' attribute 'bounds'"):
+        sio.write_netcdf(nested, tmp_path / "results.nc")
+
+
+def test_failed_write_leaves_existing_file_and_no_temporary(tmp_path: Path, results: xr.Dataset) -> None:
+    path = sio.write_netcdf(results, tmp_path / "results.nc")
+    before = path.read_bytes()
+    broken = results.copy()
+    broken["bad/name"] = broken["volume"]  # h5netcdf refuses this mid-write
+    with pytest.raises(ValueError):
+        sio.write_netcdf(broken, path)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["results.nc"]
+
+
+def test_atomic_path_cleans_up_after_an_interrupted_writer(tmp_path: Path) -> None:
+    target = tmp_path / "file.bin"
+    target.write_bytes(b"old")
+    with pytest.raises(RuntimeError):
+        with sio.atomic_path(target) as tmp:
+            tmp.write_bytes(b"half")
+            raise RuntimeError("disk full")
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["file.bin"]
+
+
+def test_write_netcdf_refuses_a_directory(tmp_path: Path, results: xr.Dataset) -> None:
+    with pytest.raises(sio.OutputError, match="is a directory"):
+        sio.write_netcdf(results, tmp_path)
+
+
+scalars = st.one_of(
+    st.none(), st.booleans(), st.integers(-(2**62), 2**62),
+    st.floats(allow_nan=False, width=64), st.text(max_size=20),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.dictionaries(st.text(min_size=1, max_size=10), scalars, max_size=8))
+def test_sanitize_attrs_keeps_storable_scalars(attrs: dict[str, object]) -> None:
+    clean = sio.sanitize_attrs(attrs)
+    assert set(clean) == {k for k, v in attrs.items() if v is not None}
+    for key, value in clean.items():
+        assert type(value) in (str, int, float)
+        original = attrs[key]
+        assert value == (int(original) if isinstance(original, bool) else original)
+
+
+def test_sanitize_attrs_flat_sequences() -> None:
+    clean = sio.sanitize_attrs({"size": (0.1, 0.075), "flags": np.array([True, False]), "names": ["a", "b"]})
+    np.testing.assert_array_equal(clean["size"], [0.1, 0.075])
+    assert clean["flags"].tolist() == [1, 0]
+    assert clean["names"] == ["a", "b"]
+    for bad in ({"x": [1, "a"]}, {"x": np.zeros((2, 2))}, {"x": object()}, {"x": [None]}):
+        with pytest.raises(sio.OutputError):
+            sio.sanitize_attrs(bad)
+
+
+# --------------------------------------------------------------------------- reading
+def test_read_results_accepts_the_output_directory(tmp_path: Path, results: xr.Dataset) -> None:
+    sio.write_netcdf(results, tmp_path / "results.nc")
+    back = sio.read_results(tmp_path)
+    _nan_equal(back["sobol_first"].values, results["sobol_first"].values)
+
+
+def test_read_results_loads_into_memory_and_closes(tmp_path: Path, results: xr.Dataset) -> None:
+    path = sio.write_netcdf(results, tmp_path / "results.nc")
+    back = sio.read_results(path)
+    path.write_bytes(b"overwritten")  # a lazily loaded dataset would now fail
+    np.testing.assert_array_equal(back["coefficients"].values, results["coefficients"].values)
+    path.unlink()
+    assert float(back["mean"].isel(time=-1).max()) == pytest.approx(float(results["mean"].isel(time=-1).max()))
+
+
+def test_read_results_errors_say_what_was_expected(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match=r"does not exist: expected a results\.nc"):
+        sio.read_results(tmp_path / "missing.nc")
+    with pytest.raises(FileNotFoundError, match=r"has no results\.nc"):
+        sio.read_results(tmp_path)
+    text = tmp_path / "results.nc"
+    text.write_text("not netCDF")
+    with pytest.raises(ValueError, match="not a netCDF-4/HDF5 file"):
+        sio.read_results(text)
+    other = tmp_path / "other.nc"
+    xr.Dataset({"u": ("x", np.arange(3.0))}).to_netcdf(other, engine="h5netcdf")
+    with pytest.raises(ValueError, match="not sssph results: it lacks position, mean"):
+        sio.read_results(other)
+
+
+def test_errors_are_sssph_errors() -> None:
+    assert issubclass(sio.ResultsNotFoundError, SssphError)
+    assert issubclass(sio.ResultsFormatError, SssphError)
+    assert issubclass(sio.OutputError, SssphError)
+
+
+# --------------------------------------------------------------------------- VTK
+def test_first_order_modes_follow_the_multi_index(results: xr.Dataset, deterministic: xr.Dataset) -> None:
+    assert sio.first_order_modes(results) == [(1, 1), (2, 2), (3, 3), (4, 4)]
+    assert sio.first_order_modes(deterministic) == []
+    shuffled = results.isel(mode=[0, 3, 1, 2, 4] + list(range(5, 15)))
+    assert sio.first_order_modes(shuffled) == [(1, 3), (2, 1), (3, 2), (4, 4)]
+
+
+def test_vtk_files_hold_every_field(tmp_path: Path, results: xr.Dataset) -> None:
+    paths = sio.write_vtk(results, tmp_path / "vtk")
+    n_times = results.sizes["time"]
+    assert [p.name for p in paths] == [f"results_{i:04d}.vtu" for i in range(n_times)] + ["results.pvd"]
+    n = results.sizes["particle"]
+    expected_names = (
+        ["mean", "std", "mode_1", "mode_2", "mode_3", "mode_4", "conductivity_mean", "conductivity_std"]
+        + [f"sobol_first_{m}" for m in range(1, 5)] + [f"sobol_total_{m}" for m in range(1, 5)]
+        + ["exceedance"]
+    )
+    for i, path in enumerate(paths[:-1]):
+        mesh = meshio.read(path)
+        np.testing.assert_array_equal(mesh.points[:, :2], results["position"].values)
+        np.testing.assert_array_equal(mesh.points[:, 2], 0.0)
+        assert len(mesh.cells) == 1 and mesh.cells[0].type == "vertex"
+        np.testing.assert_array_equal(mesh.cells[0].data.ravel(), np.arange(n))
+        assert sorted(mesh.point_data) == sorted(expected_names)
+        at = results.isel(time=i)
+        _nan_equal(mesh.point_data["mean"], at["mean"].values)
+        _nan_equal(mesh.point_data["std"], at["std"].values)
+        for m in range(1, 5):
+            _nan_equal(mesh.point_data[f"mode_{m}"], at["coefficients"].isel(mode=m).values)
+            _nan_equal(mesh.point_data[f"sobol_first_{m}"], at["sobol_first"].sel(kl=m).values)
+            _nan_equal(mesh.point_data[f"sobol_total_{m}"], at["sobol_total"].sel(kl=m).values)
+        _nan_equal(mesh.point_data["exceedance"], at["exceedance"].values)
+        _nan_equal(mesh.point_data["conductivity_std"], results["conductivity_std"].values)
+    # t = 0 has std = 0, so its Sobol indices are NaN and must survive as NaN
+    assert np.isnan(meshio.read(paths[0]).point_data["sobol_first_1"]).all()
+
+
+def test_pvd_lists_every_step_with_its_time(tmp_path: Path, results: xr.Dataset) -> None:
+    paths = sio.write_vtk(results, tmp_path, stem="plate")
+    root = ET.parse(paths[-1]).getroot()
+    assert root.tag == "VTKFile" and root.get("type") == "Collection"
+    datasets = root.findall("./Collection/DataSet")
+    assert [float(d.get("timestep", "nan")) for d in datasets] == list(TIMES)
+    assert [d.get("file") for d in datasets] == [p.name for p in paths[:-1]]
+    assert all((tmp_path / str(d.get("file"))).is_file() for d in datasets)
+    assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
+
+
+def test_vtk_deterministic_and_disk(tmp_path: Path, deterministic: xr.Dataset) -> None:
+    paths = sio.write_vtk(deterministic, tmp_path / "det")
+    mesh = meshio.read(paths[-2])
+    assert sorted(mesh.point_data) == ["conductivity_mean", "conductivity_std", "mean", "std"]
+    disk = make_results("disk")
+    mesh = meshio.read(sio.write_vtk(disk, tmp_path / "disk")[1])
+    np.testing.assert_array_equal(mesh.points[:, :2], disk["position"].values)
+    _nan_equal(mesh.point_data["mode_2"], disk["coefficients"].isel(time=1, mode=2).values)
+
+
+def test_vtk_rejects_a_stem_with_a_directory(tmp_path: Path, results: xr.Dataset) -> None:
+    with pytest.raises(sio.OutputError, match="stem"):
+        sio.write_vtk(results, tmp_path, stem="sub/results")
+
+
+# --------------------------------------------------------------------------- directory
+def test_write_outputs_writes_each_format_where_documented(tmp_path: Path) -> None:
+    small = make_results(times=(0.0, 30.0))
+    out = tmp_path / "runs" / "a"
+    paths = sio.write_outputs(small, out, ["netcdf", "vtk", "png", "netcdf"])
+    assert paths[0] == out / "results.nc"
+    assert {p.parent for p in paths} == {out, out / "vtk", out / "figures"}
+    assert (out / "vtk" / "results.pvd") in paths
+    assert (out / "figures" / "frames.png") in paths
+    assert all(p.is_file() for p in paths)
+    assert len(paths) == len(set(paths))
+
+
+def test_write_outputs_single_format_and_unknown_format(tmp_path: Path, deterministic: xr.Dataset) -> None:
+    assert sio.write_outputs(deterministic, tmp_path / "nc", "netcdf") == [tmp_path / "nc" / "results.nc"]
+    with pytest.raises(ValueError, match=r"unknown output format\(s\) 'hdf5'; valid formats are netcdf, vtk, png"):
+        sio.write_outputs(deterministic, tmp_path / "never", ["netcdf", "hdf5"])
+    assert not (tmp_path / "never").exists()
+
+
+def test_io_does_not_import_matplotlib() -> None:
+    code = "import sys, sssph.io; print('matplotlib' in sys.modules)"
+    env = {**os.environ, "PYTHONPATH": str(Path(sio.__file__).parents[1])}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    assert done.stdout.strip() == "False"
