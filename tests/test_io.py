@@ -182,6 +182,11 @@ def test_netcdf_attributes_are_sanitised(tmp_path: Path, results: xr.Dataset) ->
     assert back["exceedance"].attrs["threshold"] == 50.0
     # the caller's dataset is not modified
     assert results.attrs["stochastic"] is True and results.attrs["seed"] is None
+    flagged = results.copy()
+    flagged["volume"] = flagged["volume"].assign_attrs(uniform=True, note=None)
+    back = sio.read_results(sio.write_netcdf(flagged, tmp_path / "flagged.nc"))
+    assert back["volume"].attrs == {"units": "m^2", "long_name": "particle volume", "uniform": 1}
+    assert flagged["volume"].attrs["uniform"] is True and "note" in flagged["volume"].attrs
 
 
 def test_netcdf_is_plain_hdf5_with_compression(tmp_path: Path, results: xr.Dataset) -> None:

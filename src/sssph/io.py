@@ -20,14 +20,15 @@ Examples
 ...      "mean": (("time", "particle"), [[20.0, 20.0, 20.0], [25.0, 30.0, 35.0]])},
 ...     coords={"time": [0.0, 15.0], "dim": ["x", "y"]},
 ...     attrs={"case_name": "tiny", "converged": True, "note": None})
->>> out = tempfile.mkdtemp()
->>> [p.name for p in write_outputs(ds, out, ["netcdf", "vtk"])]
+>>> scratch = tempfile.TemporaryDirectory()
+>>> [p.name for p in write_outputs(ds, scratch.name, ["netcdf", "vtk"])]
 ['results.nc', 'results_0000.vtu', 'results_0001.vtu', 'results.pvd']
->>> back = read_results(out)
+>>> back = read_results(scratch.name)
 >>> back.attrs["converged"], "note" in back.attrs
 (1, False)
 >>> float(back["mean"].sel(time=15.0).max())
 35.0
+>>> scratch.cleanup()
 """
 
 from __future__ import annotations
@@ -111,11 +112,13 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     Examples
     --------
     >>> import tempfile
-    >>> target = Path(tempfile.mkdtemp()) / "note.txt"
+    >>> scratch = tempfile.TemporaryDirectory()
+    >>> target = Path(scratch.name) / "note.txt"
     >>> with atomic_path(target) as tmp:
     ...     _ = tmp.write_text("done")
-    >>> target.read_text()
-    'done'
+    >>> target.read_text(), [p.name for p in target.parent.iterdir()]
+    ('done', ['note.txt'])
+    >>> scratch.cleanup()
     """
     target = Path(path)
     tmp = _create_temporary(target)
@@ -336,10 +339,12 @@ def write_netcdf(ds: xr.Dataset, path: str | os.PathLike[str], *, complevel: int
     >>> import tempfile
     >>> ds = xr.Dataset({"mean": (("time", "particle"), np.zeros((2, 3)))},
     ...                 coords={"time": [0.0, 1.0]}, attrs={"stochastic": False})
-    >>> path = write_netcdf(ds, Path(tempfile.mkdtemp()) / "results.nc")
+    >>> scratch = tempfile.TemporaryDirectory()
+    >>> path = write_netcdf(ds, Path(scratch.name) / "results.nc")
     >>> with h5py.File(path) as f:
     ...     int(f.attrs["stochastic"][0]), f["mean"].shape
     (0, (2, 3))
+    >>> scratch.cleanup()
     """
     if not 0 <= complevel <= 9:
         raise OutputError(f"complevel must be between 0 and 9, not {complevel}")
@@ -516,9 +521,11 @@ def write_vtk(ds: xr.Dataset, directory: str | os.PathLike[str], stem: str = "re
     >>> import tempfile
     >>> ds = xr.Dataset({"position": (("particle", "dim"), [[0.0, 0.0], [1.0, 0.0]]),
     ...                  "mean": (("time", "particle"), [[1.0, 2.0]])}, coords={"time": [0.5]})
-    >>> paths = write_vtk(ds, tempfile.mkdtemp())
+    >>> scratch = tempfile.TemporaryDirectory()
+    >>> paths = write_vtk(ds, scratch.name)
     >>> [p.name for p in paths], meshio.read(paths[0]).point_data["mean"].tolist()
     (['results_0000.vtu', 'results.pvd'], [1.0, 2.0])
+    >>> scratch.cleanup()
     """
     if not stem or Path(stem).name != stem:
         raise OutputError(f"stem must be a plain file-name stem, not {stem!r}")

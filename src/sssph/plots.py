@@ -314,7 +314,8 @@ def _grid(
     fontsize: float = 7.5,
 ) -> _Grid:
     """Lay out `nrows` x `ncols` map panels; `groups` are column ranges [a, b) sharing a bar."""
-    width = min(panel, 2.8 / aspect)  # panel size [in]; tall domains get narrower panels
+    # panel size [in]: tall domains get narrower panels, but never too narrow for titles
+    width = max(min(panel, 3.2 / aspect), 1.5)
     height = width * aspect
     left = 0.62 + (0.2 if row_labels else 0.0)  # y tick labels, y label, row label
     right = 0.25
