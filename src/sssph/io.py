@@ -65,7 +65,7 @@ __all__ = [
 ]
 
 #: Output formats understood by :func:`write_outputs` (the case key ``output.formats``).
-OUTPUT_FORMATS: tuple[str, ...] = ("netcdf", "vtk", "png")
+from .case import OUTPUT_FORMATS  # noqa: E402  (one list for the case keys and the writers)
 #: Name of the netCDF file in an output directory.
 RESULTS_FILENAME = "results.nc"
 #: Variables without which a file is not an sssph results file.
