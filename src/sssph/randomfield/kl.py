@@ -1,0 +1,723 @@
+r"""Karhunen–Loève expansions of the conductivity field at the particles.
+
+The Gaussian field is truncated after M terms (paper eqs. 6–7):
+
+.. math:: k(x, \xi) = \bar k(x) + \sum_{m=1}^{M} \sqrt{\lambda_m}\, \phi_m(x)\, \xi_m ,
+          \qquad \int_\Omega C(x, y)\, \phi_m(y)\, dy = \lambda_m \phi_m(x),
+
+with :math:`\phi_m` orthonormal in :math:`L^2(\Omega)` and :math:`\xi_m` independent
+standard normal. Two ways to get the eigenpairs (:data:`KL_METHODS`):
+
+``analytic``
+    exact eigenpairs of the separable exponential covariance (eq. 8) on the rectangle
+    :math:`[-L_x/2, L_x/2] \times [-L_y/2, L_y/2]`, from the 1-D transcendental
+    equations as corrected in ERRATA.md (the paper's eq. 10 is misprinted).
+``numerical``
+    Nyström on the particles themselves with the particle volumes as quadrature weights
+    (any registered covariance, any particle cloud), with a bounded quadrature subset and
+    the Nyström interpolation formula for large particle counts.
+
+The result crossing into the rest of the package is the frozen :class:`KLExpansion`.
+
+Examples
+--------
+>>> import numpy as np
+>>> x = np.array([[0.0, 0.0], [0.02, -0.01]])
+>>> kl = analytic_kl((0.1, 0.1), std=5.0, correlation_length=(0.1, 0.1),
+...                  positions=x, n_terms=4)
+>>> kl.n_terms, kl.terms.shape
+(4, (2, 4))
+>>> bool(kl.eigenvalues[0] > kl.eigenvalues[-1] > 0)
+True
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Callable, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import eigh
+from scipy.optimize.elementwise import find_root
+from scipy.spatial import cKDTree
+
+from .covariance import Covariance, make_covariance
+
+if TYPE_CHECKING:  # only for the type of ``compute_kl``'s spec
+    from ..case import ConductivitySpec
+
+__all__ = [
+    "KLExpansion",
+    "AnalyticKL1D",
+    "AnalyticKL2D",
+    "NystromKL",
+    "QuadratureSubset",
+    "exponential_kl_roots",
+    "analytic_eigenpairs",
+    "analytic_kl",
+    "numerical_kl",
+    "quadrature_subset",
+    "compute_kl",
+    "KL_METHODS",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Largest number of KL terms that an ``energy`` target may select.
+MAX_TERMS = 10_000
+#: Entries of one covariance block C(x_chunk, x_q) in the Nyström extension (32 MiB).
+_CHUNK_ENTRIES = 1 << 22
+
+
+class TermEvaluator(Protocol):
+    """Anything that evaluates the KL terms sqrt(lambda_m) phi_m at arbitrary points."""
+
+    def terms(self, points: ArrayLike) -> FloatArray:  # pragma: no cover - protocol
+        """(n, M) terms at ``points`` (n, d)."""
+        ...
+
+
+# --------------------------------------------------------------------------- result
+@dataclass(frozen=True, eq=False)
+class KLExpansion:
+    r"""A truncated KL expansion evaluated at N points (the particles).
+
+    Attributes
+    ----------
+    eigenvalues : (M,) float64
+        :math:`\lambda_m` of the covariance integral operator, variance :math:`C_0`
+        included, descending [field units² · m^d].
+    terms : (N, M) float64
+        :math:`\sqrt{\lambda_m}\,\phi_m(x_i)` at the points [field units]; the field is
+        :math:`\bar k(x_i) + \sum_m \mathrm{terms}_{im}\, \xi_m`.
+    captured_fraction : float
+        :math:`\sum_{m \le M} \lambda_m / (C_0 |\Omega|)`, in [0, 1].
+    total_variance : float
+        The trace :math:`C_0 |\Omega|` [field units² · m^d].
+    method : str
+        ``"analytic"``, ``"numerical"`` or ``"none"`` (deterministic, M = 0).
+    evaluator : TermEvaluator or None
+        Evaluates the same terms at other points (e.g. ghost particles); see
+        :meth:`terms_at`.
+    """
+
+    eigenvalues: FloatArray
+    terms: FloatArray
+    captured_fraction: float
+    total_variance: float
+    method: str
+    evaluator: TermEvaluator | None = field(default=None, repr=False)
+
+    @property
+    def n_terms(self) -> int:
+        """M, the number of KL terms kept."""
+        return int(self.eigenvalues.shape[0])
+
+    @property
+    def n_points(self) -> int:
+        """N, the number of points the terms are evaluated at."""
+        return int(self.terms.shape[0])
+
+    def sigma(self) -> FloatArray:
+        r"""Standard deviation of the truncated field at each point, (N,).
+
+        .. math:: \sigma_M(x_i) = \Big(\sum_{m=1}^{M} \lambda_m \phi_m(x_i)^2\Big)^{1/2}
+        """
+        return np.sqrt(np.einsum("im,im->i", self.terms, self.terms))
+
+    def sample(self, xi: ArrayLike) -> FloatArray:
+        r"""Field fluctuations :math:`\sum_m \sqrt{\lambda_m}\phi_m(x_i)\,\xi_{sm}`.
+
+        Parameters
+        ----------
+        xi : (n_samples, M) or (M,) array
+            Standard normal samples of the KL variables.
+
+        Returns
+        -------
+        (n_samples, N) or (N,) float64 array [field units] (add the mean field).
+        """
+        xi_arr = np.asarray(xi, dtype=np.float64)
+        if xi_arr.shape[-1:] != (self.n_terms,) or xi_arr.ndim > 2:
+            raise ValueError(f"xi must have shape (n_samples, {self.n_terms}) or "
+                             f"({self.n_terms},), got {xi_arr.shape}")
+        return xi_arr @ self.terms.T  # type: ignore[no-any-return]
+
+    def terms_at(self, points: ArrayLike) -> FloatArray:
+        """The same KL terms evaluated at other points (n, d) -> (n, M).
+
+        Exact for the analytic method; the Nyström interpolation formula for the
+        numerical one (which reproduces :attr:`terms` at the particles).
+        """
+        pts = np.asarray(points, dtype=np.float64)
+        if self.n_terms == 0:
+            return np.zeros((pts.shape[0], 0))
+        if self.evaluator is None:
+            raise ValueError("this expansion has no evaluator for other points")
+        return self.evaluator.terms(pts)
+
+    @classmethod
+    def empty(cls, n_points: int) -> KLExpansion:
+        """The deterministic expansion with M = 0 terms at ``n_points`` points."""
+        return cls(np.zeros(0), np.zeros((n_points, 0)), 1.0, 0.0, "none")
+
+
+def _check_truncation(n_terms: int | None, energy: float | None) -> None:
+    if (n_terms is None) == (energy is None):
+        raise ValueError("give exactly one of n_terms and energy")
+    if n_terms is not None and (int(n_terms) != n_terms or n_terms < 1):
+        raise ValueError(f"n_terms must be a positive integer, got {n_terms!r}")
+    if energy is not None and not 0.0 < energy <= 1.0:
+        raise ValueError(f"energy must be in (0, 1], got {energy!r}")
+
+
+# --------------------------------------------------------------------------- analytic 1-D
+def _cos_residual(theta: FloatArray, ca: FloatArray) -> FloatArray:
+    # cos(theta) * (c a - theta tan(theta)): same roots as c - w tan(w a) on
+    # (k pi, k pi + pi/2), where cos has no zero, but without the poles of tan.
+    return ca * np.cos(theta) - theta * np.sin(theta)  # type: ignore[no-any-return]
+
+
+def _sin_residual(theta: FloatArray, ca: FloatArray) -> FloatArray:
+    # cos(theta) * (theta + c a tan(theta)) = a cos(w a) (w + c tan(w a)).
+    return theta * np.cos(theta) + ca * np.sin(theta)  # type: ignore[no-any-return]
+
+
+def exponential_kl_roots(half_length: float, correlation_length: float, n_roots: int,
+                         family: str) -> FloatArray:
+    r"""First ``n_roots`` frequencies :math:`\omega_k` of one family for
+    :math:`\exp(-|x_1 - x_2|/b)` on :math:`[-a, a]`, with :math:`c = 1/b` (ERRATA.md).
+
+    ``"cosine"``: :math:`c - \omega \tan(\omega a) = 0`, one root in each
+    :math:`(k\pi/a, (k+\tfrac12)\pi/a)`, k = 0, 1, ...;
+    ``"sine"``: :math:`\omega + c \tan(\omega a) = 0`, one root in each
+    :math:`((k+\tfrac12)\pi/a, (k+1)\pi/a)`.
+
+    Each root is bracketed by its interval and solved to round-off with
+    :func:`scipy.optimize.elementwise.find_root` (Chandrupatla's bracketing method,
+    vectorised over k) applied to the equation times :math:`\cos(\omega a)`, which has
+    the same roots in the bracket and no poles.
+
+    Returns
+    -------
+    (n_roots,) float64, increasing [1/m].
+
+    Examples
+    --------
+    >>> w = exponential_kl_roots(1.0, 1.0, 2, "cosine")
+    >>> bool(abs(1.0 - w[0] * np.tan(w[0])) < 1e-14)
+    True
+    """
+    a, c = float(half_length), 1.0 / float(correlation_length)
+    if not (a > 0 and c > 0 and np.isfinite(a) and np.isfinite(c)):
+        raise ValueError("half_length and correlation_length must be positive")
+    k = np.arange(int(n_roots), dtype=np.float64)
+    families = {"cosine": (_cos_residual, k * np.pi, (k + 0.5) * np.pi),
+                "sine": (_sin_residual, (k + 0.5) * np.pi, (k + 1.0) * np.pi)}
+    if family not in families:
+        raise ValueError(f"unknown family {family!r}; valid names: "
+                         f"{', '.join(sorted(families))}")
+    if n_roots == 0:
+        return np.zeros(0)
+    fun, lo, hi = families[family]
+    res = find_root(fun, (lo, hi), args=(np.float64(c * a),))
+    if not np.all(res.success):  # pragma: no cover - a valid bracket always converges
+        raise RuntimeError(f"root finding failed for {family} roots {np.flatnonzero(~res.success)}")
+    return np.asarray(res.x, dtype=np.float64) / a
+
+
+@dataclass(frozen=True, eq=False)
+class AnalyticKL1D:
+    r"""Eigenpairs of the unit-variance 1-D kernel :math:`\exp(-|x_1-x_2|/b)` on [−a, a].
+
+    .. math:: \lambda_k = \frac{2c}{\omega_k^2 + c^2},\quad
+              \phi_k(x) = \begin{cases} \cos(\omega_k x)/\sqrt{a + \sin(2\omega_k a)/(2\omega_k)}
+              & \text{cosine family}\\
+              \sin(\omega_k x)/\sqrt{a - \sin(2\omega_k a)/(2\omega_k)} & \text{sine family}
+              \end{cases}
+
+    with c = 1/b (ERRATA.md's corrected eq. 10). Sorted by descending eigenvalue, the
+    families alternate (cosine first).
+
+    Attributes
+    ----------
+    half_length : float
+        a [m].
+    correlation_length : float
+        b [m].
+    omega : (K,) float64
+        Frequencies [1/m], increasing.
+    parity : (K,) int64
+        0 for the cosine family (even), 1 for the sine family (odd).
+    eigenvalues : (K,) float64
+        :math:`\lambda_k` [m], descending.
+    scale : (K,) float64
+        Normalisation :math:`1/\sqrt{a \pm \sin(2\omega a)/(2\omega)}` [m^-1/2].
+    """
+
+    half_length: float
+    correlation_length: float
+    omega: FloatArray
+    parity: NDArray[np.int64]
+    eigenvalues: FloatArray
+    scale: FloatArray
+
+    @property
+    def n_terms(self) -> int:
+        """K, the number of eigenpairs held."""
+        return int(self.omega.shape[0])
+
+    def eigenfunctions(self, x: ArrayLike) -> FloatArray:
+        """Orthonormal eigenfunctions at points ``x`` (n,) [m] -> (n, K) [m^-1/2]."""
+        xa = np.asarray(x, dtype=np.float64).reshape(-1, 1)
+        arg = xa * self.omega[None, :]
+        out = np.where(self.parity[None, :] == 0, np.cos(arg), np.sin(arg))
+        return out * self.scale[None, :]  # type: ignore[no-any-return]
+
+
+def analytic_eigenpairs(half_length: float, correlation_length: float,
+                        n_terms: int) -> AnalyticKL1D:
+    """The ``n_terms`` largest eigenpairs of exp(-|x1-x2|/b) on [-a, a] (unit variance).
+
+    Solves :func:`exponential_kl_roots` for both families and merges them by eigenvalue.
+
+    Examples
+    --------
+    >>> e = analytic_eigenpairs(0.05, 0.1, 4)
+    >>> e.parity.tolist()
+    [0, 1, 0, 1]
+    >>> bool(np.all(np.diff(e.eigenvalues) < 0))
+    True
+    """
+    a, b = float(half_length), float(correlation_length)
+    n = int(n_terms)
+    n_cos, n_sin = (n + 1) // 2, n // 2
+    w = np.concatenate([exponential_kl_roots(a, b, n_cos, "cosine"),
+                        exponential_kl_roots(a, b, n_sin, "sine")])
+    parity = np.concatenate([np.zeros(n_cos, np.int64), np.ones(n_sin, np.int64)])
+    order = np.argsort(w, kind="stable")
+    w, parity = w[order], parity[order]
+    c = 1.0 / b
+    lam = 2.0 * c / (w * w + c * c)
+    sign = np.where(parity == 0, 1.0, -1.0)
+    scale = 1.0 / np.sqrt(a + sign * np.sin(2.0 * w * a) / (2.0 * w))
+    return AnalyticKL1D(a, b, w, parity, lam, scale)
+
+
+# --------------------------------------------------------------------------- analytic 2-D
+@dataclass(frozen=True, eq=False)
+class AnalyticKL2D:
+    r"""Separable 2-D eigenpairs :math:`\lambda = C_0 \lambda^x_i \lambda^y_j`,
+    :math:`\phi(x, y) = \phi^x_i(x)\, \phi^y_j(y)` (paper eq. 9), sorted by λ.
+
+    Attributes
+    ----------
+    x, y : AnalyticKL1D
+        The 1-D factors along x and y.
+    index : (M, 2) int64
+        (i, j): the 1-D eigenpairs of term m.
+    variance : float
+        :math:`C_0` [field units²].
+    eigenvalues : (M,) float64
+        :math:`C_0 \lambda^x_i \lambda^y_j`, descending [field units² m²].
+    """
+
+    x: AnalyticKL1D
+    y: AnalyticKL1D
+    index: NDArray[np.int64]
+    variance: float
+    eigenvalues: FloatArray
+
+    def eigenfunctions(self, points: ArrayLike) -> FloatArray:
+        """Orthonormal 2-D eigenfunctions at ``points`` (n, 2) [m] -> (n, M) [1/m]."""
+        pts = np.asarray(points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 2:
+            raise ValueError(f"points must have shape (n, 2), got {pts.shape}")
+        fx = self.x.eigenfunctions(pts[:, 0])[:, self.index[:, 0]]
+        fy = self.y.eigenfunctions(pts[:, 1])[:, self.index[:, 1]]
+        return fx * fy  # type: ignore[no-any-return]
+
+    def terms(self, points: ArrayLike) -> FloatArray:
+        r""":math:`\sqrt{\lambda_m}\phi_m` at ``points`` (n, 2) -> (n, M) [field units]."""
+        return self.eigenfunctions(points) * np.sqrt(self.eigenvalues)[None, :]
+
+
+def _sorted_products(lx: FloatArray, ly: FloatArray) -> tuple[FloatArray, NDArray[np.int64]]:
+    """All products lx[i] ly[j], descending (ties: smaller i first), with their (i, j)."""
+    prod = np.multiply.outer(lx, ly).ravel()
+    ii, jj = np.divmod(np.arange(prod.size), ly.size)
+    order = np.lexsort((ii, -prod))
+    return prod[order], np.stack([ii[order], jj[order]], axis=1).astype(np.int64)
+
+
+def analytic_kl(size: tuple[float, float], std: float, correlation_length: tuple[float, float],
+                positions: ArrayLike, n_terms: int | None = None,
+                energy: float | None = None) -> KLExpansion:
+    r"""Exact KL of :math:`C_0 \exp(-|\Delta x|/b_x - |\Delta y|/b_y)` on a centred rectangle.
+
+    The rectangle is :math:`[-L_x/2, L_x/2]\times[-L_y/2, L_y/2]`; the 2-D eigenpairs are
+    products of the 1-D ones (:func:`analytic_eigenpairs`), sorted by the product
+    eigenvalue :math:`C_0 \lambda^x_i \lambda^y_j` and truncated at M (ERRATA.md).
+    The trace is :math:`C_0 L_x L_y`.
+
+    Parameters
+    ----------
+    size : (Lx, Ly) [m]
+    std : float
+        :math:`\sqrt{C_0}` > 0 [field units].
+    correlation_length : (bx, by) [m]
+    positions : (N, 2) array [m]
+        Where to evaluate the terms (need not lie inside the rectangle, e.g. ghosts).
+    n_terms : int, optional
+        M.
+    energy : float, optional
+        Instead of M: the smallest M with captured fraction >= energy (< 1).
+
+    Returns
+    -------
+    KLExpansion
+        With ``method="analytic"`` and an :class:`AnalyticKL2D` evaluator.
+    """
+    _check_truncation(n_terms, energy)
+    lx, ly = (float(s) for s in size)
+    bx, by = (float(b) for b in correlation_length)
+    if not (std > 0 and np.isfinite(std)):
+        raise ValueError(f"std must be positive and finite, got {std!r}")
+    pts = np.asarray(positions, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise ValueError(f"positions must have shape (N, 2), got {pts.shape}")
+    c0 = float(std) ** 2
+    total = c0 * lx * ly
+    if n_terms is not None:
+        m = int(n_terms)
+        # The m largest products use 1-D indices i, j < m ((i+1)(j+1) <= m).
+        ex, ey = analytic_eigenpairs(lx / 2, bx, m), analytic_eigenpairs(ly / 2, by, m)
+        prod, idx = _sorted_products(ex.eigenvalues, ey.eigenvalues)
+    else:
+        assert energy is not None
+        if energy >= 1.0:
+            raise ValueError("energy 1 needs infinitely many analytic KL terms; "
+                             "give energy < 1 or n_terms")
+        k = 16
+        while True:
+            ex, ey = analytic_eigenpairs(lx / 2, bx, k + 1), analytic_eigenpairs(ly / 2, by, k + 1)
+            prod, idx = _sorted_products(ex.eigenvalues[:k], ey.eigenvalues[:k])
+            # Every product not formed has i >= k or j >= k, so is at most `bound`:
+            # the formed products above it are the true leading ones, in order.
+            bound = max(ex.eigenvalues[k] * ey.eigenvalues[0],
+                        ex.eigenvalues[0] * ey.eigenvalues[k])
+            n_exact = int(np.count_nonzero(prod > bound))
+            frac = np.cumsum(prod[:n_exact]) / (lx * ly)
+            hit = np.flatnonzero(frac >= energy)
+            if hit.size:
+                m = int(hit[0]) + 1
+                break
+            if n_exact >= MAX_TERMS:
+                raise ValueError(f"energy {energy} needs more than {MAX_TERMS} KL terms "
+                                 f"(captured {frac[-1]:.6f} with {n_exact}); lower it")
+            k *= 2
+    lam = c0 * prod[:m]
+    model = AnalyticKL2D(ex, ey, idx[:m], c0, lam)
+    return KLExpansion(lam, model.terms(pts), float(lam.sum() / total), total, "analytic",
+                       model)
+
+
+# --------------------------------------------------------------------------- numerical
+@dataclass(frozen=True, eq=False)
+class QuadratureSubset:
+    """A bounded quadrature rule that stands for all N particles.
+
+    Attributes
+    ----------
+    points : (Q, d) float64
+        Quadrature nodes [m]: volume-weighted centroids of the particles they own.
+    weights : (Q,) float64
+        Summed volume of the particles each node owns [m^d]; they add up to the total
+        particle volume.
+    owner : (N,) int64
+        The node owning each particle (its nearest node).
+    """
+
+    points: FloatArray
+    weights: FloatArray
+    owner: NDArray[np.int64]
+
+
+def _centroids(positions: FloatArray, volumes: FloatArray, labels: NDArray[np.int64],
+               n: int) -> tuple[FloatArray, FloatArray]:
+    w = np.bincount(labels, weights=volumes, minlength=n)
+    pts = np.stack([np.bincount(labels, weights=volumes * positions[:, d], minlength=n)
+                    for d in range(positions.shape[1])], axis=1)
+    keep = w > 0
+    return pts[keep] / w[keep, None], w[keep]
+
+
+def quadrature_subset(positions: ArrayLike, volumes: ArrayLike, size: int,
+                      iterations: int = 2) -> QuadratureSubset:
+    r"""A well-spread quadrature rule of at most ``size`` nodes for a particle cloud.
+
+    The bounding box is cut into cubic cells of side :math:`s \ge (|\Omega|/Q)^{1/d}`
+    (enlarged until at most ``size`` cells hold particles); each occupied cell gives a
+    node at the volume-weighted centroid of its particles. A few Lloyd iterations then
+    re-assign every particle to its nearest node (:class:`scipy.spatial.cKDTree`) and
+    move each node to the centroid of the particles it owns, so the cells become the
+    Voronoi cells of the nodes. The weight of a node is the summed volume of its
+    particles, so the weights add up to :math:`|\Omega| = \sum_i V_i` (to round-off)
+    and the rule integrates linear functions exactly over each cell.
+
+    Parameters
+    ----------
+    positions : (N, d) array [m]
+    volumes : (N,) array [m^d], > 0
+    size : int
+        Largest number of nodes Q (>= 1).
+    iterations : int
+        Lloyd iterations (0 keeps the cell centroids).
+
+    Examples
+    --------
+    >>> g = (np.arange(40) + 0.5) / 40
+    >>> xy = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
+    >>> q = quadrature_subset(xy, np.full(1600, 1 / 1600), 100)
+    >>> q.points.shape, round(float(q.weights.sum()), 12)
+    ((100, 2), 1.0)
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    vol = np.asarray(volumes, dtype=np.float64)
+    if pos.ndim != 2 or vol.shape != (pos.shape[0],):
+        raise ValueError(f"positions (N, d) and volumes (N,) do not match: {pos.shape}, "
+                         f"{vol.shape}")
+    if size < 1:
+        raise ValueError(f"size must be >= 1, got {size}")
+    n, d = pos.shape
+    lo, hi = pos.min(axis=0), pos.max(axis=0)
+    measure = float(vol.sum())
+    cell = (measure / size) ** (1.0 / d)
+    while True:
+        nbin = np.floor((hi - lo) / cell).astype(np.int64) + 1
+        # Centre the cell grid on the bounding box: for a lattice whose spacing divides
+        # the cell, cell faces then fall midway between particle rows, never on them.
+        origin = 0.5 * (lo + hi) - 0.5 * nbin * cell
+        ijk = np.clip(np.floor((pos - origin) / cell).astype(np.int64), 0, nbin - 1)
+        keys = np.ravel_multi_index(tuple(ijk.T), tuple(nbin))
+        uniq, labels = np.unique(keys, return_inverse=True)
+        if uniq.size <= size:
+            break
+        cell *= max(1.02, (uniq.size / size) ** (1.0 / d))
+    labels = labels.astype(np.int64).ravel()
+    pts, w = _centroids(pos, vol, labels, uniq.size)
+    for _ in range(int(iterations)):
+        _, near = cKDTree(pts).query(pos, workers=-1)
+        labels = np.asarray(near, dtype=np.int64)
+        pts, w = _centroids(pos, vol, labels, pts.shape[0])
+    if iterations:
+        _, near = cKDTree(pts).query(pos, workers=-1)
+        labels = np.asarray(near, dtype=np.int64)
+        w = np.bincount(labels, weights=vol, minlength=pts.shape[0])
+        keep = w > 0
+        if not np.all(keep):  # a node that lost all its particles: drop and relabel
+            remap = np.cumsum(keep) - 1
+            pts, w, labels = pts[keep], w[keep], remap[labels]
+    return QuadratureSubset(pts, w, labels)
+
+
+@dataclass(frozen=True, eq=False)
+class NystromKL:
+    r"""Nyström eigenfunctions on a quadrature rule, extendable to any point.
+
+    With nodes :math:`x_q`, weights :math:`w_q` and the eigenvectors :math:`v_m` of
+    :math:`W^{1/2} C W^{1/2}` (eigenvalues :math:`\lambda_m`),
+    :math:`\phi_m(x_q) = v_{qm}/\sqrt{w_q}` and the interpolation formula
+
+    .. math:: \sqrt{\lambda_m}\,\phi_m(x) = \frac{1}{\sqrt{\lambda_m}} \sum_q w_q\,
+              C(x, x_q)\, \phi_m(x_q) = \sum_q C(x, x_q)\, B_{qm},\qquad
+              B_{qm} = \sqrt{w_q}\, v_{qm} / \sqrt{\lambda_m}.
+
+    Attributes
+    ----------
+    covariance : Covariance
+    points : (Q, d) float64
+        Quadrature nodes [m].
+    weights : (Q,) float64
+        Quadrature weights [m^d].
+    coefficients : (Q, M) float64
+        :math:`B_{qm}` [1/(field units · m^d)].
+    """
+
+    covariance: Covariance
+    points: FloatArray
+    weights: FloatArray
+    coefficients: FloatArray
+
+    def terms(self, points: ArrayLike) -> FloatArray:
+        """KL terms at ``points`` (n, d) -> (n, M), in chunks of bounded memory."""
+        pts = np.asarray(points, dtype=np.float64)
+        n, q = pts.shape[0], self.points.shape[0]
+        out = np.empty((n, self.coefficients.shape[1]))
+        step = max(1, _CHUNK_ENTRIES // max(q, 1))
+        for start in range(0, n, step):
+            block = self.covariance(pts[start:start + step], self.points)
+            np.matmul(block, self.coefficients, out=out[start:start + step])
+        return out
+
+
+def numerical_kl(covariance: Covariance, positions: ArrayLike, volumes: ArrayLike,
+                 n_terms: int | None = None, energy: float | None = None,
+                 quadrature_size: int = 2500) -> KLExpansion:
+    r"""KL by the Nyström method on a particle cloud, particle volumes as weights.
+
+    Discretising the eigenproblem with a quadrature rule :math:`(x_q, w_q)`:
+
+    .. math:: \sum_q w_q\, C(x_p, x_q)\, \phi(x_q) = \lambda \phi(x_p)
+              \;\Longleftrightarrow\;
+              W^{1/2} C W^{1/2} v = \lambda v,\quad v = W^{1/2}\phi .
+
+    For N <= ``quadrature_size`` the rule is the particles themselves; otherwise it is
+    :func:`quadrature_subset` of at most ``quadrature_size`` nodes and every eigenfunction
+    is extended to the particles by the Nyström interpolation formula (:class:`NystromKL`),
+    evaluated in chunks so that no N×N (nor N×Q) matrix is stored. The captured fraction
+    uses the trace :math:`C_0 |\Omega|`, :math:`|\Omega| = \sum_i V_i`, which equals the
+    sum of all discrete eigenvalues.
+
+    Parameters
+    ----------
+    covariance : Covariance
+        Any registered covariance (:func:`~sssph.randomfield.covariance.make_covariance`),
+        with std > 0 and as many correlation lengths as ``positions`` has columns.
+    positions : (N, d) array [m]
+    volumes : (N,) array [m^d], > 0
+    n_terms, energy
+        Exactly one: M, or the smallest M whose captured fraction is >= energy.
+    quadrature_size : int
+        Largest quadrature set Q (an eigenproblem of size Q×Q is solved).
+
+    Returns
+    -------
+    KLExpansion
+        ``method="numerical"``; eigenfunction signs are fixed so that each one's
+        largest-magnitude nodal value is positive.
+
+    Examples
+    --------
+    >>> g = (np.arange(20) + 0.5) / 20 - 0.5
+    >>> xy = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
+    >>> cov = make_covariance("exponential", 1.0, (0.5, 0.5))
+    >>> kl = numerical_kl(cov, xy, np.full(400, 1 / 400), energy=0.5)
+    >>> bool(kl.captured_fraction >= 0.5), kl.terms.shape[0]
+    (True, 400)
+    """
+    _check_truncation(n_terms, energy)
+    pos = np.asarray(positions, dtype=np.float64)
+    vol = np.asarray(volumes, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != covariance.dim:
+        raise ValueError(f"positions must have shape (N, {covariance.dim}), got {pos.shape}")
+    if vol.shape != (pos.shape[0],) or not np.all(vol > 0):
+        raise ValueError("volumes must have shape (N,) and be positive")
+    if not covariance.std > 0:
+        raise ValueError("covariance.std must be positive (use KLExpansion.empty for a "
+                         "deterministic field)")
+    if quadrature_size < 1:
+        raise ValueError(f"quadrature_size must be >= 1, got {quadrature_size}")
+    n = pos.shape[0]
+    direct = n <= quadrature_size
+    if direct:
+        qpts, w = pos, vol
+    else:
+        sub = quadrature_subset(pos, vol, quadrature_size)
+        qpts, w = sub.points, sub.weights
+    q = qpts.shape[0]
+    total = covariance.variance * float(vol.sum())
+    sw = np.sqrt(w)
+    a = covariance(qpts, qpts)
+    a *= sw[:, None]
+    a *= sw[None, :]
+    if n_terms is not None:
+        m = int(n_terms)
+        if m > q:
+            raise ValueError(f"n_terms = {m} exceeds the {q} quadrature points; "
+                             f"raise quadrature_size or lower n_terms")
+        lam, vec = eigh(a, subset_by_index=[q - m, q - 1], overwrite_a=True)
+        lam, vec = lam[::-1], vec[:, ::-1]
+    else:
+        assert energy is not None
+        lam, vec = eigh(a, overwrite_a=True)
+        lam, vec = lam[::-1], vec[:, ::-1]
+        frac = np.cumsum(lam) / total
+        m = min(int(np.searchsorted(frac, energy * (1 - 1e-12))) + 1, q, MAX_TERMS)
+        lam, vec = lam[:m], vec[:, :m]
+    if not lam[-1] > 1e-13 * lam[0]:
+        raise ValueError(f"only {int(np.count_nonzero(lam > 1e-13 * lam[0]))} of the "
+                         f"{m} requested eigenvalues are numerically non-zero for this "
+                         f"covariance and point set; lower the number of KL terms")
+    big = np.argmax(np.abs(vec), axis=0)
+    vec = vec * np.sign(vec[big, np.arange(m)])[None, :]
+    model = NystromKL(covariance, qpts, w, vec * (sw[:, None] / np.sqrt(lam)[None, :]))
+    terms = vec * (np.sqrt(lam)[None, :] / sw[:, None]) if direct else model.terms(pos)
+    return KLExpansion(np.ascontiguousarray(lam), np.ascontiguousarray(terms),
+                       float(lam.sum() / total), total, "numerical", model)
+
+
+# --------------------------------------------------------------------------- dispatch
+def _analytic_from_spec(spec: ConductivitySpec, positions: FloatArray, volumes: FloatArray,
+                        size: tuple[float, float]) -> KLExpansion:
+    if spec.covariance != "exponential":
+        raise ValueError(f"kl_method 'analytic' exists only for the separable "
+                         f"'exponential' covariance, not {spec.covariance!r}; "
+                         f"use kl_method 'numerical'")
+    bx, by = spec.correlation_length
+    return analytic_kl(size, spec.std, (bx, by), positions, n_terms=spec.kl_terms,
+                       energy=spec.kl_energy)
+
+
+def _numerical_from_spec(spec: ConductivitySpec, positions: FloatArray, volumes: FloatArray,
+                         size: tuple[float, float]) -> KLExpansion:
+    cov = make_covariance(spec.covariance, spec.std, spec.correlation_length, spec.nu)
+    return numerical_kl(cov, positions, volumes, n_terms=spec.kl_terms,
+                        energy=spec.kl_energy, quadrature_size=spec.kl_quadrature)
+
+
+#: KL methods by name: ``f(spec, positions (N, 2), volumes (N,), size) -> KLExpansion``.
+KL_METHODS: dict[str, Callable[[ConductivitySpec, FloatArray, FloatArray,
+                                tuple[float, float]], KLExpansion]] = {
+    "analytic": _analytic_from_spec,
+    "numerical": _numerical_from_spec,
+}
+
+
+def compute_kl(spec: ConductivitySpec, positions: ArrayLike, volumes: ArrayLike,
+               size: tuple[float, float]) -> KLExpansion:
+    """KL expansion of the conductivity described by a case's ``[conductivity]`` table.
+
+    Parameters
+    ----------
+    spec : sssph.case.ConductivitySpec
+        std, correlation_length, covariance, nu, kl_terms / kl_energy, kl_method,
+        kl_quadrature.
+    positions : (N, 2) array [m]
+        Particle positions (the domain rectangle is centred at the origin).
+    volumes : (N,) array [m^2]
+        Particle volumes (quadrature weights of the numerical method).
+    size : (Lx, Ly) [m]
+        The rectangle (used by the analytic method).
+
+    Returns
+    -------
+    KLExpansion
+        ``KLExpansion.empty(N)`` (M = 0) when ``spec.std == 0``.
+
+    Raises
+    ------
+    ValueError
+        Unknown ``kl_method`` (the message lists the valid ones), or ``analytic`` with a
+        covariance other than ``exponential``.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    vol = np.asarray(volumes, dtype=np.float64)
+    if spec.kl_method not in KL_METHODS:
+        raise ValueError(f"unknown kl_method {spec.kl_method!r}; valid names: "
+                         f"{', '.join(sorted(KL_METHODS))}")
+    if spec.std == 0:
+        return KLExpansion.empty(pos.shape[0])
+    return KL_METHODS[spec.kl_method](spec, pos, vol, (float(size[0]), float(size[1])))
+
