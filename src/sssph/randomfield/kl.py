@@ -142,7 +142,7 @@ class KLExpansion:
         if xi_arr.shape[-1:] != (self.n_terms,) or xi_arr.ndim > 2:
             raise ValueError(f"xi must have shape (n_samples, {self.n_terms}) or "
                              f"({self.n_terms},), got {xi_arr.shape}")
-        return xi_arr @ self.terms.T  # type: ignore[no-any-return]
+        return xi_arr @ self.terms.T
 
     def terms_at(self, points: ArrayLike) -> FloatArray:
         """The same KL terms evaluated at other points (n, d) -> (n, M).
@@ -176,12 +176,12 @@ def _check_truncation(n_terms: int | None, energy: float | None) -> None:
 def _cos_residual(theta: FloatArray, ca: FloatArray) -> FloatArray:
     # cos(theta) * (c a - theta tan(theta)): same roots as c - w tan(w a) on
     # (k pi, k pi + pi/2), where cos has no zero, but without the poles of tan.
-    return ca * np.cos(theta) - theta * np.sin(theta)  # type: ignore[no-any-return]
+    return ca * np.cos(theta) - theta * np.sin(theta)
 
 
 def _sin_residual(theta: FloatArray, ca: FloatArray) -> FloatArray:
     # cos(theta) * (theta + c a tan(theta)) = a cos(w a) (w + c tan(w a)).
-    return theta * np.cos(theta) + ca * np.sin(theta)  # type: ignore[no-any-return]
+    return theta * np.cos(theta) + ca * np.sin(theta)
 
 
 def exponential_kl_roots(half_length: float, correlation_length: float, n_roots: int,
@@ -273,7 +273,7 @@ class AnalyticKL1D:
         xa = np.asarray(x, dtype=np.float64).reshape(-1, 1)
         arg = xa * self.omega[None, :]
         out = np.where(self.parity[None, :] == 0, np.cos(arg), np.sin(arg))
-        return out * self.scale[None, :]  # type: ignore[no-any-return]
+        return out * self.scale[None, :]
 
 
 def analytic_eigenpairs(half_length: float, correlation_length: float,
@@ -336,7 +336,7 @@ class AnalyticKL2D:
             raise ValueError(f"points must have shape (n, 2), got {pts.shape}")
         fx = self.x.eigenfunctions(pts[:, 0])[:, self.index[:, 0]]
         fy = self.y.eigenfunctions(pts[:, 1])[:, self.index[:, 1]]
-        return fx * fy  # type: ignore[no-any-return]
+        return fx * fy
 
     def terms(self, points: ArrayLike) -> FloatArray:
         r""":math:`\sqrt{\lambda_m}\phi_m` at ``points`` (n, 2) -> (n, M) [field units]."""
@@ -446,9 +446,9 @@ class QuadratureSubset:
 
 def _centroids(positions: FloatArray, volumes: FloatArray, labels: NDArray[np.int64],
                n: int) -> tuple[FloatArray, FloatArray]:
-    w = np.bincount(labels, weights=volumes, minlength=n)
+    w = np.bincount(labels, weights=volumes, minlength=n).astype(np.float64)
     pts = np.stack([np.bincount(labels, weights=volumes * positions[:, d], minlength=n)
-                    for d in range(positions.shape[1])], axis=1)
+                    for d in range(positions.shape[1])], axis=1).astype(np.float64)
     keep = w > 0
     return pts[keep] / w[keep, None], w[keep]
 
@@ -514,7 +514,7 @@ def quadrature_subset(positions: ArrayLike, volumes: ArrayLike, size: int,
     if iterations:
         _, near = cKDTree(pts).query(pos, workers=-1)
         labels = np.asarray(near, dtype=np.int64)
-        w = np.bincount(labels, weights=vol, minlength=pts.shape[0])
+        w = np.bincount(labels, weights=vol, minlength=pts.shape[0]).astype(np.float64)
         keep = w > 0
         if not np.all(keep):  # a node that lost all its particles: drop and relabel
             remap = np.cumsum(keep) - 1
