@@ -1,0 +1,172 @@
+r"""Total-degree Hermite polynomial chaos basis in M standard normal variables.
+
+.. math:: \Psi_\alpha(\xi) = \prod_{m=1}^{M} He_{\alpha_m}(\xi_m),\qquad |\alpha| \le p,
+          \qquad E[\Psi_\alpha \Psi_\beta] = \delta_{\alpha\beta}\, \alpha!,
+          \quad \alpha! = \prod_m \alpha_m!
+
+with the probabilists' Hermite polynomials He (unnormalised: :math:`E[He_n^2] = n!`),
+:math:`He_0 = 1, He_1 = x, He_{n+1} = x He_n - n He_{n-1}`. There are
+:math:`P = (M+p)!/(M!\,p!)` basis functions (ERRATA.md, "Polynomial chaos").
+
+Examples
+--------
+>>> basis = make_basis(2, 2)
+>>> basis.size
+6
+>>> basis.multi_indices.tolist()
+[[0, 0], [1, 0], [0, 1], [2, 0], [1, 1], [0, 2]]
+>>> basis.norms.tolist()
+[1.0, 1.0, 1.0, 2.0, 1.0, 2.0]
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["ChaosBasis", "make_basis", "total_degree_indices", "hermite_he"]
+
+
+def total_degree_indices(dim: int, order: int) -> NDArray[np.int64]:
+    r"""All multi-indices :math:`\alpha \in \mathbb{N}^M` with :math:`|\alpha| \le p`.
+
+    Graded order: by total degree, and within one degree in decreasing lexicographic
+    order of :math:`(\alpha_1, \dots, \alpha_M)`. So degree 1 is
+    :math:`e_1, \dots, e_M` in the order of the variables, and degree 2 starts
+    :math:`2e_1, e_1+e_2, \dots, e_1+e_M, 2e_2, \dots`.
+
+    Parameters
+    ----------
+    dim : int
+        M >= 0 (0: only the constant).
+    order : int
+        p >= 0.
+
+    Returns
+    -------
+    (P, M) int64 array, P = (M+p)!/(M! p!).
+
+    Examples
+    --------
+    >>> total_degree_indices(3, 1).tolist()
+    [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    >>> total_degree_indices(0, 3).shape
+    (1, 0)
+    """
+    if dim < 0 or order < 0:
+        raise ValueError(f"dim and order must be >= 0, got {dim}, {order}")
+    rows: list[NDArray[np.int64]] = [np.zeros((1, dim), dtype=np.int64)]
+    if dim > 0:
+        for degree in range(1, order + 1):
+            # Multisets {m_1 <= ... <= m_d} in lexicographic order are exactly the
+            # exponent vectors of degree d in decreasing lexicographic order.
+            combos = np.array(list(itertools.combinations_with_replacement(range(dim), degree)),
+                              dtype=np.int64)
+            block = np.zeros((combos.shape[0], dim), dtype=np.int64)
+            np.add.at(block, (np.repeat(np.arange(combos.shape[0]), degree), combos.ravel()), 1)
+            rows.append(block)
+    return np.concatenate(rows, axis=0)
+
+
+def hermite_he(x: ArrayLike, order: int) -> NDArray[np.float64]:
+    r"""Probabilists' Hermite polynomials :math:`He_0, \dots, He_p` at ``x``.
+
+    Three-term recurrence :math:`He_{n+1}(x) = x He_n(x) - n He_{n-1}(x)`.
+
+    Returns
+    -------
+    array of shape ``x.shape + (p + 1,)``.
+
+    Examples
+    --------
+    >>> hermite_he(2.0, 3).tolist()
+    [1.0, 2.0, 3.0, 2.0]
+    """
+    xa = np.asarray(x, dtype=np.float64)
+    out = np.empty(xa.shape + (order + 1,))
+    out[..., 0] = 1.0
+    if order >= 1:
+        out[..., 1] = xa
+    for n in range(1, order):
+        out[..., n + 1] = xa * out[..., n] - n * out[..., n - 1]
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class ChaosBasis:
+    r"""Total-degree Hermite chaos basis :math:`\{\Psi_\alpha : |\alpha| \le p\}`.
+
+    Attributes
+    ----------
+    dim : int
+        M, the number of standard normal variables (KL terms).
+    order : int
+        p, the total degree.
+    multi_indices : (P, M) int64
+        :math:`\alpha` of each basis function, in the graded order of
+        :func:`total_degree_indices` (row 0 is the constant).
+    norms : (P,) float64
+        :math:`E[\Psi_\alpha^2] = \prod_m \alpha_m!` (dimensionless).
+    """
+
+    dim: int
+    order: int
+    multi_indices: NDArray[np.int64]
+    norms: NDArray[np.float64]
+
+    @classmethod
+    def create(cls, dim: int, order: int) -> ChaosBasis:
+        """The total-degree basis of degree ``order`` in ``dim`` variables."""
+        mi = total_degree_indices(int(dim), int(order))
+        fact = np.array([math.factorial(n) for n in range(int(order) + 1)], dtype=np.float64)
+        norms = np.prod(fact[mi], axis=1) if dim > 0 else np.ones(1)
+        mi.setflags(write=False)
+        norms.setflags(write=False)
+        return cls(int(dim), int(order), mi, norms)
+
+    @property
+    def size(self) -> int:
+        """P = (M+p)!/(M! p!), the number of basis functions."""
+        return int(self.multi_indices.shape[0])
+
+    @property
+    def degree(self) -> NDArray[np.int64]:
+        r"""Total degree :math:`|\alpha|` of each basis function, (P,)."""
+        return self.multi_indices.sum(axis=1)
+
+    def first_order_modes(self) -> NDArray[np.int64]:
+        """Index of :math:`\\Psi_{e_k} = \\xi_k` for k = 1..M, (M,) (empty if p = 0)."""
+        if self.order < 1:
+            return np.zeros(0, dtype=np.int64)
+        return np.arange(1, self.dim + 1, dtype=np.int64)
+
+    def evaluate(self, xi: ArrayLike) -> NDArray[np.float64]:
+        r""":math:`\Psi_\alpha(\xi_s)` for samples ``xi`` (n, M) -> (n, P).
+
+        Each factor comes from the He recurrence (:func:`hermite_he`); a 1-D ``xi`` of
+        length M is one sample and gives (P,).
+
+        Examples
+        --------
+        >>> make_basis(2, 2).evaluate([1.0, 2.0]).tolist()
+        [1.0, 1.0, 2.0, 0.0, 2.0, 3.0]
+        """
+        x = np.asarray(xi, dtype=np.float64)
+        single = x.ndim == 1
+        x2 = x.reshape(1, -1) if single else x
+        if x2.ndim != 2 or x2.shape[1] != self.dim:
+            raise ValueError(f"xi must have shape (n, {self.dim}), got {x.shape}")
+        table = hermite_he(x2, self.order)  # (n, M, p+1)
+        out = np.ones((x2.shape[0], self.size))
+        for m in range(self.dim):
+            out *= table[:, m, :][:, self.multi_indices[:, m]]
+        return out[0] if single else out
+
+
+def make_basis(dim: int, order: int) -> ChaosBasis:
+    """Same as :meth:`ChaosBasis.create`."""
+    return ChaosBasis.create(dim, order)
