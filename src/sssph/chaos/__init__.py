@@ -1,1 +1,31 @@
-"""Hermite polynomial chaos: multi-indices, norms and Galerkin tensors."""
+"""Hermite polynomial chaos: multi-indices, norms, Galerkin tensors and the
+definiteness bound of the Galerkin conductivity.
+
+:mod:`.basis` (:class:`ChaosBasis`), :mod:`.tensors` (:func:`linear_tensor`,
+:func:`triple_tensor`, :class:`SparseTensor3`), :mod:`.bounds`
+(:func:`galerkin_conductivity_bounds`).
+"""
+
+from .basis import ChaosBasis, make_basis, total_degree_indices
+from .bounds import ConductivityBounds, galerkin_conductivity_bounds, galerkin_radius
+from .tensors import (
+    SparseTensor3,
+    hermite_max_root,
+    hermite_triple,
+    linear_tensor,
+    triple_tensor,
+)
+
+__all__ = [
+    "ChaosBasis",
+    "make_basis",
+    "total_degree_indices",
+    "SparseTensor3",
+    "hermite_triple",
+    "hermite_max_root",
+    "linear_tensor",
+    "triple_tensor",
+    "ConductivityBounds",
+    "galerkin_radius",
+    "galerkin_conductivity_bounds",
+]

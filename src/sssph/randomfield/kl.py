@@ -33,6 +33,8 @@ True
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable, Protocol
 
@@ -550,15 +552,32 @@ class NystromKL:
     weights: FloatArray
     coefficients: FloatArray
 
-    def terms(self, points: ArrayLike) -> FloatArray:
-        """KL terms at ``points`` (n, d) -> (n, M), in chunks of bounded memory."""
+    def terms(self, points: ArrayLike, workers: int | None = None) -> FloatArray:
+        """KL terms at ``points`` (n, d) -> (n, M).
+
+        Evaluated in row chunks of about 4·10^6 covariance entries (32 MiB) each, on
+        ``workers`` threads (default: the CPU count; the covariance and BLAS kernels
+        release the GIL). Each chunk is computed independently, so the result does not
+        depend on the number of threads.
+        """
         pts = np.asarray(points, dtype=np.float64)
         n, q = pts.shape[0], self.points.shape[0]
         out = np.empty((n, self.coefficients.shape[1]))
         step = max(1, _CHUNK_ENTRIES // max(q, 1))
-        for start in range(0, n, step):
+        starts = range(0, n, step)
+
+        def chunk(start: int) -> None:
             block = self.covariance(pts[start:start + step], self.points)
             np.matmul(block, self.coefficients, out=out[start:start + step])
+
+        n_workers = min(len(starts), workers or os.cpu_count() or 1)
+        if n_workers <= 1:
+            for start in starts:
+                chunk(start)
+        else:
+            with ThreadPoolExecutor(n_workers) as pool:
+                for _ in pool.map(chunk, starts):
+                    pass
         return out
 
 
