@@ -13,17 +13,16 @@ from sssph.simulation import build_problem, check_well_posed, output_times, run,
 RES = ["domain.resolution=16"]
 
 
-def _scaled_time_solution(prob, times):
+def _scaled_time_solution(prob):
     """Exact-in-time semi-discrete SPH solution of the deterministic problem with the
     mean conductivity, T(t) = T_s + exp(A t)(T_0 - T_s), via the eigen-decomposition
     of the symmetrised operator. Returns a function t -> (N,)."""
     op = prob.operator
-    k0 = prob.case.material.conductivity
-    L1 = op.mean_matrix().toarray() / k0                     # per unit conductivity
-    b1 = op.source[:, 0] / k0
+    L0 = op.mean_matrix().toarray()                          # mean conductivity k̄
+    b0 = op.source[:, 0]
     rho_c = prob.case.material.density * prob.case.material.specific_heat
-    A = L1 / rho_c
-    Ts = np.linalg.solve(L1, -b1)
+    A = L0 / rho_c
+    Ts = np.linalg.solve(L0, -b0)
     d = np.sqrt(prob.particles.volumes)
     S = (d[:, None] * A) / d[None, :]
     lam, Q = sla.eigh(0.5 * (S + S.T))
@@ -47,7 +46,7 @@ def test_fully_correlated_conductivity_is_a_time_rescaling():
     term = prob.kappa[:, 1]
     assert np.ptp(term) < 1e-4 * term.mean()                 # uniform to 1e-4
     cov = float(term.mean()) / case.material.conductivity
-    at = _scaled_time_solution(prob, None)
+    at = _scaled_time_solution(prob)
     x, w = np.polynomial.hermite_e.hermegauss(60)
     w = w / np.sqrt(2 * np.pi)
     for it, t in enumerate(r.dataset["time"].values[1:], start=1):
@@ -125,29 +124,39 @@ def test_vanishing_cov_gives_the_deterministic_mean():
 
 
 def test_integrators_agree_and_crank_nicolson_is_second_order():
+    """Predictor-corrector and Crank-Nicolson converge to the same solution, both at
+    second order in dt (stochastic default case, all chaos coefficients, t = 30 s)."""
     base = RES + ["time.end=30", "time.output_interval=30"]
-    ref = run("paper-dirichlet", base + ["time.integrator=crank-nicolson", "time.dt=0.05"],
-              progress=False).dataset["coefficients"].values[-1]
-    pc = run("paper-dirichlet", base, progress=False).dataset["coefficients"].values[-1]
-    assert np.abs(pc - ref).max() < 1e-3
+
+    def final(*extra):
+        return run("paper-dirichlet", base + list(extra),
+                   progress=False).dataset["coefficients"].values[-1]
+
+    ref = final("time.integrator=crank-nicolson", "time.dt=0.025")
+    pc = [np.abs(final(f"time.courant={c}") - ref).max() for c in (0.1, 0.05)]
+    assert pc[1] < 1e-3 and 3.5 < pc[0] / pc[1] < 4.5, pc
     dts = np.array([2.0, 1.0, 0.5, 0.25])
-    errs = []
-    for dt in dts:
-        c = run("paper-dirichlet", base + ["time.integrator=crank-nicolson", f"time.dt={dt}"],
-                progress=False).dataset["coefficients"].values[-1]
-        errs.append(np.abs(c - ref).max())
+    errs = [np.abs(final("time.integrator=crank-nicolson", f"time.dt={dt}") - ref).max()
+            for dt in dts]
     slope = np.polyfit(np.log(dts), np.log(errs), 1)[0]
     assert slope > 1.9, (errs, slope)
 
 
-def test_crank_nicolson_records_iterations_and_steps_far_above_the_explicit_limit():
-    case = load_case("paper-dirichlet", RES + ["time.integrator=crank-nicolson", "time.dt=1.5"])
+def test_crank_nicolson_steps_far_above_the_explicit_limit_and_records_iterations():
     explicit = time_step(build_problem(load_case("paper-dirichlet", RES)))
-    assert 1.5 > 10 * explicit
-    ds = run(case, progress=False).dataset
-    it = ds["cg_iterations"].values
-    assert it.size == ds.attrs["n_steps"] + 2          # 4 half steps replace 2 steps
-    assert 1 <= it.max() <= 40
+    dt = 5.0
+    assert dt > 10 * explicit
+    cn = run("paper-dirichlet", RES + ["time.integrator=crank-nicolson", f"time.dt={dt}"],
+             progress=False).dataset
+    pc = run("paper-dirichlet", RES, progress=False).dataset
+    # stable (bounded by the boundary values) and, at t = 60 s, close to the explicit run
+    assert float(cn["mean"].min()) >= 20.0 - 1e-9 and float(cn["mean"].max()) <= 100.0
+    final = dict(time=-1)
+    assert float(np.abs(cn["mean"].isel(final) - pc["mean"].isel(final)).max()) < 0.1
+    assert float(np.abs(cn["std"].isel(final) - pc["std"].isel(final)).max()) < 0.01
+    it = cn["cg_iterations"].values
+    assert it.size == cn.attrs["n_steps"] + 2          # 4 half steps replace 2 steps
+    assert 1 <= it.min() and it.max() <= 30
 
 
 def test_ill_posed_case_is_refused_with_a_useful_message():
