@@ -542,7 +542,7 @@ def _method(raw: Any) -> MethodSpec:
                       workers)
 
 
-_SECTIONS = {
+_SECTIONS: dict[str, Any] = {
     "domain": _domain,
     "material": _material,
     "conductivity": _conductivity,
@@ -569,7 +569,7 @@ def case_from_dict(raw: Mapping[str, Any], name: str | None = None) -> Case:
     desc = raw.get("description", "")
     if not isinstance(desc, str):
         raise _fail("description", f"expected a string, got {desc!r}")
-    sections = {key: parse(raw.get(key, {})) for key, parse in _SECTIONS.items()}
+    sections: dict[str, Any] = {key: parse(raw.get(key, {})) for key, parse in _SECTIONS.items()}
     case = Case(name=nm, description=desc, **sections)
     _cross_checks(case)
     return case
