@@ -169,7 +169,7 @@ class SphSpec:
     """SPH options: pair conductivity ``arithmetic`` ((k_i+k_j)/2, conservative) or
     ``neighbour`` (the paper's k_j), the Laplacian correction, and the artificial
     diffusion coefficient alpha_u of the paper's eq. (18) (0 = off) with its signal
-    velocity [m/s] (default: thermal diffusivity / h)."""
+    velocity [m/s] (default: thermal diffusivity / shorter side)."""
 
     conductivity_mean: str = "arithmetic"
     laplacian_correction: bool = True

@@ -104,12 +104,17 @@ class Problem:
 
 
 def _diffusion(case: Case, h: float) -> float:
-    """ρc α_u v_sig of the artificial diffusion (eq. 18), v_sig default a/h."""
+    """ρc α_u v_sig of the artificial diffusion (eq. 18).
+
+    The default signal velocity is the diffusion velocity a / L of the plate (a = k̄/ρc,
+    L the shorter side), independent of h, so the added diffusivity ~ α_u v_sig h is
+    O(h): the term is a first-order error that vanishes under refinement.
+    """
     alpha = case.sph.artificial_diffusion
     if alpha <= 0.0:
         return 0.0
     rho_c = case.material.density * case.material.specific_heat
-    v = case.sph.signal_velocity or case.material.conductivity / (rho_c * h)
+    v = case.sph.signal_velocity or case.material.conductivity / (rho_c * min(case.domain.size))
     return rho_c * alpha * v
 
 

@@ -106,3 +106,20 @@ def test_time_integration_reaches_the_steady_state():
     centre = np.linalg.norm(r.dataset["position"].values, axis=1) < 0.75 * 0.1 / 16
     assert centre.sum() == 4
     assert abs(T[-1][centre].mean() - 40.0) < 0.05
+
+
+def test_artificial_diffusion_is_a_first_order_error():
+    """sph.artificial_diffusion adds an O(h) diffusion: with α_u = 1 the far-field error
+    converges at first order (and is larger than without it)."""
+    res = np.array([20, 40, 80])
+    errs = []
+    for n in res:
+        r = run("paper-dirichlet", ["chaos.order=0", f"domain.resolution={n}",
+                                    "sph.artificial_diffusion=1.0"], progress=False)
+        pos = r.dataset["position"].values
+        far = np.all(np.abs(pos) <= 0.04 + 1e-12, axis=1)
+        exact = hot_edge_plate(pos, 60.0, (0.1, 0.1), A, 100.0, 20.0)
+        errs.append(np.sqrt(np.mean((r.dataset["mean"].values[-1][far] - exact[far]) ** 2)))
+    order = -np.polyfit(np.log(res), np.log(errs), 1)[0]
+    assert 0.8 < order < 1.3, (errs, order)
+    assert errs[-1] > 0.01       # without it: 0.0037 K at resolution 80
