@@ -167,6 +167,15 @@ def test_all_eigenvalues_sum_to_trace(a, b):
     assert 2 * a - head > 1e4 * abs(head + tail - 2 * a)
 
 
+def test_all_2d_eigenvalues_sum_to_trace():
+    """C0 Σ_ij λ^x_i λ^y_j = C0 (Σ_i λ^x_i)(Σ_j λ^y_j) = C0 Lx Ly to 1e-10 relative, each
+    1-D sum from 10⁵ roots plus its tail estimate; analytic_kl's total_variance is it."""
+    sx, sy = (sum(_one_d_trace(a, b, 50_000)) for a, b in [(LX / 2, BX), (LY / 2, BY)])
+    kl = analytic_kl((LX, LY), STD, (BX, BY), np.zeros((1, 2)), n_terms=1)
+    assert STD**2 * sx * sy == pytest.approx(kl.total_variance, rel=1e-10)
+    assert kl.total_variance == pytest.approx(STD**2 * LX * LY, rel=1e-15)
+
+
 def test_captured_fraction_and_energy():
     """energy picks the smallest M whose captured fraction reaches it, with the same
     leading eigenvalues as n_terms = M. Targets up to 0.97 need up to ~350 terms, far

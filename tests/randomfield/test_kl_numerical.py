@@ -8,6 +8,7 @@ from sssph.case import ConductivitySpec
 from sssph.randomfield.covariance import make_covariance
 from sssph.randomfield.kl import (
     KL_METHODS,
+    analytic_eigenpairs,
     analytic_kl,
     compute_kl,
     numerical_kl,
@@ -95,10 +96,12 @@ def test_direct_nystrom_equation_and_orthonormality():
 @pytest.mark.parametrize("name,nu", [("exponential", 1.5), ("squared_exponential", 1.5),
                                      ("matern", 1.5), ("matern", 2.5)])
 def test_disk_any_covariance(name, nu):
-    """On a disk (N ≈ 1960): discrete orthonormality in the volume-weighted inner
-    product, positive strictly descending eigenvalues, captured fraction in (0, 1],
-    σ_M <= std, and energy = 1 - 1e-9 reaches the trace C0 |Ω| = C0 Σ V_i."""
-    xy, v = disk(1 / 40)
+    """On a disk (N = 716 lattice particles): discrete orthonormality in the
+    volume-weighted inner product, positive strictly descending eigenvalues, captured
+    fraction in (0, 1], σ_M <= std, total variance C0 Σ V_i, and the Nyström equation
+    Σ_j V_j C(x_i, x_j) φ_m(x_j) = λ_m φ_m(x_i) to round-off."""
+    xy, v = disk(1 / 30)
+    assert xy.shape[0] == 716
     cov = make_covariance(name, 3.0, (0.4, 0.25), nu=nu)
     kl = numerical_kl(cov, xy, v, n_terms=12)
     phi = unit(kl)
@@ -107,10 +110,23 @@ def test_disk_any_covariance(name, nu):
     assert 0 < kl.captured_fraction <= 1
     assert np.all(kl.sigma() <= 3.0 * (1 + 1e-12))
     np.testing.assert_allclose(kl.total_variance, 9.0 * v.sum(), rtol=1e-14)
-    # Half of the variance is reached with fewer terms than 90 % of it.
-    m50 = numerical_kl(cov, xy, v, energy=0.5).n_terms
-    k90 = numerical_kl(cov, xy, v, energy=0.9)
-    assert m50 < k90.n_terms and k90.captured_fraction >= 0.9
+    lhs = cov(xy, xy) @ (v[:, None] * phi)
+    np.testing.assert_allclose(lhs, phi * kl.eigenvalues, atol=1e-12 * kl.eigenvalues[0])
+
+
+def test_energy_selects_smallest_m():
+    """energy picks the smallest M whose captured fraction reaches it (disk, exponential),
+    with the same leading eigenvalues as n_terms = M."""
+    xy, v = disk(1 / 30)
+    cov = make_covariance("exponential", 3.0, (0.4, 0.25))
+    ref = numerical_kl(cov, xy, v, n_terms=200)
+    frac = np.cumsum(ref.eigenvalues) / ref.total_variance
+    for energy in (0.5, 0.9):
+        kl = numerical_kl(cov, xy, v, energy=energy)
+        m = kl.n_terms
+        assert frac[m - 1] >= energy > frac[m - 2]
+        assert kl.captured_fraction >= energy
+        np.testing.assert_allclose(kl.eigenvalues, ref.eigenvalues[:m], rtol=1e-10)
 
 
 def test_energy_one_uses_whole_trace():
@@ -228,3 +244,29 @@ def test_numerical_argument_errors():
     with pytest.raises(ValueError, match="non-zero"):
         numerical_kl(make_covariance("squared_exponential", 1.0, (50.0, 50.0)), xy, v,
                      n_terms=20)
+
+
+def test_one_and_three_dimensions():
+    """d = 1: a 400-point lattice on [-0.5, 0.5] against the analytic 1-D eigenvalues
+    (within 0.5 %). d = 3: the separable exponential kernel on the unit cube has the
+    products of the 1-D eigenvalues; a 12³ lattice (direct) gives the 4 largest within
+    2 %, and a 24³ lattice through a subset of 1728 nodes (its 2 x 2 x 2 blocks) gives
+    the same eigenvalues as the 12³ lattice to round-off."""
+    g = (np.arange(400) + 0.5) / 400 - 0.5
+    kl1 = numerical_kl(make_covariance("exponential", 1.0, (0.3,)), g[:, None],
+                       np.full(400, 1 / 400), n_terms=6)
+    exact1 = analytic_eigenpairs(0.5, 0.3, 6).eigenvalues
+    np.testing.assert_allclose(kl1.eigenvalues, exact1, rtol=0.005)
+    b = (1.0, 0.7, 0.85)
+    lam = [analytic_eigenpairs(0.5, bb, 4).eigenvalues for bb in b]
+    exact3 = np.sort(np.einsum("i,j,k->ijk", *lam).ravel())[::-1][:4]
+    cov = make_covariance("exponential", 1.0, b)
+    kls = []
+    for n, q in ((12, 2000), (24, 1728)):
+        g = (np.arange(n) + 0.5) / n - 0.5
+        xyz = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+        kls.append(numerical_kl(cov, xyz, np.full(n**3, 1 / n**3), n_terms=4,
+                                quadrature_size=q))
+    np.testing.assert_allclose(kls[0].eigenvalues, exact3, rtol=0.02)
+    assert kls[1].evaluator.points.shape == (1728, 3)
+    np.testing.assert_allclose(kls[1].eigenvalues, kls[0].eigenvalues, rtol=1e-12)

@@ -663,7 +663,10 @@ def numerical_kl(covariance: Covariance, positions: ArrayLike, volumes: ArrayLik
         lam, vec = eigh(a, overwrite_a=True)
         lam, vec = lam[::-1], vec[:, ::-1]
         frac = np.cumsum(lam) / total
-        m = min(int(np.searchsorted(frac, energy * (1 - 1e-12))) + 1, q, MAX_TERMS)
+        # min(.., q): energy = 1 may miss the full trace by round-off; then keep all.
+        m = min(int(np.searchsorted(frac, energy)) + 1, q)
+        if m > MAX_TERMS:
+            raise ValueError(f"energy {energy} needs {m} > {MAX_TERMS} KL terms; lower it")
         lam, vec = lam[:m], vec[:, :m]
     if not lam[-1] > 1e-13 * lam[0]:
         raise ValueError(f"only {int(np.count_nonzero(lam > 1e-13 * lam[0]))} of the "
