@@ -9,6 +9,9 @@ second, untimed run in the same process.
 
 Targets: <= 60 s and <= 4 GiB at 10^6 particles on a 2-core machine.
 
+The 1-minute load average before each run is recorded: on a shared 2-core machine,
+other processes make the multithreaded BLAS calls (the eigensolver) much slower.
+
 Usage:  PYTHONPATH=src python benchmarks/bench_kl.py [N ...]
 Writes benchmarks/out/bench_kl.json and prints a table.
 """
@@ -45,6 +48,7 @@ def one(n: int) -> dict:
     xy, vol = lattice(n_side)
     cov = make_covariance("exponential", STD, (CORR, CORR))
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    load = os.getloadavg()[0]
     t0 = time.perf_counter()
     kl = numerical_kl(cov, xy, vol, n_terms=TERMS, quadrature_size=QUAD)
     seconds = time.perf_counter() - t0
@@ -68,6 +72,7 @@ def one(n: int) -> dict:
         "eigenvalue_rel_err_max": float(lam_err.max()),
         "eigenvalue_rel_err": lam_err.tolist(),
         "sigma_rel_err_max": sigma_err,
+        "load_average_1min_before": load,
     }
 
 
@@ -79,13 +84,13 @@ def main(sizes: list[int]) -> None:
                              capture_output=True, text=True, env=os.environ.copy())
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
     head = (f"{'N':>9} {'time [s]':>9} {'peak RSS [MiB]':>15} {'py peak [MiB]':>14} "
-            f"{'max |dλ/λ|':>11} {'max |dσ/σ|':>11}")
+            f"{'max |dλ/λ|':>11} {'max |dσ/σ|':>11} {'load':>5}")
     print(head)
     print("-" * len(head))
     for r in rows:
         print(f"{r['n_particles']:>9} {r['seconds']:>9.2f} {r['peak_rss_mib']:>15.0f} "
               f"{r['tracemalloc_peak_mib']:>14.0f} {r['eigenvalue_rel_err_max']:>11.2e} "
-              f"{r['sigma_rel_err_max']:>11.2e}")
+              f"{r['sigma_rel_err_max']:>11.2e} {r['load_average_1min_before']:>5.1f}")
     result = {
         "benchmark": "numerical KL (Nyström, quadrature subset + interpolation)",
         "case": {"domain_m": [LENGTH, LENGTH], "covariance": "exponential", "std": STD,

@@ -149,8 +149,11 @@ class KLExpansion:
     def terms_at(self, points: ArrayLike) -> FloatArray:
         """The same KL terms evaluated at other points (n, d) -> (n, M).
 
-        Exact for the analytic method; the Nyström interpolation formula for the
-        numerical one (which reproduces :attr:`terms` at the particles).
+        Analytic method: the closed-form eigenfunctions, continued as cos/sin beyond
+        the rectangle (e.g. for ghost particles). Numerical method: the Nyström
+        interpolation formula, which reproduces :attr:`terms` at the particles and
+        outside the domain equals :math:`\lambda^{-1}\int_\Omega C(x, y)\phi(y)\,dy`
+        (the two continuations differ outside the domain).
         """
         pts = np.asarray(points, dtype=np.float64)
         if self.n_terms == 0:
