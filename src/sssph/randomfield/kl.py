@@ -147,7 +147,7 @@ class KLExpansion:
         return xi_arr @ self.terms.T
 
     def terms_at(self, points: ArrayLike) -> FloatArray:
-        """The same KL terms evaluated at other points (n, d) -> (n, M).
+        r"""The same KL terms evaluated at other points (n, d) -> (n, M).
 
         Analytic method: the closed-form eigenfunctions, continued as cos/sin beyond
         the rectangle (e.g. for ghost particles). Numerical method: the Nyström
