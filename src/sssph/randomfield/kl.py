@@ -147,10 +147,13 @@ class KLExpansion:
         return xi_arr @ self.terms.T
 
     def terms_at(self, points: ArrayLike) -> FloatArray:
-        """The same KL terms evaluated at other points (n, d) -> (n, M).
+        r"""The same KL terms evaluated at other points (n, d) -> (n, M).
 
-        Exact for the analytic method; the Nyström interpolation formula for the
-        numerical one (which reproduces :attr:`terms` at the particles).
+        Analytic method: the closed-form eigenfunctions, continued as cos/sin beyond
+        the rectangle (e.g. for ghost particles). Numerical method: the Nyström
+        interpolation formula, which reproduces :attr:`terms` at the particles and
+        outside the domain equals :math:`\lambda^{-1}\int_\Omega C(x, y)\phi(y)\,dy`
+        (the two continuations differ outside the domain).
         """
         pts = np.asarray(points, dtype=np.float64)
         if self.n_terms == 0:
@@ -663,7 +666,10 @@ def numerical_kl(covariance: Covariance, positions: ArrayLike, volumes: ArrayLik
         lam, vec = eigh(a, overwrite_a=True)
         lam, vec = lam[::-1], vec[:, ::-1]
         frac = np.cumsum(lam) / total
-        m = min(int(np.searchsorted(frac, energy * (1 - 1e-12))) + 1, q, MAX_TERMS)
+        # min(.., q): energy = 1 may miss the full trace by round-off; then keep all.
+        m = min(int(np.searchsorted(frac, energy)) + 1, q)
+        if m > MAX_TERMS:
+            raise ValueError(f"energy {energy} needs {m} > {MAX_TERMS} KL terms; lower it")
         lam, vec = lam[:m], vec[:, :m]
     if not lam[-1] > 1e-13 * lam[0]:
         raise ValueError(f"only {int(np.count_nonzero(lam > 1e-13 * lam[0]))} of the "
