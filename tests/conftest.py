@@ -3,6 +3,10 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# BLAS threads on top of numba's threads oversubscribe a 2-core machine: dense
+# eigensolvers (KL) slow down by orders of magnitude under load. One BLAS thread.
+for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 import pytest  # noqa: E402
 
