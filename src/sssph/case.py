@@ -614,11 +614,28 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return path, parsed
 
 
+#: Keys that exclude each other: an override of one removes the others.
+EXCLUSIVE_KEYS = ({("conductivity", "kl_terms"), ("conductivity", "kl_energy")},)
+
+
 def apply_overrides(raw: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
-    """Return a deep copy of ``raw`` with each ``KEY=VALUE`` applied in order (later wins)."""
+    """Return a deep copy of ``raw`` with each ``KEY=VALUE`` applied in order (later wins).
+
+    Setting one of a group of mutually exclusive keys (``conductivity.kl_terms`` and
+    ``conductivity.kl_energy``) removes the others.
+
+    >>> apply_overrides({"conductivity": {"kl_terms": 4}}, ["conductivity.kl_energy=0.9"])
+    {'conductivity': {'kl_energy': 0.9}}
+    """
     out = _deepcopy(raw)
     for text in overrides:
         path, value = parse_override(text)
+        for group in EXCLUSIVE_KEYS:
+            if tuple(path) in group:
+                for other in group - {tuple(path)}:
+                    table = out.get(other[0])
+                    if isinstance(table, dict):
+                        table.pop(other[1], None)
         node = out
         for i, part in enumerate(path[:-1]):
             nxt = node.get(part)
