@@ -383,7 +383,8 @@ def merge_stats(a: BatchStats, b: BatchStats) -> BatchStats:
     >>> s = [batch_statistics(x[..., i:j], np.zeros((j - i, 1)), None, B(), "monte-carlo")
     ...      for i, j in ((0, 17), (17, 50))]
     >>> m = merge_stats(*s); d = x - x.mean()
-    >>> bool(np.allclose([m.m2, m.m3, m.m4], [(d**2).sum(), (d**3).sum(), (d**4).sum()]))
+    >>> got = [float(m.m2[0, 0]), float(m.m3[0, 0]), float(m.m4[0, 0])]
+    >>> bool(np.allclose(got, [(d**2).sum(), (d**3).sum(), (d**4).sum()]))
     True
     """
     add = (lambda u, v: None if u is None else u + v)  # noqa: E731
