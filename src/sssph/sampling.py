@@ -387,30 +387,33 @@ def merge_stats(a: BatchStats, b: BatchStats) -> BatchStats:
     >>> bool(np.allclose(got, [(d**2).sum(), (d**3).sum(), (d**4).sum()]))
     True
     """
-    add = (lambda u, v: None if u is None else u + v)  # noqa: E731
     n = a.n + b.n
-    common = dict(proj=a.proj + b.proj, gram=a.gram + b.gram, weight=a.weight + b.weight,
-                  iterations=a.iterations + b.iterations, steps=a.steps + b.steps,
-                  seconds=a.seconds + b.seconds, exceed=add(a.exceed, b.exceed))
-    if a.m2 is None:                                         # collocation: plain sums
+    exceed = None if a.exceed is None or b.exceed is None else a.exceed + b.exceed
+    common = dataclasses.replace(
+        a, n=n, proj=a.proj + b.proj, gram=a.gram + b.gram, weight=a.weight + b.weight,
+        iterations=a.iterations + b.iterations, steps=a.steps + b.steps,
+        seconds=a.seconds + b.seconds, exceed=exceed)
+    if a.m2 is None or b.m2 is None:                         # collocation: plain sums
+        if a.wsum is None or b.wsum is None or a.wsq is None or b.wsq is None:
+            raise ValueError("cannot merge Monte Carlo and collocation statistics")
         if a.shift != b.shift:
             raise ValueError("batches with different shifts cannot be merged")
-        wsum = a.wsum + b.wsum                               # type: ignore[operator]
-        W = common["weight"]
+        wsum = a.wsum + b.wsum
+        W = common.weight
         mean = wsum / W + a.shift if W != 0 else a.mean
-        return BatchStats(n, mean, wsum=wsum, wsq=a.wsq + b.wsq,  # type: ignore[operator]
-                          shift=a.shift, **common)
+        return dataclasses.replace(common, mean=mean, wsum=wsum, wsq=a.wsq + b.wsq)
+    assert a.m3 is not None and a.m4 is not None and b.m3 is not None and b.m4 is not None
     na, nb = float(a.n), float(b.n)
     nf = na + nb
     delta = b.mean - a.mean
     mean = a.mean + delta * (nb / nf)
-    m2 = a.m2 + b.m2 + delta**2 * (na * nb / nf)             # type: ignore[operator]
-    m3 = (a.m3 + b.m3 + delta**3 * (na * nb * (na - nb) / nf**2)  # type: ignore[operator]
-          + 3.0 * delta * (na * b.m2 - nb * a.m2) / nf)          # type: ignore[operator]
-    m4 = (a.m4 + b.m4 + delta**4 * (na * nb * (na * na - na * nb + nb * nb) / nf**3)  # type: ignore[operator]
-          + 6.0 * delta**2 * (na * na * b.m2 + nb * nb * a.m2) / nf**2  # type: ignore[operator]
-          + 4.0 * delta * (na * b.m3 - nb * a.m3) / nf)          # type: ignore[operator]
-    return BatchStats(n, mean, m2=m2, m3=m3, m4=m4, **common)
+    m2 = a.m2 + b.m2 + delta**2 * (na * nb / nf)
+    m3 = (a.m3 + b.m3 + delta**3 * (na * nb * (na - nb) / nf**2)
+          + 3.0 * delta * (na * b.m2 - nb * a.m2) / nf)
+    m4 = (a.m4 + b.m4 + delta**4 * (na * nb * (na * na - na * nb + nb * nb) / nf**3)
+          + 6.0 * delta**2 * (na * na * b.m2 + nb * nb * a.m2) / nf**2
+          + 4.0 * delta * (na * b.m3 - nb * a.m3) / nf)
+    return dataclasses.replace(common, mean=mean, m2=m2, m3=m3, m4=m4)
 
 
 def solve_batch(setup: SamplingSetup, xi: FloatArray,
@@ -477,14 +480,17 @@ def projection_coefficients(stats: BatchStats, basis: Any, kind: str) -> tuple[F
     norms = np.asarray(basis.norms, np.float64)
     P = norms.size
     if kind == "collocation":
-        return stats.proj / norms, "pseudo-spectral projection on the collocation grid"
+        return np.asarray(stats.proj / norms, np.float64), \
+            "pseudo-spectral projection on the collocation grid"
     if stats.n >= 2 * P and np.linalg.cond(stats.gram) < 1e10:
         flat = stats.proj.reshape(-1, P)
-        coef = np.linalg.solve(stats.gram, flat.T).T.reshape(stats.proj.shape)
+        coef = np.asarray(np.linalg.solve(stats.gram, flat.T).T.reshape(stats.proj.shape),
+                          np.float64)
         return coef, (f"least-squares regression of the {stats.n} samples on the chaos "
                       f"basis (P = {P})")
-    return stats.proj / (stats.n * norms), (f"sample-average projection of the {stats.n} "
-                                            f"samples on the chaos basis (P = {P})")
+    avg = np.asarray(stats.proj / (stats.n * norms), np.float64)
+    return avg, (f"sample-average projection of the {stats.n} samples on the chaos basis "
+                 f"(P = {P})")
 
 
 # ----------------------------------------------------------------------------- runs
@@ -676,7 +682,8 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     thr = case.output.threshold
     if thr is not None:
         if kind == "monte-carlo":
-            p = stats.exceed / n                              # type: ignore[operator]
+            assert stats.exceed is not None
+            p = stats.exceed / n
             err = np.sqrt(p * (1.0 - p) / n)
             how_p = "fraction of the Monte Carlo samples"
             samples = n
