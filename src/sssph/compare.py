@@ -202,7 +202,8 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
     say = progress or (lambda s: None)
     old_threads = numba.get_num_threads()
     if threads is not None:
-        numba.set_num_threads(min(int(threads), int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
+        limit = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+        numba.set_num_threads(min(int(threads), limit))
     sampling_keys = [f"method.workers={workers}"]
 
     def solve(label: str, overrides: list[str], sampling: bool) -> dict[str, Any]:
