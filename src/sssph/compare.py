@@ -23,7 +23,13 @@ Error norms, at the final output time t_end:
 
 (the mean's error relative to the largest temperature rise). Collocation moments are
 its direct quadrature moments (``quadrature_mean``/``quadrature_std``); Monte Carlo
-moments are the sample moments.
+moments are the sample moments. One Monte Carlo run's error is one draw of a random
+variable, so beside it the table gives the median and 10–90 % range over 20 other
+seeds (:func:`monte_carlo_error_spread`: the same sample sizes drawn on the
+reference's own order-5 chaos projection, which is exact to far below the sampling
+error, so no further solves are needed), and the cost to reach a target uses that
+median with the n^(-1/2) law (:func:`cost_to_reach`). Orders and levels are discrete:
+their cost to reach a target is that of the cheapest run that reaches it.
 
 Cost: wall time of each run (setup, solve and post-processing, in this process, one
 thread unless ``threads`` says otherwise), and deterministic-solve equivalents: the
@@ -71,8 +77,9 @@ class ComparisonRow:
     parameter (order, level or samples), the number of deterministic solves (NaN for
     Galerkin), wall time [s], solve equivalents (wall ÷ one deterministic run),
     errors in std and mean (max-norm, module docstring), their relative L2
-    (volume-weighted) versions, and for Monte Carlo the error expected from the standard
-    error (max std_stderr ÷ max reference std)."""
+    (volume-weighted) versions, and for Monte Carlo the median (and 10th, 90th
+    percentiles) of the std error over 20 other seeds of the same size
+    (:func:`monte_carlo_error_spread`)."""
 
     method: str
     parameter: int
@@ -85,6 +92,8 @@ class ComparisonRow:
     error_std_l2: float
     error_mean_l2: float
     expected_error_std: float = float("nan")
+    expected_error_std_p10: float = float("nan")
+    expected_error_std_p90: float = float("nan")
 
 
 @dataclass
@@ -113,32 +122,56 @@ def comparison_plan(quick: bool = False) -> dict[str, list[int]]:
 def cost_to_reach(costs: Sequence[float], errors: Sequence[float], target: float,
                   n_solves: Sequence[float] | None = None, mc: bool = False
                   ) -> dict[str, Any]:
-    """Cost at which an error curve first drops to ``target``: log-log interpolation
-    between the two runs that bracket it; for Monte Carlo beyond the largest run, the
-    extrapolation cost × (e/target)² of the e ∝ n^(-1/2) law (``extrapolated``)."""
+    """Cost at which a method first reaches ``target``.
+
+    Orders and levels are discrete: the cheapest run whose error is <= ``target``.
+    Monte Carlo can take any n: from the largest run (n_max, e, cost), the
+    e ∝ n^(-1/2) law gives n = n_max (e / target)² at cost × n / n_max (an
+    interpolation when e < target, an extrapolation beyond it).
+    """
     c = np.asarray(costs, float)
     e = np.asarray(errors, float)
-    order = np.argsort(c)
-    c, e = c[order], e[order]
-    ns = None if n_solves is None else np.asarray(n_solves, float)[order]
-    for k in range(len(c)):
-        if e[k] <= target:
-            if k == 0 or not (e[k - 1] > target) or e[k] <= 0:
-                cost, n = c[k], (None if ns is None else ns[k])
-            else:
-                t = (math.log(target) - math.log(e[k - 1])) / (math.log(e[k]) - math.log(e[k - 1]))
-                cost = math.exp(math.log(c[k - 1]) + t * (math.log(c[k]) - math.log(c[k - 1])))
-                n = None if ns is None else math.exp(
-                    math.log(ns[k - 1]) + t * (math.log(ns[k]) - math.log(ns[k - 1])))
-            return {"cost_s": float(cost), "n_solves": None if n is None else float(n),
-                    "how": "first run below the target" if k == 0 else
-                    "log-log interpolation between the bracketing runs",
-                    "extrapolated": False}
-    if mc and len(c) and e[-1] > 0:
-        f = (e[-1] / target) ** 2
-        return {"cost_s": float(c[-1] * f), "n_solves": None if ns is None else float(ns[-1] * f),
-                "how": "n^(-1/2) extrapolation from the largest run", "extrapolated": True}
-    return {"cost_s": None, "n_solves": None, "how": "not reached", "extrapolated": False}
+    ns = np.full(c.size, np.nan) if n_solves is None else np.asarray(n_solves, float)
+    if mc:
+        if not len(c) or not e[-1] > 0:
+            return {"cost_s": None, "n_solves": None, "how": "no data", "extrapolated": False}
+        k = int(np.argmax(ns)) if n_solves is not None else int(np.argmax(c))
+        f = (e[k] / target) ** 2
+        return {"cost_s": float(c[k] * f), "n_solves": float(ns[k] * f),
+                "how": f"n^(-1/2) law from the {ns[k]:g}-sample run",
+                "extrapolated": bool(f > 1.0)}
+    ok = np.flatnonzero(e <= target)
+    if ok.size == 0:
+        return {"cost_s": None, "n_solves": None, "how": "not reached", "extrapolated": False}
+    k = int(ok[np.argmin(c[ok])])
+    return {"cost_s": float(c[k]), "n_solves": float(ns[k]), "how": f"run {k}",
+            "extrapolated": False}
+
+
+def monte_carlo_error_spread(coefficients: FloatArray, basis: Any, ref_std: FloatArray,
+                             n: int, seeds: Sequence[int], chunk: int = 2048
+                             ) -> FloatArray:
+    r"""The std error (max norm, as in the table) that n random Monte Carlo samples
+    make, for each seed: the samples are drawn as in a run (``sample_points``) and
+    evaluated on a chaos surrogate :math:`\sum_\alpha c_\alpha \Psi_\alpha` (here the
+    reference's own order-5 projection, whose error is far below the sampling error),
+    so that the seed-to-seed spread of a Monte Carlo run is known without re-solving.
+    Returns (len(seeds),) errors."""
+    from .sampling import sample_points
+
+    c = np.asarray(coefficients, np.float64)                  # (N, P)
+    out = []
+    for seed in seeds:
+        xi = sample_points(n, basis.dim, "random", int(seed))
+        s1 = np.zeros(c.shape[0])
+        s2 = np.zeros(c.shape[0])
+        for a in range(0, n, chunk):
+            d = basis.evaluate(xi[a:a + chunk])[:, 1:] @ c[:, 1:].T   # T - c_0, (S, N)
+            s1 += d.sum(axis=0)
+            s2 += (d * d).sum(axis=0)
+        std = np.sqrt(np.maximum(s2 - s1 * s1 / n, 0.0) / (n - 1))
+        out.append(float(np.max(np.abs(std - ref_std)) / np.max(ref_std)))
+    return np.asarray(out)
 
 
 def _errors(mean: FloatArray, std: FloatArray, ref_mean: FloatArray, ref_std: FloatArray,
@@ -161,6 +194,7 @@ def _base_case(case: Any, dt: float) -> Any:
 def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
                    dt: float = COMPARISON_DT, reference_level: int = 6, check_order: int = 6,
                    threads: int | None = 1, workers: int = 1, fresh: bool = False,
+                   mc_seeds: int = 20,
                    plan: dict[str, list[int]] | None = None,
                    progress: Callable[[str], None] | None = print) -> Comparison:
     """Run the comparison (module docstring) and write its figure and tables.
@@ -182,6 +216,8 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
         ``method.workers`` of the sampling runs (1: in-process, serial).
     fresh : bool
         Re-run every run instead of reusing ``out_dir/runs/*.npz``.
+    mc_seeds : int
+        Seeds of :func:`monte_carlo_error_spread` for the Monte Carlo error spread.
     plan : dict, optional
         Override :func:`comparison_plan`.
     progress : callable or None
@@ -206,7 +242,8 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
         numba.set_num_threads(min(int(threads), limit))
     sampling_keys = [f"method.workers={workers}"]
 
-    def solve(label: str, overrides: list[str], sampling: bool) -> dict[str, Any]:
+    def solve(label: str, overrides: list[str], sampling: bool,
+              keep_coefficients: bool = False) -> dict[str, Any]:
         path = out / "runs" / f"{label}.npz"
         if path.is_file() and not fresh:
             with np.load(path, allow_pickle=False) as d:
@@ -235,6 +272,9 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
                "volume": ds["volume"].values,
                "std_stderr": ds["std_stderr"].values[-1] if "std_stderr" in ds
                else np.full(ds.sizes["particle"], np.nan)}
+        if keep_coefficients:
+            rec["coefficients"] = ds["coefficients"].values[-1]
+            rec["multi_index"] = ds["multi_index"].values
         np.savez(path, meta=json.dumps(meta), **rec)
         rec["meta"] = meta
         say(f"{label:>24s}: {wall:8.2f} s  (n_solves {meta['n_solves']:g}, P {meta['n_modes']})")
@@ -243,9 +283,11 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
     try:
         det = [solve(f"deterministic-{k}", ["chaos.order=0"], False) for k in range(3)]
         t_det = float(np.median([d["meta"]["wall_time_s"] for d in det]))
-        ref = solve(f"reference-tensor-{reference_level}",
+        ref_order = max(1, reference_level - 1)
+        ref = solve(f"reference-tensor-{reference_level}-order-{ref_order}",
                     ["method.name=collocation", "method.grid=tensor",
-                     f"method.level={reference_level}"], True)
+                     f"method.level={reference_level}", f"chaos.order={ref_order}"], True,
+                    keep_coefficients=True)
         check = solve(f"galerkin-{check_order}", [f"chaos.order={check_order}"], False)
         runs: list[tuple[str, int, dict[str, Any]]] = []
         for p in plan.get("galerkin", []):
@@ -265,16 +307,22 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
 
     t_init = base.initial.temperature
     vol = ref["volume"]
-    smax = float(np.max(ref["std"]))
+    from .chaos.basis import ChaosBasis
+
+    ref_basis = ChaosBasis.create(ref["multi_index"].shape[1], int(ref["multi_index"].sum(1).max()))
+    spread = {n: monte_carlo_error_spread(ref["coefficients"], ref_basis, ref["std"], n,
+                                          range(10_000, 10_000 + mc_seeds))
+              for n in plan.get("monte-carlo", [])}
 
     def row(method: str, param: int, rec: dict[str, Any]) -> ComparisonRow:
         m = rec["meta"]
         es, em, es2, em2 = _errors(rec["mean"], rec["std"], ref["mean"], ref["std"], vol, t_init)
         n = m["n_solves"] if method != "galerkin" else float("nan")
-        exp_e = float(np.nanmax(rec["std_stderr"]) / smax) if method == "monte-carlo" \
-            else float("nan")
+        q = np.percentile(spread[param], [50, 10, 90]) if method == "monte-carlo" \
+            else np.full(3, np.nan)
         return ComparisonRow(method, int(param), m["label"], float(n), float(m["wall_time_s"]),
-                             float(m["wall_time_s"]) / t_det, es, em, es2, em2, exp_e)
+                             float(m["wall_time_s"]) / t_det, es, em, es2, em2,
+                             float(q[0]), float(q[1]), float(q[2]))
 
     rows = [row(mth, p, r) for mth, p, r in runs]
     if check_order not in plan.get("galerkin", []):
@@ -298,8 +346,8 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
         for target in TARGETS:
             errs = [r.error_std for r in fr]
             if fam == "monte-carlo":
-                # the single-seed error scatters; use the larger of measured and expected
-                errs = [max(r.error_std, r.expected_error_std) for r in fr]
+                # one seed's error scatters: use the median over seeds
+                errs = [r.expected_error_std for r in fr]
             nsol = [r.n_solves if fam != "galerkin" else r.equivalents for r in fr]
             reach[fam][f"{target:g}"] = cost_to_reach([r.wall_time_s for r in fr], errs, target,
                                                       nsol, mc=fam == "monte-carlo")
@@ -367,13 +415,19 @@ def _markdown(comp: Comparison) -> str:
              f"sampling workers: {m['sampling_workers']}, OMP_NUM_THREADS = "
              f"{m['OMP_NUM_THREADS']}.", "",
              "| method | order / level / samples | solves | wall time [s] | solve equivalents "
-             "| error std (max) | error mean (max) | error std (L2) | expected MC error std |",
+             "| error std (max) | error mean (max) | error std (L2) | MC error std, 20 seeds: "
+             "median [p10, p90] |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in comp.rows:
         lines.append(f"| {r.method} | {r.parameter} | {_fmt(r.n_solves)} | {r.wall_time_s:.3g} | "
                      f"{r.equivalents:.3g} | {r.error_std:.2e} | {r.error_mean:.2e} | "
-                     f"{r.error_std_l2:.2e} | {_fmt(r.expected_error_std)} |")
-    lines += ["", "Cost to reach an error in the std field (max norm) of:", "",
+                     f"{r.error_std_l2:.2e} | " + (
+                         f"{r.expected_error_std:.2e} [{r.expected_error_std_p10:.1e}, "
+                         f"{r.expected_error_std_p90:.1e}]" if math.isfinite(r.expected_error_std)
+                         else "–") + " |")
+    lines += ["", "Cost to reach an error in the std field (max norm) of (Galerkin, "
+              "collocation: the cheapest run that does; Monte Carlo: n = n_max (e/target)^2 from "
+              "the median error e of the largest run):", "",
               "| method | " + " | ".join(f"{t:g}: wall [s] | {t:g}: solve equivalents"
                                          for t in TARGETS) + " |",
               "|---|" + "---:|---:|" * len(TARGETS)]
@@ -408,9 +462,11 @@ def _figure(comp: Comparison, path: Path) -> None:
                     ax.annotate(str(r.parameter), (xx, yy), textcoords="offset points",
                                 xytext=(4, 4), fontsize=7, color=_COLOURS[fam])
                 if fam == "monte-carlo" and ekey == "error_std":
-                    ye = [r.expected_error_std for r in rs]
-                    ax.loglog(x, ye, ":", color=_COLOURS[fam], label="Monte Carlo, expected "
-                              "(standard error)")
+                    ye = np.array([r.expected_error_std for r in rs])
+                    lo = ye - np.array([r.expected_error_std_p10 for r in rs])
+                    hi = np.array([r.expected_error_std_p90 for r in rs]) - ye
+                    ax.errorbar(x, ye, yerr=[lo, hi], fmt="s:", color=_COLOURS[fam], ms=3,
+                                capsize=3, label="Monte Carlo, median and 10-90 % of 20 seeds")
             for t in TARGETS:
                 ax.axhline(t, color="0.5", lw=0.8, ls="--")
             ax.grid(True, which="major", alpha=0.3)
