@@ -336,21 +336,23 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
     rows += [ref_row, det_row]
 
     reach: dict[str, dict[str, dict[str, Any]]] = {}
-    families = ["galerkin", "collocation-tensor", "collocation-smolyak", "monte-carlo"]
+    families = ["galerkin", "collocation-tensor", "collocation-smolyak", "monte-carlo",
+                "monte-carlo (90 % of seeds)"]
     for fam in families:
-        fr = [r for r in rows if r.method == fam and r.label in
-              {f"{fam}-{p}" if fam != "galerkin" else f"galerkin-{p}" for p in plan.get(fam, [])}]
+        src = "monte-carlo" if fam.startswith("monte-carlo") else fam
+        fr = [r for r in rows if r.method == src and r.parameter in plan.get(src, [])]
         if not fr:
             continue
         reach[fam] = {}
         for target in TARGETS:
             errs = [r.error_std for r in fr]
-            if fam == "monte-carlo":
-                # one seed's error scatters: use the median over seeds
+            if fam == "monte-carlo":                    # one seed's error scatters
                 errs = [r.expected_error_std for r in fr]
-            nsol = [r.n_solves if fam != "galerkin" else r.equivalents for r in fr]
+            elif src == "monte-carlo":
+                errs = [r.expected_error_std_p90 for r in fr]
+            nsol = [r.n_solves if src != "galerkin" else r.equivalents for r in fr]
             reach[fam][f"{target:g}"] = cost_to_reach([r.wall_time_s for r in fr], errs, target,
-                                                      nsol, mc=fam == "monte-carlo")
+                                                      nsol, mc=src == "monte-carlo")
     meta = {"case": base.name, "resolution": base.domain.resolution,
             "n_particles": int(vol.size), "kl_terms": int(base.conductivity.kl_terms or 0),
             "cov": base.conductivity.std / base.material.conductivity,
@@ -427,7 +429,7 @@ def _markdown(comp: Comparison) -> str:
                          else "–") + " |")
     lines += ["", "Cost to reach an error in the std field (max norm) of (Galerkin, "
               "collocation: the cheapest run that does; Monte Carlo: n = n_max (e/target)^2 from "
-              "the median error e of the largest run):", "",
+              "the median, or 90th percentile, over seeds of the error e of the largest run):", "",
               "| method | " + " | ".join(f"{t:g}: wall [s] | {t:g}: solve equivalents"
                                          for t in TARGETS) + " |",
               "|---|" + "---:|---:|" * len(TARGETS)]
@@ -476,7 +478,7 @@ def _figure(comp: Comparison, path: Path) -> None:
                 ax.set_ylabel("relative max error in " + ("std" if ekey == "error_std"
                                                           else "mean") + f" at t = "
                               f"{comp.meta['t_end']:g} s")
-    axes[0, 0].legend(fontsize=8, loc="lower left")
+    axes[0, 0].legend(fontsize=8, loc="lower right")
     fig.suptitle(f"{comp.meta['case']}: {comp.meta['n_particles']} particles, "
                  f"M = {comp.meta['kl_terms']}, CoV {comp.meta['cov']:.2g}, Crank–Nicolson "
                  f"dt = {comp.meta['dt']:g} s for all methods", fontsize=10)
