@@ -47,9 +47,10 @@ def compare(resolution: int, out_dir: Path, quick: bool) -> None:
 
 
 def scaling(samples: int, resolution: int) -> None:
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     from sssph.case import load_case
+    from sssph.distributed import local_cluster
     from sssph.sampling import run_sampling
 
     base = ["method.name=monte-carlo", f"method.samples={samples}", "method.batch_size=32",
@@ -64,8 +65,7 @@ def scaling(samples: int, resolution: int) -> None:
     ref = run_sampling(case, progress=False, cache_dir=False).dataset
     rows.append({"workers": 1, "where": "in-process", "wall_s": time.perf_counter() - t0})
     for n in (1, 2):
-        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                          dashboard_address=None) as cl, Client(cl) as client:
+        with local_cluster(n) as cl, Client(cl) as client:
             run_sampling(load_case(case, ["method.samples=8", "method.batch_size=4"]),
                          client=client, progress=False, cache_dir=False)   # warm workers
             t0 = time.perf_counter()

@@ -8,7 +8,9 @@ the numbers do not depend on where or in which order the batches finished.
 - Dask: the :class:`~sssph.sampling.SamplingSetup` (operator pair data and KL terms,
   built once) is scattered to every worker with ``broadcast=True``; each batch is one
   task (``retries=2``; the scheduler also re-runs the tasks of a lost worker). Worker
-  processes run single-threaded (numba and BLAS), one task per worker.
+  processes run single-threaded (numba and BLAS), one task per worker
+  (:func:`local_cluster`; for a cluster of your own, start the workers with
+  ``--nthreads 1`` and ``OMP_NUM_THREADS=1``, and see :data:`WORKER_ENV`).
 - Checkpoints: :class:`BatchCache` writes each finished batch's statistics to a small
   ``.npz`` (atomically: write aside, then rename) named by a hash of the case, the time
   step and the batch's points and weights; an interrupted run finds them and solves
@@ -33,7 +35,8 @@ import numpy as np
 
 from .sampling import BatchStats, SamplingSetup, merge_stats, solve_batch
 
-__all__ = ["BatchCache", "ExecutionReport", "case_key", "default_cache_dir", "run_batches"]
+__all__ = ["BatchCache", "ExecutionReport", "case_key", "default_cache_dir", "run_batches",
+           "local_cluster", "WORKER_ENV"]
 
 #: Bump when the layout of a checkpoint changes.
 CACHE_FORMAT = 1
@@ -252,11 +255,30 @@ def run_batches(setup: SamplingSetup,
     return ExecutionReport(merged.total, keys, cached, len(todo), n_workers, address, todo)
 
 
+#: Environment of the worker processes of :func:`local_cluster`: single-threaded BLAS
+#: and numba, and *not* Dask's default ``MALLOC_TRIM_THRESHOLD_=65536``: setting it
+#: switches off glibc's dynamic mmap threshold, so every temporary array above 128 KiB
+#: is mmap-ed and page-faulted anew, which made a batch solve 1.45x slower (measured).
+WORKER_ENV = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1,
+              "NUMBA_NUM_THREADS": 1}
+
+
+def local_cluster(workers: int, processes: bool = True) -> Any:
+    """A :class:`distributed.LocalCluster` of ``workers`` single-threaded workers with
+    :data:`WORKER_ENV` (close it when done)."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": dict(WORKER_ENV)}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
+                            dashboard_address=None)
+
+
 def _run_dask(setup: SamplingSetup, batches: Sequence[tuple[np.ndarray, np.ndarray | None]],
               todo: list[int], keys: list[str], cache: BatchCache, merged: _OrderedMerge,
               update: Callable[[int], None], client: Any, scheduler: str | None, workers: int,
               hook: Callable[[int], None] | None, retries: int) -> tuple[str, int]:
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     owned: list[Any] = []
     try:
@@ -265,8 +287,7 @@ def _run_dask(setup: SamplingSetup, batches: Sequence[tuple[np.ndarray, np.ndarr
                 client = Client(scheduler)
                 owned.append(client)
             else:
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
+                cluster = local_cluster(workers)
                 owned.append(cluster)
                 client = Client(cluster)
                 owned.insert(0, client)
