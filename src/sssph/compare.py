@@ -430,7 +430,7 @@ def _markdown(comp: Comparison) -> str:
     lines += ["", "Cost to reach an error in the std field (max norm) of (Galerkin, "
               "collocation: the cheapest run that does; Monte Carlo: n = n_max (e/target)^2 from "
               "the median, or 90th percentile, over seeds of the error e of the largest run):", "",
-              "| method | " + " | ".join(f"{t:g}: wall [s] | {t:g}: solve equivalents"
+              "| method | " + " | ".join(f"{t:g}: wall [s] | {t:g}: solves (Galerkin: equivalents)"
                                          for t in TARGETS) + " |",
               "|---|" + "---:|---:|" * len(TARGETS)]
     for fam, d in comp.reach.items():
