@@ -16,6 +16,7 @@ Examples
 from .case import Case, builtin_cases, load_case
 from .errors import CaseError, IllPosedError, SssphError
 from .result import Result
+from .sampling import run_sampling
 from .simulation import Problem, build_problem, run
 
 from ._version import __version__
@@ -32,4 +33,5 @@ __all__ = [
     "builtin_cases",
     "load_case",
     "run",
+    "run_sampling",
 ]

@@ -203,6 +203,7 @@ class MethodSpec:
     scheduler: str | None = None
     batch_size: int | None = None
     workers: int | None = None
+    cache_dir: str | None = None
 
 
 @dataclass(frozen=True)
@@ -538,8 +539,11 @@ def _method(raw: Any) -> MethodSpec:
                     f"'tcp://127.0.0.1:8786', got {sched!r}")
     batch = _int(raw, "batch_size", p, None, lo=1)
     workers = _int(raw, "workers", p, None, lo=1, hi=1024)
+    cache = raw.get("cache_dir")
+    if cache is not None and not isinstance(cache, str):
+        raise _fail("method.cache_dir", f"expected a directory path or \"off\", got {cache!r}")
     return MethodSpec(name, samples, seed, sampling, level, grid, sched, batch,  # type: ignore[arg-type]
-                      workers)
+                      workers, cache)
 
 
 _SECTIONS: dict[str, Any] = {

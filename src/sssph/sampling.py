@@ -627,6 +627,8 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     bs = case.method.batch_size or default_batch_size(n, workers)
     bounds = [(s, min(n, s + bs)) for s in range(0, n, bs)]
     batches = [(xi[a:b], None if weights is None else weights[a:b]) for a, b in bounds]
+    if cache_dir is None and case.method.cache_dir is not None:
+        cache_dir = False if case.method.cache_dir in ("off", "") else case.method.cache_dir
     cache = dist.BatchCache.open(cache_dir, dist.case_key(case, dt))
     timings["setup"] = _time.perf_counter() - wall0
 
