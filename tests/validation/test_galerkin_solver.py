@@ -77,8 +77,9 @@ def _galerkin_and_nisp(order, nodes=8):
 
 def test_galerkin_agrees_with_pseudo_spectral_projection():
     """Same particles, operators and time step; tensor Gauss–Hermite nodes (8 x 8).
-    The relative gap in mean and std shrinks with the order and is below 1e-6 (mean)
-    at order 4 for a CoV of 0.1, M = 2."""
+    The relative gap in mean and std shrinks with the order and is below 1e-6 at
+    order 4 for a CoV of 0.1, M = 2 (measured: std gap 5.0e-3, 1.3e-4, 3.2e-6, 9.3e-8 at
+    orders 1-4; mean gap 4.6e-6 ... 2.6e-11)."""
     gaps_mean, gaps_std = [], []
     for order in (1, 2, 3, 4):
         prob, g, n = _galerkin_and_nisp(order)
@@ -90,7 +91,7 @@ def test_galerkin_agrees_with_pseudo_spectral_projection():
     assert all(b < a for a, b in zip(gaps_mean, gaps_mean[1:])), gaps_mean
     assert all(b < a for a, b in zip(gaps_std, gaps_std[1:])), gaps_std
     assert gaps_mean[-1] < 1e-6, gaps_mean
-    assert gaps_std[-1] < 1e-4, gaps_std
+    assert gaps_std[-1] < 1e-6, gaps_std
 
 
 def _insulated(extra=()):
