@@ -43,6 +43,9 @@ from typing import Any, Callable
 import numba
 import numpy as np
 import scipy.sparse as sp
+from llvmlite import ir
+from numba.core import cgutils
+from numba.extending import intrinsic, models, register_model
 from numpy.typing import NDArray
 
 from .conduction import ConductionPattern, laplacian_matrix
@@ -163,12 +166,363 @@ class WellPosedness:
 
 
 # ----------------------------------------------------------------------------- kernels
-_BLOCK = 256
+# Index arithmetic in the compiled kernels is unsigned (np.uint64): numba then omits the
+# negative-index wrap-around test on every array access, which otherwise blocks
+# vectorisation.  Never mix signed and unsigned integers there (numba promotes the pair
+# to float64).
+_U = np.uint64
+_FASTMATH = {"contract"}          # fused multiply-adds only; results equal to round-off
+_LANES = 8
+
+
+class _Vec8Type(numba.types.Type):
+    """Eight float64 lanes held in registers (LLVM ``<8 x double>``)."""
+
+    def __init__(self) -> None:
+        super().__init__(name="sssph.Vec8")
+
+
+_vec8 = _Vec8Type()
+_VT = ir.VectorType(ir.DoubleType(), _LANES)
+
+
+@register_model(_Vec8Type)
+class _Vec8Model(models.PrimitiveModel):
+    def __init__(self, dmm: Any, fe_type: Any) -> None:
+        super().__init__(dmm, fe_type, _VT)
+
+
+def _vec_ptr(context: Any, builder: Any, arrty: Any, arr: Any, off: Any) -> Any:
+    data = context.make_array(arrty)(context, builder, arr).data
+    return builder.bitcast(builder.gep(data, [off]), _VT.as_pointer())
+
+
+def _flat_f64(arr: Any) -> bool:
+    return (isinstance(arr, numba.types.Array) and arr.dtype == numba.types.float64
+            and arr.ndim == 1 and arr.layout == "C")
+
+
+def _splat(builder: Any, s: Any) -> Any:
+    i32 = ir.IntType(32)
+    sv = builder.insert_element(ir.Constant(_VT, ir.Undefined), s, ir.Constant(i32, 0))
+    return builder.shuffle_vector(sv, sv, ir.Constant(ir.VectorType(i32, _LANES), [0] * _LANES))
+
+
+def _fma_decl(builder: Any) -> Any:
+    return cgutils.get_or_insert_function(builder.module, ir.FunctionType(_VT, [_VT] * 3),
+                                          "llvm.fma.v8f64")
+
+
+@intrinsic
+def _vzero(typingctx):  # type: ignore[no-untyped-def]
+    """Eight zeros."""
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return ir.Constant(_VT, [0.0] * _LANES)
+    return _vec8(), codegen
+
+
+@intrinsic
+def _vload(typingctx, arr, off):  # type: ignore[no-untyped-def]
+    """arr[off:off+8] of a flat float64 array (unaligned load, no bounds check)."""
+    if not (_flat_f64(arr) and isinstance(off, numba.types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.load(_vec_ptr(context, builder, signature.args[0], *args), align=8)
+    return _vec8(arr, off), codegen
+
+
+@intrinsic
+def _vstore(typingctx, arr, off, v):  # type: ignore[no-untyped-def]
+    """arr[off:off+8] = v."""
+    if not (_flat_f64(arr) and isinstance(off, numba.types.Integer) and v == _vec8):
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        builder.store(args[2], _vec_ptr(context, builder, signature.args[0], args[0], args[1]),
+                      align=8)
+        return context.get_dummy_value()
+    return numba.types.void(arr, off, v), codegen
+
+
+@intrinsic
+def _vfma(typingctx, acc, w, v):  # type: ignore[no-untyped-def]
+    """acc + w * v (w a float64 scalar), one fused multiply-add per lane."""
+    if not (acc == _vec8 and v == _vec8 and isinstance(w, numba.types.Float)):
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        a, s, x = args
+        return builder.call(_fma_decl(builder), [_splat(builder, s), x, a])
+    return _vec8(acc, w, v), codegen
+
+
+@intrinsic
+def _vscale(typingctx, w, v):  # type: ignore[no-untyped-def]
+    """w * v (w a float64 scalar)."""
+    if not (v == _vec8 and isinstance(w, numba.types.Float)):
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.fmul(_splat(builder, args[0]), args[1])
+    return _vec8(w, v), codegen
+
+
+@intrinsic
+def _vfmav(typingctx, acc, x, y):  # type: ignore[no-untyped-def]
+    """acc + x * y, lane by lane."""
+    if not (acc == _vec8 and x == _vec8 and y == _vec8):
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        a, u, v = args
+        return builder.call(_fma_decl(builder), [u, v, a])
+    return _vec8(acc, x, y), codegen
+
+
+@numba.njit(cache=True)
+def _build_tiles(indptr, col, size):  # pragma: no cover - compiled
+    """Cut rows into tiles of ``size`` consecutive particles; for each tile list the
+    columns outside it (its halo, ascending) and give every pair a local column:
+    rows of the tile first (j - start), then the halo."""
+    n = indptr.size - 1
+    nblk = (n + size - 1) // size
+    seen = np.full(n, -1, np.int64)
+    loc = np.zeros(n, np.int64)
+    halo_ptr = np.zeros(nblk + 1, np.int64)
+    for blk in range(nblk):
+        b0 = blk * size
+        b1 = min(n, b0 + size)
+        cnt = 0
+        for p in range(indptr[b0], indptr[b1]):
+            c = col[p]
+            if (c < b0 or c >= b1) and seen[c] != blk:
+                seen[c] = blk
+                cnt += 1
+        halo_ptr[blk + 1] = halo_ptr[blk] + cnt
+    halo = np.empty(halo_ptr[-1], np.int64)
+    lcol = np.empty(col.size, np.uint32)
+    seen[:] = -1
+    for blk in range(nblk):
+        b0 = blk * size
+        b1 = min(n, b0 + size)
+        h = halo_ptr[blk]
+        for p in range(indptr[b0], indptr[b1]):
+            c = col[p]
+            if (c < b0 or c >= b1) and seen[c] != blk:
+                seen[c] = blk
+                halo[h] = c
+                h += 1
+        hs = halo[halo_ptr[blk]:halo_ptr[blk + 1]]
+        hs.sort()
+        for q in range(hs.size):
+            loc[hs[q]] = (b1 - b0) + q
+        for p in range(indptr[b0], indptr[b1]):
+            c = col[p]
+            lcol[p] = c - b0 if (c >= b0 and c < b1) else loc[c]
+    return halo_ptr, halo, lcol
+
+
+@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
+def _offdiag4(zk, z0, z1, z2, z3, R, r0, r1, r2, r3, oi, ob, ov):  # pragma: no cover
+    """R[r_q + β] += Σ_e v_e zk[z_q + i_e] for four rows q, over the off-diagonal
+    coupling entries (sorted by output β)."""
+    if ov.size == 0:
+        return
+    y0 = 0.0; y1 = 0.0; y2 = 0.0; y3 = 0.0                     # noqa: E702
+    prev = _U(ob[0])
+    for e in range(_U(0), _U(ov.size)):
+        b = _U(ob[e])
+        if b != prev:
+            R[r0 + prev] += y0; R[r1 + prev] += y1; R[r2 + prev] += y2; R[r3 + prev] += y3  # noqa: E702,E501
+            y0 = 0.0; y1 = 0.0; y2 = 0.0; y3 = 0.0             # noqa: E702
+            prev = b
+        v = ov[e]
+        q = _U(oi[e])
+        y0 += v * zk[z0 + q]
+        y1 += v * zk[z1 + q]
+        y2 += v * zk[z2 + q]
+        y3 += v * zk[z3 + q]
+    R[r0 + prev] += y0; R[r1 + prev] += y1; R[r2 + prev] += y2; R[r3 + prev] += y3  # noqa: E702
+
+
+@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
+def _offdiag1(zk, z0, R, r0, oi, ob, ov):  # pragma: no cover - compiled
+    """:func:`_offdiag4` for one row."""
+    if ov.size == 0:
+        return
+    y0 = 0.0
+    prev = _U(ob[0])
+    for e in range(_U(0), _U(ov.size)):
+        b = _U(ob[e])
+        if b != prev:
+            R[r0 + prev] += y0
+            y0 = 0.0
+            prev = b
+        y0 += ov[e] * zk[z0 + _U(oi[e])]
+    R[r0 + prev] += y0
+
+
+@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
+def _ky_row(kg, Zf, zrow, zk, zo, R, ro, dg, dks, K, Pp):  # pragma: no cover - compiled
+    """For one particle with T in Zf[zrow:]: zk[zo + k Pp + a] = κ_k T_a and the diagonal
+    part of Y = K T, R[ro + β] = Σ_k κ_k c_kββ T_β (8 lanes at a time)."""
+    for c in range(_U(0), Pp, _U(_LANES)):
+        t = _vload(Zf, zrow + c)
+        acc = _vzero()
+        for k in range(_U(0), K):
+            _vstore(zk, zo + k * Pp + c, _vscale(kg[k], t))
+        for q in range(_U(0), _U(dks.size)):
+            k = _U(dks[q])
+            acc = _vfmav(acc, _vscale(kg[k], _vload(dg, k * Pp + c)), t)
+        _vstore(R, ro + c, acc)
+
+
+@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
+def _kz_row(ki, a_half, dkk, Af, arow, Zf, zrow, P, b_half, zk, zo, R, ro, dg, dks, K,
+            Pp):  # pragma: no cover - compiled
+    """Epilogue of one row: zk[zo + k Pp + a] = ½κ_k A_a − d_k T_a and the diagonal part
+    R[ro + β] = b_half B_β + Σ_k c_kββ zk_kβ (A in Af[arow:], B in Af[arow + P:])."""
+    for c in range(_U(0), Pp, _U(_LANES)):
+        a = _vload(Af, arow + c)
+        t = _vload(Zf, zrow + c)
+        acc = _vscale(b_half, _vload(Af, arow + P + c))
+        for k in range(_U(0), K):
+            _vstore(zk, zo + k * Pp + c, _vfma(_vscale(a_half * ki[k], a), -dkk[k], t))
+        for q in range(_U(0), _U(dks.size)):
+            k = _U(dks[q])
+            acc = _vfmav(acc, _vload(dg, k * Pp + c), _vload(zk, zo + k * Pp + c))
+        _vstore(R, ro + c, acc)
+
+
+@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
+def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, dcoef, dg, dks, oi, ob, ov,
+                 a_half, b_half, P_, W_, T, out, cx, X, xs, xp, gs, gp, cs, srow, sval,
+                 Zs, As, Ks, Rs):  # pragma: no cover - compiled
+    r"""The fused Galerkin operator, tile by tile (module docstring), with an epilogue:
+
+    out = cx·xs_i·xp_β·X_iβ + gs_i·gp_β·((G T)_iβ + cs·S_iβ); returns Σ X ⊙ out.
+
+    Per tile of ``size`` consecutive particles: (1) copy T and compute Y = K T for the
+    tile and its halo into a local buffer Z (rows of W lanes: T in 0..P-1, Y in
+    P..2P-1); (2) for every row accumulate Σ_p w_p s_p Z_{j_p} over its pairs with
+    8-lane fused multiply-adds; (3) form ½ K_i A_i + ½ B_i − D_i T_i and the epilogue.
+    The chaos contractions K v = Σ_k κ_k C_kᵀ v are split into the diagonal entries
+    (``dg`` (K, Pp) flat; ``dks`` the terms that have any), done 8 lanes at a time, and
+    the off-diagonal entries (``oi`` = k Pp + α, ``ob`` = β sorted, ``ov``), done four
+    particles at a time.
+    """
+    n = _U(T.shape[0])
+    P = _U(P_)
+    W = _U(W_)
+    K = _U(kappa.shape[1])
+    Pp = _U(_LANES) * ((P + _U(_LANES - 1)) // _U(_LANES))
+    KP = K * Pp
+    bs = _U(size)
+    nblk = halo_ptr.size - 1
+    four = _U(4)
+    dot = 0.0
+    for blk_ in numba.prange(nblk):
+        blk = _U(blk_)
+        tid = numba.get_thread_id()
+        Zf = Zs[tid]
+        Af = As[tid]
+        zk = Ks[tid]
+        R = Rs[tid]
+        b0 = blk * bs
+        b1 = min(n, b0 + bs)
+        nb = b1 - b0
+        h0 = _U(halo_ptr[blk])
+        nloc = nb + _U(halo_ptr[blk + _U(1)]) - h0
+        # (1) T and Y = K T of the tile and its halo in Z
+        l = _U(0)
+        while l < nloc:
+            m = min(four, nloc - l)
+            for r in range(_U(0), m):
+                g = b0 + l + r if l + r < nb else _U(halo[h0 + l + r - nb])
+                t = T[g]
+                zrow = (l + r) * W
+                for a in range(_U(0), P):
+                    Zf[zrow + a] = t[a]
+                _ky_row(kappa[g], Zf, zrow, zk, r * KP, R, r * Pp, dg, dks, K, Pp)
+            if m == four:
+                _offdiag4(zk, _U(0), KP, _U(2) * KP, _U(3) * KP, R, _U(0), Pp, _U(2) * Pp,
+                          _U(3) * Pp, oi, ob, ov)
+            else:
+                for r in range(_U(0), m):
+                    _offdiag1(zk, r * KP, R, r * Pp, oi, ob, ov)
+            for r in range(_U(0), m):
+                zrow = (l + r) * W + P
+                ro = r * Pp
+                for b in range(_U(0), P):
+                    Zf[zrow + b] = R[ro + b]
+            l += m
+        # (2) pair sums A (lanes 0..P-1) and B (lanes P..2P-1), 8 lanes at a time
+        for li in range(_U(0), nb):
+            i = b0 + li
+            p0 = _U(indptr[i])
+            p1 = _U(indptr[i + _U(1)])
+            for c in range(_U(0), W, _U(4 * _LANES)):
+                nch = min(four, (W - c) // _U(_LANES))
+                v0 = _vzero()
+                v1 = _vzero()
+                v2 = _vzero()
+                v3 = _vzero()
+                for p in range(p0, p1):
+                    w = ws[p]
+                    base = _U(lcol[p]) * W + c
+                    v0 = _vfma(v0, w, _vload(Zf, base))
+                    if nch > _U(1):
+                        v1 = _vfma(v1, w, _vload(Zf, base + _U(8)))
+                    if nch > _U(2):
+                        v2 = _vfma(v2, w, _vload(Zf, base + _U(16)))
+                    if nch > _U(3):
+                        v3 = _vfma(v3, w, _vload(Zf, base + _U(24)))
+                ob_ = li * W + c
+                _vstore(Af, ob_, v0)
+                if nch > _U(1):
+                    _vstore(Af, ob_ + _U(8), v1)
+                if nch > _U(2):
+                    _vstore(Af, ob_ + _U(16), v2)
+                if nch > _U(3):
+                    _vstore(Af, ob_ + _U(24), v3)
+        # (3) out_i = ½ K_i A_i + ½ B_i − D_i T_i (neighbour form: B_i − D_i T_i), epilogue
+        local = 0.0
+        li = _U(0)
+        while li < nb:
+            m = min(four, nb - li)
+            for r in range(_U(0), m):
+                i = b0 + li + r
+                _kz_row(kappa[i], a_half, dcoef[i], Af, (li + r) * W, Zf, (li + r) * W, P,
+                        b_half, zk, r * KP, R, r * Pp, dg, dks, K, Pp)
+            if m == four:
+                _offdiag4(zk, _U(0), KP, _U(2) * KP, _U(3) * KP, R, _U(0), Pp, _U(2) * Pp,
+                          _U(3) * Pp, oi, ob, ov)
+            else:
+                for r in range(_U(0), m):
+                    _offdiag1(zk, r * KP, R, r * Pp, oi, ob, ov)
+            for r in range(_U(0), m):
+                i = b0 + li + r
+                ro = r * Pp
+                o = out[i]
+                x = X[i]
+                s = sval[srow[i]]
+                ax = cx * xs[i]
+                ag = gs[i]
+                for b in range(_U(0), P):
+                    res = ax * xp[b] * x[b] + ag * gp[b] * (R[ro + b] + cs * s[b])
+                    o[b] = res
+                    local += x[b] * res
+            li += m
+        dot += local
+    return dot
 
 
 @numba.njit(parallel=True, cache=True, fastmath=False, boundscheck=False)
-def _apply_compiled(indptr, col, ws, kappa, dcoef, ck, ca, cb, cv, a_half, b_half,
+def _apply_two_pass(indptr, col, ws, kappa, dcoef, ck, ca, cb, cv, a_half, b_half,
                     T, Y, out):  # pragma: no cover - compiled
+    """The first fused kernel (Y = K T in a first pass, then one pass over the rows with
+    2P multiply-adds per pair); kept as the baseline of ``benchmarks/bench_operator.py``."""
     n, P = T.shape
     nnzc = ck.size
     for i in numba.prange(n):
@@ -176,12 +530,12 @@ def _apply_compiled(indptr, col, ws, kappa, dcoef, ck, ca, cb, cv, a_half, b_hal
             Y[i, b] = 0.0
         for e in range(nnzc):
             Y[i, cb[e]] += kappa[i, ck[e]] * cv[e] * T[i, ca[e]]
-    nblk = (n + _BLOCK - 1) // _BLOCK
+    nblk = (n + 255) // 256
     for blk in numba.prange(nblk):
         A = np.empty(P)
         B = np.empty(P)
-        stop = min(n, (blk + 1) * _BLOCK)
-        for i in range(blk * _BLOCK, stop):
+        stop = min(n, (blk + 1) * 256)
+        for i in range(blk * 256, stop):
             for a in range(P):
                 A[a] = 0.0
                 B[a] = 0.0
@@ -211,19 +565,109 @@ def _spmm_add(indptr, col, val, diag, norms, T, out):  # pragma: no cover - comp
             out[i, a] += norms[a] * acc
 
 
+@numba.njit(parallel=True, cache=True, boundscheck=False)
+def _pair_sums(indptr, col, weight, offset, kappa, arithmetic, dcoef, bk):  # pragma: no cover
+    """d_{k,i} = Σ_p w_p κ_{k,p} and b_{k,i} = Σ_p w_p κ_{k,p} a_p without storing κ_{k,p}."""
+    n, K = kappa.shape
+    for i in numba.prange(n):
+        for k in range(K):
+            dcoef[i, k] = 0.0
+            bk[i, k] = 0.0
+        for p in range(indptr[i], indptr[i + 1]):
+            j = col[p]
+            w = weight[p]
+            a = offset[p]
+            for k in range(K):
+                pk = 0.5 * (kappa[i, k] + kappa[j, k]) if arithmetic else kappa[j, k]
+                dcoef[i, k] += w * pk
+                bk[i, k] += w * pk * a
+
+
+@numba.njit(parallel=True, cache=True, boundscheck=False)
+def _pair_range(indptr, col, kappa, arithmetic, radius):  # pragma: no cover - compiled
+    """Per row: min and max of κ_{0,p} ∓ r ‖κ_{1:M,p}‖ over its pairs, and the smallest
+    κ_{0,p} / (r ‖κ_{1:M,p}‖)."""
+    n, K = kappa.shape
+    lo = np.full(n, np.inf)
+    hi = np.full(n, -np.inf)
+    fac = np.full(n, np.inf)
+    for i in numba.prange(n):
+        for p in range(indptr[i], indptr[i + 1]):
+            j = col[p]
+            k0 = 0.5 * (kappa[i, 0] + kappa[j, 0]) if arithmetic else kappa[j, 0]
+            s2 = 0.0
+            for k in range(1, K):
+                pk = 0.5 * (kappa[i, k] + kappa[j, k]) if arithmetic else kappa[j, k]
+                s2 += pk * pk
+            sig = math.sqrt(s2)
+            lo[i] = min(lo[i], k0 - radius * sig)
+            hi[i] = max(hi[i], k0 + radius * sig)
+            if sig > 0.0:
+                fac[i] = min(fac[i], k0 / (radius * sig + 1e-300))
+    return lo, hi, fac
+
+
+@numba.njit(parallel=True, cache=True, boundscheck=False)
+def _pair_range_samples(indptr, col, kappa, arithmetic, full):  # pragma: no cover
+    """Per row: min and max over pairs and samples of Σ_k κ_{k,p} ξ_{s,k}."""
+    n, K = kappa.shape
+    S = full.shape[0]
+    lo = np.full(n, np.inf)
+    hi = np.full(n, -np.inf)
+    for i in numba.prange(n):
+        pk = np.empty(K)
+        for p in range(indptr[i], indptr[i + 1]):
+            j = col[p]
+            for k in range(K):
+                pk[k] = 0.5 * (kappa[i, k] + kappa[j, k]) if arithmetic else kappa[j, k]
+            for s in range(S):
+                v = 0.0
+                for k in range(K):
+                    v += pk[k] * full[s, k]
+                lo[i] = min(lo[i], v)
+                hi[i] = max(hi[i], v)
+    return lo, hi
+
+
+def _tile_size(width: int) -> int:
+    """Particles per tile: the tile's buffer (about 1.35 x size rows of ``width`` lanes
+    with the halo) should stay well inside a 1 MiB L2 cache."""
+    size = 1 << int(math.log2(max(1, 393_216 // (8 * width))))
+    return int(min(4096, max(128, size)))
+
+
+def _coupling_entries(coupling: ModeCoupling) -> tuple[NDArray[Any], ...]:
+    """The coupling for the tiled kernel: duplicates merged, diagonal entries c_kββ as a
+    (K, Pp) table (flat; Pp = P rounded up to 8 lanes) with the list of terms k that
+    have any, and the off-diagonal entries as (k Pp + α, β, value) sorted by β."""
+    P, K = coupling.size, coupling.n_terms
+    Pp = _LANES * (-(-P // _LANES))
+    key = (coupling.beta * K + coupling.k) * P + coupling.alpha
+    uk, inv = np.unique(key, return_inverse=True)
+    val = np.bincount(inv.ravel(), weights=coupling.value, minlength=uk.size)
+    b, rest = np.divmod(uk, K * P)
+    k, a = np.divmod(rest, P)
+    diag = (a == b) & (val != 0.0)
+    dg = np.zeros((K, Pp))
+    dg[k[diag], b[diag]] = val[diag]
+    dks = np.flatnonzero(np.any(dg != 0.0, axis=1)).astype(np.uint32)
+    off = (a != b) & (val != 0.0)
+    return (dg.ravel(), dks, (k[off] * Pp + a[off]).astype(np.uint32),
+            b[off].astype(np.uint32), np.ascontiguousarray(val[off], np.float64))
+
+
 def _precompute(pattern: ConductionPattern, kappa: FloatArray, form: str,
                 diffusion: float) -> dict[str, Any]:
-    """Coupling-independent pair data: pair conductivities, diagonal coefficients
-    d_{k,i} = Σ_p w_p κ_{k,p}, boundary sums b_{k,i} = Σ_p w_p κ_{k,p} a_p, and the
-    artificial-diffusion matrix."""
+    """Coupling-independent pair data: diagonal coefficients d_{k,i} = Σ_p w_p κ_{k,p},
+    boundary sums b_{k,i} = Σ_p w_p κ_{k,p} a_p (both without storing the (nnz, K)
+    pair conductivities), and the artificial-diffusion matrix."""
+    if form not in ("arithmetic", "neighbour"):
+        raise ValueError(f"unknown conductivity form {form!r}; allowed: arithmetic, neighbour")
     n, K = kappa.shape
-    rows = pattern.rows()
-    pair_k = pattern.pair_conductivity(kappa, form)               # (nnz, K)
-    wk = pattern.weight[:, None] * pair_k
-    dcoef = np.ascontiguousarray(np.stack(
-        [np.bincount(rows, weights=wk[:, k], minlength=n) for k in range(K)], axis=1))
-    bk = np.stack([np.bincount(rows, weights=wk[:, k] * pattern.offset, minlength=n)
-                   for k in range(K)], axis=1)
+    dcoef = np.empty((n, K))
+    bk = np.empty((n, K))
+    _pair_sums(pattern.indptr, pattern.col, pattern.weight, pattern.offset, kappa,
+               form == "arithmetic", dcoef, bk)
     art = None
     if diffusion > 0.0:
         La, ba = laplacian_matrix(pattern, np.full(pattern.nnz, diffusion),
@@ -234,7 +678,8 @@ def _precompute(pattern: ConductionPattern, kappa: FloatArray, form: str,
         off.eliminate_zeros()
         art = (off.indptr.astype(np.int64), off.indices.astype(np.int64), off.data.copy(), d,
                La.tocsr(), ba)
-    return {"pair_k": pair_k, "dcoef": dcoef, "bk": bk, "art": art, "matrices": None}
+    return {"pair_k": None, "dcoef": dcoef, "bk": bk, "art": art, "matrices": None,
+            "mean": None, "tiles": {}}
 
 
 class GalerkinOperator:
@@ -270,7 +715,8 @@ class GalerkinOperator:
     >>> from sssph.simulation import build_problem
     >>> prob = build_problem(load_case("paper-dirichlet", ["domain.resolution=12"]))
     >>> T = np.full((prob.operator.n, prob.operator.P), 0.0); T[:, 0] = 20.0
-    >>> bool(np.all(prob.operator.rhs(T)[:, 0] >= -1e-9))   # the hot edge only heats
+    >>> r = prob.operator.rhs(T)[:, 0]
+    >>> bool(np.all(r >= -1e-12 * np.abs(r).max()))   # the hot edge only heats
     True
     """
 
@@ -296,12 +742,20 @@ class GalerkinOperator:
 
         self.flux_source = None if flux_source is None else np.asarray(flux_source, np.float64)
         self._shared = _precompute(pattern, kappa, form, self.diffusion)
-        self._pair_k = self._shared["pair_k"]
         self._dcoef = self._shared["dcoef"]
         self._art = self._shared["art"]
         self._ws = np.ascontiguousarray(pattern.weight * pattern.sign)
         self._half = (0.5, 0.5) if form == "arithmetic" else (0.0, 1.0)
+        self._ones_n = np.ones(self.n)
         self._setup_coupling(coupling)
+
+    @property
+    def _pair_k(self) -> FloatArray:
+        """(nnz, K) pair conductivities κ_{k,p}, built on first use (not needed by the
+        compiled operator; 40 bytes per pair at K = 5)."""
+        if self._shared["pair_k"] is None:
+            self._shared["pair_k"] = self.pattern.pair_conductivity(self.kappa, self.form)
+        return self._shared["pair_k"]  # type: ignore[no-any-return]
 
     def _setup_coupling(self, coupling: ModeCoupling) -> None:
         self.coupling = coupling
@@ -318,9 +772,28 @@ class GalerkinOperator:
             source += self.flux_source[:, None] * un[None, :]
         if self._art is not None:
             source += self._art[5][:, None] * un[None, :]
-        self.source = source
-        self._Y = np.empty((self.n, self.P))
+        # boundary sources live near the walls: keep only the rows that have one
+        rows = np.flatnonzero(np.any(source != 0.0, axis=1))
+        self._srow = np.full(self.n, rows.size, np.int64)
+        self._srow[rows] = np.arange(rows.size)
+        self._sval = np.ascontiguousarray(np.vstack([source[rows], np.zeros((1, self.P))]))
+        self._source_rows = rows
+        self._source_cache: FloatArray | None = None
+        self._entries = _coupling_entries(coupling)
+        self._ones_p = np.ones(self.P)
+        self._inv_m: FloatArray | None = None
+        self._width = _LANES * (-(-2 * self.P // _LANES))
+        self._scratch: tuple[FloatArray, ...] | None = None
         self._Cdense_cache: FloatArray | None = None
+
+    @property
+    def source(self) -> FloatArray:
+        """(N, P) boundary and flux sources s [W/m^3] (dense view, built on first use)."""
+        if self._source_cache is None:
+            src = np.zeros((self.n, self.P))
+            src[self._source_rows] = self._sval[:-1]
+            self._source_cache = src
+        return self._source_cache
 
     @property
     def _Cdense(self) -> FloatArray:
@@ -334,28 +807,109 @@ class GalerkinOperator:
         not rebuilt."""
         new = object.__new__(GalerkinOperator)
         new.__dict__.update({k: v for k, v in self.__dict__.items()
-                             if k not in ("_Y", "_Cdense_cache", "source")})
+                             if k not in ("_scratch", "_Cdense_cache", "_source_cache",
+                                          "_sval", "_srow")})
         new._setup_coupling(coupling)
         return new
 
     # ------------------------------------------------------------------ application
-    def apply(self, T: FloatArray, out: FloatArray | None = None) -> FloatArray:
-        """Galerkin operator without sources, (GT)_{iβ} [W/m^3], for T of shape (N, P)."""
+    def tiles(self, size: int | None = None) -> tuple[int, NDArray[np.int64], NDArray[np.int64],
+                                                      NDArray[np.uint32]]:
+        """(size, halo_ptr, halo, local columns) of the tiled kernel: rows cut into tiles
+        of ``size`` consecutive particles (default for this P), each with its halo of
+        outside columns (shared between couplings of the same size)."""
+        size = _tile_size(self._width) if size is None else int(size)
+        cache = self._shared["tiles"]
+        if size not in cache:
+            cache[size] = _build_tiles(self.pattern.indptr, self.pattern.col, size)
+        return (size, *cache[size])
+
+    def _buffers(self) -> tuple[Any, ...]:
+        if self._scratch is None:
+            size, hp, _, _ = self.tiles()
+            counts = np.minimum(size, self.n - size * np.arange(hp.size - 1)) + np.diff(hp)
+            maxloc = int(counts.max()) if counts.size else 1
+            nth = numba.config.NUMBA_NUM_THREADS
+            W = self._width
+            K, Pp = self.kappa.shape[1], _LANES * (-(-self.P // _LANES))
+            slack = 2 * _LANES
+            self._scratch = (np.zeros((nth, maxloc * W + slack)),
+                             np.zeros((nth, size * W + slack)),
+                             np.zeros((nth, 4 * K * Pp + slack)), np.zeros((nth, 4 * Pp + slack)))
+        return self._scratch
+
+    def fused(self, T: FloatArray, out: FloatArray, *, cx: float = 0.0,
+              X: FloatArray | None = None, xs: FloatArray | None = None,
+              xp: FloatArray | None = None, gs: FloatArray | None = None,
+              gp: FloatArray | None = None, cs: float = 0.0) -> float:
+        r"""One pass of the operator with an epilogue, for the integrators:
+
+        .. math:: out_{iβ} = c_x\, x_i\, x_β\, X_{iβ} + g_i\, g_β\,((G T)_{iβ} + c_s s_{iβ}),
+
+        and returns :math:`\sum_{iβ} X_{iβ}\, out_{iβ}` (X defaults to T; the scalings
+        xs, gs (N,) and xp, gp (P,) default to 1). T, X and out are (N, ≥P) C arrays
+        (rows may be padded; only the first P columns are read and written).
+        Examples: ``rhs`` is cs = 1; ``time_derivative`` is cs = 1, g = 1/(ρc E[Ψ²]);
+        an explicit stage T + h f(U) is fused(U, out, cx=1, X=T, cs=1, gs=h/ρc, gp=1/E[Ψ²]).
+        """
+        n, P = self.n, self.P
+        X = T if X is None else X
+        xs = self._ones_n if xs is None else xs
+        gs = self._ones_n if gs is None else gs
+        xp = self._ones_p if xp is None else xp
+        gp = self._ones_p if gp is None else gp
+        for name, arr in (("T", T), ("out", out), ("X", X)):
+            if arr.ndim != 2 or arr.shape[0] != n or arr.shape[1] < P \
+                    or not arr.flags.c_contiguous or arr.dtype != np.float64:
+                raise ValueError(f"{name} must be a C-contiguous float64 array of shape "
+                                 f"({n}, >= {P}), got {arr.shape}")
+        if self.backend == "scipy" or self._art is not None:
+            Tv = T[:, :P]
+            if self.backend == "scipy":
+                g = self._apply_reference(np.ascontiguousarray(Tv))
+            else:
+                g = np.empty((n, P))
+                self._fused_compiled(T, g, 0.0, g, self._ones_n, self._ones_p, self._ones_n,
+                                     self._ones_p, 0.0)
+                ip, ix, val, d = self._art[:4]  # type: ignore[index]
+                _spmm_add(ip, ix, val, d, self.norms, np.ascontiguousarray(Tv), g)
+            if cs != 0.0:
+                g += cs * self.source
+            g *= gs[:, None] * gp[None, :]
+            if cx != 0.0:
+                g += cx * xs[:, None] * xp[None, :] * X[:, :P]
+            out[:, :P] = g
+            return float(np.sum(X[:, :P] * g))
+        return self._fused_compiled(T, out, cx, X, xs, xp, gs, gp, cs)
+
+    def _fused_compiled(self, T: FloatArray, out: FloatArray, cx: float, X: FloatArray,
+                        xs: FloatArray, xp: FloatArray, gs: FloatArray, gp: FloatArray,
+                        cs: float) -> float:
+        size, hp, halo, lcol = self.tiles()
+        Zs, As, Ks, Rs = self._buffers()
+        dg, dks, oi, ob, ov = self._entries
+        with numba.parallel_chunksize(1):
+            return float(_apply_tiles(size, self.pattern.indptr, lcol, self._ws, hp, halo,
+                                      self.kappa, self._dcoef, dg, dks, oi, ob, ov,
+                                      self._half[0], self._half[1], self.P, self._width, T, out,
+                                      float(cx), X, xs, xp, gs, gp, float(cs), self._srow,
+                                      self._sval, Zs, As, Ks, Rs))
+
+    def _check_state(self, T: FloatArray, out: FloatArray | None) -> tuple[FloatArray, FloatArray]:
         T = np.ascontiguousarray(T, dtype=np.float64)
         if T.shape != (self.n, self.P):
             raise ValueError(f"state has shape {T.shape}, expected ({self.n}, {self.P})")
         if out is None:
             out = np.empty_like(T)
+        return T, out
+
+    def apply(self, T: FloatArray, out: FloatArray | None = None) -> FloatArray:
+        """Galerkin operator without sources, (GT)_{iβ} [W/m^3], for T of shape (N, P)."""
+        T, out = self._check_state(T, out)
         if self.backend == "scipy":
             out[...] = self._apply_reference(T)
             return out
-        c = self.coupling
-        _apply_compiled(self.pattern.indptr, self.pattern.col, self._ws, self.kappa,
-                        self._dcoef, c.k, c.alpha, c.beta, c.value, self._half[0],
-                        self._half[1], T, self._Y, out)
-        if self._art is not None:
-            ip, ix, val, d = self._art[:4]
-            _spmm_add(ip, ix, val, d, self.norms, T, out)
+        self.fused(T, out)
         return out
 
     def _apply_reference(self, T: FloatArray) -> FloatArray:
@@ -368,14 +922,22 @@ class GalerkinOperator:
 
     def rhs(self, T: FloatArray, out: FloatArray | None = None) -> FloatArray:
         """Right-hand side G T + s [W/m^3]."""
-        out = self.apply(T, out)
-        out += self.source
+        T, out = self._check_state(T, out)
+        self.fused(T, out, cs=1.0)
         return out
+
+    @property
+    def inverse_mass(self) -> tuple[FloatArray, FloatArray]:
+        """(1/ρc (N,), 1/E[Ψ²] (P,)): the factors of M⁻¹ = 1/(ρc E[Ψ²])."""
+        if self._inv_m is None:
+            self._inv_m = 1.0 / self.rho_c
+        return self._inv_m, 1.0 / self.norms
 
     def time_derivative(self, T: FloatArray, out: FloatArray | None = None) -> FloatArray:
         """dT/dt = (G T + s) / (ρc E[Ψ²]) [K/s]."""
-        out = self.rhs(T, out)
-        out /= self.rho_c[:, None] * self.norms[None, :]
+        T, out = self._check_state(T, out)
+        gs, gp = self.inverse_mass
+        self.fused(T, out, cs=1.0, gs=gs, gp=gp)
         return out
 
     # ------------------------------------------------------------------ matrices
@@ -388,11 +950,18 @@ class GalerkinOperator:
 
     def mean_matrix(self) -> sp.csr_matrix:
         """The deterministic part acting on each mode (per unit E[Ψ²]): L_0 plus the
-        artificial diffusion, (N, N) [W/(m^3 K)]."""
-        L0 = self.matrices()[0]
-        if self._art is not None:
-            L0 = (L0 + self._art[4]).tocsr()
-        return L0
+        artificial diffusion, (N, N) [W/(m^3 K)] (built on first use, without the other
+        L_k)."""
+        if self._shared["mean"] is None:
+            if self._shared["matrices"] is not None:
+                L0 = self._shared["matrices"][0]
+            else:
+                L0 = laplacian_matrix(self.pattern, self.pattern.pair_conductivity(
+                    self.kappa[:, 0], self.form))[0]
+            if self._art is not None:
+                L0 = (L0 + self._art[4]).tocsr()
+            self._shared["mean"] = L0
+        return self._shared["mean"]  # type: ignore[no-any-return]
 
     def assembled(self) -> sp.csr_matrix:
         r"""The full (NP, NP) matrix of G in row-major order (index i P + β):
@@ -420,26 +989,18 @@ class GalerkinOperator:
         r"""Range of the pair Galerkin conductivities
         :math:`\kappa_{0,p} \mp r_{p+1} \|\kappa_{1:M,p}\|_2` (ERRATA.md)."""
         r = self.coupling.radius
-        k0 = self._pair_k[:, 0]
-        sig = np.sqrt(np.sum(self._pair_k[:, 1:] ** 2, axis=1)) if self._pair_k.shape[1] > 1 \
-            else np.zeros_like(k0)
-        rows = self.pattern.rows()
+        pat = self.pattern
+        arith = self.form == "arithmetic"
         if self.coupling.samples is not None:
             # a batch of deterministic samples: the extreme sampled pair conductivities
             xi = self.coupling.samples
-            full = np.column_stack([np.ones(xi.shape[0]), xi])
-            kp = self._pair_k @ full.T                                   # (nnz, S)
-            lo, hi = kp.min(axis=1), kp.max(axis=1)
+            full = np.ascontiguousarray(np.column_stack([np.ones(xi.shape[0]), xi]))
+            lo, hi = _pair_range_samples(pat.indptr, pat.col, self.kappa, arith, full)
             p = int(np.argmin(lo))
-            return WellPosedness(float(lo[p]), float(hi.max()), int(rows[p]) if rows.size else 0,
-                                 0.0, float(np.inf))
-        lo = k0 - r * sig
-        hi = k0 + r * sig
+            return WellPosedness(float(lo[p]), float(hi.max()), p, 0.0, float(np.inf))
+        lo, hi, fac = _pair_range(pat.indptr, pat.col, self.kappa, arith, float(r))
         p = int(np.argmin(lo))
-        with np.errstate(divide="ignore"):
-            factor = float(np.min(np.where(sig > 0, k0 / (r * sig + 1e-300), np.inf)))
-        return WellPosedness(float(lo[p]), float(hi.max()), int(rows[p]) if rows.size else 0,
-                             r, factor)
+        return WellPosedness(float(lo[p]), float(hi.max()), p, r, float(fac.min()))
 
     def max_conductivity(self) -> float:
         """Largest Galerkin pair conductivity plus the artificial diffusion's equivalent
