@@ -269,6 +269,43 @@ def _vscale(typingctx, w, v):  # type: ignore[no-untyped-def]
 
 
 @intrinsic
+def _vadd(typingctx, x, y):  # type: ignore[no-untyped-def]
+    """x + y, lane by lane."""
+    if not (x == _vec8 and y == _vec8):
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.fadd(args[0], args[1])
+    return _vec8(x, y), codegen
+
+
+@intrinsic
+def _vmul(typingctx, x, y):  # type: ignore[no-untyped-def]
+    """x * y, lane by lane."""
+    if not (x == _vec8 and y == _vec8):
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.fmul(args[0], args[1])
+    return _vec8(x, y), codegen
+
+
+@intrinsic
+def _vsum(typingctx, x):  # type: ignore[no-untyped-def]
+    """Sum of the eight lanes."""
+    if x != _vec8:
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        i32 = ir.IntType(32)
+        acc = builder.extract_element(args[0], ir.Constant(i32, 0))
+        for k in range(1, _LANES):
+            acc = builder.fadd(acc, builder.extract_element(args[0], ir.Constant(i32, k)))
+        return acc
+    return numba.types.float64(x), codegen
+
+
+@intrinsic
 def _vfmav(typingctx, acc, x, y):  # type: ignore[no-untyped-def]
     """acc + x * y, lane by lane."""
     if not (acc == _vec8 and x == _vec8 and y == _vec8):
