@@ -319,6 +319,22 @@ def _mode_scale(z, inv_norm, P, Pp):  # pragma: no cover - compiled
 
 
 # ----------------------------------------------------------------------------- preconditioner
+def _spectral_radius_dinv(A: sp.csr_matrix, dinv: FloatArray, iterations: int = 10) -> float:
+    """Estimate of ρ(D⁻¹A) for symmetric positive A: the larger of a few power-iteration
+    Rayleigh quotients (D-inner product) and 1, times 1.05, capped by Gershgorin."""
+    gersh = float(np.max(np.asarray(abs(A).sum(axis=1)).ravel() * np.abs(dinv)))
+    x = np.random.default_rng(0).standard_normal(A.shape[0])
+    lam = 1.0
+    for _ in range(iterations):
+        y = dinv * (A @ x)
+        lam = max(lam, float(x @ (A @ x)) / max(float(x @ (x / dinv)), 1e-300))
+        nrm = float(np.linalg.norm(y))
+        if nrm == 0.0:
+            break
+        x = y / nrm
+    return min(1.05 * lam, gersh) if gersh > 0 else 1.05 * lam
+
+
 class _AMGCycle:
     """One symmetric V-cycle of a smoothed-aggregation hierarchy (built by pyamg) for a
     block of right-hand sides: one weighted-Jacobi sweep before and after the coarse
@@ -330,9 +346,11 @@ class _AMGCycle:
     def __init__(self, A: sp.csr_matrix, Pp: int, scale: FloatArray,
                  fine: tuple[Any, ...] | None = None, **options: Any) -> None:
         import pyamg  # type: ignore[import-not-found]
-        from pyamg.util.linalg import approximate_spectral_radius
 
-        kw = {"symmetry": "symmetric", "max_coarse": 400, "keep": False}
+        # 'local' (Gershgorin) weights for the prolongation smoother: no eigenvalue
+        # estimate of the 10^6 x 10^6 fine matrix (which would dominate the setup)
+        kw = {"symmetry": "symmetric", "max_coarse": 400, "keep": False,
+              "smooth": ("jacobi", {"omega": 4.0 / 3.0, "weighting": "local"})}
         kw.update(options)
         ml = pyamg.smoothed_aggregation_solver(A, **kw)
         self.levels = []
@@ -340,7 +358,7 @@ class _AMGCycle:
             Al = sp.csr_matrix(lev.A)
             Al.sort_indices()
             dinv = 1.0 / Al.diagonal()
-            rho = approximate_spectral_radius(sp.diags(dinv) @ Al)
+            rho = _spectral_radius_dinv(Al, dinv)
             entry: dict[str, Any] = {"A": self._arrays(Al), "dw": 4.0 / (3.0 * rho) * dinv,
                                      "n": Al.shape[0]}
             if hasattr(lev, "P"):
@@ -352,7 +370,9 @@ class _AMGCycle:
                 entry["R"] = self._arrays(R)
             self.levels.append(entry)
         coarse = ml.levels[-1].A.toarray()
-        self.coarse = sla.cho_factor(0.5 * (coarse + coarse.T))
+        # coarsest level: the inverse itself (at most a few hundred rows), one GEMM per use
+        self.coarse_inv = sla.cho_solve(sla.cho_factor(0.5 * (coarse + coarse.T)),
+                                        np.eye(coarse.shape[0]))
         self.Pp = Pp
         self.scale = np.ascontiguousarray(scale, np.float64)
         self.fine = fine
@@ -399,7 +419,7 @@ class _AMGCycle:
         """x = V-cycle(b) from ``level`` down (flat (n_l Pp) arrays; x is overwritten)."""
         e, w, Pp = self.levels[level], self.work[level], self.Pp
         if level == len(self.levels) - 1:
-            x[:] = sla.cho_solve(self.coarse, b.reshape(-1, Pp), check_finite=False).ravel()
+            np.matmul(self.coarse_inv, b.reshape(-1, Pp), out=x.reshape(-1, Pp))
             return
         Ai, Aj, Ad = e["A"]
         _scale_rows(e["dw"], b, x, Pp)                                  # x = ω D⁻¹ b
