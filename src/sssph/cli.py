@@ -99,6 +99,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / case.name
     if out.exists() and not out.is_dir():
         raise SssphError(f"--out {out}: exists and is not a directory")
+    from .memory import estimate_memory, format_bytes, peak_rss
+    if not args.quiet:
+        print(f"{case.name}: memory estimate {format_bytes(estimate_memory(case).total)}")
     result = run(case, progress=not args.quiet and sys.stderr.isatty())
     paths = result.write(str(out))
     if not args.quiet:
@@ -113,6 +116,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"  t = {t:g} s: mean T in [{float(mean.min()):.3f}, {float(mean.max()):.3f}] °C, "
               f"max std {float(std.max()):.4f} °C")
         print(f"  wrote {len(paths)} file(s) to {out}{os.sep}")
+        print(f"  peak memory {format_bytes(peak_rss())}")
     return 0
 
 

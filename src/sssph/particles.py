@@ -34,7 +34,8 @@ from numpy.typing import NDArray
 
 from .case import SIDES, BoundarySet
 
-__all__ = ["Particles", "GhostLayer", "lattice", "mirror_ghosts", "morton_order"]
+__all__ = ["Particles", "GhostLayer", "lattice", "mirror_ghosts", "morton_order",
+           "hilbert_order", "ORDERINGS"]
 
 
 @dataclass(frozen=True)
@@ -114,13 +115,14 @@ class GhostLayer:
 
 
 def lattice(size: tuple[float, float], resolution: int,
-            smoothing_ratio: float = 1.3) -> Particles:
+            smoothing_ratio: float = 1.3, order: str = "morton") -> Particles:
     """Cell-centred lattice on [-Lx/2, Lx/2] x [-Ly/2, Ly/2].
 
     dx = Lx / resolution; the number of rows is ny = round(Ly / dx) and dy = Ly / ny,
     so the particles tile the rectangle exactly; h = smoothing_ratio * max(dx, dy).
     Particles are ordered along a Morton (Z-order) curve so that neighbours are near
-    in memory.
+    in memory (``order``: any of :data:`ORDERINGS`; the operator's tiles of consecutive
+    particles then need the fewest outside neighbours, ``benchmarks/bench_operator.py``).
     """
     lx, ly = float(size[0]), float(size[1])
     nx = int(resolution)
@@ -133,21 +135,74 @@ def lattice(size: tuple[float, float], resolution: int,
     pos = np.column_stack([xx.ravel(), yy.ravel()])
     vol = np.full(pos.shape[0], dx * dy)
     p = Particles(pos, vol, smoothing_ratio * max(dx, dy), (dx, dy))
-    return p.reordered(morton_order(pos))
+    return p.reordered(_ordering(pos, order))
+
+
+def _quantize(positions: NDArray[np.float64], bits: int) -> NDArray[np.uint64]:
+    pos = np.asarray(positions, dtype=np.float64)
+    lo = pos.min(axis=0)
+    span = np.maximum(pos.max(axis=0) - lo, 1e-300)
+    return np.floor((pos - lo) / span * (2**bits - 1)).astype(np.uint64)
+
+
+def hilbert_order(positions: NDArray[np.float64], bits: int = 16) -> NDArray[np.intp]:
+    """Permutation that sorts 2-D points along a Hilbert curve (consecutive points are
+    always adjacent cells, unlike Morton's jumps); other dimensions fall back to
+    :func:`morton_order`.
+
+    >>> g = np.array([[x, y] for x in range(4) for y in range(4)], float)
+    >>> o = hilbert_order(g, bits=2)
+    >>> bool(np.all(np.abs(np.diff(g[o], axis=0)).sum(axis=1) == 1))   # unit steps
+    True
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 2 or pos.shape[0] == 0:
+        return morton_order(pos, bits)
+    q = _quantize(pos, bits).astype(np.int64)
+    x, y = q[:, 0].copy(), q[:, 1].copy()
+    n = np.int64(1) << bits
+    d = np.zeros(pos.shape[0], np.int64)
+    s = n >> 1
+    while s > 0:
+        rx = (x & s) > 0
+        ry = (y & s) > 0
+        d += s * s * ((3 * rx.astype(np.int64)) ^ ry.astype(np.int64))
+        flip = ~ry & rx
+        x = np.where(flip, n - 1 - x, x)
+        y = np.where(flip, n - 1 - y, y)
+        swap = ~ry
+        x, y = np.where(swap, y, x), np.where(swap, x, y)
+        s >>= 1
+    return np.argsort(d, kind="stable")
 
 
 def morton_order(positions: NDArray[np.float64], bits: int = 16) -> NDArray[np.intp]:
     """Permutation that sorts points along a Morton (Z-order) space-filling curve."""
     pos = np.asarray(positions, dtype=np.float64)
-    lo = pos.min(axis=0)
-    span = np.maximum(pos.max(axis=0) - lo, 1e-300)
-    q = np.floor((pos - lo) / span * (2**bits - 1)).astype(np.uint64)
+    q = _quantize(pos, bits)
     code = np.zeros(pos.shape[0], dtype=np.uint64)
     d = pos.shape[1]
     for b in range(bits):
         for a in range(d):
             code |= ((q[:, a] >> np.uint64(b)) & np.uint64(1)) << np.uint64(d * b + a)
     return np.argsort(code, kind="stable")
+
+
+#: Particle orderings by name (``lattice(order=...)``): space-filling curves, the plain
+#: row-major lattice order, and a random permutation (a worst case, for benchmarks).
+ORDERINGS = ("morton", "hilbert", "lattice", "random")
+
+
+def _ordering(positions: NDArray[np.float64], order: str) -> NDArray[np.intp]:
+    if order == "morton":
+        return morton_order(positions)
+    if order == "hilbert":
+        return hilbert_order(positions)
+    if order == "lattice":
+        return np.arange(positions.shape[0])
+    if order == "random":
+        return np.random.default_rng(0).permutation(positions.shape[0])
+    raise ValueError(f"unknown particle order {order!r}; allowed: {', '.join(ORDERINGS)}")
 
 
 _AXIS = {"left": (0, -1.0), "right": (0, 1.0), "bottom": (1, -1.0), "top": (1, 1.0)}

@@ -238,6 +238,8 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
         from .sampling import run_sampling
         return run_sampling(case, progress=progress)
     wall0 = _time.perf_counter()
+    from .memory import estimate_memory, peak_rss
+    memory_estimate = estimate_memory(case).total
     problem = build_problem(case)
     check_well_posed(problem)
     dt = time_step(problem)
@@ -300,6 +302,8 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
     timings["postprocess"] = _time.perf_counter() - t0
     timings["total"] = _time.perf_counter() - wall0
     attrs["wall_time_s"] = timings["total"]
+    attrs["memory_estimate_bytes"] = memory_estimate
+    attrs["peak_rss_bytes"] = peak_rss()
     ds = build_dataset(case=case, positions=problem.particles.positions,
                        volumes=problem.particles.volumes, times=out.times,
                        coefficients=out.snapshots, multi_index=problem.multi_index,

@@ -1,0 +1,206 @@
+"""Benchmark: one application of the Galerkin operator against this machine's memory floor.
+
+For the paper's Dirichlet plate at N = 10^4, 10^5, 10^6 particles (resolution 100, 316,
+1000) and P = 1, 5, 15, 35 (M = 4 KL terms, chaos order 0..3), on 1 and 2 threads:
+
+- ``compiled``: :meth:`GalerkinOperator.apply` (the tiled kernel), median and best of
+  the repeats; ``two-pass``: the first fused kernel (kept as ``_apply_two_pass``);
+  ``scipy``: the reference Σ_k (L_k T) C_kᵀ (N <= 10^5);
+- minimal bytes (the issue's count: CSR pattern with int32 columns and int64 row
+  pointers, pair weights, per-particle mode conductivities, T read once, result written
+  once) and the floor = minimal bytes / triad bandwidth measured in this run on the same
+  number of threads; the ratio time / floor; useful multiply-adds per second.
+- the numba compile time of the operator kernels (fresh cache directory, in a
+  subprocess) separately from the run time, and the time to load them from the cache;
+- the particle order (Morton, Hilbert, row-major lattice, random permutation) at 10^5,
+  P = 15: the tiles' halo (outside neighbours per particle) and the time.
+
+Usage:  PYTHONPATH=src python benchmarks/bench_operator.py [--res 100 316 1000]
+        [--orders 0 1 2 3] [--threads 1 2] [--repeats 9] [--no-compile] [--no-order]
+Writes benchmarks/out/bench_operator.json and prints tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import _common as C
+import numba
+import numpy as np
+
+from sssph.case import load_case
+from sssph.conduction import build_pattern
+from sssph.galerkin import GalerkinOperator, ModeCoupling, _apply_two_pass, deterministic_coupling
+from sssph.particles import ORDERINGS, lattice, mirror_ghosts
+from sssph.simulation import build_problem
+
+
+def minimal_bytes(op: GalerkinOperator) -> int:
+    n, nnz, K, P = op.n, op.pattern.nnz, op.kappa.shape[1], op.P
+    return 8 * (n + 1) + 4 * nnz + 8 * nnz + 8 * n * K + 2 * 8 * n * P
+
+
+def kernel_bytes(op: GalerkinOperator) -> int:
+    """Bytes the tiled kernel streams: row pointers, local columns (uint32), signed
+    weights, halo lists, κ and d (N x K each), T once, out written (+ its write-allocate
+    read), boundary-source rows."""
+    n, nnz, K, P = op.n, op.pattern.nnz, op.kappa.shape[1], op.P
+    nh = int(op.tiles()[1][-1])
+    return (8 * (n + 1) + 4 * nnz + 8 * nnz + 8 * nh + 2 * 8 * n * K + 3 * 8 * n * P
+            + 8 * n + op._sval.nbytes)
+
+
+def two_pass(op: GalerkinOperator):  # type: ignore[no-untyped-def]
+    c = op.coupling
+    Y = np.empty((op.n, op.P))
+    out = np.empty((op.n, op.P))
+    k, a, b = (np.asarray(x, np.int64) for x in (c.k, c.alpha, c.beta))
+
+    def run(T: np.ndarray) -> None:
+        _apply_two_pass(op.pattern.indptr, op.pattern.col, op._ws, op.kappa, op._dcoef,
+                        k, a, b, c.value, op._half[0], op._half[1], T, Y, out)
+    return run
+
+
+def problem(res: int, order: int) -> GalerkinOperator:
+    ov = [f"domain.resolution={res}", f"chaos.order={order}"]
+    return build_problem(load_case("paper-dirichlet", ov)).operator
+
+
+def ordered_operator(res: int, order_name: str, template: GalerkinOperator) -> GalerkinOperator:
+    """The P = 15 operator on a lattice in another particle order (the KL terms and the
+    boundary maps follow the particles)."""
+    from sssph.randomfield.kl import compute_kl
+
+    case = load_case("paper-dirichlet", [f"domain.resolution={res}"])
+    d = case.domain
+    p = lattice(d.size, d.resolution, d.smoothing_ratio, order=order_name)
+    g = mirror_ghosts(p, d.size, case.boundary, depth=2 * p.h * (1 + 1e-9))
+    pat = build_pattern(p, g)
+    kl = compute_kl(case.conductivity, p.positions, p.volumes, d.size)
+    kappa = np.column_stack([np.full(p.n, case.material.conductivity), kl.terms])
+    return GalerkinOperator(pat, kappa, template.coupling, template.rho_c[0], p.volumes)
+
+
+def compile_times() -> dict[str, float]:
+    """Cold compile and warm cache load of the operator, in fresh interpreters."""
+    code = ("import time, numpy as np\n"
+            "t0 = time.perf_counter()\n"
+            "from sssph.case import load_case\n"
+            "from sssph.simulation import build_problem\n"
+            "op = build_problem(load_case('paper-dirichlet', ['domain.resolution=20']))"
+            ".operator\n"
+            "T = np.zeros((op.n, op.P)); out = np.empty_like(T)\n"
+            "t1 = time.perf_counter(); op.apply(T, out); t2 = time.perf_counter()\n"
+            "op.apply(T, out); t3 = time.perf_counter()\n"
+            "print(t1 - t0, t2 - t1, t3 - t2)\n")
+    res: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for label in ("cold", "warm"):
+            out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                 text=True, check=True).stdout.split()
+            setup, first, second = (float(x) for x in out)
+            res[f"{label}_setup_s"] = setup
+            res[f"{label}_first_apply_s"] = first
+            res[f"{label}_second_apply_s"] = second
+    res["compile_s"] = res["cold_first_apply_s"] - res["cold_second_apply_s"]
+    res["cache_load_s"] = res["warm_first_apply_s"] - res["warm_second_apply_s"]
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--res", type=int, nargs="+", default=[100, 316, 1000])
+    ap.add_argument("--orders", type=int, nargs="+", default=[0, 1, 2, 3])
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--scipy-max", type=int, default=120_000)
+    ap.add_argument("--no-compile", action="store_true")
+    ap.add_argument("--no-order", action="store_true")
+    a = ap.parse_args()
+
+    bw = {t: C.bandwidth(t) for t in a.threads}
+    print("bandwidth (triad, best of 10) GB/s: "
+          + ", ".join(f"{t} thread(s) {bw[t]['triad']:.1f}" for t in a.threads), flush=True)
+    rows = []
+    rng = np.random.default_rng(0)
+    for res in a.res:
+        for order in a.orders:
+            op = problem(res, order)
+            T = rng.standard_normal((op.n, op.P))
+            out = np.empty_like(T)
+            mb, kb = minimal_bytes(op), kernel_bytes(op)
+            tp = two_pass(op)
+            sc = None
+            if op.n <= a.scipy_max:
+                op.matrices()
+                sc = C.stats(C.repeat(lambda: op._apply_reference(T), 3))["median"]
+            for t in a.threads:
+                numba.set_num_threads(t)
+                comp = C.stats(C.repeat(lambda: op.apply(T, out), a.repeats))
+                old = C.stats(C.repeat(lambda: tp(T), max(3, a.repeats // 2)))
+                floor = mb / (bw[t]["triad"] * 1e9)
+                r = {"res": res, "N": op.n, "P": op.P, "K": op.kappa.shape[1],
+                     "nnz": op.pattern.nnz, "threads": t, "minimal_MB": mb / 1e6,
+                     "kernel_MB": kb / 1e6, "bandwidth_GBs": bw[t]["triad"],
+                     "floor_ms": 1e3 * floor, "compiled_ms": 1e3 * comp["median"],
+                     "compiled_min_ms": 1e3 * comp["min"], "ratio": comp["median"] / floor,
+                     "ratio_min": comp["min"] / floor, "two_pass_ms": 1e3 * old["median"],
+                     "scipy_ms": 1e3 * sc if sc is not None else float("nan"),
+                     "gfma": op.flops_per_apply() / comp["median"] / 1e9,
+                     "halo_per_particle": float(op.tiles()[1][-1] / op.n),
+                     "tile": op.tiles()[0]}
+                rows.append(r)
+                print(f"N {op.n:8d} P {op.P:2d} threads {t}: compiled {r['compiled_ms']:8.2f} ms"
+                      f" (best {r['compiled_min_ms']:.2f}), floor {r['floor_ms']:.2f} ms, "
+                      f"x{r['ratio']:.1f}; two-pass {r['two_pass_ms']:.2f}; scipy "
+                      f"{r['scipy_ms']:.1f}", flush=True)
+            numba.set_num_threads(max(a.threads))
+            del op
+    bw_end = {t: C.bandwidth(t) for t in a.threads}
+    cols = [("N", "N", "d"), ("P", "P", "d"), ("threads", "thr", "d"),
+            ("minimal_MB", "min. MB", ".1f"), ("floor_ms", "floor ms", ".2f"),
+            ("compiled_ms", "compiled ms", ".2f"), ("compiled_min_ms", "best ms", ".2f"),
+            ("ratio", "÷ floor", ".1f"), ("two_pass_ms", "two-pass ms", ".2f"),
+            ("scipy_ms", "scipy ms", ".1f"), ("gfma", "GFMA/s", ".2f")]
+    print()
+    print(C.table(rows, cols))
+
+    orders = []
+    if not a.no_order and 316 in a.res or (not a.no_order and a.res == [316]):
+        tmpl = problem(316, 2)
+        T = rng.standard_normal((tmpl.n, tmpl.P))
+        out = np.empty_like(T)
+        for name in ORDERINGS:
+            op = ordered_operator(316, name, tmpl)
+            for t in a.threads:
+                numba.set_num_threads(t)
+                s = C.stats(C.repeat(lambda: op.apply(T, out), max(3, a.repeats // 2)))
+                orders.append({"order": name, "threads": t, "ms": 1e3 * s["median"],
+                               "min_ms": 1e3 * s["min"],
+                               "halo_per_particle": float(op.tiles()[1][-1] / op.n)})
+            del op
+        print()
+        print(C.table(orders, [("order", "particle order", ""), ("threads", "thr", "d"),
+                               ("halo_per_particle", "halo / N", ".3f"),
+                               ("ms", "apply ms", ".2f"), ("min_ms", "best ms", ".2f")]))
+    comp_t = {} if a.no_compile else compile_times()
+    if comp_t:
+        print(f"\nnumba compile of the operator (cold cache): {comp_t['compile_s']:.1f} s; "
+              f"load from cache: {comp_t['cache_load_s']:.2f} s")
+    path = C.write_json("bench_operator", {"bandwidth_start": bw, "bandwidth_end": bw_end,
+                                           "rows": rows, "orders": orders,
+                                           "compile": comp_t})
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    t0 = time.perf_counter()
+    main()
+    print(f"({time.perf_counter() - t0:.0f} s)")
