@@ -360,147 +360,178 @@ def _build_tiles(indptr, col, size):  # pragma: no cover - compiled
     return halo_ptr, halo, lcol
 
 
-@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
-def _offdiag4(zk, z0, z1, z2, z3, R, r0, r1, r2, r3, oi, ob, ov):  # pragma: no cover
-    """R[r_q + β] += Σ_e v_e zk[z_q + i_e] for four rows q, over the off-diagonal
-    coupling entries (sorted by output β)."""
-    if ov.size == 0:
-        return
-    y0 = 0.0; y1 = 0.0; y2 = 0.0; y3 = 0.0                     # noqa: E702
-    prev = _U(ob[0])
-    for e in range(_U(0), _U(ov.size)):
-        b = _U(ob[e])
-        if b != prev:
-            R[r0 + prev] += y0; R[r1 + prev] += y1; R[r2 + prev] += y2; R[r3 + prev] += y3  # noqa: E702,E501
-            y0 = 0.0; y1 = 0.0; y2 = 0.0; y3 = 0.0             # noqa: E702
-            prev = b
-        v = ov[e]
-        q = _U(oi[e])
-        y0 += v * zk[z0 + q]
-        y1 += v * zk[z1 + q]
-        y2 += v * zk[z2 + q]
-        y3 += v * zk[z3 + q]
-    R[r0 + prev] += y0; R[r1 + prev] += y1; R[r2 + prev] += y2; R[r3 + prev] += y3  # noqa: E702
+@intrinsic
+def _transpose8(typingctx, src, soff, sstride, dst, doff, dstride):  # type: ignore[no-untyped-def]
+    """dst[doff + c dstride + r] = src[soff + r sstride + c] for r, c < 8: an 8 x 8 block
+    transposed in registers (three rounds of shuffles)."""
+    if not (_flat_f64(src) and _flat_f64(dst)):
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        s, so, ss, d, do, ds = args
+        i64 = ir.IntType(64)
+        so, ss, do, ds = (builder.zext(v, i64) if v.type.width < 64 else v
+                          for v in (so, ss, do, ds))
+        rows = [builder.load(_vec_ptr(context, builder, signature.args[0], s,
+                                      builder.add(so, builder.mul(ss, ir.Constant(i64, r)))),
+                             align=8) for r in range(_LANES)]
+
+        def shuf(x: Any, y: Any, mask: list[int]) -> Any:
+            return builder.shuffle_vector(x, y, ir.Constant(ir.VectorType(ir.IntType(32), 8),
+                                                            mask))
+        lo1, hi1 = [0, 8, 2, 10, 4, 12, 6, 14], [1, 9, 3, 11, 5, 13, 7, 15]
+        t = []
+        for r in range(0, 8, 2):
+            t += [shuf(rows[r], rows[r + 1], lo1), shuf(rows[r], rows[r + 1], hi1)]
+        lo2, hi2 = [0, 1, 8, 9, 4, 5, 12, 13], [2, 3, 10, 11, 6, 7, 14, 15]
+        u = [shuf(t[0], t[2], lo2), shuf(t[0], t[2], hi2), shuf(t[1], t[3], lo2),
+             shuf(t[1], t[3], hi2), shuf(t[4], t[6], lo2), shuf(t[4], t[6], hi2),
+             shuf(t[5], t[7], lo2), shuf(t[5], t[7], hi2)]
+        lo3, hi3 = [0, 1, 2, 3, 8, 9, 10, 11], [4, 5, 6, 7, 12, 13, 14, 15]
+        cols = [shuf(u[0], u[4], lo3), shuf(u[2], u[6], lo3), shuf(u[1], u[5], lo3),
+                shuf(u[3], u[7], lo3), shuf(u[0], u[4], hi3), shuf(u[2], u[6], hi3),
+                shuf(u[1], u[5], hi3), shuf(u[3], u[7], hi3)]
+        for c in range(_LANES):
+            off = builder.add(do, builder.mul(ds, ir.Constant(i64, c)))
+            builder.store(cols[c], _vec_ptr(context, builder, signature.args[3], d, off),
+                          align=8)
+        return context.get_dummy_value()
+    return numba.types.void(src, soff, sstride, dst, doff, dstride), codegen
 
 
 @numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
-def _offdiag1(zk, z0, R, r0, oi, ob, ov):  # pragma: no cover - compiled
-    """:func:`_offdiag4` for one row."""
-    if ov.size == 0:
-        return
-    y0 = 0.0
-    prev = _U(ob[0])
-    for e in range(_U(0), _U(ov.size)):
-        b = _U(ob[e])
-        if b != prev:
-            R[r0 + prev] += y0
-            y0 = 0.0
-            prev = b
-        y0 += ov[e] * zk[z0 + _U(oi[e])]
-    R[r0 + prev] += y0
-
-
-@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
-def _ky_row(kg, Zf, zrow, zk, zo, R, ro, dg, dks, K, Pp):  # pragma: no cover - compiled
-    """For one particle with T in Zf[zrow:]: zk[zo + k Pp + a] = κ_k T_a and the diagonal
-    part of Y = K T, R[ro + β] = Σ_k κ_k c_kββ T_β (8 lanes at a time)."""
+def _epilogue_row(i, ro, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf, Af, Xf, ldx, outf, ldo,
+                  R):  # pragma: no cover - compiled
+    """out_i = cx xs_i xp X_i + gs_i gp (O_i + cs S_i) for one row (O in Af[ro:]), eight
+    lanes at a time where the row's X is readable (the tail of a row that ends before Pp
+    is stored lane by lane); returns X_i · out_i."""
+    ax = cx * xs[i]
+    ag = gs[i]
+    so = _U(srow[i]) * Pp
+    xo = i * ldx
+    oo = i * ldo
+    if xo + Pp > _U(Xf.size):
+        local = 0.0
+        for b in range(_U(0), P):
+            x1 = Xf[xo + b]
+            res1 = ax * xp[b] * x1 + ag * gp[b] * (Af[ro + b] + cs * svf[so + b])
+            outf[oo + b] = res1
+            local += x1 * res1
+        return local
+    dv = _vzero()
     for c in range(_U(0), Pp, _U(_LANES)):
-        t = _vload(Zf, zrow + c)
-        acc = _vzero()
-        for k in range(_U(0), K):
-            _vstore(zk, zo + k * Pp + c, _vscale(kg[k], t))
-        for q in range(_U(0), _U(dks.size)):
-            k = _U(dks[q])
-            acc = _vfmav(acc, _vscale(kg[k], _vload(dg, k * Pp + c)), t)
-        _vstore(R, ro + c, acc)
-
-
-@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
-def _kz_row(ki, a_half, dkk, Af, arow, Zf, zrow, P, b_half, zk, zo, R, ro, dg, dks, K,
-            Pp):  # pragma: no cover - compiled
-    """Epilogue of one row: zk[zo + k Pp + a] = ½κ_k A_a − d_k T_a and the diagonal part
-    R[ro + β] = b_half B_β + Σ_k c_kββ zk_kβ (A in Af[arow:], B in Af[arow + P:])."""
-    for c in range(_U(0), Pp, _U(_LANES)):
-        a = _vload(Af, arow + c)
-        t = _vload(Zf, zrow + c)
-        acc = _vscale(b_half, _vload(Af, arow + P + c))
-        for k in range(_U(0), K):
-            _vstore(zk, zo + k * Pp + c, _vfma(_vscale(a_half * ki[k], a), -dkk[k], t))
-        for q in range(_U(0), _U(dks.size)):
-            k = _U(dks[q])
-            acc = _vfmav(acc, _vload(dg, k * Pp + c), _vload(zk, zo + k * Pp + c))
-        _vstore(R, ro + c, acc)
+        x = _vload(Xf, xo + c)
+        val = _vfma(_vload(Af, ro + c), cs, _vload(svf, so + c))
+        res = _vfmav(_vmul(_vscale(ax, _vload(xp, c)), x), _vscale(ag, _vload(gp, c)), val)
+        dv = _vfmav(dv, x, res)
+        if c + _U(_LANES) <= ldo:
+            _vstore(outf, oo + c, res)
+        else:
+            _vstore(R, _U(0), res)
+            for q in range(_U(0), P - c):
+                outf[oo + c + q] = R[q]
+    return _vsum(dv)
 
 
 @numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
-def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, dcoef, dg, dks, oi, ob, ov,
-                 a_half, b_half, P_, W_, T, out, cx, X, xs, xp, gs, gp, cs, srow, sval,
-                 Zs, As, Ks, Rs):  # pragma: no cover - compiled
+def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb, ev,
+                 a_half, b_half, P_, W_, Tf, ldt, outf, ldo, cx, Xf, ldx, xs, xp, gs, gp, cs,
+                 srow, svf, Zs, As, Ts, Ks, Ys, Os, Rs):  # pragma: no cover - compiled
     r"""The fused Galerkin operator, tile by tile (module docstring), with an epilogue:
 
     out = cx·xs_i·xp_β·X_iβ + gs_i·gp_β·((G T)_iβ + cs·S_iβ); returns Σ X ⊙ out.
 
-    Per tile of ``size`` consecutive particles: (1) copy T and compute Y = K T for the
-    tile and its halo into a local buffer Z (rows of W lanes: T in 0..P-1, Y in
-    P..2P-1); (2) for every row accumulate Σ_p w_p s_p Z_{j_p} over its pairs with
-    8-lane fused multiply-adds; (3) form ½ K_i A_i + ½ B_i − D_i T_i and the epilogue.
-    The chaos contractions K v = Σ_k κ_k C_kᵀ v are split into the diagonal entries
-    (``dg`` (K, Pp) flat; ``dks`` the terms that have any), done 8 lanes at a time, and
-    the off-diagonal entries (``oi`` = k Pp + α, ``ob`` = β sorted, ``ov``), done four
-    particles at a time.
+    Per tile of ``size`` consecutive particles (rows), with its halo:
+    (1) copy the T rows into a local buffer Z (rows of W = 2 Pp lanes, Pp = P rounded up
+    to 8: T in lanes 0..P-1, Y = K T in lanes Pp..Pp+P-1) and κ, d into column tables;
+    transpose T (8 x 8 blocks) so that the chaos contraction Y_β = Σ_e c_e κ_k T_α runs
+    over eight particles per vector; transpose Y back into Z;
+    (2) for every row, Σ_p w_p s_p Z_{j_p} with 8-lane fused multiply-adds (A, B);
+    (3) transpose A, B and form ½ K_i A_i + ½ B_i − D_i T_i eight particles at a time,
+    transpose back and write the epilogue row by row.
+    Coupling entries (k, α, β, c) are sorted by β (``ek, ea, eb, ev``), every β < P
+    present. T, out and X are flat C arrays with row strides ldt, ldo, ldx >= P; ``kdt``
+    is (2K, N): κᵀ over dᵀ; xp, gp and the source rows ``svf`` are padded to Pp lanes
+    with zeros.
     """
-    n = _U(T.shape[0])
+    n = _U(kdt.shape[1])
     P = _U(P_)
     W = _U(W_)
     K = _U(kappa.shape[1])
-    Pp = _U(_LANES) * ((P + _U(_LANES - 1)) // _U(_LANES))
-    KP = K * Pp
+    Pp = W // _U(2)
+    L8 = _U(Ts.shape[1]) // Pp                   # column stride of the local-row tables
+    S8 = _U(Os.shape[1]) // Pp                   # column stride of the tile-row tables
+    eight = _U(_LANES)
     bs = _U(size)
     nblk = halo_ptr.size - 1
     four = _U(4)
+    ne = _U(ev.size)
     dot = 0.0
     for blk_ in numba.prange(nblk):
         blk = _U(blk_)
         tid = numba.get_thread_id()
         Zf = Zs[tid]
         Af = As[tid]
-        zk = Ks[tid]
-        R = Rs[tid]
+        Tt = Ts[tid]
+        Kt = Ks[tid]
+        Yt = Ys[tid]
+        Ot = Os[tid]
         b0 = blk * bs
         b1 = min(n, b0 + bs)
         nb = b1 - b0
         h0 = _U(halo_ptr[blk])
         nloc = nb + _U(halo_ptr[blk + _U(1)]) - h0
-        # (1) T and Y = K T of the tile and its halo in Z
-        l = _U(0)
-        while l < nloc:
-            m = min(four, nloc - l)
-            for r in range(_U(0), m):
-                g = b0 + l + r if l + r < nb else _U(halo[h0 + l + r - nb])
-                t = T[g]
-                zrow = (l + r) * W
-                for a in range(_U(0), P):
-                    Zf[zrow + a] = t[a]
-                _ky_row(kappa[g], Zf, zrow, zk, r * KP, R, r * Pp, dg, dks, K, Pp)
-            if m == four:
-                _offdiag4(zk, _U(0), KP, _U(2) * KP, _U(3) * KP, R, _U(0), Pp, _U(2) * Pp,
-                          _U(3) * Pp, oi, ob, ov)
+        n8 = eight * ((nloc + eight - _U(1)) // eight)
+        nb8 = eight * ((nb + eight - _U(1)) // eight)
+        # (1) T rows into Z; κ (all local rows) and d (the tile's rows) as columns
+        for l in range(_U(0), nloc):
+            g = b0 + l if l < nb else _U(halo[h0 + l - nb])
+            src = g * _U(ldt)
+            zrow = l * W
+            if src + Pp <= _U(Tf.size):
+                for c in range(_U(0), Pp, eight):
+                    _vstore(Zf, zrow + c, _vload(Tf, src + c))
             else:
-                for r in range(_U(0), m):
-                    _offdiag1(zk, r * KP, R, r * Pp, oi, ob, ov)
-            for r in range(_U(0), m):
-                zrow = (l + r) * W + P
-                ro = r * Pp
-                for b in range(_U(0), P):
-                    Zf[zrow + b] = R[ro + b]
-            l += m
-        # (2) pair sums A (lanes 0..P-1) and B (lanes P..2P-1), 8 lanes at a time
+                for a in range(_U(0), P):
+                    Zf[zrow + a] = Tf[src + a]
+            if l >= nb:
+                for k in range(_U(0), K):
+                    Kt[k * L8 + l] = kdt[k, g]
+        for k in range(_U(0), K + K):
+            row = kdt[k]
+            c = _U(0)
+            while c + eight <= nb:
+                _vstore(Kt, k * L8 + c, _vload(row, b0 + c))
+                c += eight
+            while c < nb:
+                Kt[k * L8 + c] = row[b0 + c]
+                c += _U(1)
+        for r0 in range(_U(0), n8, eight):
+            for c0 in range(_U(0), Pp, eight):
+                _transpose8(Zf, r0 * W + c0, W, Tt, c0 * L8 + r0, L8)
+        # Y_β = Σ_e c_e κ_k T_α, eight particles per vector
+        for ch in range(_U(0), n8, eight):
+            acc = _vzero()
+            prev = _U(eb[0])
+            for e in range(_U(0), ne):
+                b = _U(eb[e])
+                if b != prev:
+                    _vstore(Yt, prev * L8 + ch, acc)
+                    acc = _vzero()
+                    prev = b
+                acc = _vfmav(acc, _vscale(ev[e], _vload(Kt, _U(ek[e]) * L8 + ch)),
+                             _vload(Tt, _U(ea[e]) * L8 + ch))
+            _vstore(Yt, prev * L8 + ch, acc)
+        for r0 in range(_U(0), n8, eight):
+            for c0 in range(_U(0), Pp, eight):
+                _transpose8(Yt, c0 * L8 + r0, L8, Zf, r0 * W + Pp + c0, W)
+        # (2) pair sums A (lanes 0..Pp-1) and B (lanes Pp..2Pp-1), 8 lanes at a time
         for li in range(_U(0), nb):
             i = b0 + li
             p0 = _U(indptr[i])
             p1 = _U(indptr[i + _U(1)])
             for c in range(_U(0), W, _U(4 * _LANES)):
-                nch = min(four, (W - c) // _U(_LANES))
+                nch = min(four, (W - c) // eight)
                 v0 = _vzero()
                 v1 = _vzero()
                 v2 = _vzero()
@@ -523,34 +554,37 @@ def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, dcoef, dg, dks, 
                     _vstore(Af, ob_ + _U(16), v2)
                 if nch > _U(3):
                     _vstore(Af, ob_ + _U(24), v3)
-        # (3) out_i = ½ K_i A_i + ½ B_i − D_i T_i (neighbour form: B_i − D_i T_i), epilogue
+        # (3) O = ½ K A + ½ B − D T (neighbour form: B − D T), eight particles per vector
+        for r0 in range(_U(0), nb8, eight):
+            for c0 in range(_U(0), W, eight):
+                _transpose8(Af, r0 * W + c0, W, Yt, c0 * S8 + r0, S8)     # Yt: A, B columns
+        for ch in range(_U(0), nb8, eight):
+            prev = _U(eb[0])
+            acc = _vscale(b_half, _vload(Yt, (Pp + prev) * S8 + ch))
+            acd = _vzero()
+            for e in range(_U(0), ne):
+                b = _U(eb[e])
+                if b != prev:
+                    _vstore(Ot, prev * S8 + ch, _vadd(acc, acd))
+                    prev = b
+                    acc = _vscale(b_half, _vload(Yt, (Pp + b) * S8 + ch))
+                    acd = _vzero()
+                v = ev[e]
+                kk = _U(ek[e])
+                aa = _U(ea[e])
+                acc = _vfmav(acc, _vscale(v * a_half, _vload(Kt, kk * L8 + ch)),
+                             _vload(Yt, aa * S8 + ch))
+                acd = _vfmav(acd, _vscale(-v, _vload(Kt, (K + kk) * L8 + ch)),
+                             _vload(Tt, aa * L8 + ch))
+            _vstore(Ot, prev * S8 + ch, _vadd(acc, acd))
+        for r0 in range(_U(0), nb8, eight):
+            for c0 in range(_U(0), Pp, eight):
+                _transpose8(Ot, c0 * S8 + r0, S8, Af, r0 * W + c0, W)     # rows of O in Af
         local = 0.0
-        li = _U(0)
-        while li < nb:
-            m = min(four, nb - li)
-            for r in range(_U(0), m):
-                i = b0 + li + r
-                _kz_row(kappa[i], a_half, dcoef[i], Af, (li + r) * W, Zf, (li + r) * W, P,
-                        b_half, zk, r * KP, R, r * Pp, dg, dks, K, Pp)
-            if m == four:
-                _offdiag4(zk, _U(0), KP, _U(2) * KP, _U(3) * KP, R, _U(0), Pp, _U(2) * Pp,
-                          _U(3) * Pp, oi, ob, ov)
-            else:
-                for r in range(_U(0), m):
-                    _offdiag1(zk, r * KP, R, r * Pp, oi, ob, ov)
-            for r in range(_U(0), m):
-                i = b0 + li + r
-                ro = r * Pp
-                o = out[i]
-                x = X[i]
-                s = sval[srow[i]]
-                ax = cx * xs[i]
-                ag = gs[i]
-                for b in range(_U(0), P):
-                    res = ax * xp[b] * x[b] + ag * gp[b] * (R[ro + b] + cs * s[b])
-                    o[b] = res
-                    local += x[b] * res
-            li += m
+        R = Rs[tid]
+        for li in range(_U(0), nb):
+            local += _epilogue_row(b0 + li, li * W, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf,
+                                   Af, Xf, _U(ldx), outf, _U(ldo), R)
         dot += local
     return dot
 
@@ -674,23 +708,24 @@ def _tile_size(width: int) -> int:
 
 
 def _coupling_entries(coupling: ModeCoupling) -> tuple[NDArray[Any], ...]:
-    """The coupling for the tiled kernel: duplicates merged, diagonal entries c_kββ as a
-    (K, Pp) table (flat; Pp = P rounded up to 8 lanes) with the list of terms k that
-    have any, and the off-diagonal entries as (k Pp + α, β, value) sorted by β."""
+    """(k, α, β, value) of the coupling for the tiled kernel: duplicates and zeros
+    dropped, sorted by output β then (k, α), with an explicit zero entry for any β that
+    has none (so that every output is written)."""
     P, K = coupling.size, coupling.n_terms
-    Pp = _LANES * (-(-P // _LANES))
     key = (coupling.beta * K + coupling.k) * P + coupling.alpha
     uk, inv = np.unique(key, return_inverse=True)
     val = np.bincount(inv.ravel(), weights=coupling.value, minlength=uk.size)
+    keep = val != 0.0
+    uk, val = uk[keep], val[keep]
+    missing = np.setdiff1d(np.arange(P), uk // (K * P))
+    uk = np.concatenate([uk, missing * K * P + missing])        # (β, k = 0, α = β), 0
+    val = np.concatenate([val, np.zeros(missing.size)])
+    order = np.argsort(uk, kind="stable")
+    uk, val = uk[order], val[order]
     b, rest = np.divmod(uk, K * P)
     k, a = np.divmod(rest, P)
-    diag = (a == b) & (val != 0.0)
-    dg = np.zeros((K, Pp))
-    dg[k[diag], b[diag]] = val[diag]
-    dks = np.flatnonzero(np.any(dg != 0.0, axis=1)).astype(np.uint32)
-    off = (a != b) & (val != 0.0)
-    return (dg.ravel(), dks, (k[off] * Pp + a[off]).astype(np.uint32),
-            b[off].astype(np.uint32), np.ascontiguousarray(val[off], np.float64))
+    return (k.astype(np.uint32), a.astype(np.uint32), b.astype(np.uint32),
+            np.ascontiguousarray(val, np.float64))
 
 
 def _precompute(pattern: ConductionPattern, kappa: FloatArray, form: str,
@@ -715,8 +750,9 @@ def _precompute(pattern: ConductionPattern, kappa: FloatArray, form: str,
         off.eliminate_zeros()
         art = (off.indptr.astype(np.int64), off.indices.astype(np.int64), off.data.copy(), d,
                La.tocsr(), ba)
+    kdt = np.ascontiguousarray(np.vstack([kappa.T, dcoef.T]))
     return {"pair_k": None, "dcoef": dcoef, "bk": bk, "art": art, "matrices": None,
-            "mean": None, "tiles": {}}
+            "mean": None, "tiles": {}, "kdt": kdt}
 
 
 class GalerkinOperator:
@@ -814,12 +850,15 @@ class GalerkinOperator:
         self._srow = np.full(self.n, rows.size, np.int64)
         self._srow[rows] = np.arange(rows.size)
         self._sval = np.ascontiguousarray(np.vstack([source[rows], np.zeros((1, self.P))]))
+        Pp = _LANES * (-(-self.P // _LANES))
+        self._svf = np.zeros((rows.size + 1) * Pp)
+        self._svf.reshape(-1, Pp)[:, :self.P] = self._sval
         self._source_rows = rows
         self._source_cache: FloatArray | None = None
         self._entries = _coupling_entries(coupling)
         self._ones_p = np.ones(self.P)
         self._inv_m: FloatArray | None = None
-        self._width = _LANES * (-(-2 * self.P // _LANES))
+        self._width = 2 * _LANES * (-(-self.P // _LANES))
         self._scratch: tuple[FloatArray, ...] | None = None
         self._Cdense_cache: FloatArray | None = None
 
@@ -862,17 +901,22 @@ class GalerkinOperator:
         return (size, *cache[size])
 
     def _buffers(self) -> tuple[Any, ...]:
+        """Per-thread work space of the tiled kernel (a few hundred KiB per thread)."""
         if self._scratch is None:
             size, hp, _, _ = self.tiles()
             counts = np.minimum(size, self.n - size * np.arange(hp.size - 1)) + np.diff(hp)
-            maxloc = int(counts.max()) if counts.size else 1
+            # strides of the transposed tables: whole vectors, plus one cache line so
+            # that consecutive table rows do not fall into the same L1 set
+            L8 = _LANES * (-(-int(counts.max() if counts.size else 1) // _LANES)) + _LANES
+            S8 = _LANES * (-(-size // _LANES)) + _LANES
             nth = numba.config.NUMBA_NUM_THREADS
             W = self._width
-            K, Pp = self.kappa.shape[1], _LANES * (-(-self.P // _LANES))
+            Pp, K = W // 2, self.kappa.shape[1]
             slack = 2 * _LANES
-            self._scratch = (np.zeros((nth, maxloc * W + slack)),
-                             np.zeros((nth, size * W + slack)),
-                             np.zeros((nth, 4 * K * Pp + slack)), np.zeros((nth, 4 * Pp + slack)))
+            self._scratch = (np.zeros((nth, L8 * W + slack)), np.zeros((nth, S8 * W + slack)),
+                             np.zeros((nth, Pp * L8)), np.zeros((nth, 2 * K * L8)),
+                             np.zeros((nth, max(Pp * L8, W * S8))), np.zeros((nth, Pp * S8)),
+                             np.zeros((nth, _LANES)))
         return self._scratch
 
     def fused(self, T: FloatArray, out: FloatArray, *, cx: float = 0.0,
@@ -923,14 +967,19 @@ class GalerkinOperator:
                         xs: FloatArray, xp: FloatArray, gs: FloatArray, gp: FloatArray,
                         cs: float) -> float:
         size, hp, halo, lcol = self.tiles()
-        Zs, As, Ks, Rs = self._buffers()
-        dg, dks, oi, ob, ov = self._entries
+        ek, ea, eb, ev = self._entries
+        Pp = self._width // 2
+        xpp = np.zeros(Pp)
+        xpp[:self.P] = xp
+        gpp = np.zeros(Pp)
+        gpp[:self.P] = gp
         with numba.parallel_chunksize(1):
             return float(_apply_tiles(size, self.pattern.indptr, lcol, self._ws, hp, halo,
-                                      self.kappa, self._dcoef, dg, dks, oi, ob, ov,
-                                      self._half[0], self._half[1], self.P, self._width, T, out,
-                                      float(cx), X, xs, xp, gs, gp, float(cs), self._srow,
-                                      self._sval, Zs, As, Ks, Rs))
+                                      self.kappa, self._shared["kdt"], ek, ea, eb, ev,
+                                      self._half[0], self._half[1], self.P, self._width,
+                                      T.reshape(-1), T.shape[1], out.reshape(-1), out.shape[1],
+                                      float(cx), X.reshape(-1), X.shape[1], xs, xpp, gs, gpp,
+                                      float(cs), self._srow, self._svf, *self._buffers()))
 
     def _check_state(self, T: FloatArray, out: FloatArray | None) -> tuple[FloatArray, FloatArray]:
         T = np.ascontiguousarray(T, dtype=np.float64)
