@@ -404,7 +404,7 @@ def _epilogue_row(i, ro, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf, Af, Xf, ldx, 
                   R):  # pragma: no cover - compiled
     """out_i = cx xs_i xp X_i + gs_i gp (O_i + cs S_i) for one row (O in Af[ro:]), eight
     lanes at a time where the row's X is readable (the tail of a row that ends before Pp
-    is stored lane by lane); returns X_i · out_i."""
+    is stored lane by lane); returns X_i · out_i (0 when cx = 0: X is not read)."""
     ax = cx * xs[i]
     ag = gs[i]
     so = _U(srow[i]) * Pp
@@ -419,6 +419,20 @@ def _epilogue_row(i, ro, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf, Af, Xf, ldx, 
             local += x1 * res1
         return local
     dv = _vzero()
+    if cx == 0.0:
+        # no X term (and no X · out): the output only
+        for c in range(_U(0), Pp, _U(_LANES)):
+            val = _vload(Af, ro + c)
+            if cs != 0.0:
+                val = _vfma(val, cs, _vload(svf, so + c))
+            res = _vmul(_vscale(ag, _vload(gp, c)), val)
+            if c + _U(_LANES) <= ldo:
+                _vstore(outf, oo + c, res)
+            else:
+                _vstore(R, _U(0), res)
+                for q in range(_U(0), P - c):
+                    outf[oo + c + q] = R[q]
+        return 0.0
     for c in range(_U(0), Pp, _U(_LANES)):
         x = _vload(Xf, xo + c)
         val = _vfma(_vload(Af, ro + c), cs, _vload(svf, so + c))
@@ -927,7 +941,8 @@ class GalerkinOperator:
 
         .. math:: out_{iβ} = c_x\, x_i\, x_β\, X_{iβ} + g_i\, g_β\,((G T)_{iβ} + c_s s_{iβ}),
 
-        and returns :math:`\sum_{iβ} X_{iβ}\, out_{iβ}` (X defaults to T; the scalings
+        and returns :math:`\sum_{iβ} X_{iβ}\, out_{iβ}` when cx ≠ 0, else 0 (X defaults
+        to T; the scalings
         xs, gs (N,) and xp, gp (P,) default to 1). T, X and out are (N, ≥P) C arrays
         (rows may be padded; only the first P columns are read and written).
         Examples: ``rhs`` is cs = 1; ``time_derivative`` is cs = 1, g = 1/(ρc E[Ψ²]);
@@ -960,7 +975,7 @@ class GalerkinOperator:
             if cx != 0.0:
                 g += cx * xs[:, None] * xp[None, :] * X[:, :P]
             out[:, :P] = g
-            return float(np.sum(X[:, :P] * g))
+            return float(np.sum(X[:, :P] * g)) if cx != 0.0 else 0.0
         return self._fused_compiled(T, out, cx, X, xs, xp, gs, gp, cs)
 
     def _fused_compiled(self, T: FloatArray, out: FloatArray, cx: float, X: FloatArray,
