@@ -37,10 +37,18 @@ mean mode only.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Any, Callable
 
-import numba
+# numba's OpenMP workers spin ~300 000 times at each barrier by default; on a machine
+# shared with other processes that costs milliseconds per parallel region (measured:
+# 1.7 ms instead of 20 µs). A shorter spin changes nothing on a quiet machine. Must be
+# set before the OpenMP runtime loads (at numba's first parallel call); a user's own
+# value wins.
+os.environ.setdefault("GOMP_SPINCOUNT", "10000")
+
+import numba  # noqa: E402
 import numpy as np
 import scipy.sparse as sp
 from llvmlite import ir
@@ -873,6 +881,8 @@ class GalerkinOperator:
         self._ones_p = np.ones(self.P)
         self._inv_m: FloatArray | None = None
         self._width = 2 * _LANES * (-(-self.P // _LANES))
+        #: particles per tile of the compiled kernel (results do not depend on it)
+        self.tile_size = _tile_size(self._width)
         self._scratch: tuple[FloatArray, ...] | None = None
         self._Cdense_cache: FloatArray | None = None
 
@@ -908,7 +918,7 @@ class GalerkinOperator:
         """(size, halo_ptr, halo, local columns) of the tiled kernel: rows cut into tiles
         of ``size`` consecutive particles (default for this P), each with its halo of
         outside columns (shared between couplings of the same size)."""
-        size = _tile_size(self._width) if size is None else int(size)
+        size = self.tile_size if size is None else int(size)
         cache = self._shared["tiles"]
         if size not in cache:
             cache[size] = _build_tiles(self.pattern.indptr, self.pattern.col, size)
@@ -944,7 +954,8 @@ class GalerkinOperator:
         and returns :math:`\sum_{iβ} X_{iβ}\, out_{iβ}` when cx ≠ 0, else 0 (X defaults
         to T; the scalings
         xs, gs (N,) and xp, gp (P,) default to 1). T, X and out are (N, ≥P) C arrays
-        (rows may be padded; only the first P columns are read and written).
+        (rows may be padded: the first P columns are the state; of a padded out, columns
+        P up to P rounded to 8 are set to 0 and later ones are not touched).
         Examples: ``rhs`` is cs = 1; ``time_derivative`` is cs = 1, g = 1/(ρc E[Ψ²]);
         an explicit stage T + h f(U) is fused(U, out, cx=1, X=T, cs=1, gs=h/ρc, gp=1/E[Ψ²]).
         """
