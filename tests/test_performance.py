@@ -4,7 +4,6 @@ results do not depend on the order of the particles. (Timings live in benchmarks
 
 import numpy as np
 import pytest
-import scipy.sparse.linalg as spla
 
 from sssph.case import load_case
 from sssph.chaos.basis import ChaosBasis
@@ -144,9 +143,9 @@ def test_block_pcg_solves_the_implicit_system(method):
     M = np.repeat(op.rho_c, op.P) * np.tile(op.norms, op.n)
     V = np.repeat(op.volumes, op.P)
     import scipy.sparse as sp
-    sysA = sp.diags(V) @ (sp.diags(M) - theta * A)
-    want = spla.spsolve(sysA.tocsc(), b[:, :op.P].ravel()).reshape(op.n, op.P)
-    np.testing.assert_allclose(x[:, :op.P], want, rtol=1e-8, atol=1e-9 * np.abs(want).max())
+    sysA = sp.diags(V) @ (sp.diags(M) - theta * A)          # assembled independently
+    res = sysA @ x[:, :op.P].ravel() - b[:, :op.P].ravel()
+    assert np.linalg.norm(res) <= 1e-11 * np.linalg.norm(b)
     assert 0 < pcg.iterations[-1] < 60
 
 

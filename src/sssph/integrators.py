@@ -47,9 +47,12 @@ Progress = Callable[[int], None]
 
 #: Mean-block preconditioner methods (``MeanBlockPreconditioner(method=...)``).
 PRECONDITIONERS = ("auto", "lu", "amg")
-#: Above this many particles ``auto`` uses the AMG cycle instead of sparse LU
-#: (measured crossover, ``benchmarks/bench_preconditioner.py``).
-AMG_THRESHOLD = 2_000
+#: Above this many particles ``auto`` uses the AMG cycle instead of sparse LU. Measured
+#: (``benchmarks/bench_preconditioner.py``): the V-cycle (a dense inverse below 400
+#: particles) is faster per PCG solve at every N from 400 up, as SuperLU's triangular
+#: solves for P right-hand sides cost 3-15 times more than the cycle; so LU is only a
+#: fallback (pyamg missing) or an explicit choice.
+AMG_THRESHOLD = 0
 
 
 @dataclass(frozen=True)
@@ -455,8 +458,7 @@ class MeanBlockPreconditioner:
     The N x N mean block is factorised once — sparse LU (``method="lu"``) or a
     smoothed-aggregation multigrid hierarchy applied as one symmetric V-cycle
     (``"amg"``, needs pyamg) — and applied to all P columns at once. ``"auto"`` takes
-    LU up to :data:`AMG_THRESHOLD` particles and AMG above (where LU's fill makes each
-    solve slower than the outer iterations it saves, and its memory grows as N log N).
+    AMG above :data:`AMG_THRESHOLD` particles when pyamg is installed, else LU.
     """
 
     def __init__(self, op: GalerkinOperator, theta: float, method: str = "auto") -> None:
@@ -554,18 +556,27 @@ class BlockPCG:
         return x
 
 
+@numba.njit(parallel=True, cache=True, boundscheck=False)
+def _combine(out, states, weights):  # pragma: no cover - compiled
+    """out = Σ_j weights_j states_j (flat arrays; ``states`` a tuple)."""
+    for a in numba.prange(out.size):
+        acc = 0.0
+        for j in numba.literal_unroll(range(len(states))):
+            acc += weights[j] * states[j][a]
+        out[a] = acc
+
+
 def _extrapolate(out: FloatArray, T: FloatArray, t: float,
                  hist: list[tuple[float, FloatArray]], t_new: float) -> None:
     """out = Lagrange extrapolation to t_new of the states (hist..., (t, T))."""
     pts = hist + [(t, T)]
     ts = [p[0] for p in pts]
-    out[...] = 0.0
-    for j, (tj, Tj) in enumerate(pts):
-        lj = 1.0
+    weights = np.ones(len(pts))
+    for j, tj in enumerate(ts):
         for m, tm in enumerate(ts):
             if m != j:
-                lj *= (t_new - tm) / (tj - tm)
-        out += lj * Tj
+                weights[j] *= (t_new - tm) / (tj - tm)
+    _combine(out.reshape(-1), tuple(p[1].reshape(-1) for p in pts), weights)
 
 
 class _Implicit:
