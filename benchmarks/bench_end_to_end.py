@@ -28,7 +28,6 @@ import math
 import os
 import subprocess
 import sys
-import tempfile
 import time
 
 import _common as C
@@ -89,7 +88,7 @@ def part1(args: argparse.Namespace) -> list[dict]:
 
 
 CHILD = r"""
-import json, os, resource, sys, tempfile, threading, time
+import json, os, resource, sys, tempfile, time
 t00 = time.perf_counter()
 from sssph.simulation import run
 from sssph.memory import estimate_memory
@@ -97,13 +96,6 @@ from sssph.case import load_case
 ov = json.loads(sys.argv[1])
 case = load_case("paper-dirichlet", ov)
 est = estimate_memory(case)
-peak = {"rss": 0}
-def sample():
-    while True:
-        with open("/proc/self/statm") as f:
-            peak["rss"] = max(peak["rss"], int(f.read().split()[1]) * 4096)
-        time.sleep(0.2)
-threading.Thread(target=sample, daemon=True).start()
 t0 = time.perf_counter()
 r = run(case, progress=False)
 t1 = time.perf_counter()

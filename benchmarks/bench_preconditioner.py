@@ -27,7 +27,7 @@ from sssph.simulation import build_problem
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--res", type=int, nargs="+", default=[20, 50, 100, 200, 316])
+    ap.add_argument("--res", type=int, nargs="+", default=[20, 50, 100, 200, 316, 1000])
     ap.add_argument("--threads", type=int, default=numba.config.NUMBA_NUM_THREADS)
     ap.add_argument("--lu-max", type=int, default=200_000)
     ap.add_argument("--repeats", type=int, default=5)

@@ -1,0 +1,12 @@
+#!/bin/sh
+# Run every benchmark in sequence (about 45 minutes on the 2-core machine), logs and JSON
+# in benchmarks/out/. Usage: sh benchmarks/run_all.sh   (from the repository root)
+set -e
+export PYTHONPATH="${PYTHONPATH:-src}"
+PY="${PYTHON:-python}"
+mkdir -p benchmarks/out
+for b in bench_bandwidth bench_operator bench_preconditioner; do
+    "$PY" "benchmarks/$b.py" 2>&1 | tee "benchmarks/out/$b.log"
+done
+"$PY" benchmarks/bench_memory.py --res 100 316 2>&1 | tee benchmarks/out/bench_memory.log
+"$PY" benchmarks/bench_end_to_end.py --max-steps 6000 2>&1 | tee benchmarks/out/bench_end_to_end.log
