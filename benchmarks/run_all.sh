@@ -5,7 +5,7 @@ set -e
 export PYTHONPATH="${PYTHONPATH:-src}"
 PY="${PYTHON:-python}"
 mkdir -p benchmarks/out
-for b in bench_bandwidth bench_operator bench_preconditioner; do
+for b in bench_bandwidth bench_operator bench_profile bench_preconditioner; do
     "$PY" "benchmarks/$b.py" 2>&1 | tee "benchmarks/out/$b.log"
 done
 "$PY" benchmarks/bench_memory.py --res 100 316 2>&1 | tee benchmarks/out/bench_memory.log

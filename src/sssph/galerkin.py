@@ -458,7 +458,7 @@ def _epilogue_row(i, ro, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf, Af, Xf, ldx, 
 @numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
 def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb, ev,
                  a_half, b_half, P_, W_, Tf, ldt, outf, ldo, cx, Xf, ldx, xs, xp, gs, gp, cs,
-                 srow, svf, Zs, As, Ts, Ks, Ys, Os, Rs):  # pragma: no cover - compiled
+                 srow, svf, Zs, As, Ts, Ks, Ys, Os, Rs, phases=63):  # pragma: no cover
     r"""The fused Galerkin operator, tile by tile (module docstring), with an epilogue:
 
     out = cx·xs_i·xp_β·X_iβ + gs_i·gp_β·((G T)_iβ + cs·S_iβ); returns Σ X ⊙ out.
@@ -474,8 +474,16 @@ def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb,
     Coupling entries (k, α, β, c) are sorted by β (``ek, ea, eb, ev``), every β < P
     present. T, out and X are flat C arrays with row strides ldt, ldo, ldx >= P; ``kdt``
     is (2K, N): κᵀ over dᵀ; xp, gp and the source rows ``svf`` are padded to Pp lanes
-    with zeros.
+    with zeros. ``phases`` (a bit mask, all by default) leaves parts out, for profiling
+    only (``benchmarks/bench_profile.py``): 1 Y contraction, 2 pair sums, 4 O
+    contraction, 8 transposes, 16 copies into the tile, 32 epilogue.
     """
+    do_y = (phases & 1) != 0
+    do_pairs = (phases & 2) != 0
+    do_o = (phases & 4) != 0
+    do_tr = (phases & 8) != 0
+    do_copy = (phases & 16) != 0
+    do_epi = (phases & 32) != 0
     n = _U(kdt.shape[1])
     P = _U(P_)
     W = _U(W_)
@@ -506,7 +514,7 @@ def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb,
         n8 = eight * ((nloc + eight - _U(1)) // eight)
         nb8 = eight * ((nb + eight - _U(1)) // eight)
         # (1) T rows into Z; κ (all local rows) and d (the tile's rows) as columns
-        for l in range(_U(0), nloc):
+        for l in range(_U(0), nloc if do_copy else _U(0)):
             g = b0 + l if l < nb else _U(halo[h0 + l - nb])
             src = g * _U(ldt)
             zrow = l * W
@@ -519,7 +527,7 @@ def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb,
             if l >= nb:
                 for k in range(_U(0), K):
                     Kt[k * L8 + l] = kdt[k, g]
-        for k in range(_U(0), K + K):
+        for k in range(_U(0), K + K if do_copy else _U(0)):
             row = kdt[k]
             c = _U(0)
             while c + eight <= nb:
@@ -528,11 +536,11 @@ def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb,
             while c < nb:
                 Kt[k * L8 + c] = row[b0 + c]
                 c += _U(1)
-        for r0 in range(_U(0), n8, eight):
+        for r0 in range(_U(0), n8 if do_tr else _U(0), eight):
             for c0 in range(_U(0), Pp, eight):
                 _transpose8(Zf, r0 * W + c0, W, Tt, c0 * L8 + r0, L8)
         # Y_β = Σ_e c_e κ_k T_α, eight particles per vector
-        for ch in range(_U(0), n8, eight):
+        for ch in range(_U(0), n8 if do_y else _U(0), eight):
             acc = _vzero()
             prev = _U(eb[0])
             for e in range(_U(0), ne):
@@ -544,11 +552,11 @@ def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb,
                 acc = _vfmav(acc, _vscale(ev[e], _vload(Kt, _U(ek[e]) * L8 + ch)),
                              _vload(Tt, _U(ea[e]) * L8 + ch))
             _vstore(Yt, prev * L8 + ch, acc)
-        for r0 in range(_U(0), n8, eight):
+        for r0 in range(_U(0), n8 if do_tr else _U(0), eight):
             for c0 in range(_U(0), Pp, eight):
                 _transpose8(Yt, c0 * L8 + r0, L8, Zf, r0 * W + Pp + c0, W)
         # (2) pair sums A (lanes 0..Pp-1) and B (lanes Pp..2Pp-1), 8 lanes at a time
-        for li in range(_U(0), nb):
+        for li in range(_U(0), nb if do_pairs else _U(0)):
             i = b0 + li
             p0 = _U(indptr[i])
             p1 = _U(indptr[i + _U(1)])
@@ -577,10 +585,10 @@ def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb,
                 if nch > _U(3):
                     _vstore(Af, ob_ + _U(24), v3)
         # (3) O = ½ K A + ½ B − D T (neighbour form: B − D T), eight particles per vector
-        for r0 in range(_U(0), nb8, eight):
+        for r0 in range(_U(0), nb8 if do_tr else _U(0), eight):
             for c0 in range(_U(0), W, eight):
                 _transpose8(Af, r0 * W + c0, W, Yt, c0 * S8 + r0, S8)     # Yt: A, B columns
-        for ch in range(_U(0), nb8, eight):
+        for ch in range(_U(0), nb8 if do_o else _U(0), eight):
             prev = _U(eb[0])
             acc = _vscale(b_half, _vload(Yt, (Pp + prev) * S8 + ch))
             acd = _vzero()
@@ -599,15 +607,37 @@ def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb,
                 acd = _vfmav(acd, _vscale(-v, _vload(Kt, (K + kk) * L8 + ch)),
                              _vload(Tt, aa * L8 + ch))
             _vstore(Ot, prev * S8 + ch, _vadd(acc, acd))
-        for r0 in range(_U(0), nb8, eight):
+        for r0 in range(_U(0), nb8 if do_tr else _U(0), eight):
             for c0 in range(_U(0), Pp, eight):
                 _transpose8(Ot, c0 * S8 + r0, S8, Af, r0 * W + c0, W)     # rows of O in Af
         local = 0.0
         R = Rs[tid]
-        for li in range(_U(0), nb):
+        for li in range(_U(0), nb if do_epi else _U(0)):
             local += _epilogue_row(b0 + li, li * W, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf,
                                    Af, Xf, _U(ldx), outf, _U(ldo), R)
         dot += local
+    return dot
+
+
+@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
+def _apply_scalar(indptr, col, a, diag, Tf, ldt, outf, ldo, cx, Xf, ldx, xs, xp0, gs, gp0, cs,
+                  srow, svf):  # pragma: no cover - compiled
+    """P = 1: (G T)_i = Σ_p a_p T_{j_p} + diag_i T_i with the pair coefficients
+    a_p = w_p s_p Σ_k c_k κ_{k,p} formed once (a CSR product, 12 bytes per pair), and the
+    epilogue of :func:`_apply_tiles`; returns Σ X out when cx ≠ 0."""
+    n = indptr.size - 1
+    dot = 0.0
+    for i_ in numba.prange(n):
+        i = _U(i_)
+        acc = diag[i] * Tf[i * _U(ldt)]
+        for p in range(_U(indptr[i]), _U(indptr[i + _U(1)])):
+            acc += a[p] * Tf[_U(col[p]) * _U(ldt)]
+        res = gs[i] * gp0 * (acc + cs * svf[_U(srow[i]) * _U(_LANES)])
+        if cx != 0.0:
+            x = Xf[i * _U(ldx)]
+            res += cx * xs[i] * xp0 * x
+            dot += x * res
+        outf[i * _U(ldo)] = res
     return dot
 
 
@@ -723,10 +753,11 @@ def _pair_range_samples(indptr, col, kappa, arithmetic, full):  # pragma: no cov
 
 
 def _tile_size(width: int) -> int:
-    """Particles per tile: the tile's buffer (about 1.35 x size rows of ``width`` lanes
-    with the halo) should stay well inside a 1 MiB L2 cache."""
-    size = 1 << int(math.log2(max(1, 393_216 // (8 * width))))
-    return int(min(4096, max(128, size)))
+    """Particles per tile: a power of two with the tile's buffer (about 1.2 x size rows of
+    ``width`` lanes with the halo) near 1.5 MB. Measured (``bench_profile.py``): fewer
+    halo rows to copy and contract outweigh the buffer outgrowing the 1 MiB L2."""
+    size = 1 << int(math.log2(max(1, 1_500_000 // (8 * width))))
+    return int(min(4096, max(256, size)))
 
 
 def _coupling_entries(coupling: ModeCoupling) -> tuple[NDArray[Any], ...]:
@@ -884,6 +915,8 @@ class GalerkinOperator:
         #: particles per tile of the compiled kernel (results do not depend on it)
         self.tile_size = _tile_size(self._width)
         self._scratch: tuple[FloatArray, ...] | None = None
+        self._scalar: tuple[Any, ...] | None = None
+        self._phases = 63                  # all parts of the kernel (profiling switch)
         self._Cdense_cache: FloatArray | None = None
 
     @property
@@ -908,7 +941,7 @@ class GalerkinOperator:
         new = object.__new__(GalerkinOperator)
         new.__dict__.update({k: v for k, v in self.__dict__.items()
                              if k not in ("_scratch", "_Cdense_cache", "_source_cache",
-                                          "_sval", "_srow")})
+                                          "_sval", "_srow", "_scalar")})
         new._setup_coupling(coupling)
         return new
 
@@ -989,9 +1022,31 @@ class GalerkinOperator:
             return float(np.sum(X[:, :P] * g)) if cx != 0.0 else 0.0
         return self._fused_compiled(T, out, cx, X, xs, xp, gs, gp, cs)
 
+    def _scalar_pairs(self) -> tuple[NDArray[np.uint32], FloatArray, FloatArray]:
+        """P = 1: column indices (uint32), pair coefficients w_p s_p Σ_k c_k κ_{k,p} and the
+        diagonal −Σ_k c_k d_{k,i} (built on first use)."""
+        if self._scalar is None:
+            c = self.coupling
+            ck = np.zeros(self.kappa.shape[1])
+            np.add.at(ck, c.k, c.value)
+            kc = self.kappa @ ck                                 # Σ_k c_k κ_{k,i}
+            pat = self.pattern
+            a = self._ws * pat.pair_conductivity(kc, self.form)
+            col = self._shared.get("col32")
+            if col is None:
+                col = self._shared["col32"] = pat.col.astype(np.uint32)
+            self._scalar = (col, np.ascontiguousarray(a), -(self._dcoef @ ck))
+        return self._scalar
+
     def _fused_compiled(self, T: FloatArray, out: FloatArray, cx: float, X: FloatArray,
                         xs: FloatArray, xp: FloatArray, gs: FloatArray, gp: FloatArray,
                         cs: float) -> float:
+        if self.P == 1 and self._phases == 63:
+            col, a, diag = self._scalar_pairs()
+            return float(_apply_scalar(self.pattern.indptr, col, a, diag, T.reshape(-1),
+                                       T.shape[1], out.reshape(-1), out.shape[1], float(cx),
+                                       X.reshape(-1), X.shape[1], xs, float(xp[0]), gs,
+                                       float(gp[0]), float(cs), self._srow, self._svf))
         size, hp, halo, lcol = self.tiles()
         ek, ea, eb, ev = self._entries
         Pp = self._width // 2
@@ -1005,7 +1060,8 @@ class GalerkinOperator:
                                       self._half[0], self._half[1], self.P, self._width,
                                       T.reshape(-1), T.shape[1], out.reshape(-1), out.shape[1],
                                       float(cx), X.reshape(-1), X.shape[1], xs, xpp, gs, gpp,
-                                      float(cs), self._srow, self._svf, *self._buffers()))
+                                      float(cs), self._srow, self._svf, *self._buffers(),
+                                      self._phases))
 
     def _check_state(self, T: FloatArray, out: FloatArray | None) -> tuple[FloatArray, FloatArray]:
         T = np.ascontiguousarray(T, dtype=np.float64)

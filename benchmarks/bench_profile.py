@@ -1,0 +1,89 @@
+"""Benchmark: where the time of one operator application goes (profile evidence).
+
+The tiled kernel has a profiling switch that leaves parts out (``_phases``; results are
+then wrong, only the time is of interest). For the Dirichlet plate, P = 15, each part's
+cost is the time saved by leaving it out (median of interleaved repeats):
+
+- copies into the tile (T rows, κ and d columns), 8 x 8 transposes (T, Y, A/B, result),
+  the Y = K T contraction (tile and halo), the pair sums (2P lanes per pair, 8-lane
+  FMAs), the ½KA + ½B − DT contraction, the epilogue (write-out);
+
+with the work of each part (bytes, multiply-adds) and what that implies: the pair sums
+read 8 W bytes per pair from the tile's buffer (W = 32 lanes for P = 15), which is
+bounded by the L1/L2 load bandwidth, not by memory; a tile-size sweep shows the buffer's
+cache level at work.
+
+Usage:  PYTHONPATH=src python benchmarks/bench_profile.py [--res 316 1000] [--threads 1 2]
+Writes benchmarks/out/bench_profile.json and prints tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import _common as C
+import numba
+import numpy as np
+
+from sssph.case import load_case
+from sssph.simulation import build_problem
+
+PARTS = {"Y contraction": 1, "pair sums": 2, "O contraction": 4, "transposes": 8,
+         "copies": 16, "epilogue": 32}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--res", type=int, nargs="+", default=[316, 1000])
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--repeats", type=int, default=9)
+    a = ap.parse_args()
+    rows, sweep = [], []
+    for res in a.res:
+        op = build_problem(load_case("paper-dirichlet", [f"domain.resolution={res}"])).operator
+        T = np.random.default_rng(0).standard_normal((op.n, op.P))
+        out = np.empty_like(T)
+        nnz, n, W = op.pattern.nnz, op.n, op._width
+        for t in a.threads:
+            numba.set_num_threads(t)
+            masks = {"all": 63, **{k: 63 & ~v for k, v in PARTS.items()}}
+            times: dict[str, list[float]] = {k: [] for k in masks}
+            for _ in range(a.repeats):
+                for k, m in masks.items():
+                    op._phases = m
+                    times[k].append(C.repeat(lambda: op.apply(T, out), 1, warmup=0)[0])
+            op._phases = 63
+            full = float(np.median(times["all"]))
+            row = {"res": res, "N": n, "P": op.P, "threads": t, "total_ms": 1e3 * full}
+            for k in PARTS:
+                row[k] = 1e3 * (full - float(np.median(times[k])))
+            row["pair_ns"] = 1e9 * row["pair sums"] / 1e3 / nnz * t
+            row["pair_GBs_from_buffer"] = 8 * W * nnz / (row["pair sums"] / 1e3) / 1e9
+            rows.append(row)
+            print(f"N {n} threads {t}: total {row['total_ms']:.2f} ms; "
+                  + ", ".join(f"{k} {row[k]:.2f}" for k in PARTS)
+                  + f"; pairs {row['pair_ns']:.2f} ns/pair/thread, "
+                  f"{row['pair_GBs_from_buffer']:.0f} GB/s from the tile buffers", flush=True)
+        if res == a.res[0]:
+            numba.set_num_threads(1)
+            for size in (128, 256, 512, 1024, 2048, 4096):
+                op.tile_size, op._scratch = size, None
+                s = C.stats(C.repeat(lambda: op.apply(T, out), a.repeats))
+                hp = op.tiles()[1]
+                buf = (size + hp[-1] / max(hp.size - 1, 1)) * W * 8
+                sweep.append({"tile": size, "halo_per_particle": float(hp[-1] / n),
+                              "buffer_KiB": buf / 1024, "ms": 1e3 * s["median"]})
+            op.tile_size, op._scratch = 1024, None
+    cols = [("N", "N", "d"), ("threads", "thr", "d"), ("total_ms", "total ms", ".2f")] + \
+        [(k, k + " ms", ".2f") for k in PARTS] + [("pair_ns", "ns/pair/thread", ".2f")]
+    print()
+    print(C.table(rows, cols))
+    print()
+    print("tile-size sweep (1 thread, N = %d):" % rows[0]["N"])
+    print(C.table(sweep, [("tile", "tile", "d"), ("halo_per_particle", "halo / N", ".3f"),
+                          ("buffer_KiB", "Z buffer KiB", ".0f"), ("ms", "apply ms", ".2f")]))
+    print(f"wrote {C.write_json('bench_profile', {'rows': rows, 'tile_sweep': sweep})}")
+
+
+if __name__ == "__main__":
+    main()
