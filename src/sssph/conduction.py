@@ -191,7 +191,7 @@ def laplacian_matrix(pattern: ConductionPattern, pair_k: FloatArray,
     diag = np.bincount(rows, weights=w, minlength=n)
     L = (off - sp.diags(diag)).tocsr()
     L.sum_duplicates()
-    b = np.bincount(rows, weights=w * pattern.offset, minlength=n)
+    b = np.bincount(rows, weights=w * pattern.offset, minlength=n).astype(np.float64)
     return L, b
 
 

@@ -36,6 +36,7 @@ mean mode only.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from dataclasses import dataclass
@@ -1207,6 +1208,6 @@ class GalerkinOperator:
 
 #: Operator implementations by name (``sph.operator``).
 OPERATOR_BACKENDS: dict[str, Callable[..., GalerkinOperator]] = {
-    "compiled": lambda *a, **kw: GalerkinOperator(*a, backend="compiled", **kw),
-    "scipy": lambda *a, **kw: GalerkinOperator(*a, backend="scipy", **kw),
+    "compiled": functools.partial(GalerkinOperator, backend="compiled"),
+    "scipy": functools.partial(GalerkinOperator, backend="scipy"),
 }

@@ -59,7 +59,8 @@ class MemoryEstimate:
 def _n_modes(case: Case) -> tuple[int, int]:
     if not case.stochastic:
         return 1, 0
-    m = case.conductivity.kl_terms
+    # with kl_energy the number of terms is known only after the KL; assume 10 for the estimate
+    m = case.conductivity.kl_terms or 10
     p = case.chaos.order
     return math.comb(m + p, p), m
 
