@@ -174,24 +174,12 @@ class _OrderedMerge:
             self.next += 1
 
 
-def _progress(progress: bool | Callable[[int, int], None], total: int, label: str
+def _progress(progress: bool | Callable[[int, int], None] | None, total: int, label: str
               ) -> tuple[Callable[[int], None], Callable[[], None]]:
-    if progress is False or progress is None:
-        return (lambda n: None), (lambda: None)
-    if callable(progress):
-        done = [0]
-        fn = progress
+    from .simulation import _progress as progress_bar
 
-        def cb(n: int) -> None:
-            done[0] += n
-            fn(done[0], total)
-
-        return cb, (lambda: None)
-    from tqdm.auto import tqdm
-
-    bar = tqdm(total=total, desc=label, unit="sample", leave=False, dynamic_ncols=True,
-               mininterval=0.5)
-    return bar.update, bar.close
+    update, close = progress_bar(progress, total, label, unit="sample")
+    return (update or (lambda n: None)), close
 
 
 def _batch_task(setup: SamplingSetup, xi: np.ndarray, weights: np.ndarray | None,

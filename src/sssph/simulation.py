@@ -317,9 +317,11 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
     return Result(ds, case, timings)
 
 
-def _progress(progress: bool | Callable[[int, int], None], total: int, label: str
-              ) -> tuple[Callable[[int], None] | None, Callable[[], None]]:
-    if progress is False:
+def _progress(progress: bool | Callable[[int, int], None] | None, total: int, label: str,
+              unit: str = "step") -> tuple[Callable[[int], None] | None, Callable[[], None]]:
+    """(update, close) for a tqdm bar on stderr, a ``progress(done, total)`` callback, or
+    nothing (``progress`` False or None: update is None)."""
+    if progress is False or progress is None:
         return None, lambda: None
     if callable(progress):
         done = [0]
@@ -332,6 +334,6 @@ def _progress(progress: bool | Callable[[int, int], None], total: int, label: st
         return cb, lambda: None
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=total, desc=label, unit="step", leave=False, dynamic_ncols=True,
+    bar = tqdm(total=total, desc=label, unit=unit, leave=False, dynamic_ncols=True,
                mininterval=0.5)
     return bar.update, bar.close
