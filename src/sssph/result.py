@@ -17,7 +17,7 @@ Examples
 >>> c = np.array([[[10.0, 1.0, 2.0]]])           # (time, particle, mode): T = 10 + ξ1 + 2ξ2
 >>> mi = np.array([[0, 0], [1, 0], [0, 1]]); norms = np.ones(3)
 >>> mean, std = moments(c, norms)
->>> float(std[0, 0]) ** 2
+>>> round(float(std[0, 0]) ** 2, 12)
 5.0
 >>> first, total = sobol_indices(c, mi, norms)
 >>> first[0, 0].tolist()
