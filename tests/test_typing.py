@@ -15,6 +15,6 @@ def test_package_is_marked_typed():
 
 def test_mypy_passes():
     root = Path(__file__).resolve().parents[1]
-    r = subprocess.run([sys.executable, "-m", "mypy", "--no-error-summary", str(SRC)],
+    r = subprocess.run([sys.executable, "-m", "mypy", "-p", "sssph"],
                        capture_output=True, text=True, cwd=root, timeout=900)
     assert r.returncode == 0, r.stdout + r.stderr
