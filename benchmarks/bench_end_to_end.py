@@ -155,6 +155,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=numba.config.NUMBA_NUM_THREADS)
     ap.add_argument("--max-steps", type=int, default=30000)
     ap.add_argument("--skip-1e6", action="store_true")
+    ap.add_argument("--tag", default="", help="suffix of the JSON file name")
     a = ap.parse_args()
     numba.set_num_threads(a.threads)
     # warm the numba cache (and load every kernel) outside the timings
@@ -191,7 +192,7 @@ def main() -> None:
             for d in big:
                 print(f"peak RSS {d['peak_rss'] / 2**30:.2f} GiB, estimate "
                       f"{d['estimate'] / 2**30:.2f} GiB; phases {d['timings']}")
-    print(f"wrote {C.write_json('bench_end_to_end', payload)}")
+    print(f"wrote {C.write_json('bench_end_to_end' + a.tag, payload)}")
 
 
 if __name__ == "__main__":

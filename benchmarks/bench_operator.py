@@ -123,6 +123,7 @@ def main() -> None:
     ap.add_argument("--scipy-max", type=int, default=120_000)
     ap.add_argument("--no-compile", action="store_true")
     ap.add_argument("--no-order", action="store_true")
+    ap.add_argument("--tag", default="", help="suffix of the JSON file name")
     a = ap.parse_args()
 
     bw = {t: C.bandwidth(t) for t in a.threads}
@@ -194,7 +195,7 @@ def main() -> None:
     if comp_t:
         print(f"\nnumba compile of the operator (cold cache): {comp_t['compile_s']:.1f} s; "
               f"load from cache: {comp_t['cache_load_s']:.2f} s")
-    path = C.write_json("bench_operator", {"bandwidth_start": bw, "bandwidth_end": bw_end,
+    path = C.write_json("bench_operator" + a.tag, {"bandwidth_start": bw, "bandwidth_end": bw_end,
                                            "rows": rows, "orders": orders,
                                            "compile": comp_t})
     print(f"wrote {path}")

@@ -31,7 +31,21 @@ path (:math:`\sum_k (L_k T) C_k`) is kept as the reference.
 Boundary sources: ghost offsets a_p enter as :math:`s_{i\beta} = \sum_k c_{k0\beta}
 \sum_p w_p \kappa_{k,p} a_p` (a deterministic wall temperature times a random
 conductivity feeds the mean and the first-order modes) and edge fluxes enter the
-mean mode only.
+mean mode only; only the rows that have a source are stored.
+
+Implementation (``benchmarks/README.md`` has the measurements). The compiled kernel
+works on tiles of consecutive particles (Morton order makes them compact): each tile
+copies its rows and its halo (the outside columns its pairs reach) into a buffer that
+stays in cache, so the 2P-lane gathers of every pair hit L1/L2, with the pair list
+stored as tile-local uint32 columns and the signed weights w_p s_p. Its three parts:
+Y = K T for the tile and halo, the pair sums A, B with 8-lane fused multiply-adds (a
+small SIMD vector type for numba, below), and ½ K_i A_i + ½ B_i − D_i T_i; the two
+chaos contractions run eight particles per vector after 8 x 8 register transposes. An
+epilogue fuses sources, the mass matrix and the integrators' updates
+(:meth:`GalerkinOperator.fused`), so an explicit stage or a CG product is one pass.
+P = 1 is a plain CSR product with the pair coefficients formed once. The kernels
+compile once per installation (``cache=True``); index arithmetic is unsigned, so numba
+drops its negative-index checks, which otherwise prevent vectorisation.
 """
 
 from __future__ import annotations
