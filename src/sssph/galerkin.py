@@ -235,90 +235,103 @@ def _fma_decl(builder: Any) -> Any:
                                           "llvm.fma.v8f64")
 
 
-@intrinsic
-def _vzero(typingctx):  # type: ignore[no-untyped-def]
+def _vzero_typer(typingctx: Any) -> Any:
     """Eight zeros."""
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         return ir.Constant(_VT, [0.0] * _LANES)
     return _vec8(), codegen
 
 
-@intrinsic
-def _vload(typingctx, arr, off):  # type: ignore[no-untyped-def]
+_vzero: Any = intrinsic(_vzero_typer)
+
+
+def _vload_typer(typingctx: Any, arr: Any, off: Any) -> Any:
     """arr[off:off+8] of a flat float64 array (unaligned load, no bounds check)."""
     if not (_flat_f64(arr) and isinstance(off, numba.types.Integer)):
         return None
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         return builder.load(_vec_ptr(context, builder, signature.args[0], *args), align=8)
     return _vec8(arr, off), codegen
 
 
-@intrinsic
-def _vstore(typingctx, arr, off, v):  # type: ignore[no-untyped-def]
+_vload: Any = intrinsic(_vload_typer)
+
+
+def _vstore_typer(typingctx: Any, arr: Any, off: Any, v: Any) -> Any:
     """arr[off:off+8] = v."""
     if not (_flat_f64(arr) and isinstance(off, numba.types.Integer) and v == _vec8):
         return None
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         builder.store(args[2], _vec_ptr(context, builder, signature.args[0], args[0], args[1]),
                       align=8)
         return context.get_dummy_value()
     return numba.types.void(arr, off, v), codegen
 
 
-@intrinsic
-def _vfma(typingctx, acc, w, v):  # type: ignore[no-untyped-def]
+_vstore: Any = intrinsic(_vstore_typer)
+
+
+def _vfma_typer(typingctx: Any, acc: Any, w: Any, v: Any) -> Any:
     """acc + w * v (w a float64 scalar), one fused multiply-add per lane."""
     if not (acc == _vec8 and v == _vec8 and isinstance(w, numba.types.Float)):
         return None
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         a, s, x = args
         return builder.call(_fma_decl(builder), [_splat(builder, s), x, a])
     return _vec8(acc, w, v), codegen
 
 
-@intrinsic
-def _vscale(typingctx, w, v):  # type: ignore[no-untyped-def]
+_vfma: Any = intrinsic(_vfma_typer)
+
+
+def _vscale_typer(typingctx: Any, w: Any, v: Any) -> Any:
     """w * v (w a float64 scalar)."""
     if not (v == _vec8 and isinstance(w, numba.types.Float)):
         return None
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         return builder.fmul(_splat(builder, args[0]), args[1])
     return _vec8(w, v), codegen
 
 
-@intrinsic
-def _vadd(typingctx, x, y):  # type: ignore[no-untyped-def]
+_vscale: Any = intrinsic(_vscale_typer)
+
+
+def _vadd_typer(typingctx: Any, x: Any, y: Any) -> Any:
     """x + y, lane by lane."""
     if not (x == _vec8 and y == _vec8):
         return None
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         return builder.fadd(args[0], args[1])
     return _vec8(x, y), codegen
 
 
-@intrinsic
-def _vmul(typingctx, x, y):  # type: ignore[no-untyped-def]
+_vadd: Any = intrinsic(_vadd_typer)
+
+
+def _vmul_typer(typingctx: Any, x: Any, y: Any) -> Any:
     """x * y, lane by lane."""
     if not (x == _vec8 and y == _vec8):
         return None
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         return builder.fmul(args[0], args[1])
     return _vec8(x, y), codegen
 
 
-@intrinsic
-def _vsum(typingctx, x):  # type: ignore[no-untyped-def]
+_vmul: Any = intrinsic(_vmul_typer)
+
+
+def _vsum_typer(typingctx: Any, x: Any) -> Any:
     """Sum of the eight lanes."""
     if x != _vec8:
         return None
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         i32 = ir.IntType(32)
         acc = builder.extract_element(args[0], ir.Constant(i32, 0))
         for k in range(1, _LANES):
@@ -327,16 +340,21 @@ def _vsum(typingctx, x):  # type: ignore[no-untyped-def]
     return numba.types.float64(x), codegen
 
 
-@intrinsic
-def _vfmav(typingctx, acc, x, y):  # type: ignore[no-untyped-def]
+_vsum: Any = intrinsic(_vsum_typer)
+
+
+def _vfmav_typer(typingctx: Any, acc: Any, x: Any, y: Any) -> Any:
     """acc + x * y, lane by lane."""
     if not (acc == _vec8 and x == _vec8 and y == _vec8):
         return None
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         a, u, v = args
         return builder.call(_fma_decl(builder), [u, v, a])
     return _vec8(acc, x, y), codegen
+
+
+_vfmav: Any = intrinsic(_vfmav_typer)
 
 
 @numba.njit(cache=True)
@@ -382,14 +400,14 @@ def _build_tiles(indptr, col, size):  # pragma: no cover - compiled
     return halo_ptr, halo, lcol
 
 
-@intrinsic
-def _transpose8(typingctx, src, soff, sstride, dst, doff, dstride):  # type: ignore[no-untyped-def]
+def _transpose8_typer(typingctx: Any, src: Any, soff: Any, sstride: Any, dst: Any,
+                      doff: Any, dstride: Any) -> Any:
     """dst[doff + c dstride + r] = src[soff + r sstride + c] for r, c < 8: an 8 x 8 block
     transposed in registers (three rounds of shuffles)."""
     if not (_flat_f64(src) and _flat_f64(dst)):
         return None
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         s, so, ss, d, do, ds = args
         i64 = ir.IntType(64)
         so, ss, do, ds = (builder.zext(v, i64) if v.type.width < 64 else v
@@ -419,6 +437,9 @@ def _transpose8(typingctx, src, soff, sstride, dst, doff, dstride):  # type: ign
                           align=8)
         return context.get_dummy_value()
     return numba.types.void(src, soff, sstride, dst, doff, dstride), codegen
+
+
+_transpose8: Any = intrinsic(_transpose8_typer)
 
 
 @numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
@@ -543,13 +564,13 @@ def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb,
                     Kt[k * L8 + l] = kdt[k, g]
         for k in range(_U(0), K + K if do_copy else _U(0)):
             row = kdt[k]
-            c = _U(0)
-            while c + eight <= nb:
-                _vstore(Kt, k * L8 + c, _vload(row, b0 + c))
-                c += eight
-            while c < nb:
-                Kt[k * L8 + c] = row[b0 + c]
-                c += _U(1)
+            cc = _U(0)
+            while cc + eight <= nb:
+                _vstore(Kt, k * L8 + cc, _vload(row, b0 + cc))
+                cc += eight
+            while cc < nb:
+                Kt[k * L8 + cc] = row[b0 + cc]
+                cc += _U(1)
         for r0 in range(_U(0), n8 if do_tr else _U(0), eight):
             for c0 in range(_U(0), Pp, eight):
                 _transpose8(Zf, r0 * W + c0, W, Tt, c0 * L8 + r0, L8)
@@ -895,7 +916,7 @@ class GalerkinOperator:
         compiled operator; 40 bytes per pair at K = 5)."""
         if self._shared["pair_k"] is None:
             self._shared["pair_k"] = self.pattern.pair_conductivity(self.kappa, self.form)
-        return self._shared["pair_k"]  # type: ignore[no-any-return]
+        return self._shared["pair_k"]
 
     def _setup_coupling(self, coupling: ModeCoupling) -> None:
         self.coupling = coupling
@@ -980,7 +1001,7 @@ class GalerkinOperator:
             # that consecutive table rows do not fall into the same L1 set
             L8 = _LANES * (-(-int(counts.max() if counts.size else 1) // _LANES)) + _LANES
             S8 = _LANES * (-(-size // _LANES)) + _LANES
-            nth = numba.config.NUMBA_NUM_THREADS
+            nth = int(getattr(numba.config, "NUMBA_NUM_THREADS"))
             W = self._width
             Pp, K = W // 2, self.kappa.shape[1]
             slack = 2 * _LANES
@@ -1025,7 +1046,7 @@ class GalerkinOperator:
                 g = np.empty((n, P))
                 self._fused_compiled(T, g, 0.0, g, self._ones_n, self._ones_p, self._ones_n,
                                      self._ones_p, 0.0)
-                ip, ix, val, d = self._art[:4]  # type: ignore[index]
+                ip, ix, val, d = self._art[:4]
                 _spmm_add(ip, ix, val, d, self.norms, np.ascontiguousarray(Tv), g)
             if cs != 0.0:
                 g += cs * self.source
@@ -1069,13 +1090,12 @@ class GalerkinOperator:
         gpp = np.zeros(Pp)
         gpp[:self.P] = gp
         with numba.parallel_chunksize(1):
-            return float(_apply_tiles(size, self.pattern.indptr, lcol, self._ws, hp, halo,
-                                      self.kappa, self._shared["kdt"], ek, ea, eb, ev,
-                                      self._half[0], self._half[1], self.P, self._width,
-                                      T.reshape(-1), T.shape[1], out.reshape(-1), out.shape[1],
-                                      float(cx), X.reshape(-1), X.shape[1], xs, xpp, gs, gpp,
-                                      float(cs), self._srow, self._svf, *self._buffers(),
-                                      self._phases))
+            return float(_apply_tiles(  # type: ignore[call-arg]
+                size, self.pattern.indptr, lcol, self._ws, hp, halo, self.kappa,
+                self._shared["kdt"], ek, ea, eb, ev, self._half[0], self._half[1], self.P,
+                self._width, T.reshape(-1), T.shape[1], out.reshape(-1), out.shape[1],
+                float(cx), X.reshape(-1), X.shape[1], xs, xpp, gs, gpp, float(cs), self._srow,
+                self._svf, *self._buffers(), self._phases))
 
     def _check_state(self, T: FloatArray, out: FloatArray | None) -> tuple[FloatArray, FloatArray]:
         T = np.ascontiguousarray(T, dtype=np.float64)
@@ -1128,7 +1148,7 @@ class GalerkinOperator:
         if self._shared["matrices"] is None:
             self._shared["matrices"] = [laplacian_matrix(self.pattern, self._pair_k[:, k])[0]
                                         for k in range(self.kappa.shape[1])]
-        return self._shared["matrices"]  # type: ignore[no-any-return]
+        return self._shared["matrices"]
 
     def mean_matrix(self) -> sp.csr_matrix:
         """The deterministic part acting on each mode (per unit E[Ψ²]): L_0 plus the
@@ -1143,7 +1163,7 @@ class GalerkinOperator:
             if self._art is not None:
                 L0 = (L0 + self._art[4]).tocsr()
             self._shared["mean"] = L0
-        return self._shared["mean"]  # type: ignore[no-any-return]
+        return self._shared["mean"]
 
     def assembled(self) -> sp.csr_matrix:
         r"""The full (NP, NP) matrix of G in row-major order (index i P + β):

@@ -348,7 +348,7 @@ class _AMGCycle:
 
     def __init__(self, A: sp.csr_matrix, Pp: int, scale: FloatArray,
                  fine: tuple[Any, ...] | None = None, **options: Any) -> None:
-        import pyamg  # type: ignore[import-not-found]
+        import pyamg
 
         # 'local' (Gershgorin) weights for the prolongation smoother: no eigenvalue
         # estimate of the 10^6 x 10^6 fine matrix (which would dominate the setup)
@@ -382,7 +382,7 @@ class _AMGCycle:
         if fine is not None:
             size, hp = fine[0], fine[4]
             counts = np.minimum(size, A.shape[0] - size * np.arange(hp.size - 1)) + np.diff(hp)
-            self._xs = np.zeros((numba.config.NUMBA_NUM_THREADS,
+            self._xs = np.zeros((int(getattr(numba.config, "NUMBA_NUM_THREADS")),
                                  int(counts.max() if counts.size else 1) * Pp))
         self.work = [{"x": np.zeros(e["n"] * Pp), "y": np.zeros(e["n"] * Pp),
                       "b": np.zeros(e["n"] * Pp)} for e in self.levels]
@@ -594,7 +594,7 @@ class _Implicit:
         return 0.5 * h
 
     def _gmres_solver(self, op: GalerkinOperator, theta: float, tolerance: float
-                      ):  # type: ignore[no-untyped-def]
+                      ) -> tuple[Callable[[FloatArray, FloatArray], FloatArray], list[int]]:
         """GMRES with the mean-block preconditioner (the paper's non-symmetric k_j form)."""
         n, P = op.n, op.P
         V = op.volumes[:, None]
@@ -638,6 +638,7 @@ class _Implicit:
         counts, h = step_counts(times, dt)
         theta = self._theta(h)
         n, P = op.n, op.P
+        solve: Callable[[FloatArray, FloatArray], FloatArray]
         if op.symmetric:
             pcg = BlockPCG(op, theta, tolerance, self.preconditioner)
             solve, iters, Pp = pcg.solve, pcg.iterations, pcg.Pp
@@ -719,7 +720,7 @@ INTEGRATORS: dict[str, type] = {
 def get_integrator(name: str) -> Integrator:
     """A new integrator registered as ``name``; an unknown name lists the valid ones."""
     try:
-        return INTEGRATORS[name]()  # type: ignore[no-any-return]
+        return INTEGRATORS[name]()
     except KeyError:
         raise ValueError(f"unknown integrator {name!r}; allowed: "
                          f"{', '.join(sorted(INTEGRATORS))}") from None

@@ -57,9 +57,10 @@ class MemoryEstimate:
 
 
 def _n_modes(case: Case) -> tuple[int, int]:
+    """(P, M); with an energy criterion instead of kl_terms, M = 10 is assumed."""
     if not case.stochastic:
         return 1, 0
-    m = case.conductivity.kl_terms
+    m = case.conductivity.kl_terms or 10
     p = case.chaos.order
     return math.comb(m + p, p), m
 
