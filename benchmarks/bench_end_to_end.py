@@ -111,7 +111,8 @@ print(json.dumps({"timings": r.timings, "run_s": t1 - t0, "write_s": t2 - t1,
                   "peak_rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
                   "estimate": est.total, "estimate_phases": est.phases,
                   "files": len(paths), "output_bytes": nbytes,
-                  "cg_mean": float(sum(it) / max(len(it), 1)), "steps": int(r.dataset.attrs["n_steps"]),
+                  "cg_mean": float(sum(it) / max(len(it), 1)),
+                  "steps": int(r.dataset.attrs["n_steps"]),
                   "N": int(r.dataset.sizes["particle"])}))
 """
 

@@ -408,7 +408,7 @@ class _AMGCycle:
         e, w, Pp = self.levels[0], self.work[0], self.Pp
         x, y = w["x"], w["y"]
         _tile_spmm(size, ip, lcol, a, hp, halo, diag, 1, b, e["dw"], x, y, self.scale,
-                   self._xs, Pp)                                        # x = ω D⁻¹ b; y = b − A x
+                   self._xs, Pp)                            # x = ω D⁻¹ b; y = b − A x
         nxt = self.work[1]
         Ri, Rj, Rd = e["R"]
         _csr_block(Ri, Rj, Rd, y, nxt["b"], 0, y, e["dw"], y, Pp)        # b_c = R y
