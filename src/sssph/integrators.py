@@ -292,7 +292,7 @@ def _update_p(p, z, beta):  # pragma: no cover - compiled
 
 
 @numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
-def _residual_start(b, q, r, z_is_r):  # pragma: no cover - compiled
+def _residual_start(b, q, r):  # pragma: no cover - compiled
     """r = b + q (q = −A x0 from the fused pass); returns (r·r, b·b)."""
     rr = 0.0
     bb = 0.0
@@ -532,7 +532,7 @@ class BlockPCG:
         op, r, z, p, q = self.op, self.r, self.z, self.p, self.q
         # q = −V M x + θ V G x = −A x;  r = b − A x
         op.fused(x, q, cx=-1.0, X=x, xs=self.vrc, xp=op.norms, gs=-self.mtheta_v)
-        rr, bb = _residual_start(b.reshape(-1), q.reshape(-1), r.reshape(-1), False)
+        rr, bb = _residual_start(b.reshape(-1), q.reshape(-1), r.reshape(-1))
         stop = (self.tolerance ** 2) * bb
         its = 0
         if rr > stop:
