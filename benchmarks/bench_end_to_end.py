@@ -111,7 +111,8 @@ print(json.dumps({"timings": r.timings, "run_s": t1 - t0, "write_s": t2 - t1,
                   "peak_rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
                   "estimate": est.total, "estimate_phases": est.phases,
                   "files": len(paths), "output_bytes": nbytes,
-                  "cg_mean": float(sum(it) / max(len(it), 1)), "steps": int(r.dataset.attrs["n_steps"]),
+                  "cg_mean": float(sum(it) / max(len(it), 1)),
+                  "steps": int(r.dataset.attrs["n_steps"]),
                   "N": int(r.dataset.sizes["particle"])}))
 """
 
@@ -155,6 +156,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=numba.config.NUMBA_NUM_THREADS)
     ap.add_argument("--max-steps", type=int, default=30000)
     ap.add_argument("--skip-1e6", action="store_true")
+    ap.add_argument("--tag", default="", help="suffix of the JSON file name")
     a = ap.parse_args()
     numba.set_num_threads(a.threads)
     # warm the numba cache (and load every kernel) outside the timings
@@ -191,7 +193,7 @@ def main() -> None:
             for d in big:
                 print(f"peak RSS {d['peak_rss'] / 2**30:.2f} GiB, estimate "
                       f"{d['estimate'] / 2**30:.2f} GiB; phases {d['timings']}")
-    print(f"wrote {C.write_json('bench_end_to_end', payload)}")
+    print(f"wrote {C.write_json('bench_end_to_end' + a.tag, payload)}")
 
 
 if __name__ == "__main__":

@@ -292,7 +292,7 @@ def _update_p(p, z, beta):  # pragma: no cover - compiled
 
 
 @numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
-def _residual_start(b, q, r, z_is_r):  # pragma: no cover - compiled
+def _residual_start(b, q, r):  # pragma: no cover - compiled
     """r = b + q (q = −A x0 from the fused pass); returns (r·r, b·b)."""
     rr = 0.0
     bb = 0.0
@@ -348,7 +348,7 @@ class _AMGCycle:
 
     def __init__(self, A: sp.csr_matrix, Pp: int, scale: FloatArray,
                  fine: tuple[Any, ...] | None = None, **options: Any) -> None:
-        import pyamg  # type: ignore[import-not-found]
+        import pyamg
 
         # 'local' (Gershgorin) weights for the prolongation smoother: no eigenvalue
         # estimate of the 10^6 x 10^6 fine matrix (which would dominate the setup)
@@ -382,7 +382,7 @@ class _AMGCycle:
         if fine is not None:
             size, hp = fine[0], fine[4]
             counts = np.minimum(size, A.shape[0] - size * np.arange(hp.size - 1)) + np.diff(hp)
-            self._xs = np.zeros((numba.config.NUMBA_NUM_THREADS,
+            self._xs = np.zeros((int(getattr(numba.config, "NUMBA_NUM_THREADS")),
                                  int(counts.max() if counts.size else 1) * Pp))
         self.work = [{"x": np.zeros(e["n"] * Pp), "y": np.zeros(e["n"] * Pp),
                       "b": np.zeros(e["n"] * Pp)} for e in self.levels]
@@ -408,7 +408,7 @@ class _AMGCycle:
         e, w, Pp = self.levels[0], self.work[0], self.Pp
         x, y = w["x"], w["y"]
         _tile_spmm(size, ip, lcol, a, hp, halo, diag, 1, b, e["dw"], x, y, self.scale,
-                   self._xs, Pp)                                        # x = ω D⁻¹ b; y = b − A x
+                   self._xs, Pp)                            # x = ω D⁻¹ b; y = b − A x
         nxt = self.work[1]
         Ri, Rj, Rd = e["R"]
         _csr_block(Ri, Rj, Rd, y, nxt["b"], 0, y, e["dw"], y, Pp)        # b_c = R y
@@ -532,7 +532,7 @@ class BlockPCG:
         op, r, z, p, q = self.op, self.r, self.z, self.p, self.q
         # q = −V M x + θ V G x = −A x;  r = b − A x
         op.fused(x, q, cx=-1.0, X=x, xs=self.vrc, xp=op.norms, gs=-self.mtheta_v)
-        rr, bb = _residual_start(b.reshape(-1), q.reshape(-1), r.reshape(-1), False)
+        rr, bb = _residual_start(b.reshape(-1), q.reshape(-1), r.reshape(-1))
         stop = (self.tolerance ** 2) * bb
         its = 0
         if rr > stop:
@@ -594,7 +594,7 @@ class _Implicit:
         return 0.5 * h
 
     def _gmres_solver(self, op: GalerkinOperator, theta: float, tolerance: float
-                      ):  # type: ignore[no-untyped-def]
+                      ) -> tuple[Callable[[FloatArray, FloatArray], FloatArray], list[int]]:
         """GMRES with the mean-block preconditioner (the paper's non-symmetric k_j form)."""
         n, P = op.n, op.P
         V = op.volumes[:, None]
@@ -638,6 +638,7 @@ class _Implicit:
         counts, h = step_counts(times, dt)
         theta = self._theta(h)
         n, P = op.n, op.P
+        solve: Callable[[FloatArray, FloatArray], FloatArray]
         if op.symmetric:
             pcg = BlockPCG(op, theta, tolerance, self.preconditioner)
             solve, iters, Pp = pcg.solve, pcg.iterations, pcg.Pp
@@ -719,7 +720,7 @@ INTEGRATORS: dict[str, type] = {
 def get_integrator(name: str) -> Integrator:
     """A new integrator registered as ``name``; an unknown name lists the valid ones."""
     try:
-        return INTEGRATORS[name]()  # type: ignore[no-any-return]
+        return INTEGRATORS[name]()
     except KeyError:
         raise ValueError(f"unknown integrator {name!r}; allowed: "
                          f"{', '.join(sorted(INTEGRATORS))}") from None

@@ -57,9 +57,9 @@ class MemoryEstimate:
 
 
 def _n_modes(case: Case) -> tuple[int, int]:
+    """(P, M); with an energy criterion instead of kl_terms, M = 10 is assumed."""
     if not case.stochastic:
         return 1, 0
-    # with kl_energy the number of terms is known only after the KL; assume 10 for the estimate
     m = case.conductivity.kl_terms or 10
     p = case.chaos.order
     return math.comb(m + p, p), m
