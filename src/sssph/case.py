@@ -181,12 +181,15 @@ class SphSpec:
 @dataclass(frozen=True)
 class OutputSpec:
     """Output: formats (netcdf, vtk, png), optional exceedance threshold [°C] and the
-    number of surrogate samples that estimate P(T > threshold), and its seed."""
+    number of surrogate samples that estimate P(T > threshold), and its seed;
+    checkpoint_interval [s of simulated time] between restart checkpoints written to
+    the output directory (None: only when the run is interrupted)."""
 
     formats: tuple[str, ...] = OUTPUT_FORMATS
     threshold: float | None = None
     exceedance_samples: int = 20000
     seed: int = 12345
+    checkpoint_interval: float | None = None
 
 
 @dataclass(frozen=True)
@@ -520,7 +523,8 @@ def _output(raw: Any) -> OutputSpec:
     thr = _num(raw, "threshold", p, None, optional=True)
     samples = _int(raw, "exceedance_samples", p, d.exceedance_samples, lo=100, hi=10**8)
     seed = _int(raw, "seed", p, d.seed, lo=0)
-    return OutputSpec(formats, thr, samples, seed)  # type: ignore[arg-type]
+    ckpt = _num(raw, "checkpoint_interval", p, None, positive=True, optional=True)
+    return OutputSpec(formats, thr, samples, seed, ckpt)  # type: ignore[arg-type]
 
 
 def _method(raw: Any) -> MethodSpec:

@@ -30,6 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Stochastic spectral SPH: heat conduction with a random conductivity, "
                     "solved by intrusive stochastic Galerkin on SPH particles.")
     p.add_argument("--version", action="version", version=f"sssph {__version__}")
+    p.add_argument("--debug", action="store_true",
+                   help="show the full traceback of an error instead of one line")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     def add_case_args(sp: argparse.ArgumentParser, optional: bool) -> None:
@@ -164,9 +166,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "compare":
             return _cmd_compare(args)
     except SssphError as err:
+        if args.debug:
+            raise
         print(f"sssph: error: {err}", file=sys.stderr)
-        return EXIT_USAGE
+        return int(getattr(err, "exit_code", EXIT_USAGE))
     except KeyboardInterrupt:
+        if args.debug:
+            raise
         print("sssph: interrupted", file=sys.stderr)
         return 130
     parser.error(f"unknown command {args.command!r}")
