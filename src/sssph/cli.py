@@ -19,6 +19,7 @@ from .errors import SssphError
 __all__ = ["main", "build_parser"]
 
 EXIT_USAGE = 2
+EXIT_FAILURE = 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     def add_case_args(sp: argparse.ArgumentParser, optional: bool) -> None:
         if optional:
-            sp.add_argument("case", nargs="?", default="paper-dirichlet", metavar="CASE",
+            sp.add_argument("case", nargs="?", default=None, metavar="CASE",
                             help="TOML case file or built-in case name (default: "
                                  "paper-dirichlet; see 'sssph cases')")
         else:
@@ -52,7 +53,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--method", choices=METHODS, help="shorthand for --set method.name=NAME")
     r.add_argument("--scheduler", metavar="ADDRESS",
                    help="Dask scheduler address for monte-carlo/collocation runs")
-    r.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    r.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress bar, log lines or summary (errors are still printed)")
+    r.add_argument("--resume", metavar="DIR",
+                   help="continue the interrupted run whose checkpoint is in DIR (the case "
+                        "is read from the checkpoint; results are written to DIR)")
+    r.add_argument("--progress", choices=("auto", "bar", "log"), default="auto",
+                   help="progress display: a bar on a terminal, else log lines (auto)")
 
     sub.add_parser("cases", help="list the built-in cases")
 
@@ -90,6 +97,8 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from .case import load_case
+    from .checkpoint import CHECKPOINT_FILENAME, read_checkpoint, write_case_checkpoint
+    from .memory import estimate_memory, format_bytes, peak_rss
     from .simulation import run
 
     overrides = list(args.overrides)
@@ -97,16 +106,47 @@ def _cmd_run(args: argparse.Namespace) -> int:
         overrides.append(f"method.name={args.method}")
     if args.scheduler:
         overrides.append(f'method.scheduler="{args.scheduler}"')
-    case = load_case(args.case, overrides)
-    out = Path(args.out) if args.out else Path("results") / case.name
+    resume = args.resume is not None
+    if resume:
+        if args.case is not None or overrides:
+            raise SssphError("--resume DIR takes the case from DIR's checkpoint; give no "
+                             "CASE, --set, --method or --scheduler with it")
+        if args.out is not None and Path(args.out) != Path(args.resume):
+            raise SssphError(f"--resume {args.resume} writes its results into that "
+                             f"directory; drop --out {args.out}")
+        ck = read_checkpoint(args.resume)
+        case = ck.case
+        out = Path(args.resume)
+        resume = ck.kind == "galerkin"
+    else:
+        case = load_case(args.case or "paper-dirichlet", overrides)
+        out = Path(args.out) if args.out else Path("results") / case.name
     if out.exists() and not out.is_dir():
         raise SssphError(f"--out {out}: exists and is not a directory")
-    from .memory import estimate_memory, format_bytes, peak_rss
-    if not args.quiet:
+    ckpt = out / CHECKPOINT_FILENAME
+    quiet = args.quiet
+    if not quiet:
         print(f"{case.name}: memory estimate {format_bytes(estimate_memory(case).total)}")
-    result = run(case, progress=not args.quiet and sys.stderr.isatty())
+        if resume:
+            st = ck.state
+            assert st is not None
+            print(f"{case.name}: resuming from {ckpt} at step {st.step} (t = {st.time:.6g} s)")
+        elif args.resume is None and ckpt.exists():
+            print(f"{case.name}: note: {ckpt} holds the checkpoint of an interrupted run; "
+                  f"this run starts afresh and will replace it (use --resume {out} to "
+                  f"continue that run instead)")
+    progress: bool | str = False if quiet else args.progress
+    if case.method.name == "galerkin":
+        result = run(case, progress=progress, checkpoint=ckpt, resume=resume)
+    else:
+        # sampling: finished batches are cached (method.cache_dir); the checkpoint
+        # records the case so that --resume can restart it
+        write_case_checkpoint(ckpt, case)
+        result = run(case, progress=progress)
     paths = result.write(str(out))
-    if not args.quiet:
+    if ckpt.exists():
+        ckpt.unlink()
+    if not quiet:
         ds = result.dataset
         t = float(ds["time"][-1])
         mean = ds["mean"].isel(time=-1)
@@ -141,7 +181,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from .case import load_case
     from .compare import run_comparison
 
-    case = load_case(args.case, args.overrides)
+    case = load_case(args.case or "paper-dirichlet", args.overrides)
     out = Path(args.out) if args.out else Path("results") / f"compare-{case.name}"
     run_comparison(case, out, quick=args.quick)
     return 0
@@ -168,12 +208,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SssphError as err:
         if args.debug:
             raise
-        print(f"sssph: error: {err}", file=sys.stderr)
+        from .errors import RunInterrupted
+
+        kind = "" if isinstance(err, RunInterrupted) else "error: "
+        print(f"sssph: {kind}{err}", file=sys.stderr)
         return int(getattr(err, "exit_code", EXIT_USAGE))
     except KeyboardInterrupt:
         if args.debug:
             raise
         print("sssph: interrupted", file=sys.stderr)
         return 130
+    except Exception as err:  # a bug or an environment failure: one line, status 1
+        if args.debug:
+            raise
+        print(f"sssph: error: {type(err).__name__}: {err} (run failed; rerun with "
+              f"'sssph --debug ...' for the traceback)", file=sys.stderr)
+        return EXIT_FAILURE
     parser.error(f"unknown command {args.command!r}")
     return EXIT_USAGE  # pragma: no cover

@@ -39,8 +39,9 @@ from numpy.typing import NDArray
 from .galerkin import (_FASTMATH, _LANES, _U, GalerkinOperator, _vadd, _vfma, _vfmav,
                        _vload, _vmul, _vscale, _vstore, _vsum, _vzero)
 
-__all__ = ["Integration", "Integrator", "INTEGRATORS", "get_integrator", "step_counts",
-           "MeanBlockPreconditioner", "BlockPCG", "PRECONDITIONERS"]
+__all__ = ["Integration", "Integrator", "IntegratorState", "StepControl", "INTEGRATORS",
+           "get_integrator", "step_counts", "MeanBlockPreconditioner", "BlockPCG",
+           "PRECONDITIONERS"]
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[int], None]
@@ -72,6 +73,43 @@ class Integration:
     iterations: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
 
 
+@dataclass(frozen=True)
+class IntegratorState:
+    """Everything an integrator needs to continue a run exactly where it stopped.
+
+    step : steps completed; time : the simulated time reached [s]; T : (N, P) state;
+    history : past (time, (N, P) state) pairs that the implicit schemes extrapolate
+    for the initial guess of the next solve (empty for explicit schemes);
+    snapshots : (n, N, P) states at the output times reached so far (n ≥ 1, the
+    first is the initial state); iterations : Krylov iterations of the implicit steps
+    so far; integrator : the scheme's name.
+
+    Restarting from a state gives the same result as the uninterrupted run: the
+    continuation performs the same floating-point operations in the same order.
+    """
+
+    step: int
+    time: float
+    T: FloatArray
+    history: tuple[tuple[float, FloatArray], ...]
+    snapshots: FloatArray
+    iterations: NDArray[np.int64]
+    integrator: str
+
+
+class StepControl(Protocol):
+    """Called by the integrators after every step.
+
+    ``after_step(step, time, T, state)``: `step` steps are done, `T` is the current
+    (N, P or padded) state, ``state()`` builds an :class:`IntegratorState` (only
+    call it when one is needed, it copies). It may raise to stop the run (an
+    interrupt, or a health check that failed).
+    """
+
+    def after_step(self, step: int, time: float, T: FloatArray,
+                   state: Callable[[], IntegratorState]) -> None: ...
+
+
 class Integrator(Protocol):
     """A time stepper: ``integrate(op, T0, times, dt, ...) -> Integration``."""
 
@@ -80,7 +118,8 @@ class Integrator(Protocol):
 
     def integrate(self, op: GalerkinOperator, T0: FloatArray, times: FloatArray, dt: float,
                   *, tolerance: float = 1e-10, startup_steps: int = 4,
-                  progress: Progress | None = None) -> Integration: ...
+                  progress: Progress | None = None, control: StepControl | None = None,
+                  start: IntegratorState | None = None) -> Integration: ...
 
 
 def step_counts(times: FloatArray, dt: float) -> tuple[NDArray[np.int64], float]:
@@ -97,10 +136,29 @@ def step_counts(times: FloatArray, dt: float) -> tuple[NDArray[np.int64], float]
     return np.full(gaps.size, n, np.int64), float(gaps[0] / n)
 
 
-def _snapshots(T0: FloatArray, n_out: int) -> FloatArray:
+def _snapshots(T0: FloatArray, n_out: int, start: IntegratorState | None = None) -> FloatArray:
     snaps = np.empty((n_out,) + T0.shape)
     snaps[0] = T0
+    if start is not None:
+        done = start.snapshots
+        if done.shape[1:] != T0.shape or done.shape[0] > n_out:
+            raise ValueError(f"the restart state's snapshots {done.shape} do not fit a run "
+                             f"with {n_out} output times of shape {T0.shape}")
+        snaps[: done.shape[0]] = done
     return snaps
+
+
+def _check_start(start: IntegratorState | None, name: str, shape: tuple[int, ...],
+                 total: int) -> None:
+    if start is None:
+        return
+    if start.integrator != name:
+        raise ValueError(f"the restart state comes from the {start.integrator!r} "
+                         f"integrator, not {name!r}")
+    if start.T.shape != shape:
+        raise ValueError(f"the restart state has shape {start.T.shape}, the run {shape}")
+    if not 0 <= start.step <= total:
+        raise ValueError(f"the restart state is at step {start.step} of a {total}-step run")
 
 
 class PredictorCorrector:
@@ -111,23 +169,37 @@ class PredictorCorrector:
 
     def integrate(self, op: GalerkinOperator, T0: FloatArray, times: FloatArray, dt: float,
                   *, tolerance: float = 1e-10, startup_steps: int = 4,
-                  progress: Progress | None = None) -> Integration:
+                  progress: Progress | None = None, control: StepControl | None = None,
+                  start: IntegratorState | None = None) -> Integration:
         counts, h = step_counts(times, dt)
-        T = np.array(T0, dtype=np.float64, copy=True, order="C")
+        n_sub = int(counts[0]) if counts.size else 1
+        total = int(counts.sum())
+        T0 = np.asarray(T0, dtype=np.float64)
+        _check_start(start, self.name, T0.shape, total)
+        T = np.array(T0 if start is None else start.T, dtype=np.float64, copy=True, order="C")
         half = np.empty_like(T)
         inv_rc, inv_norm = op.inverse_mass
         g_half = 0.5 * h * inv_rc
         g_full = h * inv_rc
-        snaps = _snapshots(T, counts.size + 1)
-        for s, n_sub in enumerate(counts):
-            for _ in range(int(n_sub)):
-                # T^{n+1/2} = T + h/2 M⁻¹(G T + s);  T^{n+1} = T + h M⁻¹(G T^{n+1/2} + s)
-                op.fused(T, half, cx=1.0, X=T, cs=1.0, gs=g_half, gp=inv_norm)
-                op.fused(half, T, cx=1.0, X=T, cs=1.0, gs=g_full, gp=inv_norm)
-            snaps[s + 1] = T
+        snaps = _snapshots(T0, counts.size + 1, start)
+        first = 0 if start is None else start.step
+
+        def state(k: int) -> IntegratorState:
+            return IntegratorState(k, k * h, T.copy(), (), snaps[: k // n_sub + 1].copy(),
+                                   np.zeros(0, np.int64), self.name)
+
+        for k in range(first, total):
+            # T^{n+1/2} = T + h/2 M⁻¹(G T + s);  T^{n+1} = T + h M⁻¹(G T^{n+1/2} + s)
+            op.fused(T, half, cx=1.0, X=T, cs=1.0, gs=g_half, gp=inv_norm)
+            op.fused(half, T, cx=1.0, X=T, cs=1.0, gs=g_full, gp=inv_norm)
+            done = k + 1
+            if done % n_sub == 0:
+                snaps[done // n_sub] = T
             if progress is not None:
-                progress(int(n_sub))
-        return Integration(snaps, np.asarray(times, float), h, int(counts.sum()))
+                progress(1)
+            if control is not None:
+                control.after_step(done, done * h, T, lambda d=done: state(d))
+        return Integration(snaps, np.asarray(times, float), h, total)
 
 
 # ----------------------------------------------------------------------------- kernels
@@ -634,10 +706,15 @@ class _Implicit:
 
     def integrate(self, op: GalerkinOperator, T0: FloatArray, times: FloatArray, dt: float,
                   *, tolerance: float = 1e-10, startup_steps: int = 4,
-                  progress: Progress | None = None) -> Integration:
+                  progress: Progress | None = None, control: StepControl | None = None,
+                  start: IntegratorState | None = None) -> Integration:
         counts, h = step_counts(times, dt)
+        n_sub = int(counts[0]) if counts.size else 1
+        total = int(counts.sum())
         theta = self._theta(h)
         n, P = op.n, op.P
+        T0 = np.asarray(T0, dtype=np.float64)
+        _check_start(start, self.name, T0.shape, total)
         solve: Callable[[FloatArray, FloatArray], FloatArray]
         if op.symmetric:
             pcg = BlockPCG(op, theta, tolerance, self.preconditioner)
@@ -651,16 +728,25 @@ class _Implicit:
         # states padded to Pp lanes (padding stays 0): the current one, the history used
         # for the initial guess (Lagrange extrapolation in time), and the new one
         T = np.zeros((n, Pp))
-        T[:, :P] = T0
         hist: list[tuple[float, FloatArray]] = []
         spare = [np.zeros((n, Pp)) for _ in range(self.extrapolation + 1)]
+        t = 0.0
+        if start is None:
+            T[:, :P] = T0
+        else:
+            T[:, :P] = start.T
+            for th, Th in start.history:
+                buf = spare.pop()
+                buf[:, :P] = Th
+                hist.append((float(th), buf))
+            iters.extend(int(i) for i in start.iterations)
+            t = float(start.time)
         b = np.zeros((n, Pp))
-        snaps = _snapshots(np.asarray(T0, np.float64), counts.size + 1)
+        snaps = _snapshots(T0, counts.size + 1, start)
         n_half = 0
         if self._startup() and counts.size:
-            n_half = 2 * min(int(startup_steps) // 2, int(counts[0]))
-        done = 0
-        t = 0.0
+            n_half = 2 * min(int(startup_steps) // 2, n_sub)
+        first = 0 if start is None else start.step
 
         def advance(dt_: float) -> None:
             nonlocal T, t
@@ -672,24 +758,32 @@ class _Implicit:
                 spare.append(hist.pop(0)[1])
             T, t = new, t + dt_
 
-        for s, n_sub in enumerate(counts):
-            for _ in range(int(n_sub)):
-                if done < n_half // 2 or not self._startup():
-                    # implicit Euler with step theta (two per full step when starting up)
-                    reps = 2 if self._startup() else 1
-                    for _ in range(reps):
-                        b[:, :P] = vrc[:, None] * op.norms[None, :] * T[:, :P] \
-                            + tv[:, None] * src
-                        advance(h / reps)
-                else:
-                    # b = V (M T + θ G T + 2θ s)
-                    op.fused(T, b, cx=1.0, X=T, xs=vrc, xp=op.norms, gs=tv, cs=2.0)
-                    advance(h)
-                done += 1
-            snaps[s + 1] = T[:, :P]
+        def state(k: int) -> IntegratorState:
+            return IntegratorState(k, t, T[:, :P].copy(),
+                                   tuple((th, Th[:, :P].copy()) for th, Th in hist),
+                                   snaps[: k // n_sub + 1].copy(),
+                                   np.asarray(iters, np.int64), self.name)
+
+        for k in range(first, total):
+            if k < n_half // 2 or not self._startup():
+                # implicit Euler with step theta (two per full step when starting up)
+                reps = 2 if self._startup() else 1
+                for _ in range(reps):
+                    b[:, :P] = vrc[:, None] * op.norms[None, :] * T[:, :P] \
+                        + tv[:, None] * src
+                    advance(h / reps)
+            else:
+                # b = V (M T + θ G T + 2θ s)
+                op.fused(T, b, cx=1.0, X=T, xs=vrc, xp=op.norms, gs=tv, cs=2.0)
+                advance(h)
+            done = k + 1
+            if done % n_sub == 0:
+                snaps[done // n_sub] = T[:, :P]
             if progress is not None:
-                progress(int(n_sub))
-        return Integration(snaps, np.asarray(times, float), h, int(counts.sum()),
+                progress(1)
+            if control is not None:
+                control.after_step(done, t, T, lambda d=done: state(d))
+        return Integration(snaps, np.asarray(times, float), h, total,
                            np.asarray(iters, np.int64))
 
 

@@ -34,6 +34,7 @@ Examples
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import secrets
 import xml.etree.ElementTree as ET
@@ -62,6 +63,8 @@ __all__ = [
     "sanitize_attrs",
     "first_order_modes",
     "atomic_path",
+    "read_manifest",
+    "MANIFEST_FILENAME",
 ]
 
 #: Output formats understood by :func:`write_outputs` (the case key ``output.formats``).
@@ -552,10 +555,61 @@ def write_vtk(ds: xr.Dataset, directory: str | os.PathLike[str], stem: str = "re
 
 
 # --------------------------------------------------------------------------- directory
+#: Hidden file listing the files of the complete result set in a directory.
+MANIFEST_FILENAME = ".sssph-manifest.json"
+_STAGING_PREFIX = ".sssph-staging-"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_stale_staging(out_dir: Path) -> None:
+    """Remove staging folders left by runs that were killed while writing."""
+    import shutil
+
+    for entry in out_dir.glob(f"{_STAGING_PREFIX}*"):
+        try:
+            pid = int(entry.name[len(_STAGING_PREFIX):].split("-")[0])
+        except ValueError:
+            continue
+        if entry.is_dir() and (pid == os.getpid() or not _pid_alive(pid)):
+            shutil.rmtree(entry, ignore_errors=True)
+
+
+def read_manifest(directory: str | os.PathLike[str]) -> list[str]:
+    """Relative paths of the result set last completed in `directory` ([] if none)."""
+    path = Path(directory) / MANIFEST_FILENAME
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return [str(f) for f in data.get("files", [])]
+    except (OSError, ValueError, AttributeError):
+        return []
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 def write_outputs(
     ds: xr.Dataset, directory: str | os.PathLike[str], formats: Sequence[str]
 ) -> list[Path]:
-    """Write the requested output formats into an output directory.
+    """Write the requested output formats into an output directory, all or nothing.
 
     ============  =========================================================
     ``netcdf``    ``{directory}/results.nc`` (:func:`write_netcdf`)
@@ -564,6 +618,16 @@ def write_outputs(
     ``png``       ``{directory}/figures/*.png``
                   (:func:`sssph.plots.write_figures`; matplotlib is imported only then)
     ============  =========================================================
+
+    The files are first written into a hidden staging folder inside `directory`;
+    only when all of them are complete is the set moved into place: the previous
+    ``results.nc`` and manifest are removed first, the new files renamed in, files of
+    the previous set that the new one lacks (listed in ``.sssph-manifest.json``, never
+    other files) removed, and the new manifest and ``results.nc`` renamed in last.
+    So at any moment — even if the process is killed — the directory holds either the
+    previous complete results or, for the instant of the swap, none (no
+    ``results.nc``), never a mixture under a ``results.nc``. Staging folders of
+    killed runs are removed by the next write.
 
     Parameters
     ----------
@@ -585,6 +649,8 @@ def write_outputs(
     OutputError
         For an unknown format (before anything is written).
     """
+    import shutil
+
     requested = [formats] if isinstance(formats, str) else list(formats)
     unknown = [f for f in requested if f not in OUTPUT_FORMATS]
     if unknown:
@@ -594,14 +660,41 @@ def write_outputs(
         )
     out_dir = Path(directory)
     out_dir.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    if "netcdf" in requested:
-        written.append(write_netcdf(ds, out_dir / RESULTS_FILENAME))
-    if "vtk" in requested:
-        written.extend(write_vtk(ds, out_dir / "vtk"))
-    if "png" in requested:
-        from .plots import write_figures  # lazy: keeps matplotlib out of io imports
+    _remove_stale_staging(out_dir)
+    stage = out_dir / f"{_STAGING_PREFIX}{os.getpid()}-{secrets.token_hex(4)}"
+    stage.mkdir()
+    try:
+        staged: list[Path] = []
+        if "netcdf" in requested:
+            staged.append(write_netcdf(ds, stage / RESULTS_FILENAME))
+        if "vtk" in requested:
+            staged.extend(write_vtk(ds, stage / "vtk"))
+        if "png" in requested:
+            from .plots import write_figures  # lazy: keeps matplotlib out of io imports
 
-        written.extend(write_figures(ds, out_dir / "figures"))
-    return written
-
+            staged.extend(write_figures(ds, stage / "figures"))
+        rel = [p.relative_to(stage).as_posix() for p in staged]
+        # commit: remove the old marker, move the new files in, the marker last
+        old = read_manifest(out_dir)
+        for marker in (out_dir / RESULTS_FILENAME, out_dir / MANIFEST_FILENAME):
+            if marker.exists() and not marker.is_dir():
+                marker.unlink()
+        _fsync_dir(out_dir)
+        last = RESULTS_FILENAME if RESULTS_FILENAME in rel else None
+        for name in rel:
+            if name != last:
+                target = out_dir / name
+                target.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(stage / name, target)
+        for name in set(old) - set(rel):
+            stale = out_dir / name
+            if stale.is_file() and stale.resolve().is_relative_to(out_dir.resolve()):
+                stale.unlink()
+        with atomic_path(out_dir / MANIFEST_FILENAME) as tmp:
+            tmp.write_text(json.dumps({"files": rel}, indent=1), encoding="utf-8")
+        if last is not None:
+            os.replace(stage / last, out_dir / last)
+        _fsync_dir(out_dir)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return [out_dir / name for name in rel]

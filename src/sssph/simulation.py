@@ -26,14 +26,15 @@ from numpy.typing import NDArray
 from ._version import __version__
 from .case import Case, load_case
 from .conduction import ConductionPattern, build_pattern, neumann_source
-from .errors import CaseError, IllPosedError
+from .errors import CaseError, IllPosedError, RunError, RunInterrupted
 from .galerkin import GalerkinOperator, ModeCoupling, WellPosedness, deterministic_coupling
-from .integrators import get_integrator
+from .integrators import IntegratorState, get_integrator, step_counts
 from .kernels import get_kernel
 from .particles import GhostLayer, Particles, lattice, mirror_ghosts
 from .result import Result, build_dataset, exceedance_probability
 
-__all__ = ["Problem", "build_problem", "run", "time_step", "output_times", "check_well_posed"]
+__all__ = ["Problem", "build_problem", "run", "time_step", "output_times", "check_well_posed",
+           "TemperatureGuard"]
 
 FloatArray = NDArray[np.float64]
 
@@ -200,6 +201,117 @@ def output_times(case: Case) -> FloatArray:
     return np.linspace(0.0, case.time.end, n + 1)
 
 
+#: Courant factors up to this are below the explicit stability limit for the kernels and
+#: cases measured (the limit is at 0.347 for the cubic spline, benchmarks/README.md);
+#: above it :func:`time_step` checks the actual limit by power iteration.
+_SAFE_COURANT = 0.25
+
+
+class TemperatureGuard:
+    r"""Stops a run whose mean temperature becomes non-finite or leaves the range that
+    the maximum principle allows.
+
+    Without heat sources the temperature stays within
+    :math:`[\min(T_0, T_D), \max(T_0, T_D)]` (initial and Dirichlet temperatures). An
+    edge flux q adds at most the surface rise of a half-space,
+    :math:`2 q \sqrt{t / (\pi k 
+ho c)}`, per heated edge that meets a point (at most
+    two); k is the smallest Galerkin conductivity. The check allows a slack of 5 % of
+    the range (SPH is not exactly monotone) and one step's worth of flux into a row of
+    particles, so it only fires on a real instability or a diverged solve.
+
+    Parameters
+    ----------
+    case : Case
+    problem : Problem
+    dt : float
+        Time step [s].
+    """
+
+    def __init__(self, case: Case, problem: Problem, dt: float) -> None:
+        temps = [case.initial.temperature] + [
+            case.boundary.side(s).temperature for s in ("left", "right", "bottom", "top")
+            if case.boundary.side(s).type == "dirichlet"]
+        lo, hi = min(temps), max(temps)  # type: ignore[type-var]
+        fluxes = [case.boundary.side(s).heat_flux or 0.0 for s in ("left", "right",
+                                                                    "bottom", "top")
+                  if case.boundary.side(s).type == "neumann"]
+        q_in = sum(sorted((q for q in fluxes if q > 0), reverse=True)[:2])
+        q_out = sum(sorted((-q for q in fluxes if q < 0), reverse=True)[:2])
+        rho_c = case.material.density * case.material.specific_heat
+        k_min = max(problem.operator.well_posedness().minimum, 1e-12)
+        self._rise = 2.0 / math.sqrt(math.pi * k_min * rho_c)
+        jump = dt / (rho_c * problem.particles.h)
+        self.lo0 = float(lo)  # type: ignore[arg-type]
+        self.hi0 = float(hi)  # type: ignore[arg-type]
+        slack = 0.05 * (self.hi0 - self.lo0) + 1e-6 * max(1.0, abs(self.hi0), abs(self.lo0))
+        self.q_in, self.q_out = q_in, q_out
+        self._lo_base = self.lo0 - slack - 2.0 * q_out * jump
+        self._hi_base = self.hi0 + slack + 2.0 * q_in * jump
+        self.positions = problem.particles.positions
+        self.explicit = get_integrator(case.time.integrator).explicit
+
+    def bounds(self, t: float) -> tuple[float, float]:
+        """Allowed range of the mean temperature at time t [°C]."""
+        r = self._rise * math.sqrt(max(t, 0.0))
+        return self._lo_base - 1.5 * self.q_out * r, self._hi_base + 1.5 * self.q_in * r
+
+    def check(self, step: int, t: float, T: FloatArray, full: bool = False) -> None:
+        """Raise :class:`~sssph.errors.RunError` if the mean (column 0 of T, or every
+        column with ``full``) is not finite or is out of bounds."""
+        mean = T[:, 0]
+        lo, hi = self.bounds(t)
+        mn, mx = float(mean.min()), float(mean.max())
+        bad = not (mn >= lo and mx <= hi)
+        if full and not bad and not np.isfinite(T).all():
+            rows = np.nonzero(~np.isfinite(T).all(axis=1))[0]
+            self._fail(step, t, int(rows[0]), float("nan"), lo, hi, "a chaos coefficient")
+        if bad:
+            off = np.where(np.isfinite(mean), np.maximum(mean - hi, lo - mean), np.inf)
+            i = int(np.argmax(off))
+            self._fail(step, t, i, float(mean[i]), lo, hi, "the mean temperature")
+
+    def _fail(self, step: int, t: float, i: int, value: float, lo: float, hi: float,
+              what: str) -> None:
+        x, y = self.positions[i]
+        hint = ("the explicit step is unstable: lower time.courant or time.dt, or use "
+                "time.integrator = \"crank-nicolson\"" if self.explicit else
+                "the implicit solve diverged: lower time.dt or time.tolerance")
+        raise RunError(f"{what} left the physical range at step {step} (t = {t:.6g} s): "
+                       f"particle {i} (x = {x:.4g} m, y = {y:.4g} m) has {value:.6g} °C, "
+                       f"outside [{lo:.6g}, {hi:.6g}] °C (maximum principle); {hint}")
+
+
+class _RunControl:
+    """Per-step hook: the temperature guard, periodic checkpoints and interrupts."""
+
+    def __init__(self, guard: TemperatureGuard | None, n_sub: int, *,
+                 save: Callable[[IntegratorState], Path] | None = None,
+                 checkpoint_every: int = 0, interrupt: Any = None) -> None:
+        self.guard = guard
+        self.n_sub = max(n_sub, 1)
+        self.save = save
+        self.every = checkpoint_every
+        self.interrupt = interrupt
+        self.saved: Path | None = None
+
+    def after_step(self, step: int, time: float, T: FloatArray,
+                   state: Callable[[], IntegratorState]) -> None:
+        if self.guard is not None:
+            self.guard.check(step, time, T, full=step % self.n_sub == 0)
+        if self.interrupt is not None and self.interrupt.set:
+            where = ""
+            if self.save is not None:
+                self.saved = self.save(state())
+                where = (f"; checkpoint written to {self.saved}, continue with "
+                         f"'sssph run --resume {self.saved.parent}'")
+            raise RunInterrupted(f"interrupted by {self.interrupt.name} at step {step} "
+                                 f"(t = {time:.6g} s){where}",
+                                 str(self.saved) if self.saved else None)
+        if self.save is not None and self.every and step % self.every == 0:
+            self.saved = self.save(state())
+
+
 def time_step(problem: Problem) -> float:
     r"""The time step [s]: ``time.dt`` if given, else for explicit schemes
     :math:`C \rho c h^2 / k_{max}` with k_max the largest Galerkin pair conductivity
@@ -215,6 +327,16 @@ def time_step(problem: Problem) -> float:
     h = problem.particles.h
     dt_default = case.time.courant * rho_c * h * h / op.max_conductivity()
     if case.time.dt is None:
+        if case.time.courant > _SAFE_COURANT:
+            # above the factor that is stable for every kernel and case we measured:
+            # check against the scheme's actual limit
+            limit = 2.0 / op.spectral_radius()
+            if dt_default > limit:
+                raise CaseError("time.courant", f"{case.time.courant:g} gives dt = "
+                                f"{dt_default:.4g} s, above the stability limit {limit:.4g} s "
+                                f"of the explicit '{case.time.integrator}' scheme; use "
+                                f"time.courant <= {case.time.courant * limit / dt_default:.3g} "
+                                f"or time.integrator = \"crank-nicolson\"")
         return dt_default
     limit = 2.0 / op.spectral_radius()
     if case.time.dt > limit:
@@ -225,9 +347,12 @@ def time_step(problem: Problem) -> float:
 
 
 def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
-        overrides: Sequence[str] = (), *, progress: bool | Callable[[int, int], None] = True
-        ) -> Result:
-    """Run a case and return its :class:`~sssph.result.Result` (nothing is written).
+        overrides: Sequence[str] = (), *,
+        progress: bool | str | Callable[[int, int], None] = True,
+        checkpoint: str | Path | None = None, resume: bool = False,
+        catch_signals: bool | None = None) -> Result:
+    """Run a case and return its :class:`~sssph.result.Result` (nothing is written
+    except checkpoints, when asked for).
 
     Parameters
     ----------
@@ -235,16 +360,48 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
         A case, the name of a built-in case, a TOML file or a nested dict.
     overrides : sequence of str
         ``KEY=VALUE`` overrides.
-    progress : bool or callable
-        Show a progress bar (tqdm, on stderr), or call ``progress(done, total)``.
+    progress : bool, str or callable
+        True or ``"auto"``: a progress bar on a terminal, else log lines on stderr;
+        ``"bar"``, ``"log"``, False; or a callable ``progress(done, total)``.
+    checkpoint : path, optional
+        Checkpoint file (:mod:`sssph.checkpoint`), written every
+        ``output.checkpoint_interval`` of simulated time and when the run is
+        interrupted (SIGINT/SIGTERM; then :class:`~sssph.errors.RunInterrupted` is
+        raised after writing it).
+    resume : bool
+        Continue from ``checkpoint`` (which must exist and belong to this case).
+    catch_signals : bool, optional
+        Turn SIGINT/SIGTERM into a clean stop after the current step (default: when
+        ``checkpoint`` is given).
+
+    Raises
+    ------
+    CaseError, IllPosedError
+        Bad input (before any work).
+    RunError
+        The temperatures became non-finite or left the range of the maximum principle
+        (with the step, time and particle).
+    RunInterrupted
+        After a signal (with the checkpoint written, if any).
     """
     case = load_case(case, overrides)  # type: ignore[arg-type]
     if case.method.name != "galerkin":
         from .sampling import run_sampling
-        return run_sampling(case, progress=progress)
+        return run_sampling(case, progress=progress)  # type: ignore[arg-type]
     wall0 = _time.perf_counter()
     from .memory import estimate_memory, peak_rss
     memory_estimate = estimate_memory(case).total
+    start: IntegratorState | None = None
+    if resume:
+        if checkpoint is None:
+            raise ValueError("resume=True needs the checkpoint path")
+        from .checkpoint import CheckpointError, read_checkpoint
+        ck = read_checkpoint(checkpoint)
+        if ck.case != case:
+            raise CheckpointError(f"the checkpoint {ck.path} belongs to another case "
+                                  f"({ck.case.name!r} with other keys); resume it with "
+                                  f"'sssph run --resume {ck.path.parent}'")
+        start = ck.state
     problem = build_problem(case)
     check_well_posed(problem)
     dt = time_step(problem)
@@ -253,13 +410,42 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
     T0 = np.zeros((op.n, op.P))
     T0[:, 0] = case.initial.temperature
     integ = get_integrator(case.time.integrator)
+    counts, h = step_counts(times, dt)
+    n_sub = int(counts[0]) if counts.size else 1
+    n_total = int(counts.sum())
+    if start is not None:
+        from .checkpoint import CheckpointError
+        if start.T.shape != T0.shape or abs(h - ck.dt) > 1e-12 * h:  # type: ignore[operator]
+            raise CheckpointError(f"the checkpoint {ck.path} does not fit the rebuilt "
+                                  f"problem (state {start.T.shape} vs {T0.shape}, step "
+                                  f"{ck.dt:g} s vs {h:g} s)")
 
-    n_total = int(round(case.time.end / dt + 0.5))
-    callback, close = _progress(progress, n_total, f"{case.name}")
+    save = None
+    if checkpoint is not None:
+        from .checkpoint import write_checkpoint
+        ck_path = Path(checkpoint)
+
+        def save(state: IntegratorState) -> Path:
+            return write_checkpoint(ck_path, case, state, h)
+
+    every = 0
+    if checkpoint is not None and case.output.checkpoint_interval:
+        every = max(1, int(round(case.output.checkpoint_interval / h)))
+    from .runtime import catch_interrupts, progress_reporter
+    callback, close = progress_reporter(progress, n_total, case.name, step_time=h,
+                                        end_time=case.time.end,
+                                        initial=start.step if start else 0)
+    catch = checkpoint is not None if catch_signals is None else catch_signals
     t0 = _time.perf_counter()
     try:
-        out = integ.integrate(op, T0, times, dt, tolerance=case.time.tolerance,
-                              startup_steps=case.time.startup_steps, progress=callback)
+        with catch_interrupts(catch) as flag:
+            control = _RunControl(TemperatureGuard(case, problem, h), n_sub, save=save,
+                                  checkpoint_every=every, interrupt=flag)
+            out = integ.integrate(op, T0, times, dt, tolerance=case.time.tolerance,
+                                  startup_steps=case.time.startup_steps, progress=callback,
+                                  control=control, start=start)
+    except RuntimeError as err:
+        raise RunError(str(err)) from None
     finally:
         close()
     timings = dict(problem.timings)
@@ -277,6 +463,7 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
         "n_modes": op.P,
         "smoothing_length": problem.particles.h,
         "conductivity_form": case.sph.conductivity_mean,
+        "resumed_at_step": start.step if start is not None else -1,
     }
     wp = op.well_posedness()
     attrs["galerkin_conductivity_min"] = wp.minimum
@@ -317,23 +504,9 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
     return Result(ds, case, timings)
 
 
-def _progress(progress: bool | Callable[[int, int], None] | None, total: int, label: str,
+def _progress(progress: bool | str | Callable[[int, int], None] | None, total: int, label: str,
               unit: str = "step") -> tuple[Callable[[int], None] | None, Callable[[], None]]:
-    """(update, close) for a tqdm bar on stderr, a ``progress(done, total)`` callback, or
-    nothing (``progress`` False or None: update is None)."""
-    if progress is False or progress is None:
-        return None, lambda: None
-    if callable(progress):
-        done = [0]
-        fn = progress
+    """(update, close) for a progress bar or log lines (:mod:`sssph.runtime`)."""
+    from .runtime import progress_reporter
 
-        def cb(n: int) -> None:
-            done[0] += n
-            fn(done[0], total)
-
-        return cb, lambda: None
-    from tqdm.auto import tqdm
-
-    bar = tqdm(total=total, desc=label, unit=unit, leave=False, dynamic_ncols=True,
-               mininterval=0.5)
-    return bar.update, bar.close
+    return progress_reporter(progress, total, label, unit=unit)
