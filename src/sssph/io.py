@@ -581,16 +581,28 @@ def _remove_stale_staging(out_dir: Path) -> None:
             continue
         if entry.is_dir() and (pid == os.getpid() or not _pid_alive(pid)):
             shutil.rmtree(entry, ignore_errors=True)
+    # temporaries of the two files written in place (a killed atomic_path leaves them)
+    for name in (MANIFEST_FILENAME, RESULTS_FILENAME):
+        for tmp in out_dir.glob(f".{name}.*.tmp"):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
 
 
 def read_manifest(directory: str | os.PathLike[str]) -> list[str]:
-    """Relative paths of the result set last completed in `directory` ([] if none)."""
+    """Relative paths of the files sssph wrote in `directory` ([] if none): the complete
+    result set, or, while a write is being committed, every file it may have left."""
     path = Path(directory) / MANIFEST_FILENAME
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
         return [str(f) for f in data.get("files", [])]
     except (OSError, ValueError, AttributeError):
         return []
+
+
+def _write_manifest(out_dir: Path, files: Sequence[str], complete: bool) -> None:
+    with atomic_path(out_dir / MANIFEST_FILENAME) as tmp:
+        tmp.write_text(json.dumps({"complete": complete, "files": list(files)}, indent=1),
+                       encoding="utf-8")
 
 
 def _fsync_dir(path: Path) -> None:
@@ -674,11 +686,14 @@ def write_outputs(
 
             staged.extend(write_figures(ds, stage / "figures"))
         rel = [p.relative_to(stage).as_posix() for p in staged]
-        # commit: remove the old marker, move the new files in, the marker last
+        # commit: remove the old marker, record every file that may be present, move
+        # the new files in, drop the old set's leftovers, then the manifest and the
+        # marker (results.nc) last
         old = read_manifest(out_dir)
-        for marker in (out_dir / RESULTS_FILENAME, out_dir / MANIFEST_FILENAME):
-            if marker.exists() and not marker.is_dir():
-                marker.unlink()
+        marker = out_dir / RESULTS_FILENAME
+        if marker.exists() and not marker.is_dir():
+            marker.unlink()
+        _write_manifest(out_dir, sorted(set(old) | set(rel)), complete=False)
         _fsync_dir(out_dir)
         last = RESULTS_FILENAME if RESULTS_FILENAME in rel else None
         for name in rel:
@@ -690,8 +705,7 @@ def write_outputs(
             stale = out_dir / name
             if stale.is_file() and stale.resolve().is_relative_to(out_dir.resolve()):
                 stale.unlink()
-        with atomic_path(out_dir / MANIFEST_FILENAME) as tmp:
-            tmp.write_text(json.dumps({"files": rel}, indent=1), encoding="utf-8")
+        _write_manifest(out_dir, rel, complete=True)
         if last is not None:
             os.replace(stage / last, out_dir / last)
         _fsync_dir(out_dir)
