@@ -327,3 +327,21 @@ def test_output_manifest_lists_the_set(tmp_path):
     ds = xr.open_dataset(tmp_path / "results.nc")
     assert ds.sizes["time"] == 3
     ds.close()
+
+
+def test_resume_of_a_sampling_run_reruns_its_case(tmp_path, capsys):
+    """A sampling run's checkpoint records its case; --resume finishes it (the cached
+    batches are reused) and gives the same numbers as an uninterrupted run."""
+    from sssph.case import load_case
+    from sssph.checkpoint import write_case_checkpoint
+
+    ov = ["domain.resolution=12", "time.end=15", "method.name=monte-carlo",
+          "method.samples=16", "method.batch_size=8", "method.workers=1",
+          f"method.cache_dir={json.dumps(str(tmp_path / 'cache'))}"]
+    case = load_case("paper-dirichlet", ov)
+    out = tmp_path / "out"
+    write_case_checkpoint(out / CHECKPOINT_FILENAME, case)
+    assert cli.main(["run", "--resume", str(out), "-q"]) == 0
+    assert not (out / CHECKPOINT_FILENAME).exists()
+    ref = run(case, progress=False).dataset
+    np.testing.assert_array_equal(read_results(out)["std"].values, ref["std"].values)

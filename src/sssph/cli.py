@@ -142,7 +142,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         # sampling: finished batches are cached (method.cache_dir); the checkpoint
         # records the case so that --resume can restart it
         write_case_checkpoint(ckpt, case)
-        result = run(case, progress=progress)
+        try:
+            result = run(case, progress=progress)
+        except KeyboardInterrupt:
+            from .errors import RunInterrupted
+            raise RunInterrupted(f"interrupted; the finished sample batches are kept in "
+                                 f"method.cache_dir, continue with 'sssph run --resume "
+                                 f"{out}'", str(ckpt)) from None
     paths = result.write(str(out))
     if ckpt.exists():
         ckpt.unlink()
