@@ -25,6 +25,7 @@ all columns at once, and the vector updates fused in pairs.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol
@@ -198,7 +199,7 @@ class PredictorCorrector:
             if progress is not None:
                 progress(1)
             if control is not None:
-                control.after_step(done, done * h, T, lambda d=done: state(d))
+                control.after_step(done, done * h, T, functools.partial(state, done))
         return Integration(snaps, np.asarray(times, float), h, total)
 
 
@@ -782,7 +783,7 @@ class _Implicit:
             if progress is not None:
                 progress(1)
             if control is not None:
-                control.after_step(done, t, T, lambda d=done: state(d))
+                control.after_step(done, t, T, functools.partial(state, done))
         return Integration(snaps, np.asarray(times, float), h, total,
                            np.asarray(iters, np.int64))
 

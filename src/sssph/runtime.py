@@ -25,7 +25,7 @@ import sys
 import threading
 import time as _time
 from types import FrameType
-from typing import Callable, Iterator, TextIO
+from typing import Any, Callable, Iterator, TextIO
 
 __all__ = ["ProgressReporter", "progress_reporter", "InterruptFlag", "catch_interrupts",
            "PROGRESS_MODES"]
@@ -204,7 +204,7 @@ def catch_interrupts(enabled: bool = True) -> Iterator[InterruptFlag]:
     if not enabled or threading.current_thread() is not threading.main_thread():
         yield flag
         return
-    previous: dict[int, object] = {}
+    previous: dict[int, Any] = {}
 
     def handler(signum: int, frame: FrameType | None) -> None:
         if flag.set:
@@ -212,7 +212,7 @@ def catch_interrupts(enabled: bool = True) -> Iterator[InterruptFlag]:
             for sig, old in previous.items():
                 signal.signal(sig, old)  # type: ignore[arg-type]
             raise KeyboardInterrupt
-        flag.signal = signum
+        flag.signal = int(signum)
         print(f"\nsssph: {signal.Signals(signum).name} received; stopping after the "
               f"current step (send it again to stop at once)", file=sys.stderr, flush=True)
 
@@ -221,5 +221,5 @@ def catch_interrupts(enabled: bool = True) -> Iterator[InterruptFlag]:
     try:
         yield flag
     finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)  # type: ignore[arg-type]
+        for signum, old in previous.items():
+            signal.signal(signum, old)  # type: ignore[arg-type]

@@ -444,8 +444,8 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
             out = integ.integrate(op, T0, times, dt, tolerance=case.time.tolerance,
                                   startup_steps=case.time.startup_steps, progress=callback,
                                   control=control, start=start)
-    except RuntimeError as err:
-        raise RunError(str(err)) from None
+    except RuntimeError as exc:
+        raise RunError(str(exc)) from None
     finally:
         close()
     timings = dict(problem.timings)
