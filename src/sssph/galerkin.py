@@ -444,6 +444,23 @@ _transpose8: Any = intrinsic(_transpose8_typer)
 
 
 @numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
+def _gather4(p0, p1, w, cols, X, stride, c, nch, v0, v1, v2, v3):  # pragma: no cover
+    """v_q += Σ_{p0 ≤ p < p1} w_p X[cols_p·stride + c + 8q : +8] for the first `nch` of
+    four 8-lane chunks (one sparse row times up to 32 columns); returns (v0..v3)."""
+    for p in range(p0, p1):
+        wp = w[p]
+        base = _U(cols[p]) * stride + c
+        v0 = _vfma(v0, wp, _vload(X, base))
+        if nch > _U(1):
+            v1 = _vfma(v1, wp, _vload(X, base + _U(8)))
+        if nch > _U(2):
+            v2 = _vfma(v2, wp, _vload(X, base + _U(16)))
+        if nch > _U(3):
+            v3 = _vfma(v3, wp, _vload(X, base + _U(24)))
+    return v0, v1, v2, v3
+
+
+@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
 def _epilogue_row(i, ro, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf, Af, Xf, ldx, outf, ldo,
                   R):  # pragma: no cover - compiled
     """out_i = cx xs_i xp X_i + gs_i gp (O_i + cs S_i) for one row (O in Af[ro:]), eight
@@ -591,7 +608,9 @@ def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb,
         for r0 in range(_U(0), n8 if do_tr else _U(0), eight):
             for c0 in range(_U(0), Pp, eight):
                 _transpose8(Yt, c0 * L8 + r0, L8, Zf, r0 * W + Pp + c0, W)
-        # (2) pair sums A (lanes 0..Pp-1) and B (lanes Pp..2Pp-1), 8 lanes at a time
+        # (2) pair sums A (lanes 0..Pp-1) and B (lanes Pp..2Pp-1), 8 lanes at a time.
+        # The inner loop is _gather4 written out: calling the inlined helper here
+        # measured 1.4x slower for the whole apply (10^5, P = 15), in the PCG kernels not.
         for li in range(_U(0), nb if do_pairs else _U(0)):
             i = b0 + li
             p0 = _U(indptr[i])

@@ -37,8 +37,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
-from .galerkin import (_FASTMATH, _LANES, _U, GalerkinOperator, _vadd, _vfma, _vfmav,
-                       _vload, _vmul, _vscale, _vstore, _vsum, _vzero)
+from .galerkin import (_FASTMATH, _LANES, _U, GalerkinOperator, _gather4, _vadd, _vfma,
+                       _vfmav, _vload, _vmul, _vscale, _vstore, _vsum, _vzero)
 
 __all__ = ["Integration", "Integrator", "IntegratorState", "StepControl", "INTEGRATORS",
            "get_integrator", "step_counts", "MeanBlockPreconditioner", "BlockPCG",
@@ -219,20 +219,8 @@ def _csr_block(indptr, indices, data, X, Y, mode, B, dw, Xo, Pp_):  # pragma: no
         row = i * Pp
         for c in range(_U(0), Pp, _U(4 * _LANES)):
             nch = min(four, (Pp - c) // _U(_LANES))
-            v0 = _vzero()
-            v1 = _vzero()
-            v2 = _vzero()
-            v3 = _vzero()
-            for p in range(p0, p1):
-                w = data[p]
-                base = _U(indices[p]) * Pp + c
-                v0 = _vfma(v0, w, _vload(X, base))
-                if nch > _U(1):
-                    v1 = _vfma(v1, w, _vload(X, base + _U(8)))
-                if nch > _U(2):
-                    v2 = _vfma(v2, w, _vload(X, base + _U(16)))
-                if nch > _U(3):
-                    v3 = _vfma(v3, w, _vload(X, base + _U(24)))
+            v0, v1, v2, v3 = _gather4(p0, p1, data, indices, X, Pp, c, nch, _vzero(),
+                                      _vzero(), _vzero(), _vzero())
             for q in range(_U(0), nch):
                 v = v0 if q == _U(0) else (v1 if q == _U(1) else (v2 if q == _U(2) else v3))
                 o = row + c + q * _U(_LANES)
@@ -312,16 +300,7 @@ def _tile_spmm(size, indptr, lcol, a, halo_ptr, halo, diag, mode, B, dw, X, Y, s
                     v2 = _vscale(di, _vload(Xl, own + _U(16)))
                 if nch > _U(3):
                     v3 = _vscale(di, _vload(Xl, own + _U(24)))
-                for p in range(p0, p1):
-                    w = a[p]
-                    base = _U(lcol[p]) * Pp + c
-                    v0 = _vfma(v0, w, _vload(Xl, base))
-                    if nch > _U(1):
-                        v1 = _vfma(v1, w, _vload(Xl, base + _U(8)))
-                    if nch > _U(2):
-                        v2 = _vfma(v2, w, _vload(Xl, base + _U(16)))
-                    if nch > _U(3):
-                        v3 = _vfma(v3, w, _vload(Xl, base + _U(24)))
+                v0, v1, v2, v3 = _gather4(p0, p1, a, lcol, Xl, Pp, c, nch, v0, v1, v2, v3)
                 dv = _tile_out(mode, v0, _U(0), own, i * Pp + c, B, Y, Xl, dw[i], scale, c, dv)
                 if nch > _U(1):
                     dv = _tile_out(mode, v1, _U(8), own, i * Pp + c, B, Y, Xl, dw[i], scale, c, dv)
