@@ -63,6 +63,44 @@ GRIDS = ("tensor", "smolyak")
 DISTRIBUTIONS = ("gaussian",)
 
 
+# --------------------------------------------------------------------------- key metadata
+# Every field below carries metadata: "unit" ("-" when it has none), "doc" (its meaning),
+# "allowed" (the values its validation accepts: a Bounds, a Registry, a tuple of choices
+# or a sentence), "rule" (a further condition the validation enforces) and "shown"
+# (how to show a default that is not a plain value). sssph.schema renders them as the
+# case reference; tests/test_docs.py checks the bounds against the validation below.
+@dataclass(frozen=True)
+class Bounds:
+    """The numeric range that the validation of a key enforces.
+
+    ``lo <= value`` (``lo < value`` when ``lo_open``) and ``value <= hi``; None: no bound.
+    For a pair such as ``domain.size`` it applies to each value.
+    """
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+
+
+@dataclass(frozen=True)
+class Registry:
+    """The allowed values of a key are the names registered under ``kind``."""
+
+    kind: str
+
+
+def _meta(unit: str, doc: str, allowed: Any = None, *, rule: str | None = None,
+          shown: str | None = None) -> dict[str, Any]:
+    """Metadata of one case key (see the comment above)."""
+    return {"unit": unit, "doc": doc, "allowed": allowed, "rule": rule, "shown": shown}
+
+
+_POSITIVE = Bounds(0.0, lo_open=True)
+_NONNEG = Bounds(0.0)
+_ABOVE_ABSOLUTE_ZERO = Bounds(-273.15)
+_ANY_NUMBER = "any finite number"
+
+
 # --------------------------------------------------------------------------- sections
 @dataclass(frozen=True)
 class DomainSpec:
@@ -73,19 +111,29 @@ class DomainSpec:
     :mod:`sssph.kernels`).
     """
 
-    size: tuple[float, float] = (0.1, 0.1)
-    resolution: int = 50
-    smoothing_ratio: float = 1.3
-    kernel: str = "cubic_spline"
+    size: tuple[float, float] = field(default=(0.1, 0.1), metadata=_meta(
+        "m", "rectangle `[Lx, Ly]`, centred at the origin; a single number means both",
+        _POSITIVE))
+    resolution: int = field(default=50, metadata=_meta(
+        "-", "particles along x: dx = Lx / resolution, ny = round(Ly / dx) rows along y, "
+        "dy = Ly / ny", Bounds(2, 20000),
+        rule="ny must be at least 2, and the kernel support 2h at most half the shorter "
+        "side"))
+    smoothing_ratio: float = field(default=1.3, metadata=_meta(
+        "-", "smoothing length in particle spacings, h / dx", Bounds(0.5, 4.0)))
+    kernel: str = field(default="cubic_spline", metadata=_meta(
+        "-", "smoothing kernel (`cubic_spline`: the paper's eq. 4)", Registry("kernel")))
 
 
 @dataclass(frozen=True)
 class MaterialSpec:
     """Density rho [kg/m^3], specific heat c [J/(kg K)], mean conductivity k [W/(m K)]."""
 
-    density: float = 7850.0
-    specific_heat: float = 490.0
-    conductivity: float = 50.0
+    density: float = field(default=7850.0, metadata=_meta("kg/m³", "density ρ", _POSITIVE))
+    specific_heat: float = field(default=490.0, metadata=_meta(
+        "J/(kg K)", "specific heat c", _POSITIVE))
+    conductivity: float = field(default=50.0, metadata=_meta(
+        "W/(m K)", "mean thermal conductivity k̄", _POSITIVE))
 
 
 @dataclass(frozen=True)
@@ -97,29 +145,51 @@ class ConductivitySpec:
     variance fraction reaches it), kl_method, kl_quadrature (largest Nyström set).
     """
 
-    std: float = 0.0
-    correlation_length: tuple[float, float] = (0.1, 0.1)
-    covariance: str = "exponential"
-    nu: float = 1.5
-    kl_terms: int | None = 4
-    kl_energy: float | None = None
-    kl_method: str = "analytic"
-    kl_quadrature: int = 2500
-    distribution: str = "gaussian"
+    std: float = field(default=0.0, metadata=_meta(
+        "W/(m K)", "standard deviation σ of the conductivity field; 0 = deterministic",
+        _NONNEG, rule="smaller than `material.conductivity`"))
+    correlation_length: tuple[float, float] = field(default=(0.1, 0.1), metadata=_meta(
+        "m", "correlation lengths `[bx, by]` of the covariance; a single number means both",
+        _POSITIVE))
+    covariance: str = field(default="exponential", metadata=_meta(
+        "-", "covariance family: `exponential` (the paper's separable eq. 8), "
+        "`squared_exponential`, `matern`", Registry("covariance")))
+    nu: float = field(default=1.5, metadata=_meta(
+        "-", "Matérn smoothness ν (used by `matern` only)", (1.5, 2.5)))
+    kl_terms: int | None = field(default=4, metadata=_meta(
+        "-", "number M of Karhunen–Loève terms", Bounds(1, 500),
+        rule="not together with `kl_energy`; setting `kl_energy` with `--set` removes it"))
+    kl_energy: float | None = field(default=None, metadata=_meta(
+        "-", "instead of `kl_terms`: the smallest M whose captured variance fraction "
+        "reaches this value", Bounds(0.0, 1.0, lo_open=True),
+        rule="not together with `kl_terms`", shown="– (`kl_terms` is used)"))
+    kl_method: str = field(default="analytic", metadata=_meta(
+        "-", "`analytic`: exact eigenpairs of the exponential covariance on the rectangle; "
+        "`numerical`: Nyström on the particles, any covariance", KL_METHODS,
+        rule="`analytic` needs `covariance = \"exponential\"`"))
+    kl_quadrature: int = field(default=2500, metadata=_meta(
+        "-", "largest quadrature set of the numerical KL: with more particles than this, "
+        "the eigenproblem is solved on that many well-spread nodes and interpolated to "
+        "every particle", Bounds(16, 20000)))
+    distribution: str = field(default="gaussian", metadata=_meta(
+        "-", "marginal distribution of the field", DISTRIBUTIONS))
 
 
 @dataclass(frozen=True)
 class ChaosSpec:
     """Total degree p of the Hermite chaos (0 = deterministic run with the mean field)."""
 
-    order: int = 2
+    order: int = field(default=2, metadata=_meta(
+        "-", "total degree p of the Hermite chaos, P = (M + p)! / (M! p!) terms; "
+        "0 = deterministic run with the mean conductivity", Bounds(0, 12)))
 
 
 @dataclass(frozen=True)
 class InitialSpec:
     """Uniform initial temperature [°C]."""
 
-    temperature: float = 20.0
+    temperature: float = field(default=20.0, metadata=_meta(
+        "°C", "uniform initial temperature", _ABOVE_ABSOLUTE_ZERO))
 
 
 @dataclass(frozen=True)
@@ -127,19 +197,31 @@ class BoundarySpec:
     """One edge: ``dirichlet`` with a temperature [°C] or ``neumann`` with a heat flux
     [W/m^2], positive into the plate (0 = insulated)."""
 
-    type: str = "neumann"
-    temperature: float | None = None
-    heat_flux: float | None = None
+    type: str = field(default="neumann", metadata=_meta(
+        "-", "`dirichlet` (a fixed wall temperature) or `neumann` (a given heat flux)",
+        ("dirichlet", "neumann"),
+        rule="required in every `[boundary.<side>]` table; a side without a table is "
+        "insulated (`neumann` with `heat_flux = 0`)"))
+    temperature: float | None = field(default=None, metadata=_meta(
+        "°C", "wall temperature of a `dirichlet` edge", _ABOVE_ABSOLUTE_ZERO,
+        rule="required on `dirichlet`, refused on `neumann`", shown="– (required on dirichlet)"))
+    heat_flux: float | None = field(default=None, metadata=_meta(
+        "W/m²", "heat flux into the plate through a `neumann` edge; 0 = insulated",
+        _ANY_NUMBER, rule="refused on `dirichlet`", shown="`0.0` on neumann"))
 
 
 @dataclass(frozen=True)
 class BoundarySet:
     """The four edges of the rectangle."""
 
-    left: BoundarySpec = BoundarySpec()
-    right: BoundarySpec = BoundarySpec()
-    bottom: BoundarySpec = BoundarySpec()
-    top: BoundarySpec = BoundarySpec()
+    left: BoundarySpec = field(default=BoundarySpec(), metadata=_meta(
+        "-", "the edge x = −Lx/2"))
+    right: BoundarySpec = field(default=BoundarySpec(), metadata=_meta(
+        "-", "the edge x = +Lx/2"))
+    bottom: BoundarySpec = field(default=BoundarySpec(), metadata=_meta(
+        "-", "the edge y = −Ly/2"))
+    top: BoundarySpec = field(default=BoundarySpec(), metadata=_meta(
+        "-", "the edge y = +Ly/2"))
 
     def side(self, name: str) -> BoundarySpec:
         """The boundary on side ``name`` (one of :data:`SIDES`)."""
@@ -155,13 +237,28 @@ class TimeSpec:
     start Crank-Nicolson.
     """
 
-    end: float = 60.0
-    output_interval: float = 15.0
-    integrator: str = "predictor-corrector"
-    dt: float | None = None
-    courant: float = 0.1
-    tolerance: float = 1e-10
-    startup_steps: int = 4
+    end: float = field(default=60.0, metadata=_meta("s", "end time", _POSITIVE))
+    output_interval: float = field(default=15.0, metadata=_meta(
+        "s", "time between outputs; the outputs are at 0, interval, 2 interval, …, end",
+        _POSITIVE, rule="at most `time.end`, and divides it"))
+    integrator: str = field(default="predictor-corrector", metadata=_meta(
+        "-", "`predictor-corrector` (explicit midpoint, the paper's), `crank-nicolson` "
+        "(A-stable; conjugate gradients with the mean-block preconditioner), "
+        "`backward-euler` (first order, L-stable)", Registry("integrator")))
+    dt: float | None = field(default=None, metadata=_meta(
+        "s", "time step", _POSITIVE,
+        rule="at most `time.output_interval`; an explicit dt above the stability limit "
+        "is refused",
+        shown="explicit: C ρc h² / k_max with k_max = k̄ + r_{p+1} σ_M (the Galerkin "
+        "bound); implicit: output_interval / 30"))
+    courant: float = field(default=0.1, metadata=_meta(
+        "-", "C in the explicit default dt = C ρc h² / k_max", Bounds(0.0, 1.0, lo_open=True)))
+    tolerance: float = field(default=1e-10, metadata=_meta(
+        "-", "relative residual at which the implicit solves stop",
+        Bounds(0.0, 1e-2, lo_open=True)))
+    startup_steps: int = field(default=4, metadata=_meta(
+        "-", "implicit-Euler half steps that start Crank–Nicolson (Rannacher start-up)",
+        Bounds(0, 100)))
 
 
 @dataclass(frozen=True)
@@ -171,11 +268,23 @@ class SphSpec:
     diffusion coefficient alpha_u of the paper's eq. (18) (0 = off) with its signal
     velocity [m/s] (default: thermal diffusivity / shorter side)."""
 
-    conductivity_mean: str = "arithmetic"
-    laplacian_correction: bool = True
-    artificial_diffusion: float = 0.0
-    signal_velocity: float | None = None
-    operator: str = "compiled"
+    conductivity_mean: str = field(default="arithmetic", metadata=_meta(
+        "-", "pair conductivity: `arithmetic` (k_i + k_j)/2 (symmetric, conserves energy) "
+        "or `neighbour` (the paper's k_j, eq. 17; not conservative for a varying k)",
+        CONDUCTIVITY_MEANS))
+    laplacian_correction: bool = field(default=True, metadata=_meta(
+        "-", "renormalise the SPH Laplacian so that it is exact for quadratics "
+        "(second order)"))
+    artificial_diffusion: float = field(default=0.0, metadata=_meta(
+        "-", "α_u of the paper's eq. (18); 0 = off. With fixed particles it adds a "
+        "diffusion of about α_u v_sig h to every chaos mode, a first-order (O(h)) error; "
+        "it is not needed for stability", _NONNEG))
+    signal_velocity: float | None = field(default=None, metadata=_meta(
+        "m/s", "signal velocity v_sig of eq. (18)", _POSITIVE,
+        shown="a / min(Lx, Ly) with a = k̄ / (ρc), independent of h"))
+    operator: str = field(default="compiled", metadata=_meta(
+        "-", "implementation of the Galerkin operator: `compiled` (numba, one pass over "
+        "the pairs) or `scipy` (sparse reference)", Registry("operator")))
 
 
 @dataclass(frozen=True)
@@ -185,11 +294,22 @@ class OutputSpec:
     checkpoint_interval [s of simulated time] between restart checkpoints written to
     the output directory (None: only when the run is interrupted)."""
 
-    formats: tuple[str, ...] = OUTPUT_FORMATS
-    threshold: float | None = None
-    exceedance_samples: int = 20000
-    seed: int = 12345
-    checkpoint_interval: float | None = None
+    formats: tuple[str, ...] = field(default=OUTPUT_FORMATS, metadata=_meta(
+        "-", "what to write: `netcdf` (results.nc), `vtk` (vtk/results.pvd and one .vtu "
+        "per output time), `png` (figures/)", OUTPUT_FORMATS,
+        rule="a list drawn from these (a single string is accepted)"))
+    threshold: float | None = field(default=None, metadata=_meta(
+        "°C", "if set, P(T > threshold) per particle and output time is estimated by "
+        "sampling the chaos surrogate (variable `exceedance`)", _ANY_NUMBER,
+        shown="– (off)"))
+    exceedance_samples: int = field(default=20000, metadata=_meta(
+        "-", "surrogate samples that estimate `exceedance`", Bounds(100, 10**8)))
+    seed: int = field(default=12345, metadata=_meta(
+        "-", "seed of the `exceedance` samples", _NONNEG))
+    checkpoint_interval: float | None = field(default=None, metadata=_meta(
+        "s", "simulated time between restart checkpoints written to the output directory "
+        "(continue with `sssph run --resume DIR`)", _POSITIVE,
+        shown="– (a checkpoint only when the run is interrupted)"))
 
 
 @dataclass(frozen=True)
@@ -197,34 +317,71 @@ class MethodSpec:
     """How the stochastic problem is solved: intrusive ``galerkin`` (default),
     ``monte-carlo`` or ``collocation`` over the same particles and operators."""
 
-    name: str = "galerkin"
-    samples: int = 1000
-    seed: int = 2024
-    sampling: str = "random"
-    level: int = 3
-    grid: str = "tensor"
-    scheduler: str | None = None
-    batch_size: int | None = None
-    workers: int | None = None
-    cache_dir: str | None = None
+    name: str = field(default="galerkin", metadata=_meta(
+        "-", "`galerkin` (intrusive), `monte-carlo` or `collocation`, over the same "
+        "particles and operators (also `sssph run --method NAME`)", METHODS))
+    samples: int = field(default=1000, metadata=_meta(
+        "-", "Monte Carlo samples", Bounds(2, 10**8)))
+    seed: int = field(default=2024, metadata=_meta("-", "Monte Carlo seed", _NONNEG))
+    sampling: str = field(default="random", metadata=_meta(
+        "-", "Monte Carlo points: `random`, `latin-hypercube` or scrambled `sobol` "
+        "(scipy.stats.qmc)", SAMPLINGS))
+    level: int = field(default=3, metadata=_meta(
+        "-", "collocation level L: L Gauss–Hermite points in the finest 1-D rule, for both "
+        "grids (`tensor`: L^M nodes; `smolyak`: the sparse combination of those rules); "
+        "level p + 1 projects order-p chaos exactly for polynomial responses",
+        Bounds(1, 12)))
+    grid: str = field(default="tensor", metadata=_meta(
+        "-", "collocation grid: `tensor` Gauss–Hermite or `smolyak` sparse grid", GRIDS))
+    scheduler: str | None = field(default=None, metadata=_meta(
+        "-", "address of an existing Dask scheduler, e.g. `tcp://127.0.0.1:8786` "
+        "(also `sssph run --scheduler`)", "a string", shown="– (a local cluster)"))
+    batch_size: int | None = field(default=None, metadata=_meta(
+        "-", "samples per task; a batch is solved as one (N, S) state", Bounds(1),
+        shown="automatic (about 3 batches per worker, at most 64 samples)"))
+    workers: int | None = field(default=None, metadata=_meta(
+        "-", "local Dask workers; 1 without a scheduler runs in-process, serially "
+        "(same numbers)", Bounds(1, 1024), shown="the machine's cores"))
+    cache_dir: str | None = field(default=None, metadata=_meta(
+        "-", "where finished batches are checkpointed (one `.npz` each, keyed by a hash of "
+        "the case), so that an interrupted sampling run resumes without recomputing them; "
+        "removed after a complete run", "a directory path, or `\"off\"` (no checkpoints)",
+        shown="`$SSSPH_CACHE_DIR`, else `~/.cache/sssph`"))
 
 
 @dataclass(frozen=True)
 class Case:
     """A fully resolved, validated case."""
 
-    name: str = "case"
-    description: str = ""
-    domain: DomainSpec = DomainSpec()
-    material: MaterialSpec = MaterialSpec()
-    conductivity: ConductivitySpec = ConductivitySpec()
-    chaos: ChaosSpec = ChaosSpec()
-    initial: InitialSpec = InitialSpec()
-    boundary: BoundarySet = BoundarySet()
-    time: TimeSpec = TimeSpec()
-    sph: SphSpec = SphSpec()
-    output: OutputSpec = OutputSpec()
-    method: MethodSpec = MethodSpec()
+    name: str = field(default="case", metadata=_meta(
+        "-", "case name; the default output directory is `results/<name>/`",
+        "a non-empty string without slashes",
+        shown="the file stem (a built-in case: its name)"))
+    description: str = field(default="", metadata=_meta(
+        "-", "one line shown by `sssph cases`", "a string"))
+    domain: DomainSpec = field(default=DomainSpec(), metadata=_meta(
+        "-", "The plate and its particles."))
+    material: MaterialSpec = field(default=MaterialSpec(), metadata=_meta(
+        "-", "Material data."))
+    conductivity: ConductivitySpec = field(default=ConductivitySpec(), metadata=_meta(
+        "-", "The random part of the conductivity: a Gaussian field k(x, ξ) = k̄ + "
+        "Σ √λ_m φ_m(x) ξ_m written as a Karhunen–Loève expansion."))
+    chaos: ChaosSpec = field(default=ChaosSpec(), metadata=_meta(
+        "-", "The Hermite polynomial chaos of the temperature."))
+    initial: InitialSpec = field(default=InitialSpec(), metadata=_meta(
+        "-", "The initial condition."))
+    boundary: BoundarySet = field(default=BoundarySet(), metadata=_meta(
+        "-", "One table per edge: `[boundary.left]` (x = −Lx/2), `[boundary.right]`, "
+        "`[boundary.bottom]` (y = −Ly/2), `[boundary.top]`; an edge without a table is "
+        "insulated."))
+    time: TimeSpec = field(default=TimeSpec(), metadata=_meta(
+        "-", "Time stepping."))
+    sph: SphSpec = field(default=SphSpec(), metadata=_meta(
+        "-", "SPH discretisation options."))
+    output: OutputSpec = field(default=OutputSpec(), metadata=_meta(
+        "-", "What is written, and restart checkpoints."))
+    method: MethodSpec = field(default=MethodSpec(), metadata=_meta(
+        "-", "How the stochastic problem is solved, and where the sampling methods run."))
 
     # ------------------------------------------------------------------ conversions
     def to_dict(self) -> dict[str, Any]:

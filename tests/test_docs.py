@@ -1,0 +1,177 @@
+"""The documentation cannot drift from the code.
+
+* ``docs/case-reference.md`` holds exactly what ``docs/gen_case_reference.py`` writes;
+* every case key has a unit and a meaning;
+* the ranges and choices the reference shows are the ones the validation enforces;
+* every page in the mkdocs navigation exists.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from pathlib import Path
+
+import pytest
+
+from sssph import case as case_mod
+from sssph.case import Bounds, Case, Registry
+from sssph.errors import CaseError
+from sssph.schema import END_MARKER, BEGIN_MARKER, SIDE, replace_generated, schema
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGE = ROOT / "docs" / "case-reference.md"
+
+
+def _section_classes() -> list[type]:
+    """Case and every dataclass reachable from its fields."""
+    seen: list[type] = []
+    todo: list[type] = [Case]
+    while todo:
+        cls = todo.pop()
+        if cls in seen:
+            continue
+        seen.append(cls)
+        for tp in typing.get_type_hints(cls).values():
+            if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+                todo.append(tp)
+    return seen
+
+
+def test_case_reference_is_generated_from_the_schema():
+    page = PAGE.read_text(encoding="utf-8")
+    assert BEGIN_MARKER in page and END_MARKER in page
+    assert replace_generated(page) == page, (
+        "docs/case-reference.md is out of date: run python docs/gen_case_reference.py")
+
+
+def test_every_key_is_in_the_reference():
+    page = PAGE.read_text(encoding="utf-8")
+    for row in schema():
+        assert f"| `{row.key}` |" in page
+
+
+@pytest.mark.parametrize("cls", _section_classes(), ids=lambda c: c.__name__)
+def test_every_field_has_unit_and_doc(cls):
+    for f in dataclasses.fields(cls):
+        for key in ("unit", "doc"):
+            value = f.metadata.get(key)
+            assert isinstance(value, str) and value.strip(), \
+                f"{cls.__name__}.{f.name} has no {key!r} metadata"
+
+
+def test_registry_keys_list_the_registry():
+    rows = {r.key: r for r in schema()}
+    for key, kind in [("domain.kernel", "kernel"), ("time.integrator", "integrator"),
+                      ("conductivity.covariance", "covariance"), ("sph.operator", "operator")]:
+        assert rows[key].field.metadata["allowed"] == Registry(kind)
+        for name in case_mod._registry_names(kind):
+            assert f"`{name}`" in rows[key].allowed
+
+
+# --------------------------------------------------------------------------- ranges
+def _context(key: str, value: object) -> dict[str, object]:
+    """Other keys of the same table that a probe of ``key = value`` needs to be valid."""
+    if key == "conductivity.covariance":
+        return {"kl_method": "numerical"}
+    if key == "boundary.<side>.temperature":
+        return {"type": "dirichlet"}
+    if key == "boundary.<side>.heat_flux":
+        return {"type": "neumann"}
+    if key == "boundary.<side>.type" and value == "dirichlet":
+        return {"temperature": 20.0}
+    if key == "time.end" and isinstance(value, float) and value > 0:
+        return {"output_interval": value}
+    return {}
+
+
+def _parse(key: str, value: object) -> None:
+    """Run the validation of ``key``'s table on a table that sets ``key = value``."""
+    parts = key.split(".")
+    section, name = parts[0], parts[-1]
+    table = _context(key, value)
+    table[name] = value
+    raw: dict[str, object] = {"left": table} if SIDE in key else table
+    case_mod._SECTIONS[section](raw)
+
+
+def _refused(key: str, value: object) -> None:
+    with pytest.raises(CaseError) as err:
+        _parse(key, value)
+    assert err.value.key == key.replace(SIDE, "left"), str(err.value)
+
+
+def _rows_with(kind: type) -> list:
+    return [r for r in schema() if r.section and isinstance(r.field.metadata.get("allowed"), kind)]
+
+
+@pytest.mark.parametrize("row", _rows_with(Bounds), ids=lambda r: r.key)
+def test_documented_bounds_are_enforced(row):
+    b: Bounds = row.field.metadata["allowed"]
+    is_int = row.type == "int"
+    pair = row.type.startswith("[")
+
+    def value(v: float) -> object:
+        v = int(v) if is_int else float(v)
+        return [v, v] if pair else v
+
+    if b.lo is not None:
+        step = 1 if is_int else max(abs(b.lo) * 1e-6, 1e-9)
+        if b.lo_open:
+            _refused(row.key, value(b.lo))
+            _parse(row.key, value(b.lo + step))
+        else:
+            _refused(row.key, value(b.lo - step))
+            _parse(row.key, value(b.lo))
+    if b.hi is not None:
+        step = 1 if is_int else max(abs(b.hi) * 1e-6, 1e-9)
+        _parse(row.key, value(b.hi))
+        _refused(row.key, value(b.hi + step))
+    if b.lo is None and b.hi is None:  # pragma: no cover - no such key today
+        _parse(row.key, value(0.0))
+    if not is_int:
+        _refused(row.key, value(math.inf) if not pair else [math.inf, 1.0])
+
+
+@pytest.mark.parametrize("row", _rows_with(tuple) + _rows_with(Registry), ids=lambda r: r.key)
+def test_documented_choices_are_the_accepted_ones(row):
+    allowed = row.field.metadata["allowed"]
+    choices = (case_mod._registry_names(allowed.kind) if isinstance(allowed, Registry)
+               else list(allowed))
+    as_list = row.type.startswith("[")
+    for choice in choices:
+        _parse(row.key, [choice] if as_list else choice)
+    wrong: object = "no-such-value" if isinstance(choices[0], str) else 2.0
+    _refused(row.key, [wrong] if as_list else wrong)
+
+
+def test_defaults_lie_in_the_documented_ranges():
+    for row in _rows_with(Bounds):
+        default = row.field.default
+        if default is None:
+            continue
+        b: Bounds = row.field.metadata["allowed"]
+        for v in (default if isinstance(default, tuple) else (default,)):
+            assert b.lo is None or (v > b.lo if b.lo_open else v >= b.lo), row.key
+            assert b.hi is None or v <= b.hi, row.key
+
+
+# --------------------------------------------------------------------------- site
+def _nav_pages(nav: object) -> list[str]:
+    if isinstance(nav, str):
+        return [nav] if nav.endswith(".md") else []
+    if isinstance(nav, list):
+        return [p for item in nav for p in _nav_pages(item)]
+    if isinstance(nav, dict):
+        return [p for item in nav.values() for p in _nav_pages(item)]
+    return []
+
+
+def test_every_navigation_page_exists():
+    yaml = pytest.importorskip("yaml")
+    config = yaml.safe_load((ROOT / "mkdocs.yml").read_text(encoding="utf-8"))
+    pages = _nav_pages(config["nav"])
+    assert "case-reference.md" in pages
+    for page in pages:
+        assert (ROOT / "docs" / page).is_file(), page
