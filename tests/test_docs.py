@@ -175,3 +175,60 @@ def test_every_navigation_page_exists():
     assert "case-reference.md" in pages
     for page in pages:
         assert (ROOT / "docs" / page).is_file(), page
+
+
+# --------------------------------------------------------------------------- pages
+def _fenced(text: str, lang: str) -> list[str]:
+    blocks, inside, current = [], False, []
+    for line in text.splitlines():
+        if not inside and line.strip() == f"```{lang}":
+            inside, current = True, []
+        elif inside and line.strip() == "```":
+            inside = False
+            blocks.append("\n".join(current))
+        elif inside:
+            current.append(line)
+    return blocks
+
+
+def test_case_files_in_the_docs_are_valid():
+    import tomllib
+
+    found = 0
+    for page in sorted((ROOT / "docs").glob("*.md")):
+        for block in _fenced(page.read_text(encoding="utf-8"), "toml"):
+            if "--8<--" in block:  # an included file (a built-in case, loaded elsewhere)
+                continue
+            case_mod.load_case(tomllib.loads(block))
+            found += 1
+    assert found >= 1
+
+
+_TINY = ["domain.resolution=12", "time.end=15", "chaos.order=1"]
+_RUNS = {
+    "galerkin-implicit": [*_TINY, "time.integrator=crank-nicolson", "output.threshold=30"],
+    "monte-carlo": [*_TINY, "method.name=monte-carlo", "method.samples=20", "method.workers=1"],
+    "collocation": [*_TINY, "method.name=collocation", "method.level=2", "method.workers=1"],
+}
+
+
+@pytest.mark.parametrize("overrides", list(_RUNS.values()), ids=list(_RUNS))
+def test_results_page_lists_every_variable_attribute_and_vtk_array(overrides, tmp_path):
+    import re
+
+    import sssph
+    from sssph.io import write_vtk
+
+    text = (ROOT / "docs" / "results.md").read_text(encoding="utf-8")
+    ds = sssph.run("paper-dirichlet", overrides, progress=False).dataset
+    names = [str(n) for n in ds.variables] + list(ds.attrs)
+    missing = [n for n in names if f"`{n}`" not in text]
+    assert not missing, f"docs/results.md does not describe {missing}"
+    for dim in ds.dims:
+        assert f"`{dim}`" in text, dim
+    import meshio
+
+    arrays = meshio.read(write_vtk(ds, tmp_path)[0]).point_data
+    shown = {re.sub(r"_\d+$", "_<m>", name) for name in arrays}
+    missing = [n for n in sorted(shown) if f"`{n}`" not in text]
+    assert not missing, f"docs/results.md does not list the VTK arrays {missing}"
