@@ -254,8 +254,55 @@ def _strip_none(obj: Any) -> Any:
 
 
 # --------------------------------------------------------------------------- validation
+#: Largest integer a case key accepts (TOML integers are 64-bit).
+INT_MAX = 2**63 - 1
+#: At most this many particle rows along y (as ``domain.resolution`` along x).
+MAX_ROWS = 20000
+#: At most this many output times (``time.end / time.output_interval + 1``).
+MAX_OUTPUTS = 10**6
+#: Highest temperature [°C] accepted (its square, in the moments, stays finite).
+MAX_TEMPERATURE = 1e12
+#: At most this many time steps (a given ``time.dt``, or the explicit stability bound).
+MAX_STEPS = 10**9
+
+
 def _fail(key: str, msg: str) -> CaseError:
     return CaseError(key, msg)
+
+
+def _show(v: Any, width: int = 60) -> str:
+    """The bad value as the user wrote it, on one line and at most ``width`` characters
+    (``repr`` escapes newlines and control characters)."""
+    if isinstance(v, int) and not isinstance(v, bool) and v.bit_length() > 64:
+        return f"an integer of about {int(v.bit_length() * math.log10(2)) + 1} digits"
+    try:
+        text = repr(v)
+    except Exception:  # pragma: no cover - a user object with a broken repr
+        text = f"<{type(v).__name__}>"
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def _name(k: Any) -> str:
+    """A key as it appears in a message: as written when it is plain printable text,
+    else quoted as a TOML key with escapes (``"a\\nb"``, ``""``), on one line."""
+    if not isinstance(k, str):
+        return _show(k, 40)
+    if 0 < len(k) <= 40 and k.isprintable() and k.strip() == k \
+            and not any(c in k for c in "'\"\\"):
+        return k
+    inner = "".join(c if c.isprintable() and c not in "\"\\" else
+                    ("\\" + c if c in "\"\\" else repr(c)[1:-1]) for c in k)
+    return f'"{inner}"' if len(inner) <= 40 else f'"{inner[:37]}..."'
+
+
+def _float(v: Any) -> float | None:
+    """``v`` as a float, or None if it is not a number (bools are not numbers)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    try:
+        return float(v)
+    except OverflowError:                      # an int beyond the float range
+        return math.inf if v > 0 else -math.inf
 
 
 def _num(raw: Mapping[str, Any], key: str, prefix: str, default: float | None, *,
@@ -267,20 +314,20 @@ def _num(raw: Mapping[str, Any], key: str, prefix: str, default: float | None, *
     v = raw[key]
     if v is None and optional:
         return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise _fail(full, f"expected a number, got {v!r}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise _fail(full, f"expected a finite number, got {v!r}")
-    if positive and v <= 0:
-        raise _fail(full, f"must be > 0, got {v:g}")
-    if nonneg and v < 0:
-        raise _fail(full, f"must be >= 0, got {v:g}")
-    if lo is not None and v < lo:
-        raise _fail(full, f"must be >= {lo:g}, got {v:g}")
-    if hi is not None and v > hi:
-        raise _fail(full, f"must be <= {hi:g}, got {v:g}")
-    return v
+    f = _float(v)
+    if f is None:
+        raise _fail(full, f"expected a number, got {_show(v)}")
+    if not math.isfinite(f):
+        raise _fail(full, f"expected a finite number, got {_show(v)}")
+    if positive and f <= 0:
+        raise _fail(full, f"must be > 0, got {f:g}")
+    if nonneg and f < 0:
+        raise _fail(full, f"must be >= 0, got {f:g}")
+    if lo is not None and f < lo:
+        raise _fail(full, f"must be >= {lo:g}, got {f:g}")
+    if hi is not None and f > hi:
+        raise _fail(full, f"must be <= {hi:g}, got {f:g}")
+    return f
 
 
 def _int(raw: Mapping[str, Any], key: str, prefix: str, default: int | None, *,
@@ -292,11 +339,12 @@ def _int(raw: Mapping[str, Any], key: str, prefix: str, default: int | None, *,
     if isinstance(v, float) and v.is_integer():
         v = int(v)
     if isinstance(v, bool) or not isinstance(v, int):
-        raise _fail(full, f"expected an integer, got {v!r}")
+        raise _fail(full, f"expected an integer, got {_show(v)}")
+    hi = INT_MAX if hi is None else hi
     if lo is not None and v < lo:
-        raise _fail(full, f"must be >= {lo}, got {v}")
-    if hi is not None and v > hi:
-        raise _fail(full, f"must be <= {hi}, got {v}")
+        raise _fail(full, f"must be >= {lo}, got {_show(v)}")
+    if v > hi:
+        raise _fail(full, f"must be <= {hi}, got {_show(v)}")
     return v
 
 
@@ -312,7 +360,7 @@ def _choice(raw: Mapping[str, Any], key: str, prefix: str, default: str,
         if isinstance(v, str):
             close = difflib.get_close_matches(v, choices, n=1)
             hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise _fail(full, f"unknown value {v!r}{hint}; allowed: {', '.join(choices)}")
+        raise _fail(full, f"unknown value {_show(v)}{hint}; allowed: {', '.join(choices)}")
     return v
 
 
@@ -321,7 +369,7 @@ def _bool(raw: Mapping[str, Any], key: str, prefix: str, default: bool) -> bool:
         return default
     v = raw[key]
     if not isinstance(v, bool):
-        raise _fail(f"{prefix}.{key}", f"expected true or false, got {v!r}")
+        raise _fail(f"{prefix}.{key}", f"expected true or false, got {_show(v)}")
     return v
 
 
@@ -331,26 +379,38 @@ def _pair(raw: Mapping[str, Any], key: str, prefix: str,
     if key not in raw:
         return default
     v = raw[key]
-    if isinstance(v, (int, float)) and not isinstance(v, bool):
-        v = [v, v]
-    if (not isinstance(v, list) or len(v) != 2
-            or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)):
-        raise _fail(full, f"expected two numbers [x, y], got {v!r}")
-    a, b = float(v[0]), float(v[1])
+    pair = [v, v] if _float(v) is not None else v
+    if not isinstance(pair, list) or len(pair) != 2 or any(_float(x) is None for x in pair):
+        raise _fail(full, f"expected two numbers [x, y], got {_show(v)}")
+    a, b = (_float(x) for x in pair)
+    assert a is not None and b is not None
     if not (a > 0 and b > 0 and math.isfinite(a) and math.isfinite(b)):
-        raise _fail(full, f"both values must be finite and > 0, got {v!r}")
+        raise _fail(full, f"both values must be finite and > 0, got {_show(v)}")
     return (a, b)
+
+
+def _string(raw: Mapping[str, Any], key: str, prefix: str, what: str) -> str | None:
+    """An optional string without control characters (an address, a path)."""
+    v = raw.get(key)
+    if v is None:
+        return None
+    if not isinstance(v, str) or not v.isprintable():
+        raise _fail(f"{prefix}.{key}", f"expected {what}, got {_show(v)}")
+    return v
 
 
 def _check_keys(raw: Any, prefix: str, allowed: Iterable[str]) -> Mapping[str, Any]:
     if not isinstance(raw, Mapping):
-        raise _fail(prefix, f"expected a table, got {raw!r}")
+        raise _fail(prefix or "CASE", f"expected a table, got {_show(raw)}")
     allowed = list(allowed)
     for k in raw:
         if k not in allowed:
             close = difflib.get_close_matches(str(k), allowed, n=1)
-            hint = f" (did you mean '{prefix}.{close[0]}'?)" if close else ""
-            name = f"{prefix}.{k}" if prefix else str(k)
+            hint = ""
+            if close:
+                hint = f" (did you mean '{prefix}.{close[0]}'?)" if prefix else \
+                    f" (did you mean '{close[0]}'?)"
+            name = f"{prefix}.{_name(k)}" if prefix else _name(k)
             raise _fail(name, f"unknown key{hint}; allowed in [{prefix or 'top level'}]: "
                         f"{', '.join(allowed)}")
     return raw
@@ -377,6 +437,12 @@ def _registry_names(kind: str) -> list[str]:
     raise KeyError(kind)
 
 
+def _rows(size: tuple[float, float], resolution: int) -> int:
+    """Particle rows along y, ny = round(Ly / dx) (as :func:`sssph.particles.lattice`);
+    the size and resolution are validated, so the division is finite."""
+    return round(size[1] / (size[0] / resolution))
+
+
 def _domain(raw: Any) -> DomainSpec:
     p = "domain"
     raw = _check_keys(raw, p, _fields(DomainSpec))
@@ -386,7 +452,13 @@ def _domain(raw: Any) -> DomainSpec:
     assert res is not None
     ratio = _num(raw, "smoothing_ratio", p, d.smoothing_ratio, lo=0.5, hi=4.0)
     assert ratio is not None
-    ny = round(size[1] / (size[0] / res))
+    dx = size[0] / res
+    rows = size[1] / dx if dx > 0 else math.inf
+    if not rows < MAX_ROWS + 0.5:
+        raise _fail("domain.size", f"{_show(list(size))} at domain.resolution = {res} gives "
+                    f"{rows:.3g} particle rows along y; at most {MAX_ROWS} (Ly / Lx * "
+                    f"resolution)")
+    ny = round(rows)
     if ny < 2:
         raise _fail("domain.resolution", f"gives {ny} particle row(s) along y for size "
                     f"{list(size)}; need at least 2 (raise domain.resolution)")
@@ -407,21 +479,29 @@ def _conductivity(raw: Any) -> ConductivitySpec:
     raw = _check_keys(raw, p, _fields(ConductivitySpec))
     d = ConductivitySpec()
     std = _num(raw, "std", p, d.std, nonneg=True)
+    assert std is not None
     corr = _pair(raw, "correlation_length", p, d.correlation_length)
     cov = _choice(raw, "covariance", p, d.covariance, _registry_names("covariance"))
     nu = _num(raw, "nu", p, d.nu)
     if "nu" in raw and nu not in (1.5, 2.5):
         raise _fail("conductivity.nu", f"Matérn smoothness must be 1.5 or 2.5, got {nu:g}")
-    terms = _int(raw, "kl_terms", p, d.kl_terms, lo=1, hi=500)
+    terms = _int(raw, "kl_terms", p, d.kl_terms, lo=0, hi=500)
     energy = _num(raw, "kl_energy", p, None, positive=True, hi=1.0)
     if energy is not None:
         if "kl_terms" in raw:
             raise _fail("conductivity.kl_energy", "give either kl_terms or kl_energy, not both")
         terms = None
+    elif terms == 0 and std > 0:
+        raise _fail("conductivity.kl_terms", f"must be >= 1 when conductivity.std > 0 "
+                    f"(std = {std:g}), got 0; give the number of KL terms, or "
+                    f"conductivity.std = 0 for a deterministic conductivity")
     method = _choice(raw, "kl_method", p, d.kl_method, KL_METHODS)
     if method == "analytic" and cov != "exponential":
         raise _fail("conductivity.kl_method", f"'analytic' exists only for the separable "
                     f"'exponential' covariance, not {cov!r}; use kl_method = \"numerical\"")
+    if method == "analytic" and energy is not None and energy >= 1.0:
+        raise _fail("conductivity.kl_energy", "1 needs infinitely many analytic KL terms; "
+                    "give kl_energy < 1, kl_terms, or kl_method = \"numerical\"")
     quad = _int(raw, "kl_quadrature", p, d.kl_quadrature, lo=16, hi=20000)
     dist = _choice(raw, "distribution", p, d.distribution, DISTRIBUTIONS)
     return ConductivitySpec(std, corr, cov, nu, terms, energy, method, quad,  # type: ignore[arg-type]
@@ -436,7 +516,8 @@ def _chaos(raw: Any) -> ChaosSpec:
 
 def _initial(raw: Any) -> InitialSpec:
     raw = _check_keys(raw, "initial", _fields(InitialSpec))
-    t = _num(raw, "temperature", "initial", InitialSpec().temperature, lo=-273.15)
+    t = _num(raw, "temperature", "initial", InitialSpec().temperature, lo=-273.15,
+             hi=MAX_TEMPERATURE)
     return InitialSpec(t)  # type: ignore[arg-type]
 
 
@@ -454,7 +535,7 @@ def _side(raw: Any, side: str) -> BoundarySpec:
         if "temperature" not in raw:
             raise _fail(f"{p}.temperature", "missing; a dirichlet boundary needs a "
                         "temperature [°C]")
-        t = _num(raw, "temperature", p, None, lo=-273.15)
+        t = _num(raw, "temperature", p, None, lo=-273.15, hi=MAX_TEMPERATURE)
         return BoundarySpec("dirichlet", t, None)
     if "temperature" in raw:
         raise _fail(f"{p}.temperature", "not allowed on a neumann boundary; "
@@ -481,6 +562,9 @@ def _time(raw: Any) -> TimeSpec:
         raise _fail("time.output_interval", f"({interval:g} s) is longer than time.end "
                     f"({end:g} s)")
     n_out = end / interval
+    if not n_out <= MAX_OUTPUTS:
+        raise _fail("time.output_interval", f"({interval:g} s) gives {n_out:.3g} outputs "
+                    f"up to time.end ({end:g} s); at most {MAX_OUTPUTS}")
     if abs(n_out - round(n_out)) > 1e-9 * max(1.0, n_out):
         raise _fail("time.output_interval", f"must divide time.end: {end:g} / "
                     f"{interval:g} = {n_out:g} is not an integer")
@@ -489,6 +573,9 @@ def _time(raw: Any) -> TimeSpec:
     if dt is not None and dt > interval * (1 + 1e-12):
         raise _fail("time.dt", f"({dt:g} s) is longer than time.output_interval "
                     f"({interval:g} s)")
+    if dt is not None and not end / dt <= MAX_STEPS:
+        raise _fail("time.dt", f"({dt:g} s) gives {end / dt:.3g} steps up to time.end "
+                    f"({end:g} s); at most {MAX_STEPS:.0e}")
     courant = _num(raw, "courant", p, d.courant, positive=True, hi=1.0)
     tol = _num(raw, "tolerance", p, d.tolerance, positive=True, hi=1e-2)
     startup = _int(raw, "startup_steps", p, d.startup_steps, lo=0, hi=100)
@@ -516,9 +603,10 @@ def _output(raw: Any) -> OutputSpec:
         v = raw["formats"]
         if isinstance(v, str):
             v = [v]
-        if not isinstance(v, list) or any(f not in OUTPUT_FORMATS for f in v):
+        if not isinstance(v, list) or any(not isinstance(f, str) or f not in OUTPUT_FORMATS
+                                          for f in v):
             raise _fail("output.formats", f"expected a list drawn from "
-                        f"{', '.join(OUTPUT_FORMATS)}, got {raw['formats']!r}")
+                        f"{', '.join(OUTPUT_FORMATS)}, got {_show(raw['formats'])}")
         formats = tuple(dict.fromkeys(v))
     thr = _num(raw, "threshold", p, None, optional=True)
     samples = _int(raw, "exceedance_samples", p, d.exceedance_samples, lo=100, hi=10**8)
@@ -537,15 +625,10 @@ def _method(raw: Any) -> MethodSpec:
     sampling = _choice(raw, "sampling", p, d.sampling, SAMPLINGS)
     level = _int(raw, "level", p, d.level, lo=1, hi=12)
     grid = _choice(raw, "grid", p, d.grid, GRIDS)
-    sched = raw.get("scheduler")
-    if sched is not None and not isinstance(sched, str):
-        raise _fail("method.scheduler", f"expected an address string such as "
-                    f"'tcp://127.0.0.1:8786', got {sched!r}")
-    batch = _int(raw, "batch_size", p, None, lo=1)
+    sched = _string(raw, "scheduler", p, "an address string such as 'tcp://127.0.0.1:8786'")
+    batch = _int(raw, "batch_size", p, None, lo=1, hi=10**8)
     workers = _int(raw, "workers", p, None, lo=1, hi=1024)
-    cache = raw.get("cache_dir")
-    if cache is not None and not isinstance(cache, str):
-        raise _fail("method.cache_dir", f"expected a directory path or \"off\", got {cache!r}")
+    cache = _string(raw, "cache_dir", p, "a directory path or \"off\"")
     return MethodSpec(name, samples, seed, sampling, level, grid, sched, batch,  # type: ignore[arg-type]
                       workers, cache)
 
@@ -572,11 +655,13 @@ def case_from_dict(raw: Mapping[str, Any], name: str | None = None) -> Case:
     """
     raw = _check_keys(raw, "", ["name", "description", *_SECTIONS])
     nm = raw.get("name", name or "case")
-    if not isinstance(nm, str) or not nm or any(c in nm for c in "/\\\0"):
-        raise _fail("name", f"expected a non-empty string without slashes, got {nm!r}")
+    if (not isinstance(nm, str) or not nm or nm in (".", "..") or len(nm) > 200
+            or not nm.isprintable() or any(c in nm for c in "/\\")):
+        raise _fail("name", f"expected a non-empty printable string without slashes (it "
+                    f"names the output directory), got {_show(nm)}")
     desc = raw.get("description", "")
     if not isinstance(desc, str):
-        raise _fail("description", f"expected a string, got {desc!r}")
+        raise _fail("description", f"expected a string, got {_show(desc)}")
     sections: dict[str, Any] = {key: parse(raw.get(key, {})) for key, parse in _SECTIONS.items()}
     case = Case(name=nm, description=desc, **sections)
     _cross_checks(case)
@@ -584,14 +669,63 @@ def case_from_dict(raw: Mapping[str, Any], name: str | None = None) -> Case:
 
 
 def _cross_checks(case: Case) -> None:
+    """Checks that involve keys of several tables (each section is valid on its own)."""
     c = case.conductivity
-    if c.std >= case.material.conductivity:
+    mat = case.material
+    if c.std >= mat.conductivity:
         raise _fail("conductivity.std", f"({c.std:g}) must be smaller than the mean "
-                    f"material.conductivity ({case.material.conductivity:g})")
-    lx, ly = case.domain.size
-    if case.domain.smoothing_ratio * 2 * lx / case.domain.resolution > min(lx, ly) / 2:
+                    f"material.conductivity ({mat.conductivity:g})")
+    d = case.domain
+    lx, ly = d.size
+    if d.smoothing_ratio * 2 * lx / d.resolution > min(lx, ly) / 2:
         raise _fail("domain.resolution", "too coarse: the kernel support is larger than "
                     "half the domain; raise domain.resolution")
+    ny = _rows(d.size, d.resolution)
+    n_particles = d.resolution * ny
+    if c.std > 0 and c.kl_method == "numerical" and c.kl_terms is not None:
+        q = min(c.kl_quadrature, n_particles)
+        if c.kl_terms > q:
+            raise _fail("conductivity.kl_terms", f"({c.kl_terms}) exceeds the {q} quadrature "
+                        f"points of the numerical KL (the smaller of conductivity."
+                        f"kl_quadrature and the {n_particles} particles); lower kl_terms")
+    if c.std > 0:
+        ratios = [b / s for b, s in zip(c.correlation_length, d.size)]
+        if not all(1e-6 <= r <= 1e6 for r in ratios):
+            raise _fail("conductivity.correlation_length", f"{list(c.correlation_length)} "
+                        f"must be between 1e-6 and 1e6 times domain.size {list(d.size)}")
+        var_area = c.std * c.std * lx * ly
+        if not 1e-250 < var_area < 1e250:
+            raise _fail("conductivity.std", f"({c.std:g}) is out of the range of the KL "
+                        f"expansion: std^2 × Lx × Ly = {var_area:g} (between 1e-250 and "
+                        f"1e250); use conductivity.std = 0 for a deterministic conductivity")
+    if case.method.name != "galerkin" and c.std <= 0:
+        raise _fail("conductivity.std", f"method '{case.method.name}' needs a random "
+                    f"conductivity (conductivity.std > 0), got {c.std:g}")
+    # Physical scales: the products below are what the operator and the time step are
+    # made of; refuse units that overflow or underflow them.
+    rho_c = mat.density * mat.specific_heat
+    if not (math.isfinite(rho_c) and rho_c > 0):
+        raise _fail("material.density", f"× material.specific_heat = {mat.density:g} × "
+                    f"{mat.specific_heat:g} = {rho_c:g} J/(m^3 K) is not a finite positive "
+                    f"number; check the units (SI: kg/m^3 and J/(kg K))")
+    h = d.smoothing_ratio * max(lx / d.resolution, ly / ny)
+    rate = mat.conductivity / rho_c / h / h if h > 0 else math.inf
+    if not (math.isfinite(rate) and rate > 0):
+        raise _fail("material.conductivity", f"the diffusion rate k / (rho c h^2) = "
+                    f"{mat.conductivity:g} / ({rho_c:g} × {h:g}^2) is not a finite positive "
+                    f"number; check the units of [material] (SI) and domain.size (m)")
+    from .integrators import get_integrator
+
+    if case.time.dt is None and get_integrator(case.time.integrator).explicit:
+        # dt = C rho c h^2 / k_max with k_max >= k: at least end * rate / C steps
+        steps = case.time.end * rate / case.time.courant
+        if not steps <= MAX_STEPS:
+            dt_max = case.time.courant / rate
+            raise _fail("time.integrator", f"the explicit {case.time.integrator!r} scheme "
+                        f"needs at least {steps:.3g} steps (dt <= {dt_max:.3g} s) to reach "
+                        f"time.end ({case.time.end:g} s); at most {MAX_STEPS:.0e}: use "
+                        f"time.integrator = \"crank-nicolson\", a shorter time.end or a "
+                        f"coarser domain.resolution")
 
 
 # --------------------------------------------------------------------------- overrides
@@ -600,7 +734,8 @@ def parse_override(text: str) -> tuple[list[str], Any]:
 
     The value is read as TOML (``50``, ``[0.1, 0.06]``, ``true``,
     ``{type = "dirichlet", temperature = 20.0}``); text that is not valid TOML is
-    taken as a plain string (``crank-nicolson``).
+    taken as a plain string (``crank-nicolson``), unless it starts like a TOML array,
+    table or string (``[``, ``{``, a quote), which is an error that shows the value.
 
     >>> parse_override("domain.size=[0.1,0.06]")
     (['domain', 'size'], [0.1, 0.06])
@@ -608,18 +743,28 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     (['time', 'integrator'], 'crank-nicolson')
     """
     if "=" not in text:
-        raise CaseError(text, "an override must look like KEY=VALUE, e.g. domain.resolution=50")
+        raise CaseError(_name(text), "an override must look like KEY=VALUE, e.g. "
+                        "domain.resolution=50")
     key, _, value = text.partition("=")
     key = key.strip()
-    path = key.split(".")
+    path = [part.strip() for part in key.split(".")]
     if not key or any(not part for part in path):
-        raise CaseError(key or text, "an override needs a dotted key, e.g. time.end=30")
+        raise CaseError(_name(key or text), "an override needs a dotted key, e.g. time.end=30")
+    if any(not part.isprintable() for part in path):
+        raise CaseError(_name(key), "a key has only printable characters, e.g. time.end=30")
+    key = ".".join(path)
     value = value.strip()
     try:
-        parsed: Any = tomllib.loads(f"v = {value}")["v"]
-    except tomllib.TOMLDecodeError:
-        parsed = value
-    return path, parsed
+        doc = tomllib.loads(f"v = {value}")
+    except ValueError as err:       # TOMLDecodeError, or an integer of > 4300 digits
+        if value[:1] in "[{\"'":
+            why = str(err).split(" (at line")[0]
+            raise CaseError(key, f"value {_show(value)} is not valid TOML ({why}); quote "
+                            f"strings in arrays and tables, e.g. [\"netcdf\", \"vtk\"]") from None
+        return path, value
+    if list(doc) != ["v"]:
+        raise CaseError(key, f"value {_show(value)} is not a single TOML value")
+    return path, doc["v"]
 
 
 #: Keys that exclude each other: an override of one removes the others.
@@ -637,6 +782,8 @@ def apply_overrides(raw: Mapping[str, Any], overrides: Sequence[str]) -> dict[st
     """
     out = _deepcopy(raw)
     for text in overrides:
+        if not isinstance(text, str):
+            raise CaseError(_name(text), "an override must be a KEY=VALUE string")
         path, value = parse_override(text)
         for group in EXCLUSIVE_KEYS:
             if tuple(path) in group:
@@ -650,7 +797,7 @@ def apply_overrides(raw: Mapping[str, Any], overrides: Sequence[str]) -> dict[st
             if nxt is None:
                 nxt = node[part] = {}
             elif not isinstance(nxt, dict):
-                raise CaseError(".".join(path[: i + 1]), f"is a value ({nxt!r}), not a "
+                raise CaseError(".".join(path[: i + 1]), f"is a value ({_show(nxt)}), not a "
                                 f"table, so '{'.'.join(path)}' cannot be set")
             node = nxt
         node[path[-1]] = value
@@ -676,23 +823,44 @@ def builtin_cases() -> dict[str, str]:
     return out
 
 
+def _probe(path: Path) -> tuple[bool, bool]:
+    """(is a file, is a directory); a path the system refuses (too long, a NUL byte)
+    is neither."""
+    try:
+        return path.is_file(), path.is_dir()
+    except (OSError, ValueError):
+        return False, False
+
+
 def _read_raw(case: str | Path) -> tuple[dict[str, Any], str]:
     text = str(case)
+    shown = _show(text)
     path = Path(text)
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise CaseError("CASE", f"no case file {text!r}; give a TOML file or one of "
-                            f"the built-in cases: {', '.join(builtin_cases())}")
+    is_file, is_dir = _probe(path)
+    if is_file or is_dir or path.suffix == ".toml" \
+            or any(c in text for c in "/\\"):
+        if not is_file:
+            what = "a directory" if is_dir else "no such file"
+            raise CaseError("CASE", f"no case file {shown} ({what}); give a TOML case file "
+                            f"or one of the built-in cases: {', '.join(builtin_cases())}")
         try:
-            raw = tomllib.loads(path.read_text(encoding="utf-8"))
-        except tomllib.TOMLDecodeError as err:
-            raise CaseError("CASE", f"{text} is not valid TOML: {err}") from None
+            content = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as err:
+            raise CaseError("CASE", f"{shown} is not a UTF-8 text file ({err.reason} at "
+                            f"byte {err.start})") from None
+        except OSError as err:
+            raise CaseError("CASE", f"{shown} cannot be read: {err.strerror or err}") \
+                from None
+        try:
+            raw = tomllib.loads(content)
+        except ValueError as err:   # TOMLDecodeError, or an integer of > 4300 digits
+            raise CaseError("CASE", f"{shown} is not valid TOML: {err}") from None
         return raw, path.stem
     names = builtin_cases()
     if text not in names:
         close = difflib.get_close_matches(text, list(names), n=1)
         hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise CaseError("CASE", f"unknown case {text!r}{hint}; built-in cases: "
+        raise CaseError("CASE", f"unknown case {_show(text)}{hint}; built-in cases: "
                         f"{', '.join(names)}, or give a path to a .toml file")
     entry = resources.files("sssph.cases").joinpath(f"{text}.toml")
     return tomllib.loads(entry.read_text(encoding="utf-8")), text
@@ -709,12 +877,20 @@ def load_case(case: str | Path | Mapping[str, Any] | Case = "paper-dirichlet",
         dict with the TOML structure, or an existing :class:`Case`.
     overrides : sequence of str
         ``KEY=VALUE`` strings applied in order, the later winning.
+
+    Raises
+    ------
+    CaseError
+        For every bad input: an unreadable or invalid file, an unknown key, a value of
+        the wrong type or out of range, keys that contradict each other.
     """
     if isinstance(case, Case):
         raw, name = case.to_dict(), case.name
     elif isinstance(case, Mapping):
-        raw, name = _deepcopy(case), str(case.get("name", "case"))
+        raw, name = _deepcopy(case), "case"
     else:
         raw, name = _read_raw(case)
+    if isinstance(overrides, str):
+        overrides = [overrides]
     raw = apply_overrides(raw, overrides)
     return case_from_dict(raw, name=name)
