@@ -116,3 +116,204 @@ def test_valid_resolutions_accepted_or_refused_cleanly(res, ratio):
         assert "domain.resolution" in str(err)
     else:
         assert c.domain.resolution == res
+
+
+# ------------------------------------------------------------------ physical checks
+@pytest.mark.parametrize("overrides,key,needle", [
+    (["conductivity.kl_terms=0"], "conductivity.kl_terms", "when conductivity.std > 0"),
+    (["conductivity.kl_method=numerical", "conductivity.kl_terms=200", "domain.resolution=12"],
+     "conductivity.kl_terms", "144 particles"),
+    (["conductivity.kl_method=numerical", "conductivity.kl_terms=40",
+      "conductivity.kl_quadrature=32"], "conductivity.kl_terms", "32 quadrature points"),
+    (["conductivity.kl_energy=1.0"], "conductivity.kl_energy", "infinitely many"),
+    (["conductivity.std=1e-200"], "conductivity.std", "1e-200"),
+    (["conductivity.correlation_length=[1e-12, 0.1]"], "conductivity.correlation_length",
+     "1e-12"),
+    (["method.name=collocation", "conductivity.std=0"], "conductivity.std", "needs a random"),
+    (["time.end=1e9", "time.output_interval=1e-3"], "time.output_interval", "at most"),
+    (["time.dt=1e-12"], "time.dt", "steps"),
+    (["time.end=1e12", "time.output_interval=1e12"], "time.integrator", "crank-nicolson"),
+    (["material.density=1e200", "material.specific_heat=1e200"], "material.density",
+     "inf"),
+    (["material.conductivity=1e-300", "material.density=1e300", "conductivity.std=0"],
+     "material.conductivity",
+     "diffusion rate"),
+    (["domain.size=[1e-320, 0.1]"], "domain.size", "particle rows"),
+    (["domain.size=[0.1, 1000]"], "domain.size", "particle rows"),
+    (["initial.temperature=1e300"], "initial.temperature", "<= 1e+12"),
+    (["boundary.left.temperature=1e20"], "boundary.left.temperature", "1e+20"),
+    (["name=\"..\""], "name", "'..'"),
+    (['name="a\\nb"'], "name", "'a\\nb'"),
+    (["method.cache_dir=\"a\\u0000b\""], "method.cache_dir", "\\x00"),
+    (["method.batch_size=1e12"], "method.batch_size", "<= 100000000"),
+])
+def test_physical_and_cross_checks(overrides, key, needle):
+    with pytest.raises(CaseError) as info:
+        load_case("paper-dirichlet", overrides)
+    msg = str(info.value)
+    assert info.value.key == key and needle in msg and "\n" not in msg, msg
+
+
+def test_deterministic_case_may_have_no_kl_terms():
+    c = load_case("paper-dirichlet", ["conductivity.std=0", "conductivity.kl_terms=0"])
+    assert c.conductivity.kl_terms == 0 and not c.stochastic
+    assert load_case(c.to_dict()) == c
+
+
+@pytest.mark.parametrize("value,shown", [
+    (10**400, "an integer of about 401 digits"),
+    (float("nan"), "got nan"),
+    ({"value": 1, "unit": "m"}, "{'value': 1, 'unit': 'm'}"),
+    ([1.0] * 100, "..."),
+    ("x" * 200, "..."),
+])
+def test_messages_show_the_bad_value_on_one_short_line(value, shown):
+    with pytest.raises(CaseError) as info:
+        load_case({"material": {"density": value}})
+    msg = str(info.value)
+    assert shown in msg and "\n" not in msg and len(msg) < 200, msg
+
+
+@pytest.mark.parametrize("text,key,needle", [
+    ("domain.size=[0.1, 0.1", "domain.size", "not valid TOML"),
+    ('name="x', "name", "not valid TOML"),
+    ("domain.resolution=12\nchaos.order = 9", "domain.resolution", "single TOML value"),
+    ("a\nb=1", '"a\\nb"', "printable"),
+    ("domain.resolution=" + "9" * 5000, "domain.resolution", "integer"),
+])
+def test_bad_override_values(text, key, needle):
+    with pytest.raises(CaseError) as info:
+        load_case("paper-dirichlet", [text])
+    assert info.value.key == key and needle in str(info.value), str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_override_keys_may_have_spaces_around_dots():
+    assert load_case("paper-dirichlet", [" domain . resolution = 30"]).domain.resolution == 30
+
+
+@pytest.mark.parametrize("content,needle", [
+    (b"\xff\xfe[domain]", "UTF-8"),
+    (b"[domain]\nresolution = " + b"9" * 5000 + b"\n", "not valid TOML"),
+    (b"[domain]\nresolution = 12\n[domain]\n", "not valid TOML"),
+])
+def test_unreadable_case_files(tmp_path, content, needle):
+    f = tmp_path / "c.toml"
+    f.write_bytes(content)
+    with pytest.raises(CaseError, match=needle) as info:
+        load_case(f)
+    assert info.value.key == "CASE" and "\n" not in str(info.value)
+
+
+def test_missing_and_odd_case_paths(tmp_path):
+    for case, needle in ((tmp_path, "a directory"), (tmp_path / "x" / "c.toml", "no such file"),
+                         ("x" * 5000 + ".toml", "no such file"), ("a\0b.toml", "no such file"),
+                         ("sub/dir", "no such file")):
+        with pytest.raises(CaseError, match=needle) as info:
+            load_case(case)
+        assert info.value.key == "CASE" and "\n" not in str(info.value)
+
+
+# ------------------------------------------------------------------ memory refusal
+def test_check_memory_passes_a_run_that_fits():
+    from sssph.memory import check_memory, estimate_memory
+
+    case = load_case("paper-dirichlet")
+    est = check_memory(case, available=64 * 2**30)
+    assert est == estimate_memory(case)
+
+
+def test_check_memory_refuses_naming_the_key_estimate_and_what_fits():
+    from sssph.memory import check_memory, estimate_memory, format_bytes
+
+    case = load_case("paper-dirichlet", ["domain.resolution=4000"])
+    need = estimate_memory(case).total
+    with pytest.raises(CaseError) as info:
+        check_memory(case, available=int(need / 2))
+    msg = str(info.value)
+    assert info.value.key == "domain.resolution" and "\n" not in msg
+    assert format_bytes(need) in msg and format_bytes(need / 2) + " available" in msg
+    fit = int(msg.split("at most ")[1].split()[0])
+    assert 2000 <= fit < 4000
+    fits = load_case("paper-dirichlet", [f"domain.resolution={fit}"])
+    assert check_memory(fits, available=int(need / 2)).total <= 0.9 * need / 2
+    # 90 % margin: just above it is refused
+    with pytest.raises(CaseError):
+        check_memory(case, available=int(need / 0.9) - 2**20)
+    check_memory(case, available=int(need / 0.9) + 2**20)
+
+
+@pytest.mark.parametrize("overrides,keys", [
+    (["conductivity.kl_terms=60", "chaos.order=6", "domain.resolution=20"],
+     {"chaos.order", "conductivity.kl_terms"}),
+    (["chaos.order=12", "conductivity.kl_terms=4", "domain.resolution=100"], {"chaos.order"}),
+    (["method.name=collocation", "method.level=12", "conductivity.kl_terms=12",
+      "domain.resolution=20"], {"method.level", "conductivity.kl_terms"}),
+    (["method.name=monte-carlo", "method.samples=100000000", "method.workers=1",
+      "conductivity.kl_terms=100", "domain.resolution=20"],
+     {"method.samples", "conductivity.kl_terms"}),
+    (["conductivity.kl_method=numerical", "conductivity.kl_quadrature=20000",
+      "domain.resolution=200", "chaos.order=1"],
+     {"domain.resolution", "conductivity.kl_quadrature"}),
+    (["time.end=60", "time.output_interval=0.001", "domain.resolution=60"],
+     {"time.output_interval", "domain.resolution"}),
+])
+def test_check_memory_names_the_key_that_needs_the_smallest_change(overrides, keys):
+    from sssph.memory import check_memory
+
+    case = load_case("paper-dirichlet", overrides)
+    with pytest.raises(CaseError) as info:
+        check_memory(case, available=2**30)
+    msg = str(info.value)
+    assert info.value.key in keys and "needs an estimated" in msg and "fits" in msg, msg
+    # the other candidate is offered too
+    assert all(k in msg for k in keys), msg
+
+
+def test_memory_estimate_is_arithmetic_for_any_size():
+    import time
+
+    from sssph.memory import estimate_memory, format_bytes
+
+    t0 = time.perf_counter()
+    huge = [load_case("paper-dirichlet", ["domain.resolution=20000", "chaos.order=12",
+                                          "conductivity.kl_terms=500"]),
+            load_case("paper-dirichlet", ["method.name=collocation", "method.level=12",
+                                          "conductivity.kl_terms=500"]),
+            load_case("paper-dirichlet", ["method.name=collocation", "method.grid=smolyak",
+                                          "method.level=12", "conductivity.kl_terms=500"])]
+    totals = [estimate_memory(c).total for c in huge]
+    assert time.perf_counter() - t0 < 1.0
+    assert all(t > 2**50 for t in totals)
+    assert format_bytes(totals[1]).endswith(" bytes") and format_bytes(2**41) == "2.00 TiB"
+
+
+def test_memory_check_can_be_turned_off(monkeypatch):
+    from sssph.memory import check_memory
+
+    case = load_case("paper-dirichlet", ["domain.resolution=20000"])
+    monkeypatch.setenv("SSSPH_MEMORY_CHECK", "off")
+    assert check_memory(case, available=2**30).total > 2**40
+    monkeypatch.setenv("SSSPH_MEMORY_CHECK", "on")
+    with pytest.raises(CaseError):
+        check_memory(case, available=2**30)
+
+
+def test_available_memory_is_positive_or_unknown():
+    from sssph.memory import available_memory
+
+    avail = available_memory()
+    assert avail is None or avail > 0
+
+
+def test_run_is_refused_before_building_anything(monkeypatch):
+    import sssph.memory
+    import sssph.simulation
+
+    def boom(*args, **kwargs):
+        raise AssertionError("build_problem must not be reached")
+
+    monkeypatch.setattr(sssph.simulation, "build_problem", boom)
+    monkeypatch.setattr(sssph.memory, "available_memory", lambda: 2**30)
+    with pytest.raises(CaseError, match="domain.resolution"):
+        sssph.simulation.run("paper-dirichlet", ["domain.resolution=2000"], progress=False)

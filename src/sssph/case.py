@@ -273,7 +273,7 @@ def _fail(key: str, msg: str) -> CaseError:
 def _show(v: Any, width: int = 60) -> str:
     """The bad value as the user wrote it, on one line and at most ``width`` characters
     (``repr`` escapes newlines and control characters)."""
-    if isinstance(v, int) and not isinstance(v, bool) and v.bit_length() > 64:
+    if isinstance(v, int) and not isinstance(v, bool) and v.bit_length() > 4 * width:
         return f"an integer of about {int(v.bit_length() * math.log10(2)) + 1} digits"
     try:
         text = repr(v)
@@ -834,7 +834,7 @@ def _probe(path: Path) -> tuple[bool, bool]:
 
 def _read_raw(case: str | Path) -> tuple[dict[str, Any], str]:
     text = str(case)
-    shown = _show(text)
+    shown = _show(text, 1000)
     path = Path(text)
     is_file, is_dir = _probe(path)
     if is_file or is_dir or path.suffix == ".toml" \

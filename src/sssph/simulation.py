@@ -30,6 +30,7 @@ from .errors import CaseError, IllPosedError
 from .galerkin import GalerkinOperator, ModeCoupling, WellPosedness, deterministic_coupling
 from .integrators import get_integrator
 from .kernels import get_kernel
+from .memory import check_memory
 from .particles import GhostLayer, Particles, lattice, mirror_ghosts
 from .result import Result, build_dataset, exceedance_probability
 
@@ -239,6 +240,7 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
         Show a progress bar (tqdm, on stderr), or call ``progress(done, total)``.
     """
     case = load_case(case, overrides)  # type: ignore[arg-type]
+    check_memory(case)
     if case.method.name != "galerkin":
         from .sampling import run_sampling
         return run_sampling(case, progress=progress)
