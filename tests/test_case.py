@@ -146,6 +146,10 @@ def test_valid_resolutions_accepted_or_refused_cleanly(res, ratio):
     (['name="a\\nb"'], "name", "'a\\nb'"),
     (["method.cache_dir=\"a\\u0000b\""], "method.cache_dir", "\\x00"),
     (["method.batch_size=1e12"], "method.batch_size", "<= 100000000"),
+    (["sph.artificial_diffusion=1", "sph.signal_velocity=1e20"], "sph.signal_velocity",
+     "1e6 times material.conductivity"),
+    (["sph.artificial_diffusion=1e9"], "sph.artificial_diffusion", "1e+09"),
+    (["domain.resolution=3"], "domain.resolution", "(3) is too coarse"),
 ])
 def test_physical_and_cross_checks(overrides, key, needle):
     with pytest.raises(CaseError) as info:

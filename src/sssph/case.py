@@ -460,8 +460,8 @@ def _domain(raw: Any) -> DomainSpec:
                     f"resolution)")
     ny = round(rows)
     if ny < 2:
-        raise _fail("domain.resolution", f"gives {ny} particle row(s) along y for size "
-                    f"{list(size)}; need at least 2 (raise domain.resolution)")
+        raise _fail("domain.resolution", f"({res}) gives {ny} particle row(s) along y for "
+                    f"size {list(size)}; need at least 2 (raise domain.resolution)")
     kernel = _choice(raw, "kernel", p, d.kernel, _registry_names("kernel"))
     return DomainSpec(size, res, ratio, kernel)
 
@@ -678,8 +678,9 @@ def _cross_checks(case: Case) -> None:
     d = case.domain
     lx, ly = d.size
     if d.smoothing_ratio * 2 * lx / d.resolution > min(lx, ly) / 2:
-        raise _fail("domain.resolution", "too coarse: the kernel support is larger than "
-                    "half the domain; raise domain.resolution")
+        raise _fail("domain.resolution", f"({d.resolution}) is too coarse: the kernel "
+                    f"support 2h = {d.smoothing_ratio * 2 * lx / d.resolution:.3g} m is larger "
+                    f"than half the domain ({min(lx, ly) / 2:g} m); raise domain.resolution")
     ny = _rows(d.size, d.resolution)
     n_particles = d.resolution * ny
     if c.std > 0 and c.kl_method == "numerical" and c.kl_terms is not None:
@@ -705,8 +706,8 @@ def _cross_checks(case: Case) -> None:
     # made of; refuse units that overflow or underflow them.
     rho_c = mat.density * mat.specific_heat
     if not (math.isfinite(rho_c) and rho_c > 0):
-        raise _fail("material.density", f"× material.specific_heat = {mat.density:g} × "
-                    f"{mat.specific_heat:g} = {rho_c:g} J/(m^3 K) is not a finite positive "
+        raise _fail("material.density", f"({mat.density:g}) × material.specific_heat "
+                    f"({mat.specific_heat:g}) = {rho_c:g} J/(m^3 K) is not a finite positive "
                     f"number; check the units (SI: kg/m^3 and J/(kg K))")
     h = d.smoothing_ratio * max(lx / d.resolution, ly / ny)
     rate = mat.conductivity / rho_c / h / h if h > 0 else math.inf
@@ -714,6 +715,21 @@ def _cross_checks(case: Case) -> None:
         raise _fail("material.conductivity", f"the diffusion rate k / (rho c h^2) = "
                     f"{mat.conductivity:g} / ({rho_c:g} × {h:g}^2) is not a finite positive "
                     f"number; check the units of [material] (SI) and domain.size (m)")
+    sph = case.sph
+    if sph.artificial_diffusion > 0:
+        # rho c alpha v_sig (sssph.simulation._diffusion), and its equivalent conductivity
+        # in the explicit step bound, about h times that (at least h/2 of it)
+        v = sph.signal_velocity or mat.conductivity / (rho_c * min(lx, ly))
+        k_art = 0.5 * rho_c * sph.artificial_diffusion * v * h
+        key = "sph.signal_velocity" if sph.signal_velocity else "sph.artificial_diffusion"
+        if not k_art <= 1e6 * mat.conductivity:
+            raise _fail(key, f"({getattr(sph, key.split('.')[1]):g}) gives an artificial "
+                        f"diffusion equivalent to a conductivity of {k_art:.3g} W/(m K), "
+                        f"more than 1e6 times material.conductivity "
+                        f"({mat.conductivity:g}); lower it")
+        rate += k_art / rho_c / h / h
+    else:
+        k_art, key = 0.0, ""
     from .integrators import get_integrator
 
     if case.time.dt is None and get_integrator(case.time.integrator).explicit:
@@ -721,9 +737,11 @@ def _cross_checks(case: Case) -> None:
         steps = case.time.end * rate / case.time.courant
         if not steps <= MAX_STEPS:
             dt_max = case.time.courant / rate
-            raise _fail("time.integrator", f"the explicit {case.time.integrator!r} scheme "
-                        f"needs at least {steps:.3g} steps (dt <= {dt_max:.3g} s) to reach "
-                        f"time.end ({case.time.end:g} s); at most {MAX_STEPS:.0e}: use "
+            fix = (f"lower {key}, use " if k_art > mat.conductivity else "use ")
+            raise _fail(key if k_art > mat.conductivity else "time.integrator",
+                        f"the explicit {case.time.integrator!r} scheme needs at least "
+                        f"{steps:.3g} steps (dt <= {dt_max:.3g} s) to reach time.end "
+                        f"({case.time.end:g} s); at most {MAX_STEPS:.0e}: {fix}"
                         f"time.integrator = \"crank-nicolson\", a shorter time.end or a "
                         f"coarser domain.resolution")
 

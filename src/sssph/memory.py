@@ -37,6 +37,8 @@ __all__ = ["MemoryEstimate", "estimate_memory", "check_memory", "available_memor
 
 #: Interpreter, numpy/scipy/numba/xarray/matplotlib imports and compiled kernels [bytes].
 BASELINE = 320 * 2**20
+#: What the Monte Carlo and collocation runs import on top (dask.distributed, chaospy).
+SAMPLING_BASELINE = 64 * 2**20
 
 
 @dataclass(frozen=True)
@@ -136,9 +138,9 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     c = case.conductivity
     if M and c.kl_method == "numerical":
         q = min(n, c.kl_quadrature)
-        # W^1/2 C W^1/2, the distance matrix it is made from, eigh's workspace (and all
-        # eigenvectors for an energy criterion)
-        parts["KL eigenproblem (transient)"] = (3 + (c.kl_terms is None)) * q * q * f8
+        # W^1/2 C W^1/2 (built in place from the distance matrix) and eigh's workspace,
+        # and all eigenvectors for an energy criterion (measured: 1.6 q^2 doubles)
+        parts["KL eigenproblem (transient)"] = (2 + (c.kl_terms is None)) * q * q * f8
     if M:
         # multi-indices (P, M) and the sparse c[k, alpha, beta] (about P + 2 M P entries)
         parts["chaos basis and tensor"] = P_build * M * f8 + (P_build + 2 * M * P_build) * 4 * f8
@@ -159,8 +161,9 @@ def estimate_memory(case: Case) -> MemoryEstimate:
         parts["result dataset"] = n_out * n * (2 + 2 * M) * f8 + n_out * n * P * f8
         if threshold and M:
             chunk = min(EXCEEDANCE_CHUNK, case.output.exceedance_samples)
-            parts["exceedance sampling (transient)"] = chunk * (n_out * n + P) * f8 \
-                + n_out * n * f8
+            # the chunk's values, einsum's transposed copy and the comparison's booleans
+            parts["exceedance sampling (transient)"] = chunk * (n_out * n * (2 * f8 + 1)
+                                                                + P * f8) + n_out * n * f8
         integrate = steady + parts["snapshots"] + parts["solver vectors"] \
             + parts.get("mean block and multigrid", 0)
         post = steady + parts["snapshots"] + parts["result dataset"] \
@@ -176,10 +179,14 @@ def estimate_memory(case: Case) -> MemoryEstimate:
         # (the default is at most 64 samples, so capping the count keeps it exact)
         bs = min(meth.batch_size or default_batch_size(min(q_pts, 10**9), workers), q_pts)
         n_batches = _ceil_div(q_pts, bs)
+        parts["dask and chaospy imports"] = SAMPLING_BASELINE
+        steady += SAMPLING_BASELINE
         parts["sample points"] = q_pts * (M + 1) * f8
         stats = n_out * n * (P + 6) * f8                       # proj, mean, m2-m4/wsum, ...
         batch = n_out * n * bs * f8 + (11 if implicit else 2) * n * bs * f8 \
             + bs * P * f8 + stats
+        if implicit:                           # mean-block preconditioner of the batch
+            batch += 3 * (nnz + n) * 12 + nnz * f8 + 4 * n * bs * f8
         parts["batch (per worker)"] = batch
         parts["statistics"] = stats
         local_cluster = meth.scheduler is None and workers > 1 and n_batches > 1
@@ -188,9 +195,10 @@ def estimate_memory(case: Case) -> MemoryEstimate:
         parts["result dataset"] = n_out * n * (4 + 2 * M) * f8 + n_out * n * P * f8
         if threshold and meth.name == "collocation":
             chunk = min(EXCEEDANCE_CHUNK, case.output.exceedance_samples)
-            parts["exceedance sampling (transient)"] = chunk * (n_out * n + P) * f8 \
-                + n_out * n * f8
-        setup += parts["sample points"]
+            # the chunk's values, einsum's transposed copy and the comparison's booleans
+            parts["exceedance sampling (transient)"] = chunk * (n_out * n * (2 * f8 + 1)
+                                                                + P * f8) + n_out * n * f8
+        setup += parts["sample points"] + SAMPLING_BASELINE
         integrate = steady + parts["sample points"] + stats \
             + (parts["worker processes"] if local_cluster else batch)
         post = steady + parts["sample points"] + stats + parts["result dataset"] \
