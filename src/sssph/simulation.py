@@ -30,6 +30,7 @@ from .errors import CaseError, IllPosedError, RunError, RunInterrupted
 from .galerkin import GalerkinOperator, ModeCoupling, WellPosedness, deterministic_coupling
 from .integrators import IntegratorState, get_integrator, step_counts
 from .kernels import get_kernel
+from .memory import check_memory
 from .particles import GhostLayer, Particles, lattice, mirror_ghosts
 from .result import Result, build_dataset, exceedance_probability
 
@@ -385,6 +386,7 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
         After a signal (with the checkpoint written, if any).
     """
     case = load_case(case, overrides)  # type: ignore[arg-type]
+    check_memory(case)
     if case.method.name != "galerkin":
         from .sampling import run_sampling
         return run_sampling(case, progress=progress)  # type: ignore[arg-type]
