@@ -73,7 +73,7 @@ def test_registry_keys_list_the_registry():
 # --------------------------------------------------------------------------- ranges
 def _context(key: str, value: object) -> dict[str, object]:
     """Other keys of the same table that a probe of ``key = value`` needs to be valid."""
-    if key == "conductivity.covariance":
+    if key in ("conductivity.covariance", "conductivity.kl_energy"):
         return {"kl_method": "numerical"}
     if key == "boundary.<side>.temperature":
         return {"type": "dirichlet"}
@@ -83,6 +83,11 @@ def _context(key: str, value: object) -> dict[str, object]:
         return {"temperature": 20.0}
     if key == "time.end" and isinstance(value, float) and value > 0:
         return {"output_interval": value}
+    # a tiny interval or step needs a short end time (at most 10^6 outputs, 10^9 steps)
+    if key == "time.output_interval" and isinstance(value, float) and 0 < value < 1e-3:
+        return {"end": value}
+    if key == "time.dt" and isinstance(value, float) and 0 < value < 1e-3:
+        return {"end": value, "output_interval": value}
     return {}
 
 

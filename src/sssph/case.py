@@ -157,12 +157,14 @@ class ConductivitySpec:
     nu: float = field(default=1.5, metadata=_meta(
         "-", "Matérn smoothness ν (used by `matern` only)", (1.5, 2.5)))
     kl_terms: int | None = field(default=4, metadata=_meta(
-        "-", "number M of Karhunen–Loève terms", Bounds(1, 500),
-        rule="not together with `kl_energy`; setting `kl_energy` with `--set` removes it"))
+        "-", "number M of Karhunen–Loève terms", Bounds(0, 500),
+        rule="≥ 1 when `std` > 0 (0 only for a deterministic run); not together with "
+             "`kl_energy`; setting `kl_energy` with `--set` removes it"))
     kl_energy: float | None = field(default=None, metadata=_meta(
         "-", "instead of `kl_terms`: the smallest M whose captured variance fraction "
         "reaches this value", Bounds(0.0, 1.0, lo_open=True),
-        rule="not together with `kl_terms`", shown="– (`kl_terms` is used)"))
+        rule="not together with `kl_terms`; 1 only with `kl_method = \"numerical\"`",
+        shown="– (`kl_terms` is used)"))
     kl_method: str = field(default="analytic", metadata=_meta(
         "-", "`analytic`: exact eigenpairs of the exponential covariance on the rectangle; "
         "`numerical`: Nyström on the particles, any covariance", KL_METHODS,
@@ -240,7 +242,7 @@ class TimeSpec:
     end: float = field(default=60.0, metadata=_meta("s", "end time", _POSITIVE))
     output_interval: float = field(default=15.0, metadata=_meta(
         "s", "time between outputs; the outputs are at 0, interval, 2 interval, …, end",
-        _POSITIVE, rule="at most `time.end`, and divides it"))
+        _POSITIVE, rule="at most `time.end`, and divides it; at most 10⁶ output times"))
     integrator: str = field(default="predictor-corrector", metadata=_meta(
         "-", "`predictor-corrector` (explicit midpoint, the paper's), `crank-nicolson` "
         "(A-stable; conjugate gradients with the mean-block preconditioner), "
@@ -248,11 +250,13 @@ class TimeSpec:
     dt: float | None = field(default=None, metadata=_meta(
         "s", "time step", _POSITIVE,
         rule="at most `time.output_interval`; an explicit dt above the stability limit "
-        "is refused",
+        "is refused; at most 10⁹ steps",
         shown="explicit: C ρc h² / k_max with k_max = k̄ + r_{p+1} σ_M (the Galerkin "
         "bound); implicit: output_interval / 30"))
     courant: float = field(default=0.1, metadata=_meta(
-        "-", "C in the explicit default dt = C ρc h² / k_max", Bounds(0.0, 1.0, lo_open=True)))
+        "-", "C in the explicit default dt = C ρc h² / k_max", Bounds(0.0, 1.0, lo_open=True),
+        rule="above 0.25 it is checked against the scheme's stability limit (0.347 for "
+             "the cubic spline at h/dx = 1.3)"))
     tolerance: float = field(default=1e-10, metadata=_meta(
         "-", "relative residual at which the implicit solves stop",
         Bounds(0.0, 1e-2, lo_open=True)))
