@@ -74,3 +74,21 @@ def test_run_returns_the_dataset_that_is_written(tmp_path):
     assert back.attrs["case"] == ds.attrs["case"]
     assert sssph.load_case(sssph.case.case_from_dict(
         __import__("tomllib").loads(back.attrs["case"])).to_dict()) == res.case
+
+
+def test_exceedance_does_not_depend_on_the_chunk_size():
+    """The chunks only bound the memory: the same normal stream is drawn in order."""
+    import numpy as np
+
+    from sssph.result import exceedance_chunk, exceedance_probability
+
+    c = np.random.default_rng(1).standard_normal((3, 50, 5))
+
+    def ev(xi):
+        return np.column_stack([np.ones(len(xi)), xi, xi ** 2 - 1])
+
+    a = exceedance_probability(c, ev, 2, 0.3, 1000, 7, chunk=2000)
+    b = exceedance_probability(c, ev, 2, 0.3, 1000, 7, chunk=37)
+    np.testing.assert_array_equal(a[0], b[0])
+    assert exceedance_chunk(5 * 10**6, 20000) * 5 * 10**6 * 17 <= 256 * 2**20
+    assert exceedance_chunk(100, 20000) == 2000

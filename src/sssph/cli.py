@@ -8,10 +8,11 @@ status 2 and no traceback.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import NoReturn, Sequence
 
 from ._version import __version__
 from .errors import SssphError
@@ -22,11 +23,18 @@ EXIT_USAGE = 2
 EXIT_FAILURE = 1
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the tool's one-line error format (status 2, no usage block)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"sssph: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``sssph`` argument parser."""
     from .case import METHODS
 
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="sssph",
         description="Stochastic spectral SPH: heat conduction with a random conductivity, "
                     "solved by intrusive stochastic Galerkin on SPH particles.")
@@ -98,14 +106,14 @@ def _cmd_show(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from .case import load_case
     from .checkpoint import CHECKPOINT_FILENAME, read_checkpoint, write_case_checkpoint
-    from .memory import estimate_memory, format_bytes, peak_rss
+    from .memory import check_memory, estimate_memory, format_bytes, peak_rss
     from .simulation import run
 
     overrides = list(args.overrides)
     if args.method:
         overrides.append(f"method.name={args.method}")
     if args.scheduler:
-        overrides.append(f'method.scheduler="{args.scheduler}"')
+        overrides.append(f"method.scheduler={json.dumps(args.scheduler)}")
     resume = args.resume is not None
     if resume:
         if args.case is not None or overrides:
@@ -125,6 +133,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise SssphError(f"--out {out}: exists and is not a directory")
     ckpt = out / CHECKPOINT_FILENAME
     quiet = args.quiet
+    check_memory(case)        # refuse before printing anything
     if not quiet:
         print(f"{case.name}: memory estimate {format_bytes(estimate_memory(case).total)}")
         if resume:

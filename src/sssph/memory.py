@@ -93,8 +93,14 @@ def _n_points(case: Case, m: int) -> int:
     return math.comb(2 * m + meth.level - 1, meth.level - 1)
 
 
-#: Samples per chunk of :func:`sssph.result.exceedance_probability`.
+#: Samples per chunk of :func:`sssph.result.exceedance_probability` (at most).
 EXCEEDANCE_CHUNK = 2000
+
+
+def _exceedance_chunk(n_values: int, samples: int) -> int:
+    from .result import exceedance_chunk
+
+    return exceedance_chunk(n_values, samples, EXCEEDANCE_CHUNK)
 
 
 def estimate_memory(case: Case) -> MemoryEstimate:
@@ -160,7 +166,7 @@ def estimate_memory(case: Case) -> MemoryEstimate:
             parts["solver vectors"] = 2 * n * P * f8
         parts["result dataset"] = n_out * n * (2 + 2 * M) * f8 + n_out * n * P * f8
         if threshold and M:
-            chunk = min(EXCEEDANCE_CHUNK, case.output.exceedance_samples)
+            chunk = _exceedance_chunk(n_out * n, case.output.exceedance_samples)
             # the chunk's values, einsum's transposed copy and the comparison's booleans
             parts["exceedance sampling (transient)"] = chunk * (n_out * n * (2 * f8 + 1)
                                                                 + P * f8) + n_out * n * f8
@@ -194,7 +200,7 @@ def estimate_memory(case: Case) -> MemoryEstimate:
             parts["worker processes"] = workers * (BASELINE + steady + batch)
         parts["result dataset"] = n_out * n * (4 + 2 * M) * f8 + n_out * n * P * f8
         if threshold and meth.name == "collocation":
-            chunk = min(EXCEEDANCE_CHUNK, case.output.exceedance_samples)
+            chunk = _exceedance_chunk(n_out * n, case.output.exceedance_samples)
             # the chunk's values, einsum's transposed copy and the comparison's booleans
             parts["exceedance sampling (transient)"] = chunk * (n_out * n * (2 * f8 + 1)
                                                                 + P * f8) + n_out * n * f8

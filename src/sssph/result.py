@@ -73,17 +73,33 @@ def sobol_indices(coefficients: FloatArray, multi_index: NDArray[np.int64],
     return first, total
 
 
+#: Working memory of one chunk of :func:`exceedance_probability` [bytes].
+EXCEEDANCE_CHUNK_BYTES = 256 * 2**20
+
+
+def exceedance_chunk(n_values: int, samples: int, chunk: int = 2000) -> int:
+    """Samples per chunk of :func:`exceedance_probability` for ``n_values`` (time,
+    particle) values: at most ``chunk``, and small enough that the chunk's values, their
+    transposed copy and the comparison (17 bytes per value and sample) stay within
+    :data:`EXCEEDANCE_CHUNK_BYTES`."""
+    fit = EXCEEDANCE_CHUNK_BYTES // max(17 * int(n_values), 1)
+    return int(max(1, min(chunk, samples, fit)))
+
+
 def exceedance_probability(coefficients: FloatArray, evaluate: Callable[[FloatArray], FloatArray],
                            dim: int, threshold: float, samples: int, seed: int,
                            chunk: int = 2000) -> tuple[FloatArray, FloatArray]:
     """P(T > threshold) per (time, particle) from ``samples`` draws ξ ~ N(0, I_dim).
 
     ``evaluate(xi) -> (n, P)`` evaluates the chaos basis. Returns the probability and
-    its standard error √(p(1-p)/n), both of shape coefficients.shape[:-1].
+    its standard error √(p(1-p)/n), both of shape coefficients.shape[:-1]. The draws
+    are made in chunks (:func:`exceedance_chunk`); the normal stream is consumed in the
+    same order whatever the chunk size, so the result does not depend on it.
     """
     c = np.asarray(coefficients, np.float64)
     rng = np.random.default_rng(seed)
     count = np.zeros(c.shape[:-1])
+    chunk = exceedance_chunk(int(np.prod(c.shape[:-1])), samples, chunk)
     done = 0
     while done < samples:
         n = min(chunk, samples - done)

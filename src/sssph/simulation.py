@@ -192,7 +192,8 @@ def check_well_posed(problem: Problem) -> WellPosedness:
         f"ill-posed stochastic Galerkin system: the smallest Galerkin conductivity is "
         f"{wp.minimum:.4g} W/(m K) (k - r_{case.chaos.order + 1}*sigma with r = {wp.radius:.4g}) "
         f"at particle {wp.argmin} (x = {x:.4g} m, y = {y:.4g} m); it must be > 0. "
-        f"Reduce conductivity.std below {0.999 * std_max:.4g}{hint_order} "
+        f"Reduce conductivity.std (now {case.conductivity.std:g}) below "
+        f"{0.999 * std_max:.4g}{hint_order} (now chaos.order = {case.chaos.order}) "
         f"(a lognormal conductivity would always be positive)")
 
 
