@@ -30,11 +30,11 @@ from sssph.simulation import TemperatureGuard, build_problem, run
 SMALL = ["domain.resolution=14", "time.end=24", "time.output_interval=8"]
 
 
-def _interrupt_at(step: int):
-    """A progress callback that sends SIGINT to this process once `step` steps are done."""
+def _interrupt_at(step: int, sig: int = signal.SIGINT):
+    """A progress callback that sends `sig` to this process once `step` steps are done."""
     def cb(done: int, total: int) -> None:
         if done == step:
-            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), sig)
     return cb
 
 
@@ -75,6 +75,15 @@ def test_periodic_checkpoints_do_not_change_the_result(tmp_path):
     every = round(5 / dt)
     n = int(plain.dataset.attrs["n_steps"])
     assert st is not None and st.step == (n // every) * every
+
+
+def test_sigterm_stops_cleanly_too(tmp_path):
+    """A batch scheduler's SIGTERM is handled like Ctrl-C; the handlers are restored."""
+    before = signal.getsignal(signal.SIGTERM)
+    ck = tmp_path / CHECKPOINT_FILENAME
+    with pytest.raises(RunInterrupted, match="SIGTERM at step 5 "):
+        run("paper-dirichlet", SMALL, progress=_interrupt_at(5, signal.SIGTERM), checkpoint=ck)
+    assert ck.exists() and signal.getsignal(signal.SIGTERM) is before
 
 
 def test_resume_refuses_a_checkpoint_of_another_case(tmp_path):
