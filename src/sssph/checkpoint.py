@@ -81,15 +81,14 @@ def write_checkpoint(path: str | os.PathLike[str], case: Case, state: Integrator
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     hist_t = np.array([h[0] for h in state.history], np.float64)
-    hist_T = (np.stack([h[1] for h in state.history]) if state.history
-              else np.zeros((0,) + state.T.shape))
+    # each past state its own entry: no stacked copy of up to 3 (N, P) arrays
+    hist = {f"history_{i}": h[1] for i, h in enumerate(state.history)}
     meta = _meta(case, "galerkin", step=int(state.step), time=float(state.time),
                  dt=float(dt), integrator=state.integrator)
     with atomic_path(target) as tmp:
         with open(tmp, "wb") as fh:
-            np.savez(fh, meta=meta, T=state.T, history_times=hist_t, history_states=hist_T,
-                     snapshots=state.snapshots,
-                     iterations=np.asarray(state.iterations, np.int64))
+            np.savez(fh, meta=meta, T=state.T, history_times=hist_t, snapshots=state.snapshots,
+                     iterations=np.asarray(state.iterations, np.int64), **hist)
     return target
 
 
@@ -133,7 +132,7 @@ def read_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
     case = load_case(tomllib.loads(meta["case_toml"]))
     if meta["kind"] == "sampling":
         return Checkpoint(case, None, None, str(meta["sssph_version"]), p, "sampling")
-    history = tuple((float(t), arrays["history_states"][i])
+    history = tuple((float(t), arrays[f"history_{i}"])
                     for i, t in enumerate(arrays["history_times"]))
     state = IntegratorState(int(meta["step"]), float(meta["time"]), arrays["T"], history,
                             arrays["snapshots"], arrays["iterations"].astype(np.int64),

@@ -102,9 +102,10 @@ class StepControl(Protocol):
     """Called by the integrators after every step.
 
     ``after_step(step, time, T, state)``: `step` steps are done, `T` is the current
-    (N, P or padded) state, ``state()`` builds an :class:`IntegratorState` (only
-    call it when one is needed, it copies). It may raise to stop the run (an
-    interrupt, or a health check that failed).
+    (N, P or padded) state, ``state()`` builds an :class:`IntegratorState` whose
+    arrays are views of the integrator's (no copy: write or copy them before
+    returning). It may raise to stop the run (an interrupt, or a health check that
+    failed).
     """
 
     def after_step(self, step: int, time: float, T: FloatArray,
@@ -186,7 +187,9 @@ class PredictorCorrector:
         first = 0 if start is None else start.step
 
         def state(k: int) -> IntegratorState:
-            return IntegratorState(k, k * h, T.copy(), (), snaps[: k // n_sub + 1].copy(),
+            # views, not copies (a checkpoint at 10^6 particles would double the memory):
+            # valid until the next step
+            return IntegratorState(k, k * h, T, (), snaps[: k // n_sub + 1],
                                    np.zeros(0, np.int64), self.name)
 
         for k in range(first, total):
@@ -739,10 +742,10 @@ class _Implicit:
             T, t = new, t + dt_
 
         def state(k: int) -> IntegratorState:
-            return IntegratorState(k, t, T[:, :P].copy(),
-                                   tuple((th, Th[:, :P].copy()) for th, Th in hist),
-                                   snaps[: k // n_sub + 1].copy(),
-                                   np.asarray(iters, np.int64), self.name)
+            # views (valid until the next step), see PredictorCorrector
+            return IntegratorState(k, t, T[:, :P], tuple((th, Th[:, :P]) for th, Th in hist),
+                                   snaps[: k // n_sub + 1], np.asarray(iters, np.int64),
+                                   self.name)
 
         for k in range(first, total):
             if k < n_half // 2 or not self._startup():
