@@ -35,6 +35,7 @@ import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -82,13 +83,16 @@ def write_checkpoint(path: str | os.PathLike[str], case: Case, state: Integrator
     target.parent.mkdir(parents=True, exist_ok=True)
     hist_t = np.array([h[0] for h in state.history], np.float64)
     # each past state its own entry: no stacked copy of up to 3 (N, P) arrays
-    hist = {f"history_{i}": h[1] for i, h in enumerate(state.history)}
+    arrays: dict[str, Any] = {"meta": None, "T": state.T, "history_times": hist_t,
+                              "snapshots": state.snapshots,
+                              "iterations": np.asarray(state.iterations, np.int64)}
+    arrays.update({f"history_{i}": h[1] for i, h in enumerate(state.history)})
     meta = _meta(case, "galerkin", step=int(state.step), time=float(state.time),
                  dt=float(dt), integrator=state.integrator)
+    arrays["meta"] = meta
     with atomic_path(target) as tmp:
         with open(tmp, "wb") as fh:
-            np.savez(fh, meta=meta, T=state.T, history_times=hist_t, snapshots=state.snapshots,
-                     iterations=np.asarray(state.iterations, np.int64), **hist)
+            np.savez(fh, **arrays)
     return target
 
 
