@@ -354,3 +354,18 @@ def test_resume_of_a_sampling_run_reruns_its_case(tmp_path, capsys):
     assert not (out / CHECKPOINT_FILENAME).exists()
     ref = run(case, progress=False).dataset
     np.testing.assert_array_equal(read_results(out)["std"].values, ref["std"].values)
+
+
+def test_unstable_sample_batch_is_stopped(tmp_path, capsys):
+    """Monte Carlo samples go through the same guard (checked at the output times)."""
+    ov = ["domain.resolution=12", "time.end=15", "method.name=monte-carlo",
+          "method.samples=8", "method.workers=1", 'method.cache_dir="off"',
+          "time.courant=0.9"]
+    with pytest.raises(RunError, match=r"sample \d+ of the batch .* particle \d+"):
+        run("paper-dirichlet", ov, progress=False)
+    out = tmp_path / "o"
+    assert cli.main(["run", *sum((["--set", o] for o in ov), []), "--out", str(out), "-q"]) == 1
+    assert "maximum principle" in capsys.readouterr().err
+    assert not out.exists() or list(out.iterdir()) == []
+    # the same samples with a stable step pass the guard
+    run("paper-dirichlet", ov[:-1], progress=False)

@@ -153,6 +153,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         write_case_checkpoint(ckpt, case)
         try:
             result = run(case, progress=progress)
+        except SssphError:
+            ckpt.unlink(missing_ok=True)      # a failed run: nothing to resume
+            raise
         except KeyboardInterrupt:
             from .errors import RunInterrupted
             raise RunInterrupted(f"interrupted; the finished sample batches are kept in "

@@ -106,10 +106,13 @@ def sample_dt(op: GalerkinOperator, xi: FloatArray, h: float, courant: float,
 def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: float,
                   initial: float, integrator: str = "predictor-corrector",
                   tolerance: float = 1e-10, startup_steps: int = 4,
-                  progress: Callable[[int], None] | None = None) -> SampleBatch:
+                  progress: Callable[[int], None] | None = None,
+                  guard: Any = None) -> SampleBatch:
     """Integrate the deterministic runs at ``xi`` (S, M) together.
 
-    Raises ValueError if a sample's conductivity is not positive at every pair.
+    Raises ValueError if a sample's conductivity is not positive at every pair, and
+    (with a :class:`~sssph.simulation.TemperatureGuard`) RunError if a sample's
+    temperature at an output time is not finite or breaks the maximum principle.
     """
     bop = batch_operator(op, xi)
     wp = bop.well_posedness()
@@ -120,6 +123,10 @@ def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: f
     T0 = np.full((bop.n, bop.P), float(initial))
     out = get_integrator(integrator).integrate(bop, T0, times, dt, tolerance=tolerance,
                                                startup_steps=startup_steps, progress=progress)
+    if guard is not None:
+        g = guard.with_conductivity(wp.minimum)
+        for t, values in zip(out.times, out.snapshots):
+            g.check_samples(float(t), values)
     return SampleBatch(np.atleast_2d(xi), out.snapshots, out.iterations)
 
 
@@ -263,6 +270,7 @@ class SamplingSetup:
     startup_steps: int
     kind: str
     threshold: float | None = None
+    guard: Any = None
 
 
 @dataclass(frozen=True)
@@ -423,7 +431,7 @@ def solve_batch(setup: SamplingSetup, xi: FloatArray,
     t0 = _time.perf_counter()
     batch = solve_samples(setup.operator, xi, setup.times, setup.dt, setup.initial,
                           integrator=setup.integrator, tolerance=setup.tolerance,
-                          startup_steps=setup.startup_steps)
+                          startup_steps=setup.startup_steps, guard=setup.guard)
     seconds = _time.perf_counter() - t0
     stats = batch_statistics(batch.values, batch.xi, weights, setup.basis, setup.kind,
                              shift=setup.initial, threshold=setup.threshold)
@@ -619,9 +627,13 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
             f"would always be positive)")
     dt = sampling_dt(problem, op, xi)
     times = output_times(case)
+    from .simulation import TemperatureGuard
+
+    guard = TemperatureGuard.from_parts(case, problem.particles.positions, problem.particles.h,
+                                        1e-12, dt)
     setup = SamplingSetup(op, basis, times, dt, case.initial.temperature, case.time.integrator,
                           case.time.tolerance, case.time.startup_steps, kind,
-                          case.output.threshold if kind == "monte-carlo" else None)
+                          case.output.threshold if kind == "monte-carlo" else None, guard)
     n = xi.shape[0]
     workers = case.method.workers or (os.cpu_count() or 1)
     bs = case.method.batch_size or default_batch_size(n, workers)

@@ -231,6 +231,25 @@ ho c)}`, per heated edge that meets a point (at most
     """
 
     def __init__(self, case: Case, problem: Problem, dt: float) -> None:
+        self._setup(case, problem.particles.positions, problem.particles.h,
+                    problem.operator.well_posedness().minimum, dt)
+
+    @classmethod
+    def from_parts(cls, case: Case, positions: FloatArray, h: float, k_min: float,
+                   dt: float) -> "TemperatureGuard":
+        """The guard for particles at ``positions`` with smoothing length h and
+        smallest conductivity k_min [W/(m K)] (e.g. a batch of samples)."""
+        guard = cls.__new__(cls)
+        guard._setup(case, positions, h, k_min, dt)
+        return guard
+
+    def with_conductivity(self, k_min: float) -> "TemperatureGuard":
+        """A copy whose flux bound uses the smallest conductivity k_min."""
+        return TemperatureGuard.from_parts(self.case, self.positions, self.h, k_min, self.dt)
+
+    def _setup(self, case: Case, positions: FloatArray, h: float, k_min: float,
+               dt: float) -> None:
+        self.case, self.h, self.dt = case, h, dt
         temps = [case.initial.temperature] + [
             case.boundary.side(s).temperature for s in ("left", "right", "bottom", "top")
             if case.boundary.side(s).type == "dirichlet"]
@@ -241,17 +260,33 @@ ho c)}`, per heated edge that meets a point (at most
         q_in = sum(sorted((q for q in fluxes if q > 0), reverse=True)[:2])
         q_out = sum(sorted((-q for q in fluxes if q < 0), reverse=True)[:2])
         rho_c = case.material.density * case.material.specific_heat
-        k_min = max(problem.operator.well_posedness().minimum, 1e-12)
-        self._rise = 2.0 / math.sqrt(math.pi * k_min * rho_c)
-        jump = dt / (rho_c * problem.particles.h)
+        self._rise = 2.0 / math.sqrt(math.pi * max(k_min, 1e-12) * rho_c)
+        jump = dt / (rho_c * h)
         self.lo0 = float(lo)  # type: ignore[arg-type]
         self.hi0 = float(hi)  # type: ignore[arg-type]
         slack = 0.05 * (self.hi0 - self.lo0) + 1e-6 * max(1.0, abs(self.hi0), abs(self.lo0))
         self.q_in, self.q_out = q_in, q_out
         self._lo_base = self.lo0 - slack - 2.0 * q_out * jump
         self._hi_base = self.hi0 + slack + 2.0 * q_in * jump
-        self.positions = problem.particles.positions
+        self.positions = positions
         self.explicit = get_integrator(case.time.integrator).explicit
+
+    def check_samples(self, t: float, values: FloatArray) -> None:
+        """Raise :class:`~sssph.errors.RunError` if any sample (column of the (N, S)
+        temperatures at time t) is non-finite or out of bounds."""
+        lo, hi = self.bounds(t)
+        if float(values.min()) >= lo and float(values.max()) <= hi:
+            return
+        off = np.where(np.isfinite(values), np.maximum(values - hi, lo - values), np.inf)
+        i, j = np.unravel_index(int(np.argmax(off)), values.shape)
+        x, y = self.positions[i]
+        hint = ("the explicit step is unstable for this sample: lower time.courant or "
+                "use time.integrator = \"crank-nicolson\"" if self.explicit else
+                "the implicit solve diverged: lower time.dt or time.tolerance")
+        raise RunError(f"sample {j} of the batch left the physical range by t = {t:.6g} s: "
+                       f"particle {i} (x = {x:.4g} m, y = {y:.4g} m) has "
+                       f"{float(values[i, j]):.6g} °C, outside [{lo:.6g}, {hi:.6g}] °C "
+                       f"(maximum principle); {hint}")
 
     def bounds(self, t: float) -> tuple[float, float]:
         """Allowed range of the mean temperature at time t [°C]."""
