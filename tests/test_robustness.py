@@ -369,3 +369,19 @@ def test_unstable_sample_batch_is_stopped(tmp_path, capsys):
     assert not out.exists() or list(out.iterdir()) == []
     # the same samples with a stable step pass the guard
     run("paper-dirichlet", ov[:-1], progress=False)
+
+
+def test_progress_bar_shows_simulated_time_rate_and_eta():
+    import io
+
+    from sssph.runtime import ProgressReporter
+
+    buf = io.StringIO()
+    rep = ProgressReporter(40, "case", mode="bar", stream=buf, step_time=0.5, end_time=20.0)
+    rep._bar.mininterval = 0  # type: ignore[union-attr]   # draw every update
+    for _ in range(20):
+        rep.update(1)
+    text = buf.getvalue()
+    rep.close()
+    assert "20/40" in text and "t = 10 s of 20 s" in text
+    assert "step/s" in text and "<" in text          # rate and remaining time

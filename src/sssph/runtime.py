@@ -169,9 +169,15 @@ def progress_reporter(progress: bool | str | Callable[[int, int], None] | None, 
 
 
 def _isatty(stream: TextIO) -> bool:
+    """A terminal that a bar can be drawn on (a pseudo-terminal of width 0, as some
+    job runners open, counts as none: tqdm would draw nothing there)."""
+    import os
+
     try:
-        return bool(stream.isatty())
-    except (AttributeError, ValueError):
+        if not stream.isatty():
+            return False
+        return os.get_terminal_size(stream.fileno()).columns > 0
+    except (AttributeError, ValueError, OSError):
         return False
 
 
