@@ -105,7 +105,7 @@ def test_cli_sigint_then_resume(tmp_path):
     """A user presses Ctrl-C during `sssph run`, then runs `sssph run --resume DIR`."""
     out = tmp_path / "run"
     ref = tmp_path / "ref"
-    args = ["--set", "domain.resolution=40", "--set", "time.end=60",
+    args = ["--set", "domain.resolution=80", "--set", "time.end=60",
             "--set", "chaos.order=1", "--progress", "log"]
     assert cli.main(["run", *args, "--out", str(ref), "-q",
                      "--set", "output.formats=['netcdf']"]) == 0
