@@ -385,3 +385,19 @@ def test_progress_bar_shows_simulated_time_rate_and_eta():
     rep.close()
     assert "20/40" in text and "t = 10 s of 20 s" in text
     assert "step/s" in text and "<" in text          # rate and remaining time
+
+
+def test_a_second_run_into_a_busy_directory_is_refused(tmp_path, capsys):
+    from sssph.runtime import DirectoryBusy, directory_lock
+
+    out = tmp_path / "busy"
+    with directory_lock(out):
+        code = cli.main(["run", "--set", "domain.resolution=12", "--out", str(out), "-q"])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and "another sssph run" in err[0]
+        assert not out.exists()
+        with pytest.raises(DirectoryBusy):
+            with directory_lock(tmp_path / "busy" / ".." / "busy"):   # same directory
+                pass
+    with directory_lock(out):          # released
+        pass

@@ -12,10 +12,13 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import NoReturn, Sequence
+from typing import TYPE_CHECKING, NoReturn, Sequence
 
 from ._version import __version__
 from .errors import SssphError
+
+if TYPE_CHECKING:
+    from .case import Case
 
 __all__ = ["main", "build_parser"]
 
@@ -105,9 +108,8 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from .case import load_case
-    from .checkpoint import CHECKPOINT_FILENAME, read_checkpoint, write_case_checkpoint
-    from .memory import check_memory, estimate_memory, format_bytes, peak_rss
-    from .simulation import run
+    from .checkpoint import CHECKPOINT_FILENAME, read_checkpoint
+    from .memory import check_memory, estimate_memory, format_bytes
 
     overrides = list(args.overrides)
     if args.method:
@@ -145,6 +147,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
                   f"this run starts afresh and will replace it (use --resume {out} to "
                   f"continue that run instead)")
     progress: bool | str = False if quiet else args.progress
+    from .runtime import directory_lock
+
+    with directory_lock(out):
+        return _run_locked(args, case, out, ckpt, resume, progress)
+
+
+def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, resume: bool,
+                progress: bool | str) -> int:
+    from .checkpoint import write_case_checkpoint
+    from .memory import format_bytes, peak_rss
+    from .simulation import run
+
+    quiet = args.quiet
     if case.method.name == "galerkin":
         result = run(case, progress=progress, checkpoint=ckpt, resume=resume)
     else:

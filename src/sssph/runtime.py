@@ -24,11 +24,14 @@ import signal
 import sys
 import threading
 import time as _time
+from pathlib import Path
 from types import FrameType
 from typing import Any, Callable, Iterator, TextIO
 
+from .errors import SssphError
+
 __all__ = ["ProgressReporter", "progress_reporter", "InterruptFlag", "catch_interrupts",
-           "PROGRESS_MODES"]
+           "PROGRESS_MODES", "directory_lock", "DirectoryBusy"]
 
 #: ``bar`` (tqdm), ``log`` (plain lines), ``auto`` (bar on a terminal, else log lines).
 PROGRESS_MODES = ("auto", "bar", "log")
@@ -229,3 +232,53 @@ def catch_interrupts(enabled: bool = True) -> Iterator[InterruptFlag]:
     finally:
         for signum, old in previous.items():
             signal.signal(signum, old)  # type: ignore[arg-type]
+
+
+class DirectoryBusy(SssphError):
+    """Another sssph process holds the output directory."""
+
+
+@contextlib.contextmanager
+def directory_lock(directory: str | Path) -> Iterator[None]:
+    """Hold an exclusive lock on an output directory for the duration of a run.
+
+    Two runs writing into one directory would mix their checkpoints and result sets,
+    so the second is refused at once. The lock is an advisory ``flock`` on a file in the
+    temporary directory named after the directory's absolute path (nothing is created
+    in or beside the output directory, which may not exist yet); the system releases it
+    when the process ends, however it ends. It covers processes on this machine only.
+    Where ``fcntl`` is not available, nothing is locked.
+    """
+    import hashlib
+    import os
+    import tempfile
+
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    real = os.path.realpath(os.fspath(directory))
+    key = hashlib.sha256(real.encode("utf-8", "surrogateescape")).hexdigest()[:20]
+    uid = os.getuid() if hasattr(os, "getuid") else 0
+    path = os.path.join(tempfile.gettempdir(), f"sssph-{uid}-{key}.lock")
+    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o600)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                other = os.pread(fd, 32, 0).decode().strip() or "?"
+            except OSError:
+                other = "?"
+            raise DirectoryBusy(f"--out {directory}: another sssph run (pid {other}) is "
+                                f"writing to this directory; wait for it to finish or "
+                                f"choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        try:
+            yield
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
