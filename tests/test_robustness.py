@@ -22,6 +22,7 @@ import pytest
 import xarray as xr
 
 from sssph import cli
+from sssph.case import load_case
 from sssph.checkpoint import CHECKPOINT_FILENAME, read_checkpoint
 from sssph.errors import RunError, RunInterrupted
 from sssph.io import MANIFEST_FILENAME, read_manifest, read_results, write_outputs
@@ -401,3 +402,65 @@ def test_a_second_run_into_a_busy_directory_is_refused(tmp_path, capsys):
                 pass
     with directory_lock(out):          # released
         pass
+
+
+@pytest.mark.parametrize("integrator, dt", [("predictor-corrector", None),
+                                            ("backward-euler", 30.0)])
+def test_guard_allows_a_heated_insulated_plate_to_keep_warming(integrator, dt):
+    """All the heat stays in: T grows like q t / (ρ c L), beyond any half-space bound."""
+    edges = ['boundary.right={type="neumann",heat_flux=0.0}',
+             'boundary.top={type="neumann",heat_flux=0.0}',
+             'boundary.bottom={type="neumann",heat_flux=0.0}']
+    ov = ["domain.resolution=12", "chaos.order=0", "conductivity.std=0", "time.end=3000",
+          "time.output_interval=300", f"time.integrator={integrator}", *edges]
+    if dt:
+        ov.append(f"time.dt={dt}")
+    ds = run("paper-neumann", ov, progress=False).dataset
+    case = load_case("paper-neumann", ov)
+    rho_c = case.material.density * case.material.specific_heat
+    gain = case.boundary.left.heat_flux * 3000.0 / (rho_c * case.domain.size[0])
+    mean_rise = float((ds["mean"].isel(time=-1) * ds["volume"]).sum() / ds["volume"].sum()
+                      - case.initial.temperature)
+    assert mean_rise == pytest.approx(gain, rel=1e-6)      # energy balance, and no stop
+
+
+def test_a_commit_that_cannot_complete_leaves_the_old_results(tmp_path, capsys):
+    out = tmp_path / "o"
+    base = ["run", "-q", "--set", "domain.resolution=12", "--set", "time.end=15",
+            "--set", "chaos.order=0", "--out", str(out)]
+    assert cli.main([*base, "--set", "output.formats=['netcdf']"]) == 0
+    before = _snapshot(out)
+    (out / "vtk").write_text("a file where sssph wants a directory")
+    code = cli.main([*base, "--set", "output.formats=['netcdf','vtk']"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "vtk is a file" in err[0]
+    after = _snapshot(out)
+    after.pop("vtk")
+    assert after == before
+    assert not list(out.glob(".sssph-staging-*"))
+
+
+def test_the_lock_does_not_depend_on_tmpdir(tmp_path, monkeypatch):
+    import tempfile
+
+    from sssph.runtime import DirectoryBusy, directory_lock
+
+    out = tmp_path / "o"
+    with directory_lock(out):
+        other = tmp_path / "other-tmp"
+        other.mkdir()
+        monkeypatch.setattr(tempfile, "tempdir", str(other))
+        monkeypatch.setenv("TMPDIR", str(other))
+        with pytest.raises(DirectoryBusy):
+            with directory_lock(out):
+                pass
+
+
+def test_resume_accepts_the_checkpoint_file_itself(tmp_path):
+    out = tmp_path / "o"
+    ck = out / CHECKPOINT_FILENAME
+    ov = ["domain.resolution=12", "time.end=15", "chaos.order=1"]
+    with pytest.raises(RunInterrupted):
+        run("paper-dirichlet", ov, progress=_interrupt_at(4), checkpoint=ck)
+    assert cli.main(["run", "--resume", str(ck), "-q"]) == 0
+    assert (out / "results.nc").exists() and not ck.exists()

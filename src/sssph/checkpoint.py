@@ -122,24 +122,37 @@ def read_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
         raise CheckpointError(f"--resume {where}: no checkpoint found ({p.name} is missing; "
                               f"it is written when a run is interrupted or every "
                               f"output.checkpoint_interval, and removed when a run completes)")
+    import tomllib
+
     try:
+        if not zipfile.is_zipfile(p):
+            raise ValueError("not an .npz archive")
         with np.load(p, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             arrays = {k: z[k] for k in z.files if k != "meta"}
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, json.JSONDecodeError) as err:
-        raise CheckpointError(f"--resume {p}: not a readable sssph checkpoint ({err})") from None
-    if meta.get("format") != _FORMAT:
-        raise CheckpointError(f"--resume {p}: unknown checkpoint format "
-                              f"{meta.get('format')!r} (this sssph reads {_FORMAT})")
-    import tomllib
-
-    case = load_case(tomllib.loads(meta["case_toml"]))
-    if meta["kind"] == "sampling":
-        return Checkpoint(case, None, None, str(meta["sssph_version"]), p, "sampling")
-    history = tuple((float(t), arrays[f"history_{i}"])
-                    for i, t in enumerate(arrays["history_times"]))
-    state = IntegratorState(int(meta["step"]), float(meta["time"]), arrays["T"], history,
-                            arrays["snapshots"], arrays["iterations"].astype(np.int64),
-                            str(meta["integrator"]))
-    return Checkpoint(case, state, float(meta["dt"]), str(meta["sssph_version"]), p,
-                      "galerkin")
+        if meta.get("format") != _FORMAT:
+            raise CheckpointError(f"--resume {p}: unknown checkpoint format "
+                                  f"{meta.get('format')!r} (this sssph reads {_FORMAT})")
+        case = load_case(tomllib.loads(meta["case_toml"]))
+        version = str(meta["sssph_version"])
+        if meta["kind"] == "sampling":
+            return Checkpoint(case, None, None, version, p, "sampling")
+        history = tuple((float(t), arrays[f"history_{i}"])
+                        for i, t in enumerate(arrays["history_times"]))
+        state = IntegratorState(int(meta["step"]), float(meta["time"]), arrays["T"],
+                                history, arrays["snapshots"],
+                                arrays["iterations"].astype(np.int64),
+                                str(meta["integrator"]))
+        if state.snapshots.ndim != 3 or state.snapshots.shape[1:] != state.T.shape:
+            raise ValueError(f"snapshots {state.snapshots.shape} do not match the state "
+                             f"{state.T.shape}")
+        return Checkpoint(case, state, float(meta["dt"]), version, p, "galerkin")
+    except CheckpointError:
+        raise
+    except SssphError as err:     # the stored case no longer validates
+        raise CheckpointError(f"--resume {p}: its case is not valid for this sssph "
+                              f"({err})") from None
+    except (OSError, ValueError, KeyError, IndexError, TypeError, AttributeError,
+            zipfile.BadZipFile, json.JSONDecodeError, tomllib.TOMLDecodeError) as err:
+        raise CheckpointError(f"--resume {p}: not a readable sssph checkpoint "
+                              f"({type(err).__name__}: {err})") from None

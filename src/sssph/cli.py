@@ -125,9 +125,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
             raise SssphError(f"--resume {args.resume} writes its results into that "
                              f"directory; drop --out {args.out}")
         ck = read_checkpoint(args.resume)
-        case = ck.case
-        out = Path(args.resume)
-        resume = ck.kind == "galerkin"
+        case, out, resume = ck.case, ck.path.parent, ck.kind == "galerkin"
+        where = (f"at step {ck.state.step} (t = {ck.state.time:.6g} s)"
+                 if ck.state is not None else "(sampling run: finished batches are reused)")
+        version = ck.version
+        del ck                # run() reads the state again; don't hold a second copy
     else:
         case = load_case(args.case or "paper-dirichlet", overrides)
         out = Path(args.out) if args.out else Path("results") / case.name
@@ -136,20 +138,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     ckpt = out / CHECKPOINT_FILENAME
     quiet = args.quiet
     check_memory(case)        # refuse before printing anything
-    if not quiet:
-        print(f"{case.name}: memory estimate {format_bytes(estimate_memory(case).total)}")
-        if resume:
-            st = ck.state
-            assert st is not None
-            print(f"{case.name}: resuming from {ckpt} at step {st.step} (t = {st.time:.6g} s)")
-        elif args.resume is None and ckpt.exists():
-            print(f"{case.name}: note: {ckpt} holds the checkpoint of an interrupted run; "
-                  f"this run starts afresh and will replace it (use --resume {out} to "
-                  f"continue that run instead)")
     progress: bool | str = False if quiet else args.progress
     from .runtime import directory_lock
 
     with directory_lock(out):
+        if not quiet:
+            print(f"{case.name}: memory estimate {format_bytes(estimate_memory(case).total)}")
+            if args.resume is not None:
+                print(f"{case.name}: resuming from {ckpt} {where}")
+                if version != __version__:
+                    print(f"{case.name}: note: the checkpoint was written by sssph "
+                          f"{version}, this is {__version__}; the continued run mixes "
+                          f"the two versions' numbers")
+            elif ckpt.exists():
+                print(f"{case.name}: note: {ckpt} holds the checkpoint of an interrupted "
+                      f"run; this run starts afresh and will replace it (use --resume "
+                      f"{out} to continue that run instead)")
         return _run_locked(args, case, out, ckpt, resume, progress)
 
 
@@ -173,8 +177,10 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
             raise
         except KeyboardInterrupt:
             from .errors import RunInterrupted
-            raise RunInterrupted(f"interrupted; the finished sample batches are kept in "
-                                 f"method.cache_dir, continue with 'sssph run --resume "
+            kept = ("the finished sample batches are kept in method.cache_dir"
+                    if case.method.cache_dir != "off" else
+                    "method.cache_dir is off, so the samples will be solved again")
+            raise RunInterrupted(f"interrupted; {kept}; continue with 'sssph run --resume "
                                  f"{out}'", str(ckpt)) from None
     paths = result.write(str(out))
     if ckpt.exists():
@@ -244,17 +250,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .errors import RunInterrupted
 
         kind = "" if isinstance(err, RunInterrupted) else "error: "
-        print(f"sssph: {kind}{err}", file=sys.stderr)
+        print(f"sssph: {kind}{' '.join(str(err).split())}", file=sys.stderr)
         return int(getattr(err, "exit_code", EXIT_USAGE))
     except KeyboardInterrupt:
         if args.debug:
             raise
         print("sssph: interrupted", file=sys.stderr)
         return 130
+    except MemoryError:
+        if args.debug:
+            raise
+        print("sssph: error: out of memory (the estimate printed before the run was too "
+              "low for this case; lower domain.resolution or chaos.order)", file=sys.stderr)
+        return EXIT_FAILURE
     except Exception as err:  # a bug or an environment failure: one line, status 1
         if args.debug:
             raise
-        print(f"sssph: error: {type(err).__name__}: {err} (run failed; rerun with "
+        text = " ".join(str(err).split())
+        print(f"sssph: error: {type(err).__name__}: {text} (run failed; rerun with "
               f"'sssph --debug ...' for the traceback)", file=sys.stderr)
         return EXIT_FAILURE
     parser.error(f"unknown command {args.command!r}")

@@ -185,6 +185,7 @@ class PredictorCorrector:
         g_full = h * inv_rc
         snaps = _snapshots(T0, counts.size + 1, start)
         first = 0 if start is None else start.step
+        start = None          # copied: let the caller's checkpoint arrays go
 
         def state(k: int) -> IntegratorState:
             # views, not copies (a checkpoint at 10^6 particles would double the memory):
@@ -730,6 +731,7 @@ class _Implicit:
         if self._startup() and counts.size:
             n_half = 2 * min(int(startup_steps) // 2, n_sub)
         first = 0 if start is None else start.step
+        start = None          # copied: let the caller's checkpoint arrays go
 
         def advance(dt_: float) -> None:
             nonlocal T, t

@@ -582,7 +582,7 @@ def _remove_stale_staging(out_dir: Path) -> None:
         if entry.is_dir() and (pid == os.getpid() or not _pid_alive(pid)):
             shutil.rmtree(entry, ignore_errors=True)
     # temporaries of the two files written in place (a killed atomic_path leaves them)
-    for name in (MANIFEST_FILENAME, RESULTS_FILENAME):
+    for name in (MANIFEST_FILENAME, RESULTS_FILENAME, "checkpoint.npz"):
         for tmp in out_dir.glob(f".{name}.*.tmp"):
             with contextlib.suppress(OSError):
                 tmp.unlink()
@@ -686,9 +686,15 @@ def write_outputs(
 
             staged.extend(write_figures(ds, stage / "figures"))
         rel = [p.relative_to(stage).as_posix() for p in staged]
-        # commit: remove the old marker, record every file that may be present, move
-        # the new files in, drop the old set's leftovers, then the manifest and the
-        # marker (results.nc) last
+        _check_targets(out_dir, rel)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    # commit: remove the old marker, record every file that may be present, move the
+    # new files in, drop the old set's leftovers, then the manifest and the marker
+    # (results.nc) last. If this fails half-way, the complete new set stays in the
+    # staging folder and the error says where.
+    try:
         old = read_manifest(out_dir)
         marker = out_dir / RESULTS_FILENAME
         if marker.exists() and not marker.is_dir():
@@ -701,14 +707,39 @@ def write_outputs(
                 target = out_dir / name
                 target.parent.mkdir(parents=True, exist_ok=True)
                 os.replace(stage / name, target)
+        for sub in {Path(name).parent for name in rel}:
+            _fsync_dir(out_dir / sub)
+        root = out_dir.resolve()
         for name in set(old) - set(rel):
             stale = out_dir / name
-            if stale.is_file() and stale.resolve().is_relative_to(out_dir.resolve()):
+            if (stale.is_file() and not stale.is_symlink()
+                    and stale.resolve().is_relative_to(root)):
                 stale.unlink()
         _write_manifest(out_dir, rel, complete=True)
         if last is not None:
             os.replace(stage / last, out_dir / last)
         _fsync_dir(out_dir)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
+    except OSError as err:
+        raise OutputError(f"could not move the results into {out_dir} ({err}); the "
+                          f"complete new results are kept in {stage}") from None
+    shutil.rmtree(stage, ignore_errors=True)
     return [out_dir / name for name in rel]
+
+
+def _check_targets(out_dir: Path, rel: Sequence[str]) -> None:
+    """Refuse, before anything is replaced, a commit that could not complete: a
+    directory where a file goes, a file where a directory goes, or no write access."""
+    for name in rel:
+        target = out_dir / name
+        if target.is_dir():
+            raise OutputError(f"{target} is a directory; sssph writes a file there (move "
+                              f"it away or choose another --out)")
+        parent = target.parent
+        while parent != out_dir and not parent.exists():
+            parent = parent.parent
+        if not parent.is_dir():
+            raise OutputError(f"{parent} is a file; sssph needs a directory there (move "
+                              f"it away or choose another --out)")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise OutputError(f"{parent} is not writable")
+

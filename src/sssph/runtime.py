@@ -219,19 +219,22 @@ def catch_interrupts(enabled: bool = True) -> Iterator[InterruptFlag]:
         if flag.set:
             # second signal: give up on a clean stop
             for sig, old in previous.items():
-                signal.signal(sig, old)  # type: ignore[arg-type]
+                signal.signal(sig, old)
             raise KeyboardInterrupt
         flag.signal = int(signum)
         print(f"\nsssph: {signal.Signals(signum).name} received; stopping after the "
               f"current step (send it again to stop at once)", file=sys.stderr, flush=True)
 
     for sig in (signal.SIGINT, signal.SIGTERM):
+        current = signal.getsignal(sig)
+        if current is signal.SIG_IGN or current is None:
+            continue          # ignored on purpose (e.g. a background job) or not ours
         previous[sig] = signal.signal(sig, handler)
     try:
         yield flag
     finally:
         for signum, old in previous.items():
-            signal.signal(signum, old)  # type: ignore[arg-type]
+            signal.signal(signum, old)
 
 
 class DirectoryBusy(SssphError):
@@ -243,11 +246,13 @@ def directory_lock(directory: str | Path) -> Iterator[None]:
     """Hold an exclusive lock on an output directory for the duration of a run.
 
     Two runs writing into one directory would mix their checkpoints and result sets,
-    so the second is refused at once. The lock is an advisory ``flock`` on a file in the
-    temporary directory named after the directory's absolute path (nothing is created
-    in or beside the output directory, which may not exist yet); the system releases it
-    when the process ends, however it ends. It covers processes on this machine only.
-    Where ``fcntl`` is not available, nothing is locked.
+    so the second is refused at once. The lock is an advisory ``flock`` on a file in
+    ``/tmp`` (not ``$TMPDIR``, which batch schedulers set per job) named after the
+    directory's real path, and, when the directory exists, on the directory itself
+    (its inode); nothing is created in or beside the output directory, which may not
+    exist yet. The system releases the locks when the process ends, however it ends.
+    They cover processes on this machine only. Where ``fcntl`` is not available,
+    nothing is locked.
     """
     import hashlib
     import os
@@ -260,25 +265,38 @@ def directory_lock(directory: str | Path) -> Iterator[None]:
         return
     real = os.path.realpath(os.fspath(directory))
     key = hashlib.sha256(real.encode("utf-8", "surrogateescape")).hexdigest()[:20]
+    # one lock directory for every user (sticky /tmp), the file per user and directory
+    base = "/tmp" if os.access("/tmp", os.W_OK | os.X_OK) else tempfile.gettempdir()
     uid = os.getuid() if hasattr(os, "getuid") else 0
-    path = os.path.join(tempfile.gettempdir(), f"sssph-{uid}-{key}.lock")
-    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o600)
+    fds: list[int] = []
+
+    def busy(fd: int) -> DirectoryBusy:
+        try:
+            other = os.pread(fd, 32, 0).decode().strip() or "?"
+        except OSError:
+            other = "?"
+        return DirectoryBusy(f"--out {directory}: another sssph run (pid {other}) is "
+                             f"writing to this directory; wait for it to finish or "
+                             f"choose another --out")
+
     try:
+        fd = os.open(os.path.join(base, f"sssph-{uid}-{key}.lock"), os.O_CREAT | os.O_RDWR,
+                     0o600)
+        fds.append(fd)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
+            raise busy(fd) from None
+        if os.path.isdir(real):
+            dfd = os.open(real, os.O_RDONLY)
+            fds.append(dfd)
             try:
-                other = os.pread(fd, 32, 0).decode().strip() or "?"
+                fcntl.flock(dfd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
-                other = "?"
-            raise DirectoryBusy(f"--out {directory}: another sssph run (pid {other}) is "
-                                f"writing to this directory; wait for it to finish or "
-                                f"choose another --out") from None
+                raise busy(fd) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, str(os.getpid()).encode(), 0)
-        try:
-            yield
-        finally:
-            fcntl.flock(fd, fcntl.LOCK_UN)
+        yield
     finally:
-        os.close(fd)
+        for fd in reversed(fds):
+            os.close(fd)      # closing releases the flock

@@ -214,13 +214,15 @@ class TemperatureGuard:
     the maximum principle allows.
 
     Without heat sources the temperature stays within
-    :math:`[\min(T_0, T_D), \max(T_0, T_D)]` (initial and Dirichlet temperatures). An
-    edge flux q adds at most the surface rise of a half-space,
-    :math:`2 q \sqrt{t / (\pi k 
-ho c)}`, per heated edge that meets a point (at most
-    two); k is the smallest Galerkin conductivity. The check allows a slack of 5 % of
-    the range (SPH is not exactly monotone) and one step's worth of flux into a row of
-    particles, so it only fires on a real instability or a diverged solve.
+    :math:`[\min(T_0, T_D), \max(T_0, T_D)]` (initial and Dirichlet temperatures). Edge
+    fluxes add at most (i) the heat they bring in, spread over the plate,
+    :math:`t \sum_s q_s^+ l_s / (\rho c\, L_x L_y)` (what an insulated plate keeps), plus
+    (ii) the surface rise of a half-space, :math:`2 q \sqrt{t / (\pi k \rho c)}`, for the
+    (at most two) heated edges that meet at a point, with a factor 1.5 on (ii); k is the
+    smallest Galerkin conductivity; likewise for cooling fluxes on the lower bound. The
+    check allows a slack of 5 % of the range (SPH is not exactly monotone) and one
+    step's worth of flux into a row of particles, so it fires on an instability, a
+    diverged solve or a ringing start, not on a physical solution.
 
     Parameters
     ----------
@@ -260,6 +262,19 @@ ho c)}`, per heated edge that meets a point (at most
         q_in = sum(sorted((q for q in fluxes if q > 0), reverse=True)[:2])
         q_out = sum(sorted((-q for q in fluxes if q < 0), reverse=True)[:2])
         rho_c = case.material.density * case.material.specific_heat
+        lx, ly = case.domain.size
+        length = {"left": ly, "right": ly, "bottom": lx, "top": lx}
+        power_in = power_out = 0.0
+        for side in ("left", "right", "bottom", "top"):
+            b = case.boundary.side(side)
+            if b.type == "neumann" and b.heat_flux:
+                if b.heat_flux > 0:
+                    power_in += b.heat_flux * length[side]
+                else:
+                    power_out -= b.heat_flux * length[side]
+        # mean rise of an insulated plate per second [K/s]
+        self._gain_in = power_in / (rho_c * lx * ly)
+        self._gain_out = power_out / (rho_c * lx * ly)
         self._rise = 2.0 / math.sqrt(math.pi * max(k_min, 1e-12) * rho_c)
         jump = dt / (rho_c * h)
         self.lo0 = float(lo)  # type: ignore[arg-type]
@@ -280,9 +295,7 @@ ho c)}`, per heated edge that meets a point (at most
         off = np.where(np.isfinite(values), np.maximum(values - hi, lo - values), np.inf)
         i, j = np.unravel_index(int(np.argmax(off)), values.shape)
         x, y = self.positions[i]
-        hint = ("the explicit step is unstable for this sample: lower time.courant or "
-                "use time.integrator = \"crank-nicolson\"" if self.explicit else
-                "the implicit solve diverged: lower time.dt or time.tolerance")
+        hint = self._hint()
         raise RunError(f"sample {j} of the batch left the physical range by t = {t:.6g} s: "
                        f"particle {i} (x = {x:.4g} m, y = {y:.4g} m) has "
                        f"{float(values[i, j]):.6g} °C, outside [{lo:.6g}, {hi:.6g}] °C "
@@ -290,8 +303,10 @@ ho c)}`, per heated edge that meets a point (at most
 
     def bounds(self, t: float) -> tuple[float, float]:
         """Allowed range of the mean temperature at time t [°C]."""
-        r = self._rise * math.sqrt(max(t, 0.0))
-        return self._lo_base - 1.5 * self.q_out * r, self._hi_base + 1.5 * self.q_in * r
+        t = max(t, 0.0)
+        r = self._rise * math.sqrt(t)
+        return (self._lo_base - 1.5 * self.q_out * r - self._gain_out * t,
+                self._hi_base + 1.5 * self.q_in * r + self._gain_in * t)
 
     def check(self, step: int, t: float, T: FloatArray, full: bool = False) -> None:
         """Raise :class:`~sssph.errors.RunError` if the mean (column 0 of T, or every
@@ -308,12 +323,18 @@ ho c)}`, per heated edge that meets a point (at most
             i = int(np.argmax(off))
             self._fail(step, t, i, float(mean[i]), lo, hi, "the mean temperature")
 
+    def _hint(self) -> str:
+        if self.explicit:
+            return ("most likely the explicit step is unstable: lower time.courant or "
+                    "time.dt, or use time.integrator = \"crank-nicolson\"")
+        return ("most likely the implicit solution rings after a jump (raise "
+                "time.startup_steps or lower time.dt) or the solve diverged; "
+                "time.integrator = \"backward-euler\" does not ring")
+
     def _fail(self, step: int, t: float, i: int, value: float, lo: float, hi: float,
               what: str) -> None:
         x, y = self.positions[i]
-        hint = ("the explicit step is unstable: lower time.courant or time.dt, or use "
-                "time.integrator = \"crank-nicolson\"" if self.explicit else
-                "the implicit solve diverged: lower time.dt or time.tolerance")
+        hint = self._hint()
         raise RunError(f"{what} left the physical range at step {step} (t = {t:.6g} s): "
                        f"particle {i} (x = {x:.4g} m, y = {y:.4g} m) has {value:.6g} °C, "
                        f"outside [{lo:.6g}, {hi:.6g}] °C (maximum principle); {hint}")
@@ -376,7 +397,9 @@ def time_step(problem: Problem) -> float:
                                 f"or time.integrator = \"crank-nicolson\"")
         return dt_default
     limit = 2.0 / op.spectral_radius()
-    if case.time.dt > limit:
+    # the step actually taken: each output interval split into equal steps <= dt
+    used = step_counts(output_times(case), case.time.dt)[1]
+    if used > limit:
         raise CaseError("time.dt", f"{case.time.dt:g} s is above the stability limit "
                         f"{limit:.4g} s of the explicit '{case.time.integrator}' scheme; use "
                         f"time.dt <= {limit:.3g} or time.integrator = \"crank-nicolson\"")
@@ -430,6 +453,7 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
     from .memory import estimate_memory, peak_rss
     memory_estimate = estimate_memory(case).total
     start: IntegratorState | None = None
+    ck_dt = 0.0
     if resume:
         if checkpoint is None:
             raise ValueError("resume=True needs the checkpoint path")
@@ -439,7 +463,8 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
             raise CheckpointError(f"the checkpoint {ck.path} belongs to another case "
                                   f"({ck.case.name!r} with other keys); resume it with "
                                   f"'sssph run --resume {ck.path.parent}'")
-        start = ck.state
+        start, ck_dt, ck_path_read = ck.state, float(ck.dt or 0.0), ck.path
+        del ck                # the integrator copies the state; keep one reference only
     problem = build_problem(case)
     check_well_posed(problem)
     dt = time_step(problem)
@@ -453,10 +478,10 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
     n_total = int(counts.sum())
     if start is not None:
         from .checkpoint import CheckpointError
-        if start.T.shape != T0.shape or abs(h - ck.dt) > 1e-12 * h:  # type: ignore[operator]
-            raise CheckpointError(f"the checkpoint {ck.path} does not fit the rebuilt "
+        if start.T.shape != T0.shape or abs(h - ck_dt) > 1e-12 * h:
+            raise CheckpointError(f"the checkpoint {ck_path_read} does not fit the rebuilt "
                                   f"problem (state {start.T.shape} vs {T0.shape}, step "
-                                  f"{ck.dt:g} s vs {h:g} s)")
+                                  f"{ck_dt:g} s vs {h:g} s)")
 
     save = None
     if checkpoint is not None:
@@ -473,6 +498,9 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
     callback, close = progress_reporter(progress, n_total, case.name, step_time=h,
                                         end_time=case.time.end,
                                         initial=start.step if start else 0)
+    resumed_at = start.step if start is not None else -1
+    handover = [start]        # the only reference the integrator receives
+    del start
     catch = checkpoint is not None if catch_signals is None else catch_signals
     t0 = _time.perf_counter()
     try:
@@ -481,7 +509,7 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
                                   checkpoint_every=every, interrupt=flag)
             out = integ.integrate(op, T0, times, dt, tolerance=case.time.tolerance,
                                   startup_steps=case.time.startup_steps, progress=callback,
-                                  control=control, start=start)
+                                  control=control, start=handover.pop())
     except RuntimeError as exc:
         raise RunError(str(exc)) from None
     finally:
@@ -501,7 +529,7 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
         "n_modes": op.P,
         "smoothing_length": problem.particles.h,
         "conductivity_form": case.sph.conductivity_mean,
-        "resumed_at_step": start.step if start is not None else -1,
+        "resumed_at_step": resumed_at,
     }
     wp = op.well_posedness()
     attrs["galerkin_conductivity_min"] = wp.minimum
