@@ -170,6 +170,13 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
         # sampling: finished batches are cached (method.cache_dir); the checkpoint
         # records the case so that --resume can restart it
         write_case_checkpoint(ckpt, case)
+        import signal
+        import threading
+
+        # a scheduler's SIGTERM stops a sampling run like Ctrl-C (finished batches stay)
+        term = None
+        if threading.current_thread() is threading.main_thread():
+            term = signal.signal(signal.SIGTERM, signal.default_int_handler)
         try:
             result = run(case, progress=progress)
         except SssphError:
@@ -182,6 +189,9 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
                     "method.cache_dir is off, so the samples will be solved again")
             raise RunInterrupted(f"interrupted; {kept}; continue with 'sssph run --resume "
                                  f"{out}'", str(ckpt)) from None
+        finally:
+            if term is not None:
+                signal.signal(signal.SIGTERM, term)
     paths = result.write(str(out))
     if ckpt.exists():
         ckpt.unlink()
