@@ -464,3 +464,22 @@ def test_resume_accepts_the_checkpoint_file_itself(tmp_path):
         run("paper-dirichlet", ov, progress=_interrupt_at(4), checkpoint=ck)
     assert cli.main(["run", "--resume", str(ck), "-q"]) == 0
     assert (out / "results.nc").exists() and not ck.exists()
+
+
+def test_ctrl_c_while_writing_completes_the_results_first(tmp_path, monkeypatch, capsys):
+    import sssph.io as sio
+
+    real = sio.write_vtk
+
+    def interrupted_write_vtk(*a, **k):
+        os.kill(os.getpid(), signal.SIGINT)
+        return real(*a, **k)
+
+    monkeypatch.setattr(sio, "write_vtk", interrupted_write_vtk)
+    out = tmp_path / "o"
+    code = cli.main(["run", "--set", "domain.resolution=12", "--set", "time.end=15",
+                     "--set", "chaos.order=1", "--out", str(out), "-q"])
+    err = capsys.readouterr().err
+    assert code == 130 and "results were completed" in err
+    assert _check_complete_or_none(out, {"new": {**_snapshot(out), "__dir__": out}}) == "new"
+    assert not (out / CHECKPOINT_FILENAME).exists()

@@ -192,9 +192,16 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
         finally:
             if term is not None:
                 signal.signal(signal.SIGTERM, term)
-    paths = result.write(str(out))
-    if ckpt.exists():
-        ckpt.unlink()
+    from .runtime import catch_interrupts
+
+    with catch_interrupts(after="the results are written first") as flag:
+        paths = result.write(str(out))
+        if ckpt.exists():
+            ckpt.unlink()
+    if flag.set:
+        from .errors import RunInterrupted
+        raise RunInterrupted(f"interrupted by {flag.name} after the run; the results were "
+                             f"completed and written to {out}")
     if not quiet:
         ds = result.dataset
         t = float(ds["time"][-1])

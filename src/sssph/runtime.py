@@ -202,8 +202,10 @@ class InterruptFlag:
 
 
 @contextlib.contextmanager
-def catch_interrupts(enabled: bool = True) -> Iterator[InterruptFlag]:
-    """Turn the first SIGINT (Ctrl-C) or SIGTERM into a flag that the time loop polls.
+def catch_interrupts(enabled: bool = True, *,
+                     after: str = "stopping after the current step") -> Iterator[InterruptFlag]:
+    """Turn the first SIGINT (Ctrl-C) or SIGTERM into a flag that the time loop polls
+    (``after`` says on stderr what happens next).
 
     A second signal of the same kind restores the default behaviour and interrupts at
     once (KeyboardInterrupt). Outside the main thread, or with ``enabled`` False,
@@ -222,8 +224,8 @@ def catch_interrupts(enabled: bool = True) -> Iterator[InterruptFlag]:
                 signal.signal(sig, old)
             raise KeyboardInterrupt
         flag.signal = int(signum)
-        print(f"\nsssph: {signal.Signals(signum).name} received; stopping after the "
-              f"current step (send it again to stop at once)", file=sys.stderr, flush=True)
+        print(f"\nsssph: {signal.Signals(signum).name} received; {after} (send it "
+              f"again to stop at once)", file=sys.stderr, flush=True)
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         current = signal.getsignal(sig)

@@ -450,7 +450,7 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
         from .sampling import run_sampling
         return run_sampling(case, progress=progress)  # type: ignore[arg-type]
     wall0 = _time.perf_counter()
-    from .memory import estimate_memory, peak_rss
+    from .memory import estimate_memory
     memory_estimate = estimate_memory(case).total
     start: IntegratorState | None = None
     ck_dt = 0.0
@@ -516,6 +516,18 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
         close()
     timings = dict(problem.timings)
     timings["integrate"] = _time.perf_counter() - t0
+    # a signal during the post-processing is held until the result is complete
+    with catch_interrupts(catch, after="the results are completed first"):
+        return _galerkin_result(case, problem, out, timings, wall0, memory_estimate,
+                                resumed_at)
+
+
+def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, float],
+                     wall0: float, memory_estimate: int, resumed_at: int) -> Result:
+    """Moments, exceedance and the labelled dataset of a finished Galerkin run."""
+    from .memory import peak_rss
+
+    op = problem.operator
 
     t0 = _time.perf_counter()
     extra: dict[str, Any] = {}
