@@ -80,7 +80,6 @@ def write_checkpoint(path: str | os.PathLike[str], case: Case, state: Integrator
                      dt: float) -> Path:
     """Write the state of a Galerkin run atomically; returns the path."""
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
     hist_t = np.array([h[0] for h in state.history], np.float64)
     # each past state its own entry: no stacked copy of up to 3 (N, P) arrays
     arrays: dict[str, Any] = {"meta": None, "T": state.T, "history_times": hist_t,
@@ -90,6 +89,12 @@ def write_checkpoint(path: str | os.PathLike[str], case: Case, state: Integrator
     meta = _meta(case, "galerkin", step=int(state.step), time=float(state.time),
                  dt=float(dt), integrator=state.integrator)
     arrays["meta"] = meta
+    return _save(target, arrays)
+
+
+def _save(target: Path, arrays: dict[str, Any]) -> Path:
+    """``np.savez`` into `target`, atomically (parents created)."""
+    target.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(target) as tmp:
         with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
@@ -98,12 +103,7 @@ def write_checkpoint(path: str | os.PathLike[str], case: Case, state: Integrator
 
 def write_case_checkpoint(path: str | os.PathLike[str], case: Case) -> Path:
     """Record the case of a sampling run so that ``--resume`` can restart it."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(target) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, meta=_meta(case, "sampling"))
-    return target
+    return _save(Path(path), {"meta": _meta(case, "sampling")})
 
 
 def read_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:

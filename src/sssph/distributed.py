@@ -176,9 +176,9 @@ class _OrderedMerge:
 
 def _progress(progress: bool | Callable[[int, int], None] | None, total: int, label: str
               ) -> tuple[Callable[[int], None], Callable[[], None]]:
-    from .simulation import _progress as progress_bar
+    from .runtime import progress_reporter
 
-    update, close = progress_bar(progress, total, label, unit="sample")
+    update, close = progress_reporter(progress, total, label, unit="sample")
     return (update or (lambda n: None)), close
 
 

@@ -301,30 +301,24 @@ def _vscale_typer(typingctx: Any, w: Any, v: Any) -> Any:
 _vscale: Any = intrinsic(_vscale_typer)
 
 
-def _vadd_typer(typingctx: Any, x: Any, y: Any) -> Any:
-    """x + y, lane by lane."""
-    if not (x == _vec8 and y == _vec8):
-        return None
+def _lanewise(op: str, doc: str) -> Any:
+    """An intrinsic ``x <op> y`` on two 8-lane vectors (``op`` an llvmlite builder
+    method: ``fadd``, ``fmul``)."""
+    def typer(typingctx: Any, x: Any, y: Any) -> Any:
+        if not (x == _vec8 and y == _vec8):
+            return None
 
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return builder.fadd(args[0], args[1])
-    return _vec8(x, y), codegen
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return getattr(builder, op)(args[0], args[1])
+        return _vec8(x, y), codegen
 
-
-_vadd: Any = intrinsic(_vadd_typer)
-
-
-def _vmul_typer(typingctx: Any, x: Any, y: Any) -> Any:
-    """x * y, lane by lane."""
-    if not (x == _vec8 and y == _vec8):
-        return None
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return builder.fmul(args[0], args[1])
-    return _vec8(x, y), codegen
+    typer.__name__ = typer.__qualname__ = f"_v{op[1:]}_typer"
+    typer.__doc__ = doc
+    return intrinsic(typer)
 
 
-_vmul: Any = intrinsic(_vmul_typer)
+_vadd: Any = _lanewise("fadd", "x + y, lane by lane.")
+_vmul: Any = _lanewise("fmul", "x * y, lane by lane.")
 
 
 def _vsum_typer(typingctx: Any, x: Any) -> Any:

@@ -629,8 +629,9 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     times = output_times(case)
     from .simulation import TemperatureGuard
 
+    # the flux bound's conductivity is set per batch (solve_samples: its smallest one)
     guard = TemperatureGuard.from_parts(case, problem.particles.positions, problem.particles.h,
-                                        1e-12, dt)
+                                        case.material.conductivity, dt)
     setup = SamplingSetup(op, basis, times, dt, case.initial.temperature, case.time.integrator,
                           case.time.tolerance, case.time.startup_steps, kind,
                           case.output.threshold if kind == "monte-carlo" else None, guard)

@@ -14,6 +14,7 @@ Examples
 
 from __future__ import annotations
 
+import copy
 import math
 import time as _time
 from dataclasses import dataclass
@@ -24,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._version import __version__
-from .case import Case, load_case
+from .case import SIDES, Case, load_case
 from .conduction import ConductionPattern, build_pattern, neumann_source
 from .errors import CaseError, IllPosedError, RunError, RunInterrupted
 from .galerkin import GalerkinOperator, ModeCoupling, WellPosedness, deterministic_coupling
@@ -247,59 +248,46 @@ class TemperatureGuard:
 
     def with_conductivity(self, k_min: float) -> "TemperatureGuard":
         """A copy whose flux bound uses the smallest conductivity k_min."""
-        return TemperatureGuard.from_parts(self.case, self.positions, self.h, k_min, self.dt)
+        guard = copy.copy(self)
+        guard._rise = self._half_space_rise(k_min)
+        return guard
+
+    def _half_space_rise(self, k_min: float) -> float:
+        return 2.0 / math.sqrt(math.pi * max(k_min, 1e-12) * self._rho_c)
 
     def _setup(self, case: Case, positions: FloatArray, h: float, k_min: float,
                dt: float) -> None:
-        self.case, self.h, self.dt = case, h, dt
-        temps = [case.initial.temperature] + [
-            case.boundary.side(s).temperature for s in ("left", "right", "bottom", "top")
-            if case.boundary.side(s).type == "dirichlet"]
-        lo, hi = min(temps), max(temps)  # type: ignore[type-var]
-        fluxes = [case.boundary.side(s).heat_flux or 0.0 for s in ("left", "right",
-                                                                    "bottom", "top")
-                  if case.boundary.side(s).type == "neumann"]
-        q_in = sum(sorted((q for q in fluxes if q > 0), reverse=True)[:2])
-        q_out = sum(sorted((-q for q in fluxes if q < 0), reverse=True)[:2])
-        rho_c = case.material.density * case.material.specific_heat
+        self.positions = positions
+        self.explicit = get_integrator(case.time.integrator).explicit
+        self._rho_c = rho_c = case.material.density * case.material.specific_heat
         lx, ly = case.domain.size
         length = {"left": ly, "right": ly, "bottom": lx, "top": lx}
-        power_in = power_out = 0.0
-        for side in ("left", "right", "bottom", "top"):
+        temps = [case.initial.temperature]
+        heating: list[float] = []     # edge fluxes into the plate [W/m^2]
+        cooling: list[float] = []     # edge fluxes out of it
+        power_in = power_out = 0.0    # [W/m]
+        for side in SIDES:
             b = case.boundary.side(side)
-            if b.type == "neumann" and b.heat_flux:
-                if b.heat_flux > 0:
-                    power_in += b.heat_flux * length[side]
-                else:
-                    power_out -= b.heat_flux * length[side]
+            if b.type == "dirichlet":
+                temps.append(float(b.temperature))  # type: ignore[arg-type]
+            elif b.heat_flux and b.heat_flux > 0:
+                heating.append(b.heat_flux)
+                power_in += b.heat_flux * length[side]
+            elif b.heat_flux:
+                cooling.append(-b.heat_flux)
+                power_out -= b.heat_flux * length[side]
+        # at most two edges meet at a point
+        self.q_in = sum(sorted(heating, reverse=True)[:2])
+        self.q_out = sum(sorted(cooling, reverse=True)[:2])
         # mean rise of an insulated plate per second [K/s]
         self._gain_in = power_in / (rho_c * lx * ly)
         self._gain_out = power_out / (rho_c * lx * ly)
-        self._rise = 2.0 / math.sqrt(math.pi * max(k_min, 1e-12) * rho_c)
-        jump = dt / (rho_c * h)
-        self.lo0 = float(lo)  # type: ignore[arg-type]
-        self.hi0 = float(hi)  # type: ignore[arg-type]
+        self._rise = self._half_space_rise(k_min)
+        self.lo0, self.hi0 = float(min(temps)), float(max(temps))
         slack = 0.05 * (self.hi0 - self.lo0) + 1e-6 * max(1.0, abs(self.hi0), abs(self.lo0))
-        self.q_in, self.q_out = q_in, q_out
-        self._lo_base = self.lo0 - slack - 2.0 * q_out * jump
-        self._hi_base = self.hi0 + slack + 2.0 * q_in * jump
-        self.positions = positions
-        self.explicit = get_integrator(case.time.integrator).explicit
-
-    def check_samples(self, t: float, values: FloatArray) -> None:
-        """Raise :class:`~sssph.errors.RunError` if any sample (column of the (N, S)
-        temperatures at time t) is non-finite or out of bounds."""
-        lo, hi = self.bounds(t)
-        if float(values.min()) >= lo and float(values.max()) <= hi:
-            return
-        off = np.where(np.isfinite(values), np.maximum(values - hi, lo - values), np.inf)
-        i, j = np.unravel_index(int(np.argmax(off)), values.shape)
-        x, y = self.positions[i]
-        hint = self._hint()
-        raise RunError(f"sample {j} of the batch left the physical range by t = {t:.6g} s: "
-                       f"particle {i} (x = {x:.4g} m, y = {y:.4g} m) has "
-                       f"{float(values[i, j]):.6g} °C, outside [{lo:.6g}, {hi:.6g}] °C "
-                       f"(maximum principle); {hint}")
+        jump = dt / (rho_c * h)
+        self._lo_base = self.lo0 - slack - 2.0 * self.q_out * jump
+        self._hi_base = self.hi0 + slack + 2.0 * self.q_in * jump
 
     def bounds(self, t: float) -> tuple[float, float]:
         """Allowed range of the mean temperature at time t [°C]."""
@@ -313,31 +301,44 @@ class TemperatureGuard:
         column with ``full``) is not finite or is out of bounds."""
         mean = T[:, 0]
         lo, hi = self.bounds(t)
-        mn, mx = float(mean.min()), float(mean.max())
-        bad = not (mn >= lo and mx <= hi)
-        if full and not bad and not np.isfinite(T).all():
-            rows = np.nonzero(~np.isfinite(T).all(axis=1))[0]
-            self._fail(step, t, int(rows[0]), float("nan"), lo, hi, "a chaos coefficient")
-        if bad:
-            off = np.where(np.isfinite(mean), np.maximum(mean - hi, lo - mean), np.inf)
-            i = int(np.argmax(off))
-            self._fail(step, t, i, float(mean[i]), lo, hi, "the mean temperature")
+        if not (float(mean.min()) >= lo and float(mean.max()) <= hi):
+            i = self._worst(mean, lo, hi)
+            self._fail(f"the mean temperature left the physical range at step {step}",
+                       t, i, float(mean[i]), lo, hi)
+        if full:
+            bad = ~np.isfinite(T).all(axis=1)
+            if bad.any():
+                self._fail(f"a chaos coefficient left the physical range at step {step}",
+                           t, int(np.argmax(bad)), float("nan"), lo, hi)
 
-    def _hint(self) -> str:
-        if self.explicit:
-            return ("most likely the explicit step is unstable: lower time.courant or "
-                    "time.dt, or use time.integrator = \"crank-nicolson\"")
-        return ("most likely the implicit solution rings after a jump (raise "
-                "time.startup_steps or lower time.dt) or the solve diverged; "
-                "time.integrator = \"backward-euler\" does not ring")
+    def check_samples(self, t: float, values: FloatArray) -> None:
+        """Raise :class:`~sssph.errors.RunError` if any sample (column of the (N, S)
+        temperatures at time t) is non-finite or out of bounds."""
+        lo, hi = self.bounds(t)
+        if float(values.min()) >= lo and float(values.max()) <= hi:
+            return
+        i, j = np.unravel_index(self._worst(values, lo, hi), values.shape)
+        self._fail(f"sample {j} of the batch left the physical range", t, int(i),
+                   float(values[i, j]), lo, hi)
 
-    def _fail(self, step: int, t: float, i: int, value: float, lo: float, hi: float,
-              what: str) -> None:
+    @staticmethod
+    def _worst(values: FloatArray, lo: float, hi: float) -> int:
+        """Flat index of the value furthest outside [lo, hi] (a non-finite one first)."""
+        off = np.where(np.isfinite(values), np.maximum(values - hi, lo - values), np.inf)
+        return int(np.argmax(off))
+
+    def _fail(self, what: str, t: float, i: int, value: float, lo: float, hi: float) -> None:
         x, y = self.positions[i]
-        hint = self._hint()
-        raise RunError(f"{what} left the physical range at step {step} (t = {t:.6g} s): "
-                       f"particle {i} (x = {x:.4g} m, y = {y:.4g} m) has {value:.6g} °C, "
-                       f"outside [{lo:.6g}, {hi:.6g}] °C (maximum principle); {hint}")
+        if self.explicit:
+            hint = ("most likely the explicit step is unstable: lower time.courant or "
+                    "time.dt, or use time.integrator = \"crank-nicolson\"")
+        else:
+            hint = ("most likely the implicit solution rings after a jump (raise "
+                    "time.startup_steps or lower time.dt) or the solve diverged; "
+                    "time.integrator = \"backward-euler\" does not ring")
+        raise RunError(f"{what} (t = {t:.6g} s): particle {i} (x = {x:.4g} m, "
+                       f"y = {y:.4g} m) has {value:.6g} °C, outside [{lo:.6g}, {hi:.6g}] °C "
+                       f"(maximum principle); {hint}")
 
 
 class _RunControl:
@@ -483,13 +484,12 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
                                   f"problem (state {start.T.shape} vs {T0.shape}, step "
                                   f"{ck_dt:g} s vs {h:g} s)")
 
-    save = None
+    save: Callable[[IntegratorState], Path] | None = None
     if checkpoint is not None:
-        from .checkpoint import write_checkpoint
-        ck_path = Path(checkpoint)
+        from functools import partial
 
-        def save(state: IntegratorState) -> Path:
-            return write_checkpoint(ck_path, case, state, h)
+        from .checkpoint import write_checkpoint
+        save = partial(write_checkpoint, Path(checkpoint), case, dt=h)
 
     every = 0
     if checkpoint is not None and case.output.checkpoint_interval:
@@ -580,11 +580,3 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
                        norms=op.norms, kl_eigenvalues=kl_eig, kl_terms=kl_terms,
                        conductivity_mean=problem.kappa[:, 0], attrs=attrs, extra=extra)
     return Result(ds, case, timings)
-
-
-def _progress(progress: bool | str | Callable[[int, int], None] | None, total: int, label: str,
-              unit: str = "step") -> tuple[Callable[[int], None] | None, Callable[[], None]]:
-    """(update, close) for a progress bar or log lines (:mod:`sssph.runtime`)."""
-    from .runtime import progress_reporter
-
-    return progress_reporter(progress, total, label, unit=unit)
