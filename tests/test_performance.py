@@ -34,7 +34,8 @@ def _operator(res, order="morton", chaos_order=2, backend="compiled", case_name=
     kappa = np.column_stack([np.full(p.n, case.material.conductivity), kl.terms])
     rho_c = case.material.density * case.material.specific_heat
     op = GalerkinOperator(pat, kappa, coup, rho_c, p.volumes,
-                          neumann_source(p, d.size, case.boundary), backend=backend)
+                          neumann_source(p, d.size, case.boundary), backend=backend,
+                          positions=p.positions, spacing=p.spacing)
     return p, op
 
 
@@ -57,7 +58,8 @@ def test_tiled_kernel_equals_reference_for_several_P(chaos_order, form):
 @pytest.mark.parametrize("size", [16, 64, 4096])
 def test_result_does_not_depend_on_the_tile_size(size):
     rng = np.random.default_rng(size)
-    op = build_problem(load_case("paper-dirichlet", ["domain.resolution=30"])).operator
+    op = build_problem(load_case("paper-dirichlet", ["domain.resolution=30",
+                                                     "sph.operator=tiled"])).operator
     T = rng.standard_normal((op.n, op.P))
     ref = op.apply(T).copy()
     op.tile_size, op._scratch = size, None
@@ -105,6 +107,7 @@ def test_particle_order_changes_nothing(order):
     both integrators after mapping the particles back."""
     pm, om = _operator(18, "morton")
     po, oo = _operator(18, order)
+    assert om.uses_stencil and oo.uses_stencil        # the lattice kernel, in any order
     # map order-particles onto Morton particles by position
     km = np.lexsort(pm.positions.T)
     ko = np.lexsort(po.positions.T)

@@ -468,10 +468,12 @@ def _epilogue_row(i, ro, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf, Af, Xf, ldx, 
     if xo + Pp > _U(Xf.size):
         local = 0.0
         for b in range(_U(0), P):
-            x1 = Xf[xo + b]
-            res1 = ax * xp[b] * x1 + ag * gp[b] * (Af[ro + b] + cs * svf[so + b])
+            res1 = ag * gp[b] * (Af[ro + b] + cs * svf[so + b])
+            if cx != 0.0:                 # X is not read when cx = 0 (it may be garbage)
+                x1 = Xf[xo + b]
+                res1 = ax * xp[b] * x1 + res1
+                local += x1 * res1
             outf[oo + b] = res1
-            local += x1 * res1
         return local
     dv = _vzero()
     if cx == 0.0:
@@ -881,8 +883,14 @@ class GalerkinOperator:
         Artificial-diffusion coefficient ρc α_u v_sig [W/(m^2 K)] of eq. (18) (0 = off):
         adds :math:`\sum_j V_j |W'_{ij}|\, \rho c\,\alpha_u v_{sig} (T_j - T_i)` to every
         chaos mode.
-    backend : {"compiled", "scipy"}
-        numba kernel or the scipy reference.
+    backend : {"compiled", "tiled", "scipy"}
+        numba kernels (on a lattice, the stencil kernel of :mod:`sssph.stencil` for
+        P > 1), the CSR-tile kernel alone, or the scipy reference.
+    positions : (N, 2) array, optional
+        Particle positions [m]; with ``spacing``, lets the compiled backend recognise a
+        lattice and use the stencil kernel (:func:`sssph.stencil.plan_lattice`).
+    spacing : tuple of float, optional
+        Lattice spacing (dx, dy) [m].
 
     Examples
     --------
@@ -898,7 +906,9 @@ class GalerkinOperator:
     def __init__(self, pattern: ConductionPattern, kappa: FloatArray, coupling: ModeCoupling,
                  rho_c: float | FloatArray, volumes: FloatArray,
                  flux_source: FloatArray | None = None, form: str = "arithmetic",
-                 diffusion: float = 0.0, backend: str = "compiled") -> None:
+                 diffusion: float = 0.0, backend: str = "compiled",
+                 positions: FloatArray | None = None,
+                 spacing: tuple[float, ...] | None = None) -> None:
         kappa = np.ascontiguousarray(np.atleast_2d(np.asarray(kappa, np.float64).T).T)
         if kappa.shape != (pattern.n, coupling.n_terms):
             raise ValueError(f"kappa has shape {kappa.shape}, expected "
@@ -917,6 +927,7 @@ class GalerkinOperator:
 
         self.flux_source = None if flux_source is None else np.asarray(flux_source, np.float64)
         self._shared = _precompute(pattern, kappa, form, self.diffusion)
+        self._shared["lattice_in"] = (positions, spacing)
         self._dcoef = self._shared["dcoef"]
         self._art = self._shared["art"]
         self._ws = np.ascontiguousarray(pattern.weight * pattern.sign)
@@ -966,6 +977,10 @@ class GalerkinOperator:
         self._scratch: tuple[FloatArray, ...] | None = None
         self._scalar: tuple[Any, ...] | None = None
         self._phases = 63                  # all parts of the kernel (profiling switch)
+        from .stencil import lattice_tile_shape
+        #: lattice tile (sites along x, y) of the stencil kernel (results do not depend on it)
+        self.lattice_tile = lattice_tile_shape(self._width // 2)
+        self._lattice_scratch: tuple[FloatArray, ...] | None = None
         self._Cdense_cache: FloatArray | None = None
 
     @property
@@ -990,7 +1005,7 @@ class GalerkinOperator:
         new = object.__new__(GalerkinOperator)
         new.__dict__.update({k: v for k, v in self.__dict__.items()
                              if k not in ("_scratch", "_Cdense_cache", "_source_cache",
-                                          "_sval", "_srow", "_scalar")})
+                                          "_sval", "_srow", "_scalar", "_lattice_scratch")})
         new._setup_coupling(coupling)
         return new
 
@@ -1005,6 +1020,41 @@ class GalerkinOperator:
         if size not in cache:
             cache[size] = _build_tiles(self.pattern.indptr, self.pattern.col, size)
         return (size, *cache[size])
+
+    @property
+    def lattice(self) -> Any:
+        """The :class:`sssph.stencil.LatticePlan` of the particles (None when they are
+        not a lattice with an interior stencil, or no positions were given); built on
+        first use and shared between couplings."""
+        if "lattice" not in self._shared:
+            from .stencil import plan_lattice
+
+            pos, spacing = self._shared["lattice_in"]
+            plan = None
+            if pos is not None and spacing is not None:
+                plan = plan_lattice(self.pattern, self._ws, pos, spacing)
+            self._shared["lattice"] = plan
+        return self._shared["lattice"]
+
+    def lattice_tiles(self, shape: tuple[int, int] | None = None) -> Any:
+        """The :class:`sssph.stencil.LatticeTiles` for ``shape`` (default
+        :attr:`lattice_tile`), or None without a lattice (cached per shape)."""
+        plan = self.lattice
+        if plan is None:
+            return None
+        shape = self.lattice_tile if shape is None else (int(shape[0]), int(shape[1]))
+        key = ("lattice_tiles", shape)
+        if key not in self._shared:
+            from .stencil import build_lattice_tiles
+
+            self._shared[key] = build_lattice_tiles(plan, self.pattern, self._ws,
+                                                    self._shared["kdt"], *shape)
+        return self._shared[key]
+
+    @property
+    def uses_stencil(self) -> bool:
+        """True when :meth:`fused` runs the lattice stencil kernel."""
+        return self.backend == "compiled" and self.P > 1 and self.lattice is not None
 
     def _buffers(self) -> tuple[Any, ...]:
         """Per-thread work space of the tiled kernel (a few hundred KiB per thread)."""
@@ -1096,13 +1146,30 @@ class GalerkinOperator:
                                        T.shape[1], out.reshape(-1), out.shape[1], float(cx),
                                        X.reshape(-1), X.shape[1], xs, float(xp[0]), gs,
                                        float(gp[0]), float(cs), self._srow, self._svf))
-        size, hp, halo, lcol = self.tiles()
         ek, ea, eb, ev = self._entries
         Pp = self._width // 2
         xpp = np.zeros(Pp)
         xpp[:self.P] = xp
         gpp = np.zeros(Pp)
         gpp[:self.P] = gp
+        if self.uses_stencil:
+            from .stencil import apply_lattice, lattice_buffers
+
+            lt = self.lattice_tiles()
+            if self._lattice_scratch is None or self._lattice_scratch[0].shape[1] \
+                    < Pp * lt.stride:
+                nth = int(getattr(numba.config, "NUMBA_NUM_THREADS"))
+                self._lattice_scratch = lattice_buffers(lt, Pp, nth)
+            with numba.parallel_chunksize(1):
+                return float(apply_lattice(  # type: ignore[call-arg]
+                    lt.tx, lt.ty, lt.nxl, lt.stride, lt.kts, self.lattice.weights.ravel(),
+                    lt.bptr, lt.bsite, lt.bpp, lt.bcol, lt.bw, lt.aptr, lt.ag, lt.al, lt.optr,
+                    lt.og, lt.ol, lt.eptr, lt.el, ek, ea, eb, ev,
+                    self._half[0], self._half[1], self.P, Pp, T.reshape(-1), T.shape[1],
+                    out.reshape(-1), out.shape[1], float(cx), X.reshape(-1), X.shape[1], xs,
+                    xpp, gs, gpp, float(cs), self._srow, self._svf, *self._lattice_scratch,
+                    self._phases))
+        size, hp, halo, lcol = self.tiles()
         with numba.parallel_chunksize(1):
             return float(_apply_tiles(  # type: ignore[call-arg]
                 size, self.pattern.indptr, lcol, self._ws, hp, halo, self.kappa,
@@ -1256,5 +1323,6 @@ class GalerkinOperator:
 #: Operator implementations by name (``sph.operator``).
 OPERATOR_BACKENDS: dict[str, Callable[..., GalerkinOperator]] = {
     "compiled": functools.partial(GalerkinOperator, backend="compiled"),
+    "tiled": functools.partial(GalerkinOperator, backend="tiled"),
     "scipy": functools.partial(GalerkinOperator, backend="scipy"),
 }

@@ -103,7 +103,9 @@ class Problem:
                                 rho_c, self.particles.volumes, self.flux_source,
                                 form=case.sph.conductivity_mean,
                                 diffusion=_diffusion(case, self.particles.h),
-                                backend=backend or case.sph.operator)
+                                backend=backend or case.sph.operator,
+                                positions=self.particles.positions,
+                                spacing=self.particles.spacing)
 
 
 def _diffusion(case: Case, h: float) -> float:
@@ -163,7 +165,8 @@ def build_problem(case: Case | str, overrides: Sequence[str] = ()) -> Problem:
     rho_c = case.material.density * case.material.specific_heat
     op = GalerkinOperator(pattern, kappa, coupling, rho_c, particles.volumes, flux,
                           form=case.sph.conductivity_mean,
-                          diffusion=_diffusion(case, particles.h), backend=case.sph.operator)
+                          diffusion=_diffusion(case, particles.h), backend=case.sph.operator,
+                          positions=particles.positions, spacing=particles.spacing)
     timings["operator"] = _time.perf_counter() - t0
     return Problem(case, particles, ghosts, pattern, kl, basis, coupling, kappa, flux, op,
                    timings)
