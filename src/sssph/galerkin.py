@@ -1043,7 +1043,7 @@ class GalerkinOperator:
         if plan is None:
             return None
         shape = self.lattice_tile if shape is None else (int(shape[0]), int(shape[1]))
-        key = ("lattice_tiles", shape)
+        key = f"lattice_tiles_{shape[0]}x{shape[1]}"
         if key not in self._shared:
             from .stencil import build_lattice_tiles
 
@@ -1163,7 +1163,7 @@ class GalerkinOperator:
             with numba.parallel_chunksize(1):
                 return float(apply_lattice(  # type: ignore[call-arg]
                     lt.tx, lt.ty, lt.nxl, lt.stride, lt.kts, self.lattice.weights.ravel(),
-                    lt.bptr, lt.bsite, lt.bpp, lt.bcol, lt.bw, lt.aptr, lt.ag, lt.al, lt.optr,
+                    lt.bptr, lt.bsite, lt.bpp, lt.bcol, lt.bw, lt.yptr, lt.ych, lt.aptr, lt.ag, lt.al, lt.optr,
                     lt.og, lt.ol, lt.eptr, lt.el, ek, ea, eb, ev,
                     self._half[0], self._half[1], self.P, Pp, T.reshape(-1), T.shape[1],
                     out.reshape(-1), out.shape[1], float(cx), X.reshape(-1), X.shape[1], xs,

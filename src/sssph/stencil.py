@@ -20,23 +20,28 @@ are a constant-coefficient 2-D stencil applied to each chaos mode:
 
 with the horizontal pair sums :math:`h_0 = X_{x,y}`, :math:`h_d = X_{x-d,y} + X_{x+d,y}`
 (H = 2). The kernel stores the modes as planes over a lattice tile (eight
-consecutive sites per vector) and sweeps each column of vectors downwards: every input
-row is loaded once (five shifted vectors), gives h_0, h_1, h_2 and u_0, u_1, u_2 (seven
-multiply-adds), and u_e is added into the 2H + 1 output rows it reaches, held in
-registers (six adds). Per output vector that is 7 + 6 vector operations and 5 loads, instead of
-the 20 gathers and 20 multiply-adds of the CSR form. The rows near walls (ghosts, Laplacian
-correction) keep their CSR pairs, here with tile-local site indices. The chaos
-contractions (Y = K T, O = ½ K A + ½ B − D T) also run on the planes, so a tile needs
-one transpose in (T) and one out (O) instead of five.
+consecutive sites per vector; each tile row starts on a whole vector) and sweeps each
+column of vectors downwards: every input row is loaded once (five shifted vectors),
+gives h_0, h_1, h_2 and u_0, u_1, u_2 (seven multiply-adds), and u_e is added into the
+2H + 1 output rows it reaches, held in registers (six adds). Per output vector that is
+13 vector operations and 5 loads, instead of the 20 gathers and 20 multiply-adds of the
+CSR form. The rows near walls (ghosts, Laplacian correction) keep their CSR pairs, with
+tile-local site indices, over rows of T and of Y (8 lanes per multiply-add). The chaos
+contractions (Y = K T on every site of the tile, O = ½ K A + ½ B − D T on its interior)
+run on the planes, mode by mode, four vectors at a time, so a tile needs one transpose
+in (T) and one out (O) instead of five. A tile reads and writes its particles' rows in
+memory order (Morton order: a few contiguous runs).
 
 The plan (:func:`plan_lattice`) is pure index work on the pattern; the kernel
 (:func:`apply_lattice`) returns the same result as the CSR kernels to round-off
 (the stencil uses one weight per offset class, equal to the rows' own to ~1 ulp).
+Measurements: ``benchmarks/README.md``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 import numba
 import numpy as np
 from numpy.typing import NDArray
@@ -173,6 +178,7 @@ class LatticeTiles:
         κ_k and d_k at each local site.
     bptr, bsite : CSR of each tile's non-stencil rows and their local sites.
     bpp, bcol, bw : their pairs: local site of the column and signed weight.
+    yptr, ych : per tile, the 8-site chunks that those pairs reach (first site).
     aptr, ag, al : per tile, every particle it reads (its own and its halo) in memory
         order: particle and local site.
     optr, og, ol : the same for its own particles (the rows it writes).
@@ -190,6 +196,8 @@ class LatticeTiles:
     bpp: NDArray[np.int64]
     bcol: NDArray[np.uint32]
     bw: FloatArray
+    yptr: NDArray[np.int64]
+    ych: NDArray[np.int64]
     aptr: NDArray[np.int64]
     ag: NDArray[np.int64]
     al: NDArray[np.int64]
@@ -256,6 +264,11 @@ def build_lattice_tiles(plan: LatticePlan, pattern: ConductionPattern, ws: Float
     j = pattern.col[pidx]
     bcol = (_LOFF + (plan.iy[j] - y0[prow] + H) * nxl
             + (plan.ix[j] - x0[prow] + H)).astype(np.uint32)
+    # the chunks of 8 sites that the CSR rows of each tile reach
+    key = np.unique(np.repeat(rt, cnt).astype(np.int64) * stride + (bcol // _LANES) * _LANES)
+    yt = key // stride
+    yptr = np.searchsorted(yt, np.arange(used.size + 1)).astype(np.int64)
+    ych = key % stride
     # site lists in memory order: what a tile reads, writes, and zeroes
     tt, ll = np.nonzero(have)
     gg = gmap[tt, ll]
@@ -270,7 +283,8 @@ def build_lattice_tiles(plan: LatticePlan, pattern: ConductionPattern, ws: Float
     te, le = np.nonzero(~have[:, :n32])
     eptr = np.searchsorted(te, np.arange(used.size + 1)).astype(np.int64)
     return LatticeTiles(tx, ty, nxl, stride, gmap, kts, bptr, bsite.astype(np.int64), bpp,
-                        bcol, np.ascontiguousarray(ws[pidx]), aptr, ag, al.astype(np.int64),
+                        bcol, np.ascontiguousarray(ws[pidx]), yptr, ych, aptr, ag,
+                        al.astype(np.int64),
                         optr, ag[own], al[own].astype(np.int64), eptr, le.astype(np.int64))
 
 
@@ -312,10 +326,10 @@ def _stencil_plane(X, Y, xo, nxl, nyl, nvx, w):  # pragma: no cover - compiled
 
 
 @numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
-def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, aptr, ag, al,
-                  optr, og, ol, eptr, el, ek, ea, eb, ev, a_half, b_half, P_, Pp_, Tf, ldt,
-                  outf, ldo, cx, Xf, ldx, xs, xp, gs, gp, cs, srow, svf, Ts, Ys, As, Os, Zs,
-                  Rs, phases=63):  # pragma: no cover
+def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, yptr, ych,
+                  aptr, ag, al, optr, og, ol, eptr, el, ek, ea, eb, ev, a_half, b_half, P_, Pp_,
+                  Tf, ldt, outf, ldo, cx, Xf, ldx, xs, xp, gs, gp, cs, srow, svf, Ts, Ys, As,
+                  Os, Zs, Zys, Rs, phases=63):  # pragma: no cover
     r"""The fused Galerkin operator on lattice tiles, with the epilogue of
     :func:`sssph.galerkin._apply_tiles`:
 
@@ -353,6 +367,7 @@ def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, ap
     ne = _U(ev.size)
     ntiles = aptr.size - 1
     nT = _U(Tf.size)
+    es = np.searchsorted(eb, np.arange(P_ + 1).astype(eb.dtype))   # entries of each β
     wa = wtab * a_half
     wb = wtab * b_half
     dot = 0.0
@@ -386,106 +401,98 @@ def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, ap
         for ch in range(_U(0), n32 if do_tr else _U(0), eight):
             for c0 in range(_U(0), Pp, eight):
                 _transpose8(Z, ch * Pp + c0, Pp, Tt, c0 * PS + ch, PS)
-        # (2) Y_β = Σ_e c_e κ_k T_α on every site, 32 sites (four vectors) at a time
-        for ch in range(_U(0), n32 if do_y else _U(0), _U(4 * _LANES)):
-            y0 = _vzero()
-            y1 = _vzero()
-            y2 = _vzero()
-            y3 = _vzero()
-            prev = _U(eb[0])
-            for e in range(_U(0), ne):
-                b = _U(eb[e])
-                if b != prev:
-                    o = prev * PS + ch
-                    _vstore(Yt, o, y0)
-                    _vstore(Yt, o + _U(8), y1)
-                    _vstore(Yt, o + _U(16), y2)
-                    _vstore(Yt, o + _U(24), y3)
-                    y0 = _vzero()
-                    y1 = _vzero()
-                    y2 = _vzero()
-                    y3 = _vzero()
-                    prev = b
-                v = ev[e]
-                ko = _U(ek[e]) * PS + ch
-                ao = _U(ea[e]) * PS + ch
-                y0 = _vfma(y0, v, _vmul(_vload(kt, ko), _vload(Tt, ao)))
-                y1 = _vfma(y1, v, _vmul(_vload(kt, ko + _U(8)), _vload(Tt, ao + _U(8))))
-                y2 = _vfma(y2, v, _vmul(_vload(kt, ko + _U(16)), _vload(Tt, ao + _U(16))))
-                y3 = _vfma(y3, v, _vmul(_vload(kt, ko + _U(24)), _vload(Tt, ao + _U(24))))
-            o = prev * PS + ch
-            _vstore(Yt, o, y0)
-            _vstore(Yt, o + _U(8), y1)
-            _vstore(Yt, o + _U(16), y2)
-            _vstore(Yt, o + _U(24), y3)
+        # (2) Y_β = Σ_e c_e κ_k T_α on every site: mode by mode, 32 sites (four
+        # vectors) at a time, so that each pass streams a few planes
+        for b in range(_U(0), P if do_y else _U(0)):
+            e0 = _U(es[b])
+            e1 = _U(es[b + _U(1)])
+            yo = b * PS
+            for ch in range(_U(0), n32, _U(4 * _LANES)):
+                y0 = _vzero()
+                y1 = _vzero()
+                y2 = _vzero()
+                y3 = _vzero()
+                for e in range(e0, e1):
+                    v = ev[e]
+                    ko = _U(ek[e]) * PS + ch
+                    ao = _U(ea[e]) * PS + ch
+                    y0 = _vfma(y0, v, _vmul(_vload(kt, ko), _vload(Tt, ao)))
+                    y1 = _vfma(y1, v, _vmul(_vload(kt, ko + _U(8)), _vload(Tt, ao + _U(8))))
+                    y2 = _vfma(y2, v, _vmul(_vload(kt, ko + _U(16)), _vload(Tt, ao + _U(16))))
+                    y3 = _vfma(y3, v, _vmul(_vload(kt, ko + _U(24)), _vload(Tt, ao + _U(24))))
+                o = yo + ch
+                _vstore(Yt, o, y0)
+                _vstore(Yt, o + _U(8), y1)
+                _vstore(Yt, o + _U(16), y2)
+                _vstore(Yt, o + _U(24), y3)
         # (3) pair sums: the stencil on the interior rows, then the CSR rows
         if do_pairs:
             for b in range(_U(0), P):
                 if a_half != 0.0:
                     _stencil_plane(Tt, At, b * PS, nxl, nyl, nvx, wa)
                 _stencil_plane(Yt, Ot, b * PS, nxl, nyl, nvx, wb)
+            # the rows near walls: their CSR pairs over rows of T (still in Z) and of Y
+            # (transposed back into Zy for the chunks those pairs reach), 8 lanes at a
+            # time, then into the planes at the row's site
+            Zy = Zys[tid]
+            for q in range(_U(yptr[t]), _U(yptr[t + _U(1)])):
+                ch = _U(ych[q])
+                for c0 in range(_U(0), Pp, eight):
+                    _transpose8(Yt, c0 * PS + ch, PS, Zy, ch * Pp + c0, Pp)
             for q in range(_U(bptr[t]), _U(bptr[t + _U(1)])):
                 lb = _U(bsite[q])
                 p0 = _U(bpp[q])
                 p1 = _U(bpp[q + _U(1)])
-                for b in range(_U(0), P):
-                    o = b * PS
-                    sa = 0.0
-                    sb = 0.0
+                for c in range(_U(0), Pp, eight):
+                    va = _vzero()
+                    vb = _vzero()
                     for p in range(p0, p1):
                         w = bw[p]
-                        l = _U(bcol[p])
-                        sa += w * Tt[o + l]
-                        sb += w * Yt[o + l]
-                    At[o + lb] = a_half * sa
-                    Ot[o + lb] = b_half * sb
-        # (4) O_β += Σ_e c_e (κ_k A_α − d_k T_α) on the interior rows, four vectors
-        # at a time (kts holds −d)
-        for ly in range(H, H + ty if do_o else H):
-            for m in range(_U(0), nvx, _U(4)):
-                ch = ly * nxl + eight + m * eight
-                prev = _U(eb[0])
-                o = prev * PS + ch
-                o0 = _vload(Ot, o)
-                o1 = _vload(Ot, o + _U(8))
-                o2 = _vload(Ot, o + _U(16))
-                o3 = _vload(Ot, o + _U(24))
-                for e in range(_U(0), ne):
-                    b = _U(eb[e])
-                    if b != prev:
-                        o = prev * PS + ch
-                        _vstore(Ot, o, o0)
-                        _vstore(Ot, o + _U(8), o1)
-                        _vstore(Ot, o + _U(16), o2)
-                        _vstore(Ot, o + _U(24), o3)
-                        prev = b
-                        o = b * PS + ch
-                        o0 = _vload(Ot, o)
-                        o1 = _vload(Ot, o + _U(8))
-                        o2 = _vload(Ot, o + _U(16))
-                        o3 = _vload(Ot, o + _U(24))
-                    v = ev[e]
-                    ko = _U(ek[e]) * PS + ch
-                    do_ = ko + K * PS
-                    ao = _U(ea[e]) * PS + ch
-                    o0 = _vfma(o0, v, _vfmav(_vmul(_vload(kt, ko), _vload(At, ao)),
-                                             _vload(kt, do_), _vload(Tt, ao)))
-                    o1 = _vfma(o1, v, _vfmav(_vmul(_vload(kt, ko + _U(8)),
-                                                   _vload(At, ao + _U(8))),
-                                             _vload(kt, do_ + _U(8)), _vload(Tt, ao + _U(8))))
-                    o2 = _vfma(o2, v, _vfmav(_vmul(_vload(kt, ko + _U(16)),
-                                                   _vload(At, ao + _U(16))),
-                                             _vload(kt, do_ + _U(16)),
-                                             _vload(Tt, ao + _U(16))))
-                    o3 = _vfma(o3, v, _vfmav(_vmul(_vload(kt, ko + _U(24)),
-                                                   _vload(At, ao + _U(24))),
-                                             _vload(kt, do_ + _U(24)),
-                                             _vload(Tt, ao + _U(24))))
-                o = prev * PS + ch
-                _vstore(Ot, o, o0)
-                _vstore(Ot, o + _U(8), o1)
-                _vstore(Ot, o + _U(16), o2)
-                _vstore(Ot, o + _U(24), o3)
+                        l = _U(bcol[p]) * Pp + c
+                        va = _vfma(va, w, _vload(Z, l))
+                        vb = _vfma(vb, w, _vload(Zy, l))
+                    _vstore(R, _U(0), _vscale(a_half, va))
+                    for j in range(_U(0), min(eight, P - c)):
+                        At[(c + j) * PS + lb] = R[j]
+                    _vstore(R, _U(0), _vscale(b_half, vb))
+                    for j in range(_U(0), min(eight, P - c)):
+                        Ot[(c + j) * PS + lb] = R[j]
+        # (4) O_β += Σ_e c_e (κ_k A_α − d_k T_α) on the interior rows, mode by mode,
+        # four vectors at a time (kts holds −d)
+        for b in range(_U(0), P if do_o else _U(0)):
+            e0 = _U(es[b])
+            e1 = _U(es[b + _U(1)])
+            for ly in range(H, H + ty):
+                for m in range(_U(0), nvx, _U(4)):
+                    ch = ly * nxl + eight + m * eight
+                    o = b * PS + ch
+                    o0 = _vload(Ot, o)
+                    o1 = _vload(Ot, o + _U(8))
+                    o2 = _vload(Ot, o + _U(16))
+                    o3 = _vload(Ot, o + _U(24))
+                    for e in range(e0, e1):
+                        v = ev[e]
+                        ko = _U(ek[e]) * PS + ch
+                        do_ = ko + K * PS
+                        ao = _U(ea[e]) * PS + ch
+                        o0 = _vfma(o0, v, _vfmav(_vmul(_vload(kt, ko), _vload(At, ao)),
+                                                 _vload(kt, do_), _vload(Tt, ao)))
+                        o1 = _vfma(o1, v, _vfmav(_vmul(_vload(kt, ko + _U(8)),
+                                                       _vload(At, ao + _U(8))),
+                                                 _vload(kt, do_ + _U(8)),
+                                                 _vload(Tt, ao + _U(8))))
+                        o2 = _vfma(o2, v, _vfmav(_vmul(_vload(kt, ko + _U(16)),
+                                                       _vload(At, ao + _U(16))),
+                                                 _vload(kt, do_ + _U(16)),
+                                                 _vload(Tt, ao + _U(16))))
+                        o3 = _vfma(o3, v, _vfmav(_vmul(_vload(kt, ko + _U(24)),
+                                                       _vload(At, ao + _U(24))),
+                                                 _vload(kt, do_ + _U(24)),
+                                                 _vload(Tt, ao + _U(24))))
+                    _vstore(Ot, o, o0)
+                    _vstore(Ot, o + _U(8), o1)
+                    _vstore(Ot, o + _U(16), o2)
+                    _vstore(Ot, o + _U(24), o3)
         # (5) O of the interior rows back into Z (rows at their local sites); the
         # epilogue then writes the tile's rows in memory order
         for ly in range(H, H + ty if do_tr else H):
@@ -503,16 +510,17 @@ def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, ap
 
 
 def lattice_buffers(tiles: LatticeTiles, Pp: int, threads: int) -> tuple[FloatArray, ...]:
-    """Per-thread planes (T, Y, A, O: Pp x stride each), the tile's rows (stride x Pp)
-    and an 8-lane scratch row."""
+    """Per-thread planes (T, Y, A, O: Pp x stride each), the tile's rows of T and of Y
+    (stride x Pp each) and an 8-lane scratch row."""
     plane = Pp * tiles.stride + 2 * _LANES
-    return tuple(np.zeros((threads, plane)) for _ in range(5)) + (np.zeros((threads, _LANES)),)
+    return tuple(np.zeros((threads, plane)) for _ in range(6)) + (np.zeros((threads, _LANES)),)
 
 
 def lattice_tile_shape(Pp: int) -> tuple[int, int]:
-    """Default tile: 32 sites wide (the contractions work on four vectors), as tall as
-    keeps the four plane sets of a tile (4 Pp planes of (32 + 2H) (t + 2H) sites) within
-    about 1 MiB (the L2 of one core), between 8 and 64 rows."""
-    tx = 4 * _LANES
-    ty = int((1 << 20) / (4 * 8 * max(Pp, _LANES) * (tx + 2 * HALO))) - 2 * HALO
-    return tx, max(_LANES, min(64, _LANES * (ty // _LANES)))
+    """Default tile: 32 x 32 sites (the contractions work on four vectors of a row);
+    shorter for more than 40 modes (sample batches), so that a tile's six plane sets
+    (6 Pp x 1480 values at 32 x 32) stay near the 1 MiB L2 of a core. Measured at
+    10^5 particles (``benchmarks/bench_operator.py --lattice-tiles``): 32 x 32 is within
+    5 % of the best of 32/64 x 8...64 for P = 5, 15 and 35."""
+    ty = 32 if Pp <= 40 else max(_LANES, _LANES * ((32 * 40 // Pp) // _LANES))
+    return 4 * _LANES, ty
