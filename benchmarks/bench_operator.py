@@ -3,9 +3,11 @@
 For the paper's Dirichlet plate at N = 10^4, 10^5, 10^6 particles (resolution 100, 316,
 1000) and P = 1, 5, 15, 35 (M = 4 KL terms, chaos order 0..3), on 1 and 2 threads:
 
-- ``compiled``: :meth:`GalerkinOperator.apply` (the tiled kernel), median and best of
-  the repeats; ``two-pass``: the first fused kernel (kept as ``_apply_two_pass``);
-  ``scipy``: the reference Σ_k (L_k T) C_kᵀ (N <= 10^5);
+- ``compiled``: :meth:`GalerkinOperator.apply` as a run uses it (on the lattice, for
+  P > 1, the stencil kernel of :mod:`sssph.stencil`), median and best of the repeats;
+  ``tiled``: the CSR-tile kernel (backend ``tiled``, the compiled operator before the
+  stencil kernel), timed interleaved with it; ``two-pass``: the first fused kernel (kept
+  as ``_apply_two_pass``); ``scipy``: the reference Σ_k (L_k T) C_kᵀ (N <= 10^5);
 - minimal bytes (the issue's count: CSR pattern with int32 columns and int64 row
   pointers, pair weights, per-particle mode conductivities, T read once, result written
   once) and the floor = minimal bytes / triad bandwidth measured in this run on the same
@@ -13,10 +15,13 @@ For the paper's Dirichlet plate at N = 10^4, 10^5, 10^6 particles (resolution 10
 - the numba compile time of the operator kernels (fresh cache directory, in a
   subprocess) separately from the run time, and the time to load them from the cache;
 - the particle order (Morton, Hilbert, row-major lattice, random permutation) at 10^5,
-  P = 15: the tiles' halo (outside neighbours per particle) and the time.
+  P = 15: the tiles' halo (outside neighbours per particle) and the time, for both
+  kernels;
+- ``--lattice-tiles``: the stencil kernel's tile shape at 10^5 (P = 5, 15, 35).
 
 Usage:  PYTHONPATH=src python benchmarks/bench_operator.py [--res 100 316 1000]
         [--orders 0 1 2 3] [--threads 1 2] [--repeats 9] [--no-compile] [--no-order]
+        [--lattice-tiles]
 Writes benchmarks/out/bench_operator.json and prints tables.
 """
 
@@ -55,6 +60,18 @@ def kernel_bytes(op: GalerkinOperator) -> int:
             + 8 * n + op._sval.nbytes)
 
 
+def stencil_bytes(op: GalerkinOperator) -> int:
+    """Bytes the lattice kernel streams: κ and −d at every local site of every tile,
+    the rows of T each tile reads (its own and its halo), out written (+ write-allocate),
+    the site lists, the CSR pairs of the rows near walls, boundary-source rows."""
+    lt = op.lattice_tiles()
+    if lt is None or not op.uses_stencil:
+        return 0
+    return int(lt.kts.nbytes + 8 * op.P * lt.ag.size + 2 * 8 * op.n * op.P
+               + lt.ag.nbytes + lt.al.nbytes + lt.og.nbytes + lt.ol.nbytes
+               + lt.bcol.nbytes + lt.bw.nbytes + op._sval.nbytes)
+
+
 def two_pass(op: GalerkinOperator):  # type: ignore[no-untyped-def]
     c = op.coupling
     Y = np.empty((op.n, op.P))
@@ -72,7 +89,8 @@ def problem(res: int, order: int) -> GalerkinOperator:
     return build_problem(load_case("paper-dirichlet", ov)).operator
 
 
-def ordered_operator(res: int, order_name: str, template: GalerkinOperator) -> GalerkinOperator:
+def ordered_operator(res: int, order_name: str, template: GalerkinOperator,
+                     backend: str = "compiled") -> GalerkinOperator:
     """The P = 15 operator on a lattice in another particle order (the KL terms and the
     boundary maps follow the particles)."""
     from sssph.randomfield.kl import compute_kl
@@ -84,7 +102,28 @@ def ordered_operator(res: int, order_name: str, template: GalerkinOperator) -> G
     pat = build_pattern(p, g)
     kl = compute_kl(case.conductivity, p.positions, p.volumes, d.size)
     kappa = np.column_stack([np.full(p.n, case.material.conductivity), kl.terms])
-    return GalerkinOperator(pat, kappa, template.coupling, template.rho_c[0], p.volumes)
+    return GalerkinOperator(pat, kappa, template.coupling, template.rho_c[0], p.volumes,
+                            backend=backend, positions=p.positions, spacing=p.spacing)
+
+
+def tiled_twin(op: GalerkinOperator) -> GalerkinOperator:
+    """The same operator on the CSR-tile kernel (no stencil)."""
+    return GalerkinOperator(op.pattern, op.kappa, op.coupling, op.rho_c, op.volumes,
+                            op.flux_source, form=op.form, backend="tiled")
+
+
+def interleaved(fns: dict, repeats: int) -> dict:  # type: ignore[type-arg]
+    """Time several callables interleaved (one call each per round, after a warm-up
+    call), so that a change of the machine's load hits all alike; stats per name."""
+    for f in fns.values():
+        f()
+    times: dict = {k: [] for k in fns}  # type: ignore[type-arg]
+    for _ in range(repeats):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t0)
+    return {k: C.stats(v) for k, v in times.items()}
 
 
 def compile_times() -> dict[str, float]:
@@ -123,6 +162,7 @@ def main() -> None:
     ap.add_argument("--scipy-max", type=int, default=120_000)
     ap.add_argument("--no-compile", action="store_true")
     ap.add_argument("--no-order", action="store_true")
+    ap.add_argument("--lattice-tiles", action="store_true")
     ap.add_argument("--tag", default="", help="suffix of the JSON file name")
     a = ap.parse_args()
 
@@ -136,31 +176,40 @@ def main() -> None:
             op = problem(res, order)
             T = rng.standard_normal((op.n, op.P))
             out = np.empty_like(T)
-            mb, kb = minimal_bytes(op), kernel_bytes(op)
+            mb, kb, sb = minimal_bytes(op), kernel_bytes(op), stencil_bytes(op)
             tp = two_pass(op)
+            tw = tiled_twin(op)
             sc = None
             if op.n <= a.scipy_max:
                 op.matrices()
                 sc = C.stats(C.repeat(lambda: op._apply_reference(T), 3))["median"]
             for t in a.threads:
                 numba.set_num_threads(t)
-                comp = C.stats(C.repeat(lambda: op.apply(T, out), a.repeats))
+                st = interleaved({"c": lambda: op.apply(T, out),
+                                  "t": lambda: tw.apply(T, out)}, a.repeats)
+                comp, tl = st["c"], st["t"]
                 old = C.stats(C.repeat(lambda: tp(T), max(3, a.repeats // 2)))
                 floor = mb / (bw[t]["triad"] * 1e9)
                 r = {"res": res, "N": op.n, "P": op.P, "K": op.kappa.shape[1],
                      "nnz": op.pattern.nnz, "threads": t, "minimal_MB": mb / 1e6,
-                     "kernel_MB": kb / 1e6, "bandwidth_GBs": bw[t]["triad"],
+                     "kernel_MB": kb / 1e6, "stencil_MB": sb / 1e6,
+                     "bandwidth_GBs": bw[t]["triad"],
                      "floor_ms": 1e3 * floor, "compiled_ms": 1e3 * comp["median"],
                      "compiled_min_ms": 1e3 * comp["min"], "ratio": comp["median"] / floor,
-                     "ratio_min": comp["min"] / floor, "two_pass_ms": 1e3 * old["median"],
+                     "ratio_min": comp["min"] / floor, "stencil": op.uses_stencil,
+                     "tiled_ms": 1e3 * tl["median"], "tiled_ratio": tl["median"] / floor,
+                     "two_pass_ms": 1e3 * old["median"],
                      "scipy_ms": 1e3 * sc if sc is not None else float("nan"),
                      "gfma": op.flops_per_apply() / comp["median"] / 1e9,
                      "halo_per_particle": float(op.tiles()[1][-1] / op.n),
-                     "tile": op.tiles()[0]}
+                     "tile": op.tiles()[0],
+                     "lattice_tile": list(op.lattice_tile) if op.uses_stencil else None,
+                     "stencil_rows": op.lattice.stencil_fraction if op.lattice else 0.0}
                 rows.append(r)
                 print(f"N {op.n:8d} P {op.P:2d} threads {t}: compiled {r['compiled_ms']:8.2f} ms"
                       f" (best {r['compiled_min_ms']:.2f}), floor {r['floor_ms']:.2f} ms, "
-                      f"x{r['ratio']:.1f}; two-pass {r['two_pass_ms']:.2f}; scipy "
+                      f"x{r['ratio']:.1f}; tiled {r['tiled_ms']:.2f} (x{r['tiled_ratio']:.1f});"
+                      f" two-pass {r['two_pass_ms']:.2f}; scipy "
                       f"{r['scipy_ms']:.1f}", flush=True)
             numba.set_num_threads(max(a.threads))
             del op
@@ -168,7 +217,8 @@ def main() -> None:
     cols = [("N", "N", "d"), ("P", "P", "d"), ("threads", "thr", "d"),
             ("minimal_MB", "min. MB", ".1f"), ("floor_ms", "floor ms", ".2f"),
             ("compiled_ms", "compiled ms", ".2f"), ("compiled_min_ms", "best ms", ".2f"),
-            ("ratio", "÷ floor", ".1f"), ("two_pass_ms", "two-pass ms", ".2f"),
+            ("ratio", "÷ floor", ".1f"), ("tiled_ms", "tiled ms", ".2f"),
+            ("tiled_ratio", "tiled ÷ floor", ".1f"), ("two_pass_ms", "two-pass ms", ".2f"),
             ("scipy_ms", "scipy ms", ".1f"), ("gfma", "GFMA/s", ".2f")]
     print()
     print(C.table(rows, cols))
@@ -180,23 +230,48 @@ def main() -> None:
         out = np.empty_like(T)
         for name in ORDERINGS:
             op = ordered_operator(316, name, tmpl)
+            tw = ordered_operator(316, name, tmpl, backend="tiled")
             for t in a.threads:
                 numba.set_num_threads(t)
-                s = C.stats(C.repeat(lambda: op.apply(T, out), max(3, a.repeats // 2)))
-                orders.append({"order": name, "threads": t, "ms": 1e3 * s["median"],
-                               "min_ms": 1e3 * s["min"],
-                               "halo_per_particle": float(op.tiles()[1][-1] / op.n)})
-            del op
+                st = interleaved({"c": lambda: op.apply(T, out),
+                                  "t": lambda: tw.apply(T, out)}, max(3, a.repeats // 2))
+                orders.append({"order": name, "threads": t, "ms": 1e3 * st["c"]["median"],
+                               "min_ms": 1e3 * st["c"]["min"],
+                               "tiled_ms": 1e3 * st["t"]["median"],
+                               "halo_per_particle": float(tw.tiles()[1][-1] / op.n)})
+            del op, tw
         print()
         print(C.table(orders, [("order", "particle order", ""), ("threads", "thr", "d"),
-                               ("halo_per_particle", "halo / N", ".3f"),
-                               ("ms", "apply ms", ".2f"), ("min_ms", "best ms", ".2f")]))
+                               ("halo_per_particle", "tiled halo / N", ".3f"),
+                               ("ms", "stencil ms", ".2f"), ("min_ms", "best ms", ".2f"),
+                               ("tiled_ms", "tiled ms", ".2f")]))
+    shapes = []
+    if a.lattice_tiles:
+        for order in (1, 2, 3):
+            op = problem(316, order)
+            T = rng.standard_normal((op.n, op.P))
+            out = np.empty_like(T)
+            numba.set_num_threads(max(a.threads))
+            fns = {}
+            for shp in ((32, 8), (32, 16), (32, 32), (32, 64), (64, 8), (64, 16), (64, 32)):
+                def f(shp=shp):  # type: ignore[no-untyped-def]
+                    op.lattice_tile = shp
+                    op.apply(T, out)
+                fns[shp] = f
+            st = interleaved(fns, a.repeats)
+            for shp, v in st.items():
+                shapes.append({"P": op.P, "tile": f"{shp[0]}x{shp[1]}",
+                               "ms": 1e3 * v["median"]})
+            del op
+        print()
+        print(C.table(shapes, [("P", "P", "d"), ("tile", "tile", ""), ("ms", "ms", ".2f")]))
     comp_t = {} if a.no_compile else compile_times()
     if comp_t:
         print(f"\nnumba compile of the operator (cold cache): {comp_t['compile_s']:.1f} s; "
               f"load from cache: {comp_t['cache_load_s']:.2f} s")
     path = C.write_json("bench_operator" + a.tag, {"bandwidth_start": bw, "bandwidth_end": bw_end,
                                            "rows": rows, "orders": orders,
+                                           "lattice_tiles": shapes,
                                            "compile": comp_t})
     print(f"wrote {path}")
 

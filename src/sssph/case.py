@@ -287,8 +287,9 @@ class SphSpec:
         "m/s", "signal velocity v_sig of eq. (18)", _POSITIVE,
         shown="a / min(Lx, Ly) with a = k̄ / (ρc), independent of h"))
     operator: str = field(default="compiled", metadata=_meta(
-        "-", "implementation of the Galerkin operator: `compiled` (numba, one pass over "
-        "the pairs) or `scipy` (sparse reference)", Registry("operator")))
+        "-", "implementation of the Galerkin operator: `compiled` (numba; on the lattice, "
+        "a stencil kernel for the interior rows), `tiled` (numba, CSR pairs for every "
+        "row) or `scipy` (sparse reference)", Registry("operator")))
 
 
 @dataclass(frozen=True)

@@ -141,6 +141,10 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     parts["neighbour search (transient)"] = nnz * (f8 + f8 + 2 * f8 + 3 * f8)
     parts["particles and KL terms"] = (n + ghosts) * 6 * f8 + n * M * f8
     parts["operator"] = nnz * (f8 + 4) + n * (3 * K * f8) + int(0.4 * n) * f8
+    if P > 1 or sampling:
+        # the lattice kernel's tiles: κ and −d at every local site (about 1.45 sites per
+        # particle with 32 x 32 tiles), site lists and the lattice plan
+        parts["operator"] += n * (2 * K * f8 * 3 // 2) + n * 7 * f8
     c = case.conductivity
     if M and c.kl_method == "numerical":
         q = min(n, c.kl_quadrature)
