@@ -1,8 +1,11 @@
 """Benchmark: where the time of one operator application goes (profile evidence).
 
-The tiled kernel has a profiling switch that leaves parts out (``_phases``; results are
-then wrong, only the time is of interest). For the Dirichlet plate, P = 15, each part's
-cost is the time saved by leaving it out (median of interleaved repeats):
+Both compiled kernels (the lattice stencil kernel a run uses, ``--kernel stencil``, and
+the CSR-tile kernel, ``--kernel tiled``) have a profiling switch that leaves parts out
+(``_phases``; results are then wrong, only the time is of interest). For the Dirichlet
+plate, P = 15, each part's cost is the time saved by leaving it out (median of
+interleaved repeats), and, more robust on a noisy machine, the time each part adds when
+the parts are switched on one by one in the kernel's order (cumulative):
 
 - copies into the tile (T rows, κ and d columns), 8 x 8 transposes (T, Y, A/B, result),
   the Y = K T contraction (tile and halo), the pair sums (2P lanes per pair, 8-lane
@@ -14,6 +17,7 @@ bounded by the L1/L2 load bandwidth, not by memory; a tile-size sweep shows the 
 cache level at work.
 
 Usage:  PYTHONPATH=src python benchmarks/bench_profile.py [--res 316 1000] [--threads 1 2]
+        [--kernel stencil|tiled]
 Writes benchmarks/out/bench_profile.json and prints tables.
 """
 
@@ -37,10 +41,15 @@ def main() -> None:
     ap.add_argument("--res", type=int, nargs="+", default=[316, 1000])
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--kernel", choices=["stencil", "tiled"], default="stencil",
+                    help="the lattice stencil kernel (what a run uses) or the CSR-tile one")
     a = ap.parse_args()
-    rows, sweep = [], []
+    rows, sweep, cumulative = [], [], []
     for res in a.res:
-        op = build_problem(load_case("paper-dirichlet", [f"domain.resolution={res}"])).operator
+        ov = [f"domain.resolution={res}"] + (["sph.operator=tiled"] if a.kernel == "tiled"
+                                             else [])
+        op = build_problem(load_case("paper-dirichlet", ov)).operator
+        assert op.uses_stencil == (a.kernel == "stencil")
         T = np.random.default_rng(0).standard_normal((op.n, op.P))
         out = np.empty_like(T)
         nnz, n, W = op.pattern.nnz, op.n, op._width
@@ -52,6 +61,21 @@ def main() -> None:
                 for k, m in masks.items():
                     op._phases = m
                     times[k].append(C.repeat(lambda: op.apply(T, out), 1, warmup=0)[0])
+            # cumulative: the parts added one by one in the kernel's order
+            steps = {"copies": 16, "+ transposes": 24, "+ Y contraction": 25,
+                     "+ pair sums": 27, "+ O contraction": 31, "+ epilogue": 63}
+            ct: dict[str, list[float]] = {k: [] for k in steps}
+            for _ in range(a.repeats):
+                for k, m in steps.items():
+                    op._phases = m
+                    ct[k].append(C.repeat(lambda: op.apply(T, out), 1, warmup=0)[0])
+            prev, crow = 0.0, {"N": n, "threads": t}
+            for k in steps:
+                med = 1e3 * float(np.median(ct[k]))
+                crow[k] = med - prev
+                prev = med
+            crow["total_ms"] = prev
+            cumulative.append(crow)
             op._phases = 63
             full = float(np.median(times["all"]))
             row = {"res": res, "N": n, "P": op.P, "threads": t, "total_ms": 1e3 * full}
@@ -64,7 +88,7 @@ def main() -> None:
                   + ", ".join(f"{k} {row[k]:.2f}" for k in PARTS)
                   + f"; pairs {row['pair_ns']:.2f} ns/pair/thread, "
                   f"{row['pair_GBs_from_buffer']:.0f} GB/s from the tile buffers", flush=True)
-        if res == a.res[0]:
+        if res == a.res[0] and a.kernel == "tiled":
             numba.set_num_threads(1)
             for size in (128, 256, 512, 1024, 2048, 4096):
                 op.tile_size, op._scratch = size, None
@@ -79,10 +103,18 @@ def main() -> None:
     print()
     print(C.table(rows, cols))
     print()
-    print("tile-size sweep (1 thread, N = %d):" % rows[0]["N"])
-    print(C.table(sweep, [("tile", "tile", "d"), ("halo_per_particle", "halo / N", ".3f"),
-                          ("buffer_KiB", "Z buffer KiB", ".0f"), ("ms", "apply ms", ".2f")]))
-    print(f"wrote {C.write_json('bench_profile', {'rows': rows, 'tile_sweep': sweep})}")
+    print(f"cumulative ({a.kernel} kernel; each column: time added by that part):")
+    print(C.table(cumulative, [("N", "N", "d"), ("threads", "thr", "d"),
+                               ("total_ms", "total ms", ".2f")]
+                  + [(k, k + " ms", ".2f") for k in list(cumulative[0])[2:-1]]))
+    if sweep:
+        print()
+        print("tile-size sweep (1 thread, N = %d):" % rows[0]["N"])
+        print(C.table(sweep, [("tile", "tile", "d"), ("halo_per_particle", "halo / N", ".3f"),
+                              ("buffer_KiB", "Z buffer KiB", ".0f"),
+                              ("ms", "apply ms", ".2f")]))
+    name = "bench_profile" + ("" if a.kernel == "stencil" else "_tiled")
+    print(f"wrote {C.write_json(name, {'kernel': a.kernel, 'rows': rows, 'tile_sweep': sweep, 'cumulative': cumulative})}")
 
 
 if __name__ == "__main__":
