@@ -169,3 +169,25 @@ def test_fused_without_x_never_reads_x(backend):
     assert op.fused(T, out, cx=0.0, X=X) == 0.0
     assert np.all(np.isfinite(out))
     _close(out, _variant(op, backend="scipy").apply(T))
+
+
+@pytest.mark.parametrize("M,P", [(1, 3), (2, 6), (4, 15), (3, 35)])
+@pytest.mark.parametrize("form", ["arithmetic", "neighbour"])
+def test_stencil_equals_reference_for_random_couplings(M, P, form):
+    """Random conductivity terms and random sparse couplings (any M, P), on the lattice."""
+    from test_galerkin import random_coupling
+
+    rng = np.random.default_rng(10 * M + P)
+    prob = _problem("paper-neumann", 35, "chaos.order=0")
+    n = prob.particles.n
+    kappa = np.column_stack([50 + rng.uniform(-5, 5, n)] + [rng.standard_normal(n)
+                                                            for _ in range(M)])
+    args = (prob.pattern, kappa, random_coupling(rng, M, P), 3.8e6, prob.particles.volumes,
+            prob.flux_source)
+    pos = dict(positions=prob.particles.positions, spacing=prob.particles.spacing)
+    a = GalerkinOperator(*args, form=form, **pos)
+    assert a.uses_stencil
+    ref_op = GalerkinOperator(*args, form=form, backend="scipy")
+    for _ in range(2):
+        T = rng.standard_normal((n, P))
+        _close(a.rhs(T), ref_op.rhs(T))
