@@ -325,6 +325,76 @@ def _stencil_plane(X, Y, xo, nxl, nyl, nvx, w):  # pragma: no cover - compiled
             a3 = u2
 
 
+@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
+def _contract_y(kt, Tt, Yt, PS, n32, es, ek, ea, ev, P):  # pragma: no cover - compiled
+    """Y_β = Σ_e c_e κ_k T_α on the first n32 sites of a tile's planes: mode by mode,
+    32 sites (four vectors) at a time, so that each pass streams a few planes (the
+    generic loop over the coupling entries; :func:`specialized_kernel` unrolls it)."""
+    for b in range(_U(0), P):
+        e0 = _U(es[b])
+        e1 = _U(es[b + _U(1)])
+        yo = b * PS
+        for ch in range(_U(0), n32, _U(4 * _LANES)):
+            y0 = _vzero()
+            y1 = _vzero()
+            y2 = _vzero()
+            y3 = _vzero()
+            for e in range(e0, e1):
+                v = ev[e]
+                ko = _U(ek[e]) * PS + ch
+                ao = _U(ea[e]) * PS + ch
+                y0 = _vfma(y0, v, _vmul(_vload(kt, ko), _vload(Tt, ao)))
+                y1 = _vfma(y1, v, _vmul(_vload(kt, ko + _U(8)), _vload(Tt, ao + _U(8))))
+                y2 = _vfma(y2, v, _vmul(_vload(kt, ko + _U(16)), _vload(Tt, ao + _U(16))))
+                y3 = _vfma(y3, v, _vmul(_vload(kt, ko + _U(24)), _vload(Tt, ao + _U(24))))
+            o = yo + ch
+            _vstore(Yt, o, y0)
+            _vstore(Yt, o + _U(8), y1)
+            _vstore(Yt, o + _U(16), y2)
+            _vstore(Yt, o + _U(24), y3)
+
+
+@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
+def _contract_o(kt, At, Tt, Ot, PS, K, nxl, ty, nvx, es, ek, ea, ev, P):  # pragma: no cover
+    """O_β += Σ_e c_e (κ_k A_α − d_k T_α) on the tile's interior rows (kts holds −d),
+    mode by mode, four vectors at a time (generic; see :func:`_contract_y`)."""
+    eight = _U(_LANES)
+    H = _U(HALO)
+    for b in range(_U(0), P):
+        e0 = _U(es[b])
+        e1 = _U(es[b + _U(1)])
+        for ly in range(H, H + ty):
+            for m in range(_U(0), nvx, _U(4)):
+                ch = ly * nxl + eight + m * eight
+                o = b * PS + ch
+                o0 = _vload(Ot, o)
+                o1 = _vload(Ot, o + _U(8))
+                o2 = _vload(Ot, o + _U(16))
+                o3 = _vload(Ot, o + _U(24))
+                for e in range(e0, e1):
+                    v = ev[e]
+                    ko = _U(ek[e]) * PS + ch
+                    do_ = ko + K * PS
+                    ao = _U(ea[e]) * PS + ch
+                    o0 = _vfma(o0, v, _vfmav(_vmul(_vload(kt, ko), _vload(At, ao)),
+                                             _vload(kt, do_), _vload(Tt, ao)))
+                    o1 = _vfma(o1, v, _vfmav(_vmul(_vload(kt, ko + _U(8)),
+                                                   _vload(At, ao + _U(8))),
+                                             _vload(kt, do_ + _U(8)), _vload(Tt, ao + _U(8))))
+                    o2 = _vfma(o2, v, _vfmav(_vmul(_vload(kt, ko + _U(16)),
+                                                   _vload(At, ao + _U(16))),
+                                             _vload(kt, do_ + _U(16)),
+                                             _vload(Tt, ao + _U(16))))
+                    o3 = _vfma(o3, v, _vfmav(_vmul(_vload(kt, ko + _U(24)),
+                                                   _vload(At, ao + _U(24))),
+                                             _vload(kt, do_ + _U(24)),
+                                             _vload(Tt, ao + _U(24))))
+                _vstore(Ot, o, o0)
+                _vstore(Ot, o + _U(8), o1)
+                _vstore(Ot, o + _U(16), o2)
+                _vstore(Ot, o + _U(24), o3)
+
+
 @numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
 def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, yptr, ych,
                   aptr, ag, al, optr, og, ol, eptr, el, ek, ea, eb, ev, a_half, b_half, P_, Pp_,
@@ -401,30 +471,9 @@ def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, yp
         for ch in range(_U(0), n32 if do_tr else _U(0), eight):
             for c0 in range(_U(0), Pp, eight):
                 _transpose8(Z, ch * Pp + c0, Pp, Tt, c0 * PS + ch, PS)
-        # (2) Y_β = Σ_e c_e κ_k T_α on every site: mode by mode, 32 sites (four
-        # vectors) at a time, so that each pass streams a few planes
-        for b in range(_U(0), P if do_y else _U(0)):
-            e0 = _U(es[b])
-            e1 = _U(es[b + _U(1)])
-            yo = b * PS
-            for ch in range(_U(0), n32, _U(4 * _LANES)):
-                y0 = _vzero()
-                y1 = _vzero()
-                y2 = _vzero()
-                y3 = _vzero()
-                for e in range(e0, e1):
-                    v = ev[e]
-                    ko = _U(ek[e]) * PS + ch
-                    ao = _U(ea[e]) * PS + ch
-                    y0 = _vfma(y0, v, _vmul(_vload(kt, ko), _vload(Tt, ao)))
-                    y1 = _vfma(y1, v, _vmul(_vload(kt, ko + _U(8)), _vload(Tt, ao + _U(8))))
-                    y2 = _vfma(y2, v, _vmul(_vload(kt, ko + _U(16)), _vload(Tt, ao + _U(16))))
-                    y3 = _vfma(y3, v, _vmul(_vload(kt, ko + _U(24)), _vload(Tt, ao + _U(24))))
-                o = yo + ch
-                _vstore(Yt, o, y0)
-                _vstore(Yt, o + _U(8), y1)
-                _vstore(Yt, o + _U(16), y2)
-                _vstore(Yt, o + _U(24), y3)
+        # (2) Y_β = Σ_e c_e κ_k T_α on every site
+        if do_y:
+            _contract_y(kt, Tt, Yt, PS, n32, es, ek, ea, ev, P)
         # (3) pair sums: the stencil on the interior rows, then the CSR rows
         if do_pairs:
             for b in range(_U(0), P):
@@ -457,42 +506,9 @@ def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, yp
                     _vstore(R, _U(0), _vscale(b_half, vb))
                     for j in range(_U(0), min(eight, P - c)):
                         Ot[(c + j) * PS + lb] = R[j]
-        # (4) O_β += Σ_e c_e (κ_k A_α − d_k T_α) on the interior rows, mode by mode,
-        # four vectors at a time (kts holds −d)
-        for b in range(_U(0), P if do_o else _U(0)):
-            e0 = _U(es[b])
-            e1 = _U(es[b + _U(1)])
-            for ly in range(H, H + ty):
-                for m in range(_U(0), nvx, _U(4)):
-                    ch = ly * nxl + eight + m * eight
-                    o = b * PS + ch
-                    o0 = _vload(Ot, o)
-                    o1 = _vload(Ot, o + _U(8))
-                    o2 = _vload(Ot, o + _U(16))
-                    o3 = _vload(Ot, o + _U(24))
-                    for e in range(e0, e1):
-                        v = ev[e]
-                        ko = _U(ek[e]) * PS + ch
-                        do_ = ko + K * PS
-                        ao = _U(ea[e]) * PS + ch
-                        o0 = _vfma(o0, v, _vfmav(_vmul(_vload(kt, ko), _vload(At, ao)),
-                                                 _vload(kt, do_), _vload(Tt, ao)))
-                        o1 = _vfma(o1, v, _vfmav(_vmul(_vload(kt, ko + _U(8)),
-                                                       _vload(At, ao + _U(8))),
-                                                 _vload(kt, do_ + _U(8)),
-                                                 _vload(Tt, ao + _U(8))))
-                        o2 = _vfma(o2, v, _vfmav(_vmul(_vload(kt, ko + _U(16)),
-                                                       _vload(At, ao + _U(16))),
-                                                 _vload(kt, do_ + _U(16)),
-                                                 _vload(Tt, ao + _U(16))))
-                        o3 = _vfma(o3, v, _vfmav(_vmul(_vload(kt, ko + _U(24)),
-                                                       _vload(At, ao + _U(24))),
-                                                 _vload(kt, do_ + _U(24)),
-                                                 _vload(Tt, ao + _U(24))))
-                    _vstore(Ot, o, o0)
-                    _vstore(Ot, o + _U(8), o1)
-                    _vstore(Ot, o + _U(16), o2)
-                    _vstore(Ot, o + _U(24), o3)
+        # (4) O_β += Σ_e c_e (κ_k A_α − d_k T_α) on the interior rows (kts holds −d)
+        if do_o:
+            _contract_o(kt, At, Tt, Ot, PS, K, nxl, ty, nvx, es, ek, ea, ev, P)
         # (5) O of the interior rows back into Z (rows at their local sites); the
         # epilogue then writes the tile's rows in memory order
         for ly in range(H, H + ty if do_tr else H):
