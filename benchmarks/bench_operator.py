@@ -4,7 +4,9 @@ For the paper's Dirichlet plate at N = 10^4, 10^5, 10^6 particles (resolution 10
 1000) and P = 1, 5, 15, 35 (M = 4 KL terms, chaos order 0..3), on 1 and 2 threads:
 
 - ``compiled``: :meth:`GalerkinOperator.apply` as a run uses it (on the lattice, for
-  P > 1, the stencil kernel of :mod:`sssph.stencil`), median and best of the repeats;
+  P > 1, the stencil kernel of :mod:`sssph.stencil`; for N >= 20 000 and P <= 20 with
+  the coupling compiled in), median and best of the repeats; ``generic stencil``: the
+  stencil kernel without the coupling compiled in (where that differs);
   ``tiled``: the CSR-tile kernel (backend ``tiled``, the compiled operator before the
   stencil kernel), timed interleaved with it; ``two-pass``: the first fused kernel (kept
   as ``_apply_two_pass``); ``scipy``: the reference Σ_k (L_k T) C_kᵀ (N <= 10^5);
@@ -185,9 +187,16 @@ def main() -> None:
                 sc = C.stats(C.repeat(lambda: op._apply_reference(T), 3))["median"]
             for t in a.threads:
                 numba.set_num_threads(t)
-                st = interleaved({"c": lambda: op.apply(T, out),
-                                  "t": lambda: tw.apply(T, out)}, a.repeats)
+                fns = {"c": lambda: op.apply(T, out), "t": lambda: tw.apply(T, out)}
+                if op.uses_stencil and op.specialize:
+                    def generic() -> None:
+                        op.specialize = False
+                        op.apply(T, out)
+                        op.specialize = True
+                    fns["g"] = generic
+                st = interleaved(fns, a.repeats)
                 comp, tl = st["c"], st["t"]
+                gen = st.get("g", comp)
                 old = C.stats(C.repeat(lambda: tp(T), max(3, a.repeats // 2)))
                 floor = mb / (bw[t]["triad"] * 1e9)
                 r = {"res": res, "N": op.n, "P": op.P, "K": op.kappa.shape[1],
@@ -197,6 +206,8 @@ def main() -> None:
                      "floor_ms": 1e3 * floor, "compiled_ms": 1e3 * comp["median"],
                      "compiled_min_ms": 1e3 * comp["min"], "ratio": comp["median"] / floor,
                      "ratio_min": comp["min"] / floor, "stencil": op.uses_stencil,
+                     "specialized": bool(op.uses_stencil and op.specialize),
+                     "generic_ms": 1e3 * gen["median"],
                      "tiled_ms": 1e3 * tl["median"], "tiled_ratio": tl["median"] / floor,
                      "two_pass_ms": 1e3 * old["median"],
                      "scipy_ms": 1e3 * sc if sc is not None else float("nan"),
@@ -217,7 +228,8 @@ def main() -> None:
     cols = [("N", "N", "d"), ("P", "P", "d"), ("threads", "thr", "d"),
             ("minimal_MB", "min. MB", ".1f"), ("floor_ms", "floor ms", ".2f"),
             ("compiled_ms", "compiled ms", ".2f"), ("compiled_min_ms", "best ms", ".2f"),
-            ("ratio", "÷ floor", ".1f"), ("tiled_ms", "tiled ms", ".2f"),
+            ("ratio", "÷ floor", ".1f"), ("generic_ms", "generic stencil ms", ".2f"),
+            ("tiled_ms", "tiled ms", ".2f"),
             ("tiled_ratio", "tiled ÷ floor", ".1f"), ("two_pass_ms", "two-pass ms", ".2f"),
             ("scipy_ms", "scipy ms", ".1f"), ("gfma", "GFMA/s", ".2f")]
     print()

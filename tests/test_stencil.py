@@ -191,3 +191,53 @@ def test_stencil_equals_reference_for_random_couplings(M, P, form):
     for _ in range(2):
         T = rng.standard_normal((n, P))
         _close(a.rhs(T), ref_op.rhs(T))
+
+
+def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
+    """The lattice kernel with the coupling compiled in (generated module, cached in
+    SSSPH_KERNEL_DIR) gives the generic kernel's result; a second request reuses it."""
+    import sssph.stencil as st
+
+    monkeypatch.setenv("SSSPH_KERNEL_DIR", str(tmp_path))
+    rng = np.random.default_rng(12)
+    op = _problem("paper-neumann", 45).operator
+    assert not op.specialize                        # small N: generic by default
+    T = rng.standard_normal((op.n, op.P))
+    ref = _variant(op, backend="scipy").rhs(T)
+    generic = op.rhs(T).copy()
+    op.specialize = True
+    _close(op.rhs(T), ref)
+    np.testing.assert_allclose(op.rhs(T), generic, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+    files = sorted(p.name for p in tmp_path.glob("sssph_lattice_*.py"))
+    assert len(files) == 1
+    ek, ea, eb, ev = op._entries
+    k = st.specialized_kernel(ek, ea, eb, ev, op.kappa.shape[1], op.P)
+    assert k is op._lattice_fns[True]
+    # the same through the fused epilogue of an explicit stage
+    X = rng.standard_normal((op.n, op.P))
+    outs = []
+    for sp in (False, True):
+        op.specialize = sp
+        out = np.empty_like(T)
+        d = op.fused(T, out, cx=1.0, X=X, cs=1.0, gs=1.0 / op.rho_c, gp=1.0 / op.norms)
+        outs.append((out, d))
+    _close(outs[1][0], outs[0][0], 1e-13)
+    assert np.isclose(outs[1][1], outs[0][1], rtol=1e-12)
+
+
+def test_specialized_kernel_falls_back_without_a_writable_directory(tmp_path, monkeypatch):
+    import sssph.stencil as st
+
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("SSSPH_KERNEL_DIR", str(blocker / "kernels"))
+    op = _problem("paper-dirichlet", 20, "chaos.order=1").operator
+    ek, ea, eb, ev = op._entries
+    assert st.specialized_kernel(ek, ea, eb, ev, op.kappa.shape[1], op.P) is None
+    op.specialize = True                              # falls back to the generic kernel
+    T = np.random.default_rng(3).standard_normal((op.n, op.P))
+    _close(op.apply(T), _variant(op, backend="scipy").apply(T))
+    monkeypatch.setenv("SSSPH_SPECIALIZE", "off")
+    assert not _problem("paper-dirichlet", 150).operator.specialize
+    monkeypatch.setenv("SSSPH_SPECIALIZE", "on")
+    assert _problem("paper-dirichlet", 12).operator.specialize

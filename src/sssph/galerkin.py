@@ -811,6 +811,20 @@ def _tile_size(width: int) -> int:
     return int(min(4096, max(256, size)))
 
 
+def _default_specialize(n: int, P: int, entries: int) -> bool:
+    """Whether the lattice kernel gets the coupling compiled in (see
+    :attr:`GalerkinOperator.specialize`): ``SSSPH_SPECIALIZE`` = off / on, else large
+    runs (N >= 20 000) with 2 <= P <= 20 and at most 128 coupling entries (measured:
+    -20 % per application at P = 15; none at P = 35, whose 2P vectors do not fit in the
+    32 registers)."""
+    env = os.environ.get("SSSPH_SPECIALIZE", "").strip().lower()
+    if env in ("off", "0", "no", "false"):
+        return False
+    if env in ("on", "1", "yes", "true"):
+        return True
+    return n >= 20_000 and 2 <= P <= 20 and entries <= 128
+
+
 def _coupling_entries(coupling: ModeCoupling) -> tuple[NDArray[Any], ...]:
     """(k, α, β, value) of the coupling for the tiled kernel: duplicates and zeros
     dropped, sorted by output β then (k, α), with an explicit zero entry for any β that
@@ -981,6 +995,12 @@ class GalerkinOperator:
         #: lattice tile (sites along x, y) of the stencil kernel (results do not depend on it)
         self.lattice_tile = lattice_tile_shape(self._width // 2)
         self._lattice_scratch: tuple[FloatArray, ...] | None = None
+        #: use the lattice kernel with this coupling compiled in
+        #: (:func:`sssph.stencil.specialized_kernel`): by default for N >= 20 000,
+        #: P <= 20 (each structure compiles once per installation, ≈ 20 s);
+        #: ``SSSPH_SPECIALIZE=off`` / ``on`` overrides the default.
+        self.specialize = _default_specialize(self.n, self.P, self._entries[3].size)
+        self._lattice_fns: dict[bool, Any] = {}
         self._Cdense_cache: FloatArray | None = None
 
     @property
@@ -1005,7 +1025,8 @@ class GalerkinOperator:
         new = object.__new__(GalerkinOperator)
         new.__dict__.update({k: v for k, v in self.__dict__.items()
                              if k not in ("_scratch", "_Cdense_cache", "_source_cache",
-                                          "_sval", "_srow", "_scalar", "_lattice_scratch")})
+                                          "_sval", "_srow", "_scalar", "_lattice_scratch",
+                                          "_lattice_fns")})
         new._setup_coupling(coupling)
         return new
 
@@ -1153,7 +1174,15 @@ class GalerkinOperator:
         gpp = np.zeros(Pp)
         gpp[:self.P] = gp
         if self.uses_stencil:
-            from .stencil import apply_lattice, lattice_buffers
+            from .stencil import apply_lattice, lattice_buffers, specialized_kernel
+
+            kern = self._lattice_fns.get(self.specialize)
+            if kern is None:
+                kern = apply_lattice
+                if self.specialize:
+                    kern = specialized_kernel(ek, ea, eb, ev, self.kappa.shape[1],
+                                              self.P) or apply_lattice
+                self._lattice_fns[self.specialize] = kern
 
             lt = self.lattice_tiles()
             if self._lattice_scratch is None or self._lattice_scratch[0].shape[1] \
@@ -1161,7 +1190,7 @@ class GalerkinOperator:
                 nth = int(getattr(numba.config, "NUMBA_NUM_THREADS"))
                 self._lattice_scratch = lattice_buffers(lt, Pp, nth)
             with numba.parallel_chunksize(1):
-                return float(apply_lattice(  # type: ignore[call-arg]
+                return float(kern(  # type: ignore[call-arg]
                     lt.tx, lt.ty, lt.nxl, lt.stride, lt.kts, self.lattice.weights.ravel(),
                     lt.bptr, lt.bsite, lt.bpp, lt.bcol, lt.bw, lt.yptr, lt.ych, lt.aptr, lt.ag, lt.al, lt.optr,
                     lt.og, lt.ol, lt.eptr, lt.el, ek, ea, eb, ev,
