@@ -999,7 +999,8 @@ class GalerkinOperator:
         #: (:func:`sssph.stencil.specialized_kernel`): by default for N >= 20 000,
         #: P <= 20 (each structure compiles once per installation, ≈ 20 s);
         #: ``SSSPH_SPECIALIZE=off`` / ``on`` overrides the default.
-        self.specialize = _default_specialize(self.n, self.P, self._entries[3].size)
+        self.specialize = (coupling.samples is None      # sample batches change values
+                           and _default_specialize(self.n, self.P, self._entries[3].size))
         self._lattice_fns: dict[bool, Any] = {}
         self._Cdense_cache: FloatArray | None = None
 

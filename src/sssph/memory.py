@@ -145,6 +145,10 @@ def estimate_memory(case: Case) -> MemoryEstimate:
         # the lattice kernel's tiles: κ and −d at every local site (about 1.45 sites per
         # particle with 32 x 32 tiles), site lists and the lattice plan
         parts["operator"] += n * (2 * K * f8 * 3 // 2) + n * 7 * f8
+    if not sampling and n >= 20_000 and 2 <= P <= 20:
+        # compiling the kernel with this coupling built in, on the first run of a
+        # coupling structure (measured: ≈ 0.2 GiB at 10^6 particles)
+        parts["kernel compilation (first run)"] = 256 * 2**20
     c = case.conductivity
     if M and c.kl_method == "numerical":
         q = min(n, c.kl_quadrature)
@@ -175,7 +179,8 @@ def estimate_memory(case: Case) -> MemoryEstimate:
             parts["exceedance sampling (transient)"] = chunk * (n_out * n * (2 * f8 + 1)
                                                                 + P * f8) + n_out * n * f8
         integrate = steady + parts["snapshots"] + parts["solver vectors"] \
-            + parts.get("mean block and multigrid", 0)
+            + parts.get("mean block and multigrid", 0) \
+            + parts.get("kernel compilation (first run)", 0)
         post = steady + parts["snapshots"] + parts["result dataset"] \
             + parts.get("exceedance sampling (transient)", 0)
     else:

@@ -634,7 +634,8 @@ def specialized_kernel(ek: NDArray[Any], ea: NDArray[Any], eb: NDArray[Any], ev:
     module into :func:`_kernel_dir` (named by a hash of the coupling, this module's and
     :mod:`sssph.galerkin`'s source and the numba version) and compiled with
     ``cache=True``, so each coupling structure compiles once per installation
-    (≈ 15 s). Returns None when the directory cannot be written.
+    (≈ 20 s). Returns None when the directory cannot be written. Only for Galerkin
+    couplings: the entries of a sample batch change from batch to batch.
     """
     import hashlib
     import importlib.util
@@ -652,11 +653,11 @@ def specialized_kernel(ek: NDArray[Any], ea: NDArray[Any], eb: NDArray[Any], ev:
     key = h.hexdigest()[:20]
     if key in _SPECIALIZED:
         return _SPECIALIZED[key]
-    src = _TEMPLATE.format(contractions=_contraction_source(ek, ea, eb, ev, K, P),
-                           kernel=inspect.getsource(apply_lattice.py_func))
     name = f"sssph_lattice_{key}"
     path = os.path.join(_kernel_dir(), name + ".py")
     try:
+        src = _TEMPLATE.format(contractions=_contraction_source(ek, ea, eb, ev, K, P),
+                               kernel=inspect.getsource(apply_lattice.py_func))
         os.makedirs(os.path.dirname(path), exist_ok=True)
         if not os.path.exists(path):
             tmp = f"{path}.{os.getpid()}.tmp"
@@ -670,7 +671,7 @@ def specialized_kernel(ek: NDArray[Any], ea: NDArray[Any], eb: NDArray[Any], ev:
         # numba's cache records the kernel's module by name and imports it on load
         sys.modules[name] = mod
         spec.loader.exec_module(mod)
-    except OSError:
+    except (OSError, TypeError):          # no writable directory, or no source to copy
         return None
     _SPECIALIZED[key] = mod.apply_lattice
     return mod.apply_lattice
