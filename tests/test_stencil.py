@@ -205,7 +205,10 @@ def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
     T = rng.standard_normal((op.n, op.P))
     ref = _variant(op, backend="scipy").rhs(T)
     generic = op.rhs(T).copy()
+    assert not op.needs_compile() and not op.warm_up()
     op.specialize = True
+    assert op.needs_compile()                        # nothing in this kernel directory yet
+    assert op.warm_up() and not op.needs_compile()
     _close(op.rhs(T), ref)
     np.testing.assert_allclose(op.rhs(T), generic, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
     files = sorted(p.name for p in tmp_path.glob("sssph_lattice_*.py"))
@@ -245,3 +248,20 @@ def test_specialized_kernel_falls_back_without_a_writable_directory(tmp_path, mo
     assert not _problem("paper-dirichlet", 150).operator.specialize
     monkeypatch.setenv("SSSPH_SPECIALIZE", "on")
     assert _problem("paper-dirichlet", 12).operator.specialize
+
+
+def test_a_run_says_when_it_compiles_a_kernel_first(monkeypatch, capsys):
+    """Before a long first compile, a run with progress output says so and compiles
+    before the steps are timed; without it, it says nothing."""
+    import sssph
+    from sssph.galerkin import GalerkinOperator as G
+
+    calls = []
+    monkeypatch.setattr(G, "needs_compile", lambda self: True)
+    monkeypatch.setattr(G, "warm_up", lambda self: calls.append(self.n) or True)
+    case = ["domain.resolution=12", "time.end=1.0", "time.output_interval=1.0"]
+    sssph.run("paper-dirichlet", case, progress="log")
+    err = capsys.readouterr().err
+    assert "compiling the operator kernel" in err and calls == [144]
+    sssph.run("paper-dirichlet", case, progress=False)
+    assert "compiling" not in capsys.readouterr().err and calls == [144, 144]

@@ -1078,6 +1078,26 @@ class GalerkinOperator:
         """True when :meth:`fused` runs the lattice stencil kernel."""
         return self.backend == "compiled" and self.P > 1 and self.lattice is not None
 
+    def warm_up(self) -> bool:
+        """Compile the kernel that :meth:`fused` will use, if that takes long (the
+        lattice kernel with this coupling compiled in, not yet in numba's cache): one
+        application to zeros. Returns True when it compiled (callers may say so first:
+        :meth:`needs_compile`)."""
+        if not self.needs_compile():
+            return False
+        z = np.zeros((self.n, self.P))
+        self.fused(z, np.empty_like(z))
+        return True
+
+    def needs_compile(self) -> bool:
+        """True when the first application will compile a generated kernel (≈ 20 s)."""
+        if not (self.uses_stencil and self.specialize) or True in self._lattice_fns:
+            return False
+        from .stencil import specialized_kernel_compiled
+
+        ek, ea, eb, ev = self._entries
+        return not specialized_kernel_compiled(ek, ea, eb, ev, self.kappa.shape[1], self.P)
+
     def _buffers(self) -> tuple[Any, ...]:
         """Per-thread work space of the tiled kernel (a few hundred KiB per thread)."""
         if self._scratch is None:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import math
+import sys
 import time as _time
 from dataclasses import dataclass
 from pathlib import Path
@@ -498,6 +499,11 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
     if checkpoint is not None and case.output.checkpoint_interval:
         every = max(1, int(round(case.output.checkpoint_interval / h)))
     from .runtime import catch_interrupts, progress_reporter
+    if op.needs_compile():
+        if progress is not False and progress is not None and not callable(progress):
+            print(f"{case.name}: compiling the operator kernel for this chaos order "
+                  f"(once per installation, about 20 s)", file=sys.stderr, flush=True)
+        op.warm_up()
     callback, close = progress_reporter(progress, n_total, case.name, step_time=h,
                                         end_time=case.time.end,
                                         initial=start.step if start else 0)

@@ -625,6 +625,40 @@ def _contract_o(kt, At, Tt, Ot, PS, K, nxl, ty, nvx, es, ek, ea, ev, P):  # prag
 """
 
 
+def _kernel_key(ek: NDArray[Any], ea: NDArray[Any], eb: NDArray[Any], ev: FloatArray, K: int,
+                P: int) -> str:
+    """Hash of a coupling structure, this module's and sssph.galerkin's source and the
+    numba version: the name of its generated kernel."""
+    import hashlib
+
+    from . import galerkin
+
+    h = hashlib.sha1()
+    for arr in (ek, ea, eb, ev):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    h.update(f"{K},{P},{numba.__version__}".encode())
+    for srcfile in (__file__, galerkin.__file__):
+        with open(srcfile, "rb") as f:
+            h.update(f.read())
+    return h.hexdigest()[:20]
+
+
+def specialized_kernel_compiled(ek: NDArray[Any], ea: NDArray[Any], eb: NDArray[Any],
+                                ev: FloatArray, K: int, P: int) -> bool:
+    """True when the generated kernel of this coupling is loaded or in numba's cache
+    (False: the first call of :func:`specialized_kernel`'s result compiles it)."""
+    import glob
+
+    key = _kernel_key(ek, ea, eb, ev, K, P)
+    if key in _SPECIALIZED:
+        return True
+    name = f"sssph_lattice_{key}"
+    cached = os.path.join(_kernel_dir(), "__pycache__", f"{name}.apply_lattice-*.nbi")
+    return bool(glob.glob(cached)) or bool(os.environ.get("NUMBA_CACHE_DIR") and glob.glob(
+        os.path.join(os.environ["NUMBA_CACHE_DIR"], "**", f"{name}.apply_lattice-*.nbi"),
+        recursive=True))
+
+
 def specialized_kernel(ek: NDArray[Any], ea: NDArray[Any], eb: NDArray[Any], ev: FloatArray,
                        K: int, P: int) -> Any:
     """:func:`apply_lattice` with the coupling entries compiled in, or None.
@@ -637,20 +671,10 @@ def specialized_kernel(ek: NDArray[Any], ea: NDArray[Any], eb: NDArray[Any], ev:
     (≈ 20 s). Returns None when the directory cannot be written. Only for Galerkin
     couplings: the entries of a sample batch change from batch to batch.
     """
-    import hashlib
     import importlib.util
     import inspect
 
-    from . import galerkin
-
-    h = hashlib.sha1()
-    for arr in (ek, ea, eb, ev):
-        h.update(np.ascontiguousarray(arr).tobytes())
-    h.update(f"{K},{P},{numba.__version__}".encode())
-    for srcfile in (__file__, galerkin.__file__):
-        with open(srcfile, "rb") as f:
-            h.update(f.read())
-    key = h.hexdigest()[:20]
+    key = _kernel_key(ek, ea, eb, ev, K, P)
     if key in _SPECIALIZED:
         return _SPECIALIZED[key]
     name = f"sssph_lattice_{key}"
