@@ -84,6 +84,20 @@ def repeat(fn: Callable[[], Any], n: int, warmup: int = 1) -> list[float]:
     return out
 
 
+def interleaved(fns: dict[Any, Callable[[], Any]], repeats: int) -> dict[Any, dict[str, float]]:
+    """Time several callables interleaved (one call each per round, after a warm-up
+    call each), so that a change of the machine's load hits all alike; stats per key."""
+    for f in fns.values():
+        f()
+    times: dict[Any, list[float]] = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t0)
+    return {k: stats(v) for k, v in times.items()}
+
+
 def stats(ts: Sequence[float]) -> dict[str, float]:
     a = np.asarray(ts, float)
     return {"median": float(np.median(a)), "min": float(a.min()), "max": float(a.max()),

@@ -114,20 +114,6 @@ def tiled_twin(op: GalerkinOperator) -> GalerkinOperator:
                             op.flux_source, form=op.form, backend="tiled")
 
 
-def interleaved(fns: dict, repeats: int) -> dict:  # type: ignore[type-arg]
-    """Time several callables interleaved (one call each per round, after a warm-up
-    call), so that a change of the machine's load hits all alike; stats per name."""
-    for f in fns.values():
-        f()
-    times: dict = {k: [] for k in fns}  # type: ignore[type-arg]
-    for _ in range(repeats):
-        for k, f in fns.items():
-            t0 = time.perf_counter()
-            f()
-            times[k].append(time.perf_counter() - t0)
-    return {k: C.stats(v) for k, v in times.items()}
-
-
 def compile_times() -> dict[str, float]:
     """Cold compile and warm cache load of the operator, in fresh interpreters."""
     code = ("import time, numpy as np\n"
@@ -194,7 +180,7 @@ def main() -> None:
                         op.apply(T, out)
                         op.specialize = True
                     fns["g"] = generic
-                st = interleaved(fns, a.repeats)
+                st = C.interleaved(fns, a.repeats)
                 comp, tl = st["c"], st["t"]
                 gen = st.get("g", comp)
                 old = C.stats(C.repeat(lambda: tp(T), max(3, a.repeats // 2)))
@@ -245,7 +231,7 @@ def main() -> None:
             tw = ordered_operator(316, name, tmpl, backend="tiled")
             for t in a.threads:
                 numba.set_num_threads(t)
-                st = interleaved({"c": lambda: op.apply(T, out),
+                st = C.interleaved({"c": lambda: op.apply(T, out),
                                   "t": lambda: tw.apply(T, out)}, max(3, a.repeats // 2))
                 orders.append({"order": name, "threads": t, "ms": 1e3 * st["c"]["median"],
                                "min_ms": 1e3 * st["c"]["min"],
@@ -270,7 +256,7 @@ def main() -> None:
                     op.lattice_tile = shp
                     op.apply(T, out)
                 fns[shp] = f
-            st = interleaved(fns, a.repeats)
+            st = C.interleaved(fns, a.repeats)
             for shp, v in st.items():
                 shapes.append({"P": op.P, "tile": f"{shp[0]}x{shp[1]}",
                                "ms": 1e3 * v["median"]})

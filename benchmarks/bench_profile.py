@@ -24,6 +24,7 @@ Writes benchmarks/out/bench_profile.json and prints tables.
 from __future__ import annotations
 
 import argparse
+from functools import partial
 
 import _common as C
 import numba
@@ -55,32 +56,30 @@ def main() -> None:
         nnz, n, W = op.pattern.nnz, op.n, op._width
         for t in a.threads:
             numba.set_num_threads(t)
-            masks = {"all": 63, **{k: 63 & ~v for k, v in PARTS.items()}}
-            times: dict[str, list[float]] = {k: [] for k in masks}
-            for _ in range(a.repeats):
-                for k, m in masks.items():
-                    op._phases = m
-                    times[k].append(C.repeat(lambda: op.apply(T, out), 1, warmup=0)[0])
+            def with_parts(mask: int) -> None:
+                op._phases = mask
+                op.apply(T, out)
+
+            def medians(masks: dict[str, int]) -> dict[str, float]:
+                st = C.interleaved({k: partial(with_parts, m) for k, m in masks.items()},
+                                   a.repeats)
+                return {k: v["median"] for k, v in st.items()}
+
+            times = medians({"all": 63, **{k: 63 & ~v for k, v in PARTS.items()}})
             # cumulative: the parts added one by one in the kernel's order
-            steps = {"copies": 16, "+ transposes": 24, "+ Y contraction": 25,
-                     "+ pair sums": 27, "+ O contraction": 31, "+ epilogue": 63}
-            ct: dict[str, list[float]] = {k: [] for k in steps}
-            for _ in range(a.repeats):
-                for k, m in steps.items():
-                    op._phases = m
-                    ct[k].append(C.repeat(lambda: op.apply(T, out), 1, warmup=0)[0])
+            ct = medians({"copies": 16, "+ transposes": 24, "+ Y contraction": 25,
+                          "+ pair sums": 27, "+ O contraction": 31, "+ epilogue": 63})
             prev, crow = 0.0, {"N": n, "threads": t}
-            for k in steps:
-                med = 1e3 * float(np.median(ct[k]))
-                crow[k] = med - prev
-                prev = med
+            for k, v in ct.items():
+                crow[k] = 1e3 * v - prev
+                prev = 1e3 * v
             crow["total_ms"] = prev
             cumulative.append(crow)
             op._phases = 63
-            full = float(np.median(times["all"]))
+            full = times["all"]
             row = {"res": res, "N": n, "P": op.P, "threads": t, "total_ms": 1e3 * full}
             for k in PARTS:
-                row[k] = 1e3 * (full - float(np.median(times[k])))
+                row[k] = 1e3 * (full - times[k])
             row["pair_ns"] = 1e9 * row["pair sums"] / 1e3 / nnz * t
             row["pair_GBs_from_buffer"] = 8 * W * nnz / (row["pair sums"] / 1e3) / 1e9
             rows.append(row)

@@ -455,6 +455,18 @@ def _gather4(p0, p1, w, cols, X, stride, c, nch, v0, v1, v2, v3):  # pragma: no 
 
 
 @numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
+def _copy_row(Tf, src, Z, so, P, Pp):  # pragma: no cover - compiled
+    """Z[so:so+Pp] = the row of T at Tf[src:], eight lanes at a time; the array's last
+    row (whose Pp lanes would run past its end) lane by lane, zeros after lane P."""
+    if src + Pp <= _U(Tf.size):
+        for c in range(_U(0), Pp, _U(_LANES)):
+            _vstore(Z, so + c, _vload(Tf, src + c))
+    else:
+        for a in range(_U(0), Pp):
+            Z[so + a] = Tf[src + a] if a < P else 0.0
+
+
+@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
 def _epilogue_row(i, ro, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf, Af, Xf, ldx, outf, ldo,
                   R):  # pragma: no cover - compiled
     """out_i = cx xs_i xp X_i + gs_i gp (O_i + cs S_i) for one row (O in Af[ro:]), eight
@@ -565,14 +577,7 @@ def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb,
         # (1) T rows into Z; κ (all local rows) and d (the tile's rows) as columns
         for l in range(_U(0), nloc if do_copy else _U(0)):
             g = b0 + l if l < nb else _U(halo[h0 + l - nb])
-            src = g * _U(ldt)
-            zrow = l * W
-            if src + Pp <= _U(Tf.size):
-                for c in range(_U(0), Pp, eight):
-                    _vstore(Zf, zrow + c, _vload(Tf, src + c))
-            else:
-                for a in range(_U(0), P):
-                    Zf[zrow + a] = Tf[src + a]
+            _copy_row(Tf, g * _U(ldt), Zf, l * W, P, Pp)
             if l >= nb:
                 for k in range(_U(0), K):
                     Kt[k * L8 + l] = kdt[k, g]

@@ -50,8 +50,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .conduction import ConductionPattern
-from .galerkin import (_FASTMATH, _LANES, _U, _epilogue_row, _transpose8, _vadd, _vfma,
-                       _vfmav, _vload, _vmul, _vscale, _vstore, _vzero)
+from .galerkin import (_FASTMATH, _LANES, _U, _copy_row, _epilogue_row, _transpose8, _vadd,
+                       _vfma, _vfmav, _vload, _vmul, _vscale, _vstore, _vzero)
 
 __all__ = ["LatticePlan", "LatticeTiles", "plan_lattice", "build_lattice_tiles",
            "apply_lattice", "HALO"]
@@ -433,13 +433,10 @@ def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, yp
     PS = _U(PS_)
     K = _U(kts.shape[1]) // _U(2)
     nsites = _U(_LOFF) + (nyl - _U(1)) * nxl + tx + H + H
-    n8 = _U(_LANES) * ((nsites + _U(_LANES - 1)) // _U(_LANES))
     n32 = _U(4 * _LANES) * ((nsites + _U(4 * _LANES - 1)) // _U(4 * _LANES))
     nvx = tx // _U(_LANES)
     eight = _U(_LANES)
-    ne = _U(ev.size)
     ntiles = aptr.size - 1
-    nT = _U(Tf.size)
     es = np.searchsorted(eb, np.arange(P_ + 1).astype(eb.dtype))   # entries of each β
     wa = wtab * a_half
     wb = wtab * b_half
@@ -458,14 +455,7 @@ def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, yp
         # sites, zeros at empty sites, then transposed into planes
         for q in range(_U(aptr[t]) if do_copy else _U(0), _U(aptr[t + _U(1)]) if do_copy
                        else _U(0)):
-            src = _U(ag[q]) * _U(ldt)
-            so = _U(al[q]) * Pp
-            if src + Pp <= nT:
-                for c in range(_U(0), Pp, eight):
-                    _vstore(Z, so + c, _vload(Tf, src + c))
-            else:
-                for a in range(_U(0), Pp):
-                    Z[so + a] = Tf[src + a] if a < P else 0.0
+            _copy_row(Tf, _U(ag[q]) * _U(ldt), Z, _U(al[q]) * Pp, P, Pp)
         for q in range(_U(eptr[t]) if do_copy else _U(0), _U(eptr[t + _U(1)]) if do_copy
                        else _U(0)):
             so = _U(el[q]) * Pp
