@@ -196,7 +196,7 @@ def test_stencil_equals_reference_for_random_couplings(M, P, form):
 def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
     """The lattice kernel with the coupling compiled in (generated module, cached in
     SSSPH_KERNEL_DIR) gives the generic kernel's result; a second request reuses it."""
-    import sssph.stencil as st
+    import sssph.kernel_cache as st
 
     monkeypatch.setenv("SSSPH_KERNEL_DIR", str(tmp_path))
     rng = np.random.default_rng(12)
@@ -229,7 +229,7 @@ def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
 
 
 def test_specialized_kernel_falls_back_without_a_writable_directory(tmp_path, monkeypatch):
-    import sssph.stencil as st
+    import sssph.kernel_cache as st
 
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")

@@ -1001,7 +1001,7 @@ class GalerkinOperator:
         self.lattice_tile = lattice_tile_shape(self._width // 2)
         self._lattice_scratch: tuple[FloatArray, ...] | None = None
         #: use the lattice kernel with this coupling compiled in
-        #: (:func:`sssph.stencil.specialized_kernel`): by default for N >= 20 000,
+        #: (:func:`sssph.kernel_cache.specialized_kernel`): by default for N >= 20 000,
         #: P <= 20 (each structure compiles once per installation, ≈ 20 s);
         #: ``SSSPH_SPECIALIZE=off`` / ``on`` overrides the default.
         self.specialize = (coupling.samples is None      # sample batches change values
@@ -1098,7 +1098,7 @@ class GalerkinOperator:
         """True when the first application will compile a generated kernel (≈ 20 s)."""
         if not (self.uses_stencil and self.specialize) or True in self._lattice_fns:
             return False
-        from .stencil import specialized_kernel_compiled
+        from .kernel_cache import specialized_kernel_compiled
 
         ek, ea, eb, ev = self._entries
         return not specialized_kernel_compiled(ek, ea, eb, ev, self.kappa.shape[1], self.P)
@@ -1200,7 +1200,8 @@ class GalerkinOperator:
         gpp = np.zeros(Pp)
         gpp[:self.P] = gp
         if self.uses_stencil:
-            from .stencil import apply_lattice, lattice_buffers, specialized_kernel
+            from .kernel_cache import specialized_kernel
+            from .stencil import apply_lattice, lattice_buffers
 
             kern = self._lattice_fns.get(self.specialize)
             if kern is None:
