@@ -1083,6 +1083,19 @@ class GalerkinOperator:
         """True when :meth:`fused` runs the lattice stencil kernel."""
         return self.backend == "compiled" and self.P > 1 and self.lattice is not None
 
+    def _lattice_kernel(self) -> Any:
+        """The lattice kernel for the current :attr:`specialize` (chosen once each)."""
+        from .kernel_cache import specialized_kernel
+        from .stencil import apply_lattice
+
+        kern = apply_lattice
+        if self.specialize:
+            ek, ea, eb, ev = self._entries
+            kern = specialized_kernel(ek, ea, eb, ev, self.kappa.shape[1],
+                                      self.P) or apply_lattice
+        self._lattice_fns[self.specialize] = kern
+        return kern
+
     def warm_up(self) -> bool:
         """Compile the kernel that :meth:`fused` will use, if that takes long (the
         lattice kernel with this coupling compiled in, not yet in numba's cache): one
@@ -1200,27 +1213,19 @@ class GalerkinOperator:
         gpp = np.zeros(Pp)
         gpp[:self.P] = gp
         if self.uses_stencil:
-            from .kernel_cache import specialized_kernel
-            from .stencil import apply_lattice, lattice_buffers
-
-            kern = self._lattice_fns.get(self.specialize)
-            if kern is None:
-                kern = apply_lattice
-                if self.specialize:
-                    kern = specialized_kernel(ek, ea, eb, ev, self.kappa.shape[1],
-                                              self.P) or apply_lattice
-                self._lattice_fns[self.specialize] = kern
-
+            kern = self._lattice_fns.get(self.specialize) or self._lattice_kernel()
             lt = self.lattice_tiles()
             if self._lattice_scratch is None or self._lattice_scratch[0].shape[1] \
                     < Pp * lt.stride:
+                from .stencil import lattice_buffers
+
                 nth = int(getattr(numba.config, "NUMBA_NUM_THREADS"))
                 self._lattice_scratch = lattice_buffers(lt, Pp, nth)
             with numba.parallel_chunksize(1):
                 return float(kern(  # type: ignore[call-arg]
                     lt.tx, lt.ty, lt.nxl, lt.stride, lt.kts, self.lattice.weights.ravel(),
-                    lt.bptr, lt.bsite, lt.bpp, lt.bcol, lt.bw, lt.yptr, lt.ych, lt.aptr, lt.ag, lt.al, lt.optr,
-                    lt.og, lt.ol, lt.eptr, lt.el, ek, ea, eb, ev,
+                    lt.bptr, lt.bsite, lt.bpp, lt.bcol, lt.bw, lt.yptr, lt.ych, lt.aptr,
+                    lt.ag, lt.al, lt.optr, lt.og, lt.ol, lt.eptr, lt.el, ek, ea, eb, ev,
                     self._half[0], self._half[1], self.P, Pp, T.reshape(-1), T.shape[1],
                     out.reshape(-1), out.shape[1], float(cx), X.reshape(-1), X.shape[1], xs,
                     xpp, gs, gpp, float(cs), self._srow, self._svf, *self._lattice_scratch,
