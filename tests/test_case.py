@@ -107,7 +107,8 @@ def test_override_through_a_value_is_an_error():
 
 
 @settings(max_examples=40, deadline=None)
-@given(res=st.integers(min_value=2, max_value=20000), ratio=st.floats(0.5, 4.0))
+@given(res=st.integers(min_value=2, max_value=20000),
+       ratio=st.floats(0.5, 4.0, exclude_min=True))
 def test_valid_resolutions_accepted_or_refused_cleanly(res, ratio):
     try:
         c = load_case("paper-dirichlet", [f"domain.resolution={res}",
@@ -150,6 +151,11 @@ def test_valid_resolutions_accepted_or_refused_cleanly(res, ratio):
      "1e6 times material.conductivity"),
     (["sph.artificial_diffusion=1e9"], "sph.artificial_diffusion", "1e+09"),
     (["domain.resolution=3"], "domain.resolution", "(3) is too coarse"),
+    (["domain.smoothing_ratio=0.5"], "domain.smoothing_ratio", "reaches no neighbour"),
+    (["domain.smoothing_ratio=0.6", "sph.laplacian_correction=false"],
+     "domain.smoothing_ratio", "conducts 0.35 times the right rate"),
+    (["time.startup_steps=1"], "time.startup_steps", "use 0 or 2"),
+    (["time.startup_steps=5"], "time.startup_steps", "must be even"),
 ])
 def test_physical_and_cross_checks(overrides, key, needle):
     with pytest.raises(CaseError) as info:

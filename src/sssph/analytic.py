@@ -16,6 +16,22 @@ edges, T(t=0) = T_cold. With ξ = x + Lx/2, η = y + Ly/2, u = T - T_cold and
 
 with k_n = nπ/Ly and μ_m = mπ/Lx (the second sum removes the steady part at t = 0).
 
+:func:`heated_slab` is the 1-D solution of a slab heated through one face: heat flux q
+into the slab at ξ = 0 (−k ∂u/∂ξ = q), the far face ξ = L held at the initial
+temperature (``far = "dirichlet"``) or insulated (``far = "insulated"``), u(ξ, 0) = 0:
+
+.. math::
+
+    u_D = \frac{q}{k}\Big[(L - \xi) - \sum_{n \ge 0} \frac{2}{L\mu_n^2}
+          \cos(\mu_n \xi)\, e^{-a\mu_n^2 t}\Big],\quad \mu_n = (n + \tfrac12)\pi/L,
+
+    u_N = \frac{q}{k}\Big[\frac{a t}{L} + \frac{(L-\xi)^2}{2L} - \frac{L}{6}
+          - \sum_{n \ge 1} \frac{2L}{n^2\pi^2} \cos\frac{n\pi\xi}{L}\,
+          e^{-a n^2\pi^2 t / L^2}\Big].
+
+Sums of such slabs along x and y solve plates heated through two edges whose other
+edges are insulated, corners included.
+
 Examples
 --------
 >>> import numpy as np
@@ -29,7 +45,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["hot_edge_plate"]
+__all__ = ["hot_edge_plate", "heated_slab"]
 
 
 def hot_edge_plate(positions: NDArray[np.float64], t: float, size: tuple[float, float],
@@ -74,3 +90,53 @@ def hot_edge_plate(positions: NDArray[np.float64], t: float, size: tuple[float, 
         sy = np.sin(np.outer(eta, kt))       # (N, n)
         u -= np.einsum("im,mn,in->i", sx, coef, sy)
     return t_cold + u
+
+
+def heated_slab(xi: NDArray[np.float64], t: float, length: float, conductivity: float,
+                diffusivity: float, heat_flux: float, far: str = "dirichlet",
+                n_max: int = 2000) -> NDArray[np.float64]:
+    """Temperature rise u(ξ, t) [K] of a slab heated through the face ξ = 0.
+
+    See the module docstring for the series.
+
+    Parameters
+    ----------
+    xi : array [m]
+        Distance from the heated face, in [0, L].
+    t : float
+        Time [s] (> 0; ``np.inf`` gives the steady state of the Dirichlet case).
+    length : float
+        L [m].
+    conductivity : float
+        k [W/(m K)].
+    diffusivity : float
+        a = k / (ρ c) [m^2/s].
+    heat_flux : float
+        q [W/m^2] into the slab.
+    far : {"dirichlet", "insulated"}
+        The face ξ = L: held at u = 0, or insulated.
+    n_max : int
+        Number of series terms.
+
+    Examples
+    --------
+    >>> u = heated_slab(np.array([0.0, 0.1]), np.inf, 0.1, 50.0, 1.3e-5, 1e5)
+    >>> [round(float(v), 9) for v in u]      # steady: q L / k at the heated face
+    [200.0, 0.0]
+    """
+    x = np.asarray(xi, dtype=np.float64)
+    L, g = float(length), float(heat_flux) / float(conductivity)
+    if far == "dirichlet":
+        steady = g * (L - x)
+        if not np.isfinite(t):
+            return steady
+        mu = (np.arange(n_max) + 0.5) * np.pi / L
+        coef = 2.0 / (L * mu**2) * np.exp(-diffusivity * mu**2 * t)
+        return steady - g * (np.cos(np.outer(x, mu)) @ coef)
+    if far == "insulated":
+        n = np.arange(1, n_max + 1, dtype=np.float64)
+        mu = n * np.pi / L
+        coef = 2.0 * L / (n * np.pi) ** 2 * np.exp(-diffusivity * mu**2 * t)
+        return g * (diffusivity * t / L + (L - x) ** 2 / (2 * L) - L / 6
+                    - np.cos(np.outer(x, mu)) @ coef)
+    raise ValueError(f"unknown far face {far!r}; allowed: dirichlet, insulated")

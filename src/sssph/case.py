@@ -120,7 +120,11 @@ class DomainSpec:
         rule="ny must be at least 2, and the kernel support 2h at most half the shorter "
         "side"))
     smoothing_ratio: float = field(default=1.3, metadata=_meta(
-        "-", "smoothing length in particle spacings, h / dx", Bounds(0.5, 4.0)))
+        "-", "smoothing length in particle spacings, h / dx", Bounds(0.5, 4.0, lo_open=True),
+        rule="> 0.5 so that the kernel support 2h reaches the nearest neighbours "
+             "(r < 2h is strict); with `sph.laplacian_correction = false` also where the "
+             "uncorrected lattice Laplacian conducts within 5 % of the right rate "
+             "(h/dx ≳ 0.88 for the cubic spline)"))
     kernel: str = field(default="cubic_spline", metadata=_meta(
         "-", "smoothing kernel (`cubic_spline`: the paper's eq. 4)", Registry("kernel")))
 
@@ -261,8 +265,10 @@ class TimeSpec:
         "-", "relative residual at which the implicit solves stop",
         Bounds(0.0, 1e-2, lo_open=True)))
     startup_steps: int = field(default=4, metadata=_meta(
-        "-", "implicit-Euler half steps that start Crank–Nicolson (Rannacher start-up)",
-        Bounds(0, 100)))
+        "-", "implicit-Euler half steps that start Crank–Nicolson (Rannacher start-up): "
+        "the first startup_steps / 2 steps are each taken as two implicit-Euler half steps",
+        Bounds(0, 100), rule="even (half steps come in pairs, one pair per step); at most "
+        "twice the steps of the first output interval are used"))
 
 
 @dataclass(frozen=True)
@@ -426,6 +432,9 @@ MAX_OUTPUTS = 10**6
 MAX_TEMPERATURE = 1e12
 #: At most this many time steps (a given ``time.dt``, or the explicit stability bound).
 MAX_STEPS = 10**9
+#: Largest relative error of the uncorrected lattice Laplacian's conduction rate that
+#: ``sph.laplacian_correction = false`` accepts (:func:`sssph.conduction.lattice_conduction_rates`).
+UNCORRECTED_RATE_TOLERANCE = 0.05
 
 
 def _fail(key: str, msg: str) -> CaseError:
@@ -614,6 +623,9 @@ def _domain(raw: Any) -> DomainSpec:
     assert res is not None
     ratio = _num(raw, "smoothing_ratio", p, d.smoothing_ratio, lo=0.5, hi=4.0)
     assert ratio is not None
+    if ratio <= 0.5:
+        raise _fail("domain.smoothing_ratio", f"must be > 0.5, got {ratio:g}: the kernel "
+                    f"support 2h = {2 * ratio:g} dx reaches no neighbour (r < 2h)")
     dx = size[0] / res
     rows = size[1] / dx if dx > 0 else math.inf
     if not rows < MAX_ROWS + 0.5:
@@ -741,6 +753,10 @@ def _time(raw: Any) -> TimeSpec:
     courant = _num(raw, "courant", p, d.courant, positive=True, hi=1.0)
     tol = _num(raw, "tolerance", p, d.tolerance, positive=True, hi=1e-2)
     startup = _int(raw, "startup_steps", p, d.startup_steps, lo=0, hi=100)
+    if startup is not None and startup % 2:
+        raise _fail("time.startup_steps", f"must be even, got {startup}: the start-up takes "
+                    f"each of the first steps as two implicit-Euler half steps; use "
+                    f"{startup - 1} or {startup + 1}")
     return TimeSpec(end, interval, integ, dt, courant, tol, startup)  # type: ignore[arg-type]
 
 
@@ -878,6 +894,19 @@ def _cross_checks(case: Case) -> None:
                     f"{mat.conductivity:g} / ({rho_c:g} × {h:g}^2) is not a finite positive "
                     f"number; check the units of [material] (SI) and domain.size (m)")
     sph = case.sph
+    if not sph.laplacian_correction:
+        from .conduction import lattice_conduction_rates
+        from .kernels import get_kernel
+
+        rates = lattice_conduction_rates(get_kernel(d.kernel), h, (lx / d.resolution, ly / ny))
+        worst = max((float(r) for r in rates), key=lambda r: abs(r - 1.0))
+        if abs(worst - 1.0) > UNCORRECTED_RATE_TOLERANCE:
+            raise _fail("domain.smoothing_ratio", f"({d.smoothing_ratio:g}) with "
+                        f"sph.laplacian_correction = false: the uncorrected SPH Laplacian "
+                        f"conducts {worst:.3g} times the right rate on this lattice (more "
+                        f"than {UNCORRECTED_RATE_TOLERANCE:.0%} off); raise "
+                        f"domain.smoothing_ratio (1.3 is the default) or set "
+                        f"sph.laplacian_correction = true")
     if sph.artificial_diffusion > 0:
         # rho c alpha v_sig (sssph.simulation._diffusion), and its equivalent conductivity
         # in the explicit step bound, about h times that (at least h/2 of it)

@@ -21,8 +21,12 @@ ghost g is stored as a pair with g's source particle, with the ghost's sign and 
 
 .. math::
 
-    (L T)_i = \sum_{p \in \mathrm{row}\ i} w_p\, k_p\, (s_p T_{j_p} + a_p - T_i),
-    \qquad w_p = 2 V_j |\tilde F_{ij}|.
+    (L T)_i = \sum_{p \in \mathrm{row}\ i} w_p\, k_p\, (s_p T_{j_p} + a_p - T_i)
+              + \sum_{p \in \mathrm{row}\ i} w_p f_p,
+    \qquad w_p = 2 V_j |\tilde F_{ij}|,
+
+where the flux levers :math:`f_p = 2 d q` of ghosts beyond a wall with heat flux q
+carry the prescribed flux (:func:`neumann_source`).
 """
 
 from __future__ import annotations
@@ -33,7 +37,6 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from .case import SIDES, BoundarySet
 from .kernels import Kernel, cubic_spline
 from .neighbors import NeighborList, find_neighbors
 from .particles import GhostLayer, Particles
@@ -41,7 +44,9 @@ from .particles import GhostLayer, Particles
 __all__ = [
     "ConductionPattern",
     "pair_geometry",
-    "correction_factors",
+    "correction_tensors",
+    "lattice_conduction_rates",
+    "corrected_factors",
     "build_pattern",
     "neumann_source",
     "laplacian_matrix",
@@ -68,6 +73,10 @@ class ConductionPattern:
         a_p [°C] (0 for real pairs).
     diffusion_weight : (nnz,) float64
         Pair weights V_j |W'(r_ij)| [1/m^3] of the artificial-diffusion term (eq. 18).
+    flux : (nnz,) float64
+        Flux lever f_p = k_p (T_g - a_p - s_p T_j) = 2 d q [W/m] of a pair with a ghost
+        beyond a wall with heat flux q (0 elsewhere); the source of row i is
+        sum_p w_p f_p (:func:`neumann_source`).
     """
 
     indptr: NDArray[np.int64]
@@ -76,6 +85,11 @@ class ConductionPattern:
     sign: FloatArray
     offset: FloatArray
     diffusion_weight: FloatArray
+    flux: FloatArray = None  # type: ignore[assignment]  # None: no flux walls
+
+    def __post_init__(self) -> None:
+        if self.flux is None:
+            object.__setattr__(self, "flux", np.zeros(self.col.shape[0]))
 
     @property
     def n(self) -> int:
@@ -113,17 +127,113 @@ def pair_geometry(nbrs: NeighborList, kernel: Kernel, h: float, dim: int,
     return kernel.dwdr(r, h, dim) * r / (r**2 + (eta_ratio * h) ** 2)
 
 
-def correction_factors(nbrs: NeighborList, F: FloatArray, volumes_all: FloatArray,
-                       dim: int) -> FloatArray:
-    r"""Per-particle Laplacian correction :math:`c_i = -d / \sum_j V_j F_{ij} r_{ij}^2`.
+def lattice_conduction_rates(kernel: Kernel, h: float, spacing: tuple[float, ...],
+                             eta_ratio: float = 0.1) -> FloatArray:
+    r"""Conduction rate of the *uncorrected* SPH Laplacian on a complete lattice, per axis.
 
-    On a complete lattice the corrected operator is exact for quadratic fields.
+    .. math:: \rho_a = -\sum_j V_j F_{0j}\, x_{0j,a}^2 ,\qquad a = 1..d,
+
+    the factor by which :math:`2\sum_j V_j F_{0j}(T_0 - T_j)` misses
+    :math:`\partial_a^2 T` (1 for an exact operator). The Laplacian correction makes it
+    exactly 1; without it the error does not shrink with refinement (a fixed relative
+    bias: 1.6e-4 at h/dx = 1.3, but 0.35 at h/dx = 0.6, where only the four nearest
+    neighbours lie inside the support).
+
+    Returns
+    -------
+    (d,) float64, dimensionless.
+
+    Examples
+    --------
+    >>> from sssph.kernels import cubic_spline
+    >>> r = lattice_conduction_rates(cubic_spline, 1.3, (1.0, 1.0))
+    >>> bool(abs(r[0] - 1.0) < 1e-3 and r[0] == r[1])
+    True
     """
-    s = np.bincount(nbrs.rows(), weights=volumes_all[nbrs.indices] * F * nbrs.r**2,
-                    minlength=nbrs.n)
+    sp_ = np.asarray(spacing, dtype=np.float64)
+    dim = sp_.size
+    reach = np.ceil(kernel.support * h / sp_).astype(int)
+    axes = [np.arange(-n, n + 1) * d for n, d in zip(reach, sp_)]
+    x = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, dim)
+    r = np.sqrt(np.sum(x * x, axis=1))
+    keep = (r > 0) & (r < kernel.support * h)
+    x, r = x[keep], r[keep]
+    F = kernel.dwdr(r, h, dim) * r / (r**2 + (eta_ratio * h) ** 2)
+    return -np.prod(sp_) * (F[:, None] * x * x).sum(axis=0)
+
+
+def _pairs_of_axes(dim: int) -> list[tuple[int, int]]:
+    """The d(d+1)/2 index pairs (a, b), a <= b, of a symmetric d x d tensor."""
+    return [(a, b) for a in range(dim) for b in range(a, dim)]
+
+
+def correction_tensors(nbrs: NeighborList, F: FloatArray, volumes_all: FloatArray,
+                       dim: int) -> FloatArray:
+    r"""Per-particle Laplacian correction tensors :math:`C_i` (symmetric d x d).
+
+    :math:`C_i` solves the d(d+1)/2 moment conditions
+
+    .. math:: \sum_j V_j F_{ij}\, \frac{x_{ij}^T C_i\, x_{ij}}{r_{ij}^2}\,
+              x_{ij} x_{ij}^T = -I ,
+
+    so that with the corrected factors :math:`\tilde F_{ij} = F_{ij}\,
+    x_{ij}^T \bar C_{ij} x_{ij} / r_{ij}^2` (:func:`corrected_factors`) the operator
+    :math:`2\sum_j V_j \tilde F_{ij}(T_i - T_j)` is exact for every quadratic
+    (:math:`L(x^2) = L(y^2) = 2`, :math:`L(xy) = 0`) on a complete lattice, also when
+    dx != dy. On a lattice with the symmetry of the square the solution is
+    :math:`C_i = c_i I` with the scalar correction
+    :math:`c_i = -d / \sum_j V_j F_{ij} r_{ij}^2`. The minimum-norm solution is taken (with
+    only the axis neighbours inside the support, h/dx < 1/√2, the off-diagonal entry is
+    free and set to 0). Where it does not satisfy the conditions or is not positive
+    definite (a one-sided neighbourhood, such as a corner of a particle set without
+    ghosts; the corrected weights would change sign), the row keeps the scalar correction :math:`c_i I`, which is exact for :math:`x^2 + y^2`; a
+    row without neighbours gets :math:`C_i = I`.
+
+    Returns
+    -------
+    (N, d, d) float64, dimensionless (V F r^2 is).
+    """
+    idx = _pairs_of_axes(dim)
+    n, k = nbrs.n, len(idx)
+    rows = nbrs.rows()
+    x = nbrs.xij
+    g = volumes_all[nbrs.indices] * F / nbrs.r**2
+    # A[i, (a,b), (c,d)] = sum_j g x_a x_b x_c x_d (times 2 for c != d: C is symmetric)
+    A = np.empty((n, k, k))
+    for u, (a, b) in enumerate(idx):
+        for v, (c, d) in enumerate(idx):
+            m = np.bincount(rows, weights=g * x[:, a] * x[:, b] * x[:, c] * x[:, d],
+                            minlength=n)
+            A[:, u, v] = m * (1.0 if c == d else 2.0)
+    rhs = np.array([-1.0 if a == b else 0.0 for a, b in idx])
     empty = np.diff(nbrs.indptr) == 0
-    s[empty] = -float(dim)
-    return -float(dim) / s
+    # the scalar correction c_i = -d / sum_j V_j F_ij r_ij^2 (1 for an empty row)
+    s2 = np.bincount(rows, weights=g * nbrs.r**4, minlength=n)
+    scalar = np.where(s2 < 0.0, -float(dim) / np.where(s2 < 0.0, s2, -1.0), 1.0)
+    C = scalar[:, None, None] * np.eye(dim)[None, :, :]
+    # minimum-norm solution (an axis-only neighbourhood leaves C_xy free: it is set to 0),
+    # kept where it satisfies the conditions and is positive definite
+    sol = (np.linalg.pinv(A, rcond=1e-10) @ rhs[:, None])[..., 0]
+    resid = np.abs((A @ sol[..., None])[..., 0] - rhs).max(axis=1)
+    T = np.empty((n, dim, dim))
+    for u, (a, b) in enumerate(idx):
+        T[:, a, b] = T[:, b, a] = sol[:, u]
+    good = (resid < 1e-9) & (np.linalg.eigvalsh(T)[:, 0] > 0) & ~empty
+    C[good] = T[good]
+    return C
+
+
+def corrected_factors(nbrs: NeighborList, F: FloatArray, C: FloatArray,
+                      col: NDArray[np.int64]) -> FloatArray:
+    r"""Corrected pair factors :math:`\tilde F_{ij} = F_{ij}\, x_{ij}^T \tfrac12(C_i +
+    C_{j}) x_{ij} / r_{ij}^2` (symmetric in i and j, hence conservative).
+
+    ``col`` gives the particle whose tensor stands for column j (a ghost's source).
+    """
+    rows = nbrs.rows()
+    x = nbrs.xij
+    Cbar = 0.5 * (C[rows] + C[col])
+    return F * np.einsum("pa,pab,pb->p", x, Cbar, x) / nbrs.r**2
 
 
 def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cubic_spline,
@@ -154,16 +264,18 @@ def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cub
     col = j.copy()
     col[is_ghost] = ghosts.source[gidx]
     if correction:
-        c = correction_factors(nbrs, F, vol_all, dim)
-        F = F * 0.5 * (c[nbrs.rows()] + c[col])
+        F = corrected_factors(nbrs, F, correction_tensors(nbrs, F, vol_all, dim), col)
     vj = vol_all[j]
     weight = 2.0 * vj * np.abs(F)
     sign = np.ones(j.size)
     sign[is_ghost] = ghosts.sign[gidx]
     offset = np.zeros(j.size)
     offset[is_ghost] = ghosts.offset[gidx]
+    flux = np.zeros(j.size)
+    flux[is_ghost] = ghosts.flux[gidx]
     dweight = vj * np.abs(kernel.dwdr(nbrs.r, h, dim))
-    return ConductionPattern(nbrs.indptr, col.astype(np.int64), weight, sign, offset, dweight)
+    return ConductionPattern(nbrs.indptr, col.astype(np.int64), weight, sign, offset, dweight,
+                             flux)
 
 
 def laplacian_matrix(pattern: ConductionPattern, pair_k: FloatArray,
@@ -195,31 +307,38 @@ def laplacian_matrix(pattern: ConductionPattern, pair_k: FloatArray,
     return L, b
 
 
-def neumann_source(particles: Particles, size: tuple[float, float],
-                   boundary: BoundarySet) -> FloatArray:
-    r"""Volumetric heat source [W/m^3] that carries the prescribed edge fluxes.
+def neumann_source(pattern: ConductionPattern) -> FloatArray:
+    r"""Volumetric heat source [W/m^3] that carries the prescribed wall heat fluxes.
 
-    A flux q into the plate through an edge of length l equals, for the even
-    (insulating) mirror, a line source of strength 2q on the wall; it is spread over
-    the particles with the 1-D cubic spline of their distance d_i to the wall,
+    A ghost g beyond a wall with heat flux q into the plate continues the temperature
+    linearly, :math:`T_g = T_{src} + 2 d q / k` (:mod:`sssph.particles`), so its pair
+    term :math:`w_p k_p (T_g - T_i)` splits into the even-mirror part
+    :math:`w_p k_p (T_{src} - T_i)` and the flux part :math:`w_p f_p`, with the lever
+    :math:`f_p = 2 d q` taken independent of k (the flux, not the temperature jump, is
+    prescribed):
 
-    .. math:: s_i = q\, l\, \frac{W_1(d_i, h)}{\sum_j V_j W_1(d_j, h)},
+    .. math:: s_i = \sum_{p \in \mathrm{row}\ i} w_p f_p .
 
-    so the power entering is exactly :math:`\sum_i V_i s_i = q l` (per unit depth),
-    and the smoothing is symmetric about the wall (second-order consistent).
+    Properties on a complete lattice with the Laplacian correction (tested):
+
+    - a linear profile with :math:`-k\,\partial T/\partial n = -q` is an exact discrete
+      steady state (the ghost values are its exact continuation and the corrected
+      operator is exact for linear and quadratic fields), so the wall rows are second
+      order like the interior;
+    - the power entering, :math:`\sum_i V_i s_i`, is exactly :math:`q\, l` (per unit
+      depth) for a flux edge of length l whose ends meet insulated or flux edges: every
+      lattice row sees the same complete set of ghosts beyond the edge, and the sum is
+      the discrete flux of the field 2d across it, the second moment
+      :math:`\sum_j V_j |\tilde F_{ij}| x_{ij}^2 = 1` of the corrected weights;
+    - where a flux edge meets a Dirichlet edge, the corner ghosts carry the image sink
+      (:mod:`sssph.particles`): the heat that enters next to the corner and leaves at
+      once through the cold edge is not counted in :math:`s`, which then sums to
+      :math:`q l - 0.49\, q\, \Delta x` per such corner (h/dx = 1.3; first order in
+      :math:`\Delta x`). The continuous problem is singular there
+      (:math:`T - T_w \sim r \ln r`), and the image keeps the corner error 4x smaller than
+      the flux counted in full;
+    - the flux does not depend on the conductivity, so in a stochastic run it enters
+      the mean only.
     """
-    pos, h = particles.positions, particles.h
-    half = np.array([size[0] / 2.0, size[1] / 2.0])
-    axes = {"left": (0, -1.0), "right": (0, 1.0), "bottom": (1, -1.0), "top": (1, 1.0)}
-    out = np.zeros(particles.n)
-    for side in SIDES:
-        b = boundary.side(side)
-        if b.type != "neumann" or not b.heat_flux:
-            continue
-        axis, direction = axes[side]
-        d = half[axis] - direction * pos[:, axis]
-        u = cubic_spline.w(d, h, dim=1)
-        total = float(np.sum(particles.volumes * u))
-        length = 2.0 * half[1 - axis]
-        out += b.heat_flux * length * u / total
-    return out
+    return np.bincount(pattern.rows(), weights=pattern.weight * pattern.flux,
+                       minlength=pattern.n).astype(np.float64)

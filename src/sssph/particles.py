@@ -10,12 +10,24 @@ T_g = a_g + s_g T_src, which is how boundary conditions enter:
 
 - Dirichlet wall at T_w: the odd mirror :math:`T_g = 2T_w - T_{src}` (s = -1,
   a = 2 T_w), so that the wall value, half way between the two, is T_w to second order;
-- Neumann wall: the even mirror :math:`T_g = T_{src}` (s = +1, a = 0), which is
-  insulating; the prescribed flux then enters as a source
-  (:func:`sssph.conduction.neumann_source`).
+- Neumann wall with a heat flux q into the plate: the linear continuation
+  :math:`T_g = T_{src} + 2 d\, q / k` (d the source's distance to the wall, so
+  :math:`-k\,\partial T/\partial n = -q` at the wall to second order and a linear
+  profile is continued exactly). It is stored as an even mirror (s = +1, a = 0) plus a
+  *flux lever* :math:`f_g = k (T_g - T_{src}) = 2 d q` [W/m] that does not depend on k:
+  in a pair term :math:`k_p (T_g - T_i)` the part :math:`k_p (T_g - T_{src})` is taken
+  as :math:`f_g`, which makes the flux a deterministic source
+  (:func:`sssph.conduction.neumann_source`) of exactly the prescribed power.
 
-Corner ghosts (beyond two edges) are point reflections; their map is the average of
-the two orders of composing the two edge maps, which is exact when both edges agree.
+Corner ghosts (beyond two edges) are point reflections. Their temperature map is the
+average of the two orders of composing the two edge maps, which is exact when both
+edges agree. Their flux lever is the sum of the two edges' levers, each seen through
+the other edge's mirror (the method of images): :math:`f_g = 2 (s_y q_x d_x + s_x q_y
+d_y)`, so a flux edge's lever is kept across an insulated or flux edge and reversed
+across a Dirichlet edge, whose odd mirror turns the flux into its image sink. This is
+the reflection that keeps the extended field a solution of the heat equation; it is
+the same in both orders of composition (the opposite sign at a Dirichlet corner would
+be the inconsistent one, measured 4x larger corner error).
 Ghosts also carry their source's conductivity (the random field is mirrored).
 
 Examples
@@ -90,6 +102,10 @@ class GhostLayer:
         s_g in T_g = a_g + s_g T_src (+1 even mirror, -1 odd mirror).
     offset : (G,) float64
         a_g [°C] (2 T_w for a Dirichlet wall, 0 for a Neumann wall).
+    flux : (G,) float64
+        Flux lever f_g = k (T_g - a_g - s_g T_src) = 2 d q [W/m] of a ghost beyond a
+        wall with heat flux q into the plate (d: the source's distance to that wall);
+        0 elsewhere.
     """
 
     positions: NDArray[np.float64]
@@ -97,20 +113,32 @@ class GhostLayer:
     source: NDArray[np.int64]
     sign: NDArray[np.float64]
     offset: NDArray[np.float64]
+    flux: NDArray[np.float64] = None  # type: ignore[assignment]  # None: no flux levers
+
+    def __post_init__(self) -> None:
+        if self.flux is None:
+            object.__setattr__(self, "flux", np.zeros(self.source.shape[0]))
 
     @property
     def n(self) -> int:
         """Number of ghosts G."""
         return int(self.positions.shape[0])
 
-    def values(self, t_interior: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Ghost temperatures a_g + s_g T_src for interior temperatures (N,) or (N, P)
-        (the offset applies to the mean, column 0, only)."""
+    def values(self, t_interior: NDArray[np.float64],
+               conductivity: float | None = None) -> NDArray[np.float64]:
+        """Ghost temperatures a_g + s_g T_src + f_g / k for interior temperatures (N,) or
+        (N, P) (the offsets apply to the mean, column 0, only); ``conductivity`` k is
+        needed when a ghost has a flux lever."""
         t = np.asarray(t_interior, dtype=np.float64)
+        offset = self.offset
+        if np.any(self.flux != 0.0):
+            if conductivity is None:
+                raise ValueError("ghosts beyond a flux wall need the conductivity k")
+            offset = offset + self.flux / float(conductivity)
         if t.ndim == 1:
-            return self.offset + self.sign * t[self.source]
+            return offset + self.sign * t[self.source]
         out = self.sign[:, None] * t[self.source]
-        out[:, 0] += self.offset
+        out[:, 0] += offset
         return out
 
 
@@ -208,13 +236,13 @@ def _ordering(positions: NDArray[np.float64], order: str) -> NDArray[np.intp]:
 _AXIS = {"left": (0, -1.0), "right": (0, 1.0), "bottom": (1, -1.0), "top": (1, 1.0)}
 
 
-def _edge_map(boundary: BoundarySet, side: str) -> tuple[float, float]:
-    """(sign, offset) of the affine ghost map across ``side``."""
+def _edge_map(boundary: BoundarySet, side: str) -> tuple[float, float, float]:
+    """(sign, offset, heat flux into the plate) of the affine ghost map across ``side``."""
     b = boundary.side(side)
     if b.type == "dirichlet":
         assert b.temperature is not None
-        return -1.0, 2.0 * b.temperature
-    return 1.0, 0.0
+        return -1.0, 2.0 * b.temperature, 0.0
+    return 1.0, 0.0, float(b.heat_flux or 0.0)
 
 
 def mirror_ghosts(particles: Particles, size: tuple[float, float],
@@ -234,7 +262,7 @@ def mirror_ghosts(particles: Particles, size: tuple[float, float],
     """
     pos = particles.positions
     half = np.array([size[0] / 2.0, size[1] / 2.0])
-    parts_pos, parts_src, parts_sign, parts_off = [], [], [], []
+    parts_pos, parts_src, parts_sign, parts_off, parts_flux = [], [], [], [], []
     maps = {s: _edge_map(boundary, s) for s in SIDES}
     tol = 1e-12 * max(size)
 
@@ -250,21 +278,25 @@ def mirror_ghosts(particles: Particles, size: tuple[float, float],
 
     for side in SIDES:
         idx = np.flatnonzero(dist(side) < depth - tol)
-        s, a = maps[side]
+        s, a, q = maps[side]
         parts_pos.append(reflect(pos[idx], side))
         parts_src.append(idx)
         parts_sign.append(np.full(idx.size, s))
         parts_off.append(np.full(idx.size, a))
+        parts_flux.append(2.0 * q * dist(side)[idx])
     for sx in ("left", "right"):
         for sy in ("bottom", "top"):
             idx = np.flatnonzero((dist(sx) < depth - tol) & (dist(sy) < depth - tol))
-            (s1, a1), (s2, a2) = maps[sx], maps[sy]
+            (s1, a1, q1), (s2, a2, q2) = maps[sx], maps[sy]
             # average of the two compositions map_x(map_y(T)) and map_y(map_x(T))
             off = 0.5 * ((a1 + s1 * a2) + (a2 + s2 * a1))
             parts_pos.append(reflect(reflect(pos[idx], sx), sy))
             parts_src.append(idx)
             parts_sign.append(np.full(idx.size, s1 * s2))
             parts_off.append(np.full(idx.size, off))
+            # each edge's lever seen through the other edge's mirror (method of images):
+            # across an insulated or flux edge it stays, across a Dirichlet edge it flips
+            parts_flux.append(2.0 * (s2 * q1 * dist(sx)[idx] + s1 * q2 * dist(sy)[idx]))
     src = np.concatenate(parts_src).astype(np.int64)
     return GhostLayer(
         positions=np.concatenate(parts_pos).reshape(-1, pos.shape[1]),
@@ -272,4 +304,5 @@ def mirror_ghosts(particles: Particles, size: tuple[float, float],
         source=src,
         sign=np.concatenate(parts_sign),
         offset=np.concatenate(parts_off),
+        flux=np.concatenate(parts_flux),
     )

@@ -136,7 +136,7 @@ def build_problem(case: Case | str, overrides: Sequence[str] = ()) -> Problem:
     ghosts = mirror_ghosts(particles, d.size, case.boundary,
                            depth=kernel.support * particles.h * (1 + 1e-9))
     pattern = build_pattern(particles, ghosts, kernel, correction=case.sph.laplacian_correction)
-    flux = neumann_source(particles, d.size, case.boundary)
+    flux = neumann_source(pattern)
     timings["neighbours"] = _time.perf_counter() - t0
 
     t0 = _time.perf_counter()
