@@ -19,7 +19,7 @@ def test_paper_parameters_follow_errata():
     assert c.domain.size == (0.1, 0.1)
     assert (c.material.conductivity, c.material.density, c.material.specific_heat) == \
         (50.0, 7850.0, 490.0)
-    assert c.conductivity.std == 5.0 and c.conductivity.kl_terms == 4 and c.chaos.order == 2
+    assert c.conductivity.std == 5.0 and c.conductivity.kl_terms == 5 and c.chaos.order == 2
     assert c.conductivity.correlation_length == (0.1, 0.1)
     assert c.boundary.left.temperature == 100.0 and c.boundary.top.temperature == 20.0
     assert (c.time.end, c.time.output_interval) == (60.0, 15.0)
@@ -256,7 +256,8 @@ def test_check_memory_refuses_naming_the_key_estimate_and_what_fits():
 @pytest.mark.parametrize("overrides,keys", [
     (["conductivity.kl_terms=60", "chaos.order=6", "domain.resolution=20"],
      {"chaos.order", "conductivity.kl_terms"}),
-    (["chaos.order=12", "conductivity.kl_terms=4", "domain.resolution=100"], {"chaos.order"}),
+    (["chaos.order=12", "conductivity.kl_terms=4", "conductivity.kl_cluster_tolerance=0",
+      "domain.resolution=100"], {"chaos.order"}),
     (["method.name=collocation", "method.level=12", "conductivity.kl_terms=12",
       "domain.resolution=20"], {"method.level", "conductivity.kl_terms"}),
     (["method.name=monte-carlo", "method.samples=100000000", "method.workers=1",
@@ -287,11 +288,11 @@ def test_memory_estimate_is_arithmetic_for_any_size():
 
     t0 = time.perf_counter()
     huge = [load_case("paper-dirichlet", ["domain.resolution=20000", "chaos.order=12",
-                                          "conductivity.kl_terms=500"]),
+                                          "conductivity.kl_terms=499"]),
             load_case("paper-dirichlet", ["method.name=collocation", "method.level=12",
-                                          "conductivity.kl_terms=500"]),
+                                          "conductivity.kl_terms=499"]),
             load_case("paper-dirichlet", ["method.name=collocation", "method.grid=smolyak",
-                                          "method.level=12", "conductivity.kl_terms=500"])]
+                                          "method.level=12", "conductivity.kl_terms=499"])]
     totals = [estimate_memory(c).total for c in huge]
     assert time.perf_counter() - t0 < 1.0
     assert all(t > 2**50 for t in totals)

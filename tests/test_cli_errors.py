@@ -199,7 +199,7 @@ def test_run_too_big_for_memory_is_refused_before_any_allocation(capsys, tmp_pat
     assert snapshot(kept) == before
     # a high chaos order with many KL terms is refused on the key that dominates
     rc, lines = run_main(capsys, "run", "--set", "domain.resolution=200", "--set",
-                         "chaos.order=8", "--set", "conductivity.kl_terms=30",
+                         "chaos.order=8", "--set", "conductivity.kl_terms=29",
                          "--out", str(tmp_path / "never"))
     line = assert_one_line_error(rc, lines, "needs an estimated")
     assert "'conductivity.kl_terms'" in line or "'chaos.order'" in line

@@ -83,7 +83,8 @@ def test_fused_epilogue_matches_its_formula_on_padded_rows():
     prob = build_problem(load_case("paper-dirichlet", ["domain.resolution=21"]))
     op = prob.operator
     n, P = op.n, op.P
-    for ld in (P, 16, 19):
+    lanes = -(-P // 8) * 8                                     # P rounded up to 8 lanes
+    for ld in (P, lanes, lanes + 3):
         T = np.zeros((n, ld))
         X = np.zeros((n, ld))
         T[:, :P] = rng.standard_normal((n, P))
@@ -95,18 +96,27 @@ def test_fused_epilogue_matches_its_formula_on_padded_rows():
         g = op.apply(np.ascontiguousarray(T[:, :P]))
         want = 0.3 * xs[:, None] * xp * X[:, :P] + gs[:, None] * gp * (g + 1.7 * op.source)
         np.testing.assert_allclose(out[:, :P], want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
-        pp = min(ld, 16)                                       # P rounded up to 8 lanes
+        pp = min(ld, lanes)
         assert np.all(out[:, P:pp] == 0.0) and np.all(out[:, pp:] == 7.0)
         np.testing.assert_allclose(dot, np.sum(X[:, :P] * want), rtol=1e-10)
 
 
 @pytest.mark.parametrize("order", [o for o in ORDERINGS if o != "morton"])
-def test_particle_order_changes_nothing(order):
+def test_particle_order_changes_nothing(order, kl_method):
     """The same plate with particles in Morton order and in another order (a random
     permutation included): identical operators up to round-off, and identical runs of
-    both integrators after mapping the particles back."""
-    pm, om = _operator(18, "morton")
-    po, oo = _operator(18, order)
+@pytest.mark.parametrize("kl_method", ["analytic", "numerical"])
+    both integrators after mapping the particles back.
+
+    With the numerical KL the Nyström matrix is permuted with the particles, and within
+    each tied pair of eigenvalues (M = 5 keeps the pairs 2-3 and 4-5 whole) the
+    eigenvectors are defined only up to a rotation, which the round-off of each order
+    picks. So there the test compares what does not depend on that choice: the
+    truncated covariance Σ_m terms_m(x_i) terms_m(x_j) at the particles, and the mean and
+    std of both runs (the total-degree chaos is invariant under rotations of ξ)."""
+    kl = [f"conductivity.kl_method={kl_method}"]
+    pm, om = _operator(18, "morton", overrides=kl)
+    po, oo = _operator(18, order, overrides=kl)
     assert om.uses_stencil and oo.uses_stencil        # the lattice kernel, in any order
     # map order-particles onto Morton particles by position
     km = np.lexsort(pm.positions.T)
@@ -114,20 +124,30 @@ def test_particle_order_changes_nothing(order):
     perm = np.empty(pm.n, np.int64)
     perm[km] = ko                                     # morton index -> other index
     np.testing.assert_allclose(po.positions[perm], pm.positions, atol=1e-15)
-    rng = np.random.default_rng(5)
-    T = rng.standard_normal((pm.n, om.P))
-    To = np.empty_like(T)
-    To[perm] = T
-    ref = om.rhs(T)
-    np.testing.assert_allclose(oo.rhs(To)[perm], ref, rtol=1e-11,
-                               atol=1e-11 * np.abs(ref).max())
+    cov_m = om.kappa[:, 1:] @ om.kappa[:, 1:].T
+    cov_o = oo.kappa[perm, 1:] @ oo.kappa[perm, 1:].T
+    np.testing.assert_allclose(cov_o, cov_m, rtol=0, atol=1e-12 * np.abs(cov_m).max())
+    if kl_method == "analytic":
+        rng = np.random.default_rng(5)
+        T = rng.standard_normal((pm.n, om.P))
+        To = np.empty_like(T)
+        To[perm] = T
+        ref = om.rhs(T)
+        np.testing.assert_allclose(oo.rhs(To)[perm], ref, rtol=1e-11,
+                                   atol=1e-11 * np.abs(ref).max())
     times = np.array([0.0, 2.0, 4.0])
     for name, dt in (("predictor-corrector", 0.01), ("crank-nicolson", 0.25)):
         T0 = np.zeros((pm.n, om.P))
         T0[:, 0] = 20.0
         a = get_integrator(name).integrate(om, T0, times, dt, tolerance=1e-12).snapshots
-        b = get_integrator(name).integrate(oo, T0, times, dt, tolerance=1e-12).snapshots
-        np.testing.assert_allclose(b[:, perm], a, rtol=0, atol=1e-9 * np.abs(a).max())
+        b = get_integrator(name).integrate(oo, T0, times, dt, tolerance=1e-12).snapshots[:, perm]
+        if kl_method == "analytic":
+            np.testing.assert_allclose(b, a, rtol=0, atol=1e-9 * np.abs(a).max())
+        std_a = np.sqrt(np.einsum("tip,p->ti", a[..., 1:] ** 2, om.norms[1:]))
+        std_b = np.sqrt(np.einsum("tip,p->ti", b[..., 1:] ** 2, oo.norms[1:]))
+        np.testing.assert_allclose(b[..., 0], a[..., 0], rtol=0,
+                                   atol=1e-9 * np.abs(a[..., 0]).max())
+        np.testing.assert_allclose(std_b, std_a, rtol=0, atol=1e-9 * std_a.max())
 
 
 @pytest.mark.parametrize("method", ["lu", "amg"])

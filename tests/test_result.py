@@ -61,7 +61,7 @@ def test_run_returns_the_dataset_that_is_written(tmp_path):
     for name in ("position", "coefficients", "mean", "std", "multi_index", "kl_eigenvalues",
                  "sobol_first", "sobol_total", "exceedance"):
         assert name in ds
-    assert ds.sizes["mode"] == 15 and ds.sizes["kl"] == 4
+    assert ds.sizes["mode"] == 21 and ds.sizes["kl"] == 5
     s1, st = ds["sobol_first"].isel(time=-1), ds["sobol_total"].isel(time=-1)
     assert float((s1 - st).max()) <= 1e-12 and float(s1.sum("kl").max()) <= 1 + 1e-12
     ex = ds["exceedance"]

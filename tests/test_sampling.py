@@ -23,8 +23,10 @@ from sssph.sampling import (
     smolyak_gauss_hermite,
 )
 
+# M = 2 keeps one half of the tied pair λ2 = λ3 of the square (refused by default); every
+# method here sees the same truncated field, so the cluster rule is turned off.
 SMALL = ["domain.resolution=12", "conductivity.kl_terms=2", "time.end=30", "chaos.order=2",
-         "time.dt=0.5"]
+         "time.dt=0.5", "conductivity.kl_cluster_tolerance=0"]
 
 
 def _gauss_moment(k):

@@ -240,8 +240,8 @@ def test_specialized_kernel_falls_back_without_a_writable_directory(tmp_path, mo
     op.specialize = True                              # falls back to the generic kernel
     T = np.random.default_rng(3).standard_normal((op.n, op.P))
     _close(op.apply(T), _variant(op, backend="scipy").apply(T))
-    big = _problem("paper-dirichlet", 150).operator
-    assert big.specialize                             # N >= 20 000, P = 15
+    big = _problem("paper-dirichlet", 150, "conductivity.kl_terms=3").operator
+    assert big.specialize                             # N >= 20 000, P = 10
     xi = np.random.default_rng(0).standard_normal((8, big.kappa.shape[1] - 1))
     assert not big.with_coupling(ModeCoupling.batch(xi)).specialize   # values change
     monkeypatch.setenv("SSSPH_SPECIALIZE", "off")

@@ -146,7 +146,9 @@ class ConductivitySpec:
 
     std [W/(m K)] (0 = deterministic), correlation_length (bx, by) [m], covariance name,
     nu (Matérn smoothness), kl_terms (M) or kl_energy (smallest M whose captured
-    variance fraction reaches it), kl_method, kl_quadrature (largest Nyström set).
+    variance fraction reaches it), kl_method, kl_quadrature (largest Nyström set),
+    kl_cluster_tolerance (relative eigenvalue gap below which two KL terms are tied: a
+    truncation never splits such a cluster).
     """
 
     std: float = field(default=0.0, metadata=_meta(
@@ -160,13 +162,17 @@ class ConductivitySpec:
         "`squared_exponential`, `matern`", Registry("covariance")))
     nu: float = field(default=1.5, metadata=_meta(
         "-", "Matérn smoothness ν (used by `matern` only)", (1.5, 2.5)))
-    kl_terms: int | None = field(default=4, metadata=_meta(
+    kl_terms: int | None = field(default=5, metadata=_meta(
         "-", "number M of Karhunen–Loève terms", Bounds(0, 500),
         rule="≥ 1 when `std` > 0 (0 only for a deterministic run); not together with "
-             "`kl_energy`; setting `kl_energy` with `--set` removes it"))
+             "`kl_energy`; setting `kl_energy` with `--set` removes it; must not split a "
+             "cluster of tied eigenvalues (`kl_cluster_tolerance`): on a square with "
+             "bx = by the admissible values are 1, 3, 5, 6, 8, 10, 12, …, checked before "
+             "the run"))
     kl_energy: float | None = field(default=None, metadata=_meta(
         "-", "instead of `kl_terms`: the smallest M whose captured variance fraction "
-        "reaches this value", Bounds(0.0, 1.0, lo_open=True),
+        "reaches this value, extended to the end of its cluster of tied eigenvalues "
+        "(the run says so)", Bounds(0.0, 1.0, lo_open=True),
         rule="not together with `kl_terms`; 1 only with `kl_method = \"numerical\"`",
         shown="– (`kl_terms` is used)"))
     kl_method: str = field(default="analytic", metadata=_meta(
@@ -177,6 +183,11 @@ class ConductivitySpec:
         "-", "largest quadrature set of the numerical KL: with more particles than this, "
         "the eigenproblem is solved on that many well-spread nodes and interpolated to "
         "every particle", Bounds(16, 20000)))
+    kl_cluster_tolerance: float = field(default=1e-8, metadata=_meta(
+        "-", "relative gap (λ_m − λ_{m+1}) / λ_m below which consecutive KL eigenvalues "
+        "are tied (one cluster, e.g. λ(i, j) = λ(j, i) on a square with bx = by); the "
+        "truncation never splits a cluster, since only the whole eigenspace is defined; "
+        "0 turns the rule off", Bounds(0.0, 0.1)))
     distribution: str = field(default="gaussian", metadata=_meta(
         "-", "marginal distribution of the field", DISTRIBUTIONS))
 
@@ -677,9 +688,11 @@ def _conductivity(raw: Any) -> ConductivitySpec:
         raise _fail("conductivity.kl_energy", "1 needs infinitely many analytic KL terms; "
                     "give kl_energy < 1, kl_terms, or kl_method = \"numerical\"")
     quad = _int(raw, "kl_quadrature", p, d.kl_quadrature, lo=16, hi=20000)
+    tol = _num(raw, "kl_cluster_tolerance", p, d.kl_cluster_tolerance, nonneg=True, hi=0.1)
+    assert tol is not None
     dist = _choice(raw, "distribution", p, d.distribution, DISTRIBUTIONS)
     return ConductivitySpec(std, corr, cov, nu, terms, energy, method, quad,  # type: ignore[arg-type]
-                            dist)
+                            tol, dist)
 
 
 def _chaos(raw: Any) -> ChaosSpec:
@@ -846,6 +859,29 @@ def case_from_dict(raw: Mapping[str, Any], name: str | None = None) -> Case:
     return case
 
 
+def _check_kl_clusters(c: ConductivitySpec, size: tuple[float, float]) -> None:
+    """Refuse an analytic ``kl_terms`` inside a cluster of tied eigenvalues.
+
+    The analytic eigenvalues are products of 1-D ones (two sets of roots, no
+    eigenfunctions), so this runs at validation, before any particle is built; the
+    numerical KL checks the same rule in :func:`sssph.randomfield.kl.numerical_kl`.
+    """
+    from .randomfield.kl import (
+        _LOOKAHEAD,
+        KLTruncationError,
+        analytic_product_eigenvalues,
+        check_cluster_split,
+    )
+
+    assert c.kl_terms is not None
+    bx, by = c.correlation_length
+    lam = analytic_product_eigenvalues(size, c.std, (bx, by), c.kl_terms + _LOOKAHEAD)
+    try:
+        check_cluster_split(lam, c.kl_terms, c.kl_cluster_tolerance)
+    except KLTruncationError as err:
+        raise _fail(err.key, str(err)) from None
+
+
 def _cross_checks(case: Case) -> None:
     """Checks that involve keys of several tables (each section is valid on its own)."""
     c = case.conductivity
@@ -877,6 +913,8 @@ def _cross_checks(case: Case) -> None:
             raise _fail("conductivity.std", f"({c.std:g}) is out of the range of the KL "
                         f"expansion: std^2 × Lx × Ly = {var_area:g} (between 1e-250 and "
                         f"1e250); use conductivity.std = 0 for a deterministic conductivity")
+        if c.kl_method == "analytic" and c.kl_terms is not None:
+            _check_kl_clusters(c, d.size)
     if case.method.name != "galerkin" and c.std <= 0:
         raise _fail("conductivity.std", f"method '{case.method.name}' needs a random "
                     f"conductivity (conductivity.std > 0), got {c.std:g}")

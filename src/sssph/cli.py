@@ -213,6 +213,10 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
               f"({case.time.integrator}), {result.timings.get('total', 0.0):.2f} s wall")
         print(f"  t = {t:g} s: mean T in [{float(mean.min()):.3f}, {float(mean.max()):.3f}] °C, "
               f"max std {float(std.max()):.4f} °C")
+        if ds.attrs.get("kl_truncation"):     # how M was chosen (clusters kept whole)
+            print(f"  KL: {ds.attrs['kl_truncation']} ({ds.attrs.get('kl_method', '?')}, "
+                  f"{100 * float(ds.attrs.get('kl_captured_fraction', float('nan'))):.1f} % "
+                  f"of the variance)")
         print(f"  wrote {len(paths)} file(s) to {out}{os.sep}")
         print(f"  peak memory {format_bytes(peak_rss())}")
     return 0

@@ -18,7 +18,7 @@ Examples
 >>> from sssph.case import load_case
 >>> est = estimate_memory(load_case("paper-dirichlet"))
 >>> est.n_particles, est.n_modes, 0.3 < est.total / 2**30 < 1.0
-(2500, 15, True)
+(2500, 21, True)
 """
 
 from __future__ import annotations

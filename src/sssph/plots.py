@@ -49,6 +49,7 @@ __all__ = [
     "particle_triangulation",
     "plot_field",
     "plot_frames",
+    "frame_modes",
     "plot_std_sobol",
     "plot_exceedance",
     "write_figures",
@@ -452,6 +453,66 @@ class _Column:
     style: _Style
 
 
+def _cluster_tolerance(ds: xr.Dataset) -> float:
+    """``conductivity.kl_cluster_tolerance`` of the run (its ``case`` attribute), else the
+    default."""
+    import tomllib
+
+    try:
+        return float(tomllib.loads(str(ds.attrs["case"]))["conductivity"]["kl_cluster_tolerance"])
+    except (KeyError, TypeError, ValueError, tomllib.TOMLDecodeError):
+        from .randomfield.kl import CLUSTER_TOLERANCE
+
+        return CLUSTER_TOLERANCE
+
+
+def frame_modes(ds: xr.Dataset, n_modes: int) -> list[tuple[int, int]]:
+    """The first-order chaos modes that :func:`plot_frames` shows.
+
+    The first ``n_modes`` of :func:`sssph.io.first_order_modes`, extended while the next
+    mode's KL variable has an eigenvalue tied to that of the last one shown
+    (``kl_eigenvalues``, relative gap below the run's ``conductivity.kl_cluster_tolerance``):
+    the modes of a cluster of tied eigenvalues span one eigenspace, and any one of them
+    alone is an arbitrary choice, so a cluster is shown whole or not at all. For the
+    paper's square (M = 5, clusters {1}, {2, 3}, {4, 5}) ``n_modes = 4`` shows all five.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results dataset.
+    n_modes : int
+        Number of first-order modes to show at least (fewer if there are fewer).
+
+    Returns
+    -------
+    list of (int, int)
+        ``(position, m)`` pairs as :func:`~sssph.io.first_order_modes` gives them.
+
+    Examples
+    --------
+    >>> ds = xr.Dataset({"multi_index": (("mode", "kl"), [[0, 0, 0], [1, 0, 0], [0, 1, 0],
+    ...                                                    [0, 0, 1]]),
+    ...                  "kl_eigenvalues": ("kl", [3.0, 1.0, 1.0])}, coords={"kl": [1, 2, 3]})
+    >>> frame_modes(ds, 1), frame_modes(ds, 2)
+    ([(1, 1)], [(1, 1), (2, 2), (3, 3)])
+    """
+    modes = first_order_modes(ds)
+    n = max(0, min(int(n_modes), len(modes)))
+    if n == 0 or n == len(modes) or "kl_eigenvalues" not in ds:
+        return modes[:n]
+    lam = np.asarray(ds["kl_eigenvalues"].values, dtype=np.float64)
+    names = (list(np.asarray(ds["kl"].values).tolist()) if "kl" in ds.coords
+             else list(range(1, lam.size + 1)))
+    tol = _cluster_tolerance(ds)
+    while n < len(modes):
+        last, nxt = names.index(modes[n - 1][1]), names.index(modes[n][1])
+        if nxt == last + 1 and lam[last] - lam[nxt] < tol * abs(lam[last]):
+            n += 1
+        else:
+            break
+    return modes[:n]
+
+
 def _frame_columns(ds: xr.Dataset, n_modes: int) -> list[_Column]:
     def getter(name: str, mode: int | None = None) -> Callable[[int], np.ndarray]:
         def get(index: int) -> np.ndarray:
@@ -469,7 +530,7 @@ def _frame_columns(ds: xr.Dataset, n_modes: int) -> list[_Column]:
         columns.append(_Column(f"std{_bracket(ds['std'].attrs.get('units'))}", getter("std"), _STYLES["std"]))
     if "coefficients" in ds and n_modes > 0:
         units = _bracket(ds["coefficients"].attrs.get("units"))
-        for position, kl in first_order_modes(ds)[:n_modes]:
+        for position, kl in frame_modes(ds, n_modes):
             columns.append(
                 _Column(f"mode ξ{kl}{units}", getter("coefficients", position), _STYLES["coefficients"])
             )
@@ -487,7 +548,9 @@ def plot_frames(
 
     The columns are the mean, the standard deviation and the first `n_modes`
     first-order chaos coefficients (the modes of degree 1, whose coefficient is the
-    linear response to ξ_m), as in the tables of frames of a stochastic SPH paper. Each
+    linear response to ξ_m), as in the tables of frames of a stochastic SPH paper,
+    extended so as not to cut a cluster of tied KL eigenvalues (:func:`frame_modes`:
+    the paper's cases, M = 5 with the pair λ_4 = λ_5, show all five modes). Each
     column has one colour bar, below it, shared by all its rows (common colour
     limits); the chaos modes use a diverging colormap centred at 0. A deterministic
     dataset gives the mean column only; fewer modes than `n_modes` give fewer
@@ -501,7 +564,8 @@ def plot_frames(
         Rows, each an index or a value [s] as for :func:`plot_field`; by default every
         output time except t = 0.
     n_modes : int
-        Largest number of chaos-mode columns.
+        Number of chaos-mode columns, extended to the end of a cluster of tied
+        eigenvalues.
     triangulation : matplotlib.tri.Triangulation, optional
         :func:`particle_triangulation` of `ds`, to reuse.
 

@@ -150,8 +150,8 @@ def build_problem(case: Case | str, overrides: Sequence[str] = ()) -> Problem:
 
         try:
             kl = compute_kl(case.conductivity, particles.positions, particles.volumes, d.size)
-        except ValueError as err:
-            raise CaseError("conductivity", str(err)) from None
+        except ValueError as err:     # KLTruncationError names its key (kl_terms, ...)
+            raise CaseError(getattr(err, "key", "conductivity"), str(err)) from None
         timings["kl"] = _time.perf_counter() - t0
         t0 = _time.perf_counter()
         basis = ChaosBasis.create(kl.n_terms, case.chaos.order)
@@ -558,6 +558,7 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
     if problem.kl is not None:
         attrs["kl_captured_fraction"] = float(problem.kl.captured_fraction)
         attrs["kl_method"] = case.conductivity.kl_method
+        attrs["kl_truncation"] = problem.kl.truncation
     if out.iterations.size:
         extra["cg_iterations"] = ("step", out.iterations,
                                   {"long_name": "Krylov iterations per implicit step"})

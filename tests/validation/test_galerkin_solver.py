@@ -61,7 +61,8 @@ def test_fully_correlated_conductivity_is_a_time_rescaling():
 
 def _galerkin_and_nisp(order, nodes=8):
     case = load_case("paper-dirichlet", RES + [
-        "conductivity.kl_terms=2", f"chaos.order={order}", "time.end=30",
+        "conductivity.kl_terms=2", "conductivity.kl_cluster_tolerance=0",  # half a pair
+        f"chaos.order={order}", "time.end=30",
         "time.output_interval=15"])
     prob = build_problem(case)
     dt = time_step(prob)

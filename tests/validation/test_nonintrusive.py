@@ -16,8 +16,11 @@ from sssph.case import load_case
 from sssph.sampling import run_sampling
 from sssph.simulation import run
 
+# M = 2 keeps one half of the tied pair λ2 = λ3 of the square (refused by default); every
+# method here sees the same truncated field, so the cluster rule is turned off.
 BASE = ["domain.resolution=16", "conductivity.kl_terms=2", "time.end=30",
-        "time.output_interval=15", "chaos.order=3", "time.dt=0.3"]
+        "time.output_interval=15", "chaos.order=3", "time.dt=0.3",
+        "conductivity.kl_cluster_tolerance=0"]
 
 
 @pytest.fixture(scope="module")
@@ -165,7 +168,7 @@ def _cli(*args, cwd):
 
 def test_cli_runs_collocation_and_a_quick_comparison(tmp_path):
     small = ["--set", "domain.resolution=10", "--set", "time.end=30", "--set",
-             "conductivity.kl_terms=2"]
+             "conductivity.kl_terms=2", "--set", "conductivity.kl_cluster_tolerance=0"]
     r = _cli("run", *small, "--method", "collocation", "--set", "method.workers=1",
              "--set", 'output.formats=["netcdf"]', "--out", str(tmp_path / "run"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr

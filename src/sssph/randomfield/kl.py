@@ -19,14 +19,28 @@ standard normal. Two ways to get the eigenpairs (:data:`KL_METHODS`):
 
 The result crossing into the rest of the package is the frozen :class:`KLExpansion`.
 
+Eigenvalue clusters
+-------------------
+Consecutive sorted eigenvalues whose relative gap
+:math:`(\lambda_m - \lambda_{m+1})/\lambda_m` is below a tolerance
+(:data:`CLUSTER_TOLERANCE`, 1e-8 by default) form a *cluster*: numerically one
+eigenvalue with a multi-dimensional eigenspace (e.g. :math:`\lambda(i, j) = \lambda(j, i)`
+of the separable covariance on a square with :math:`b_x = b_y`). Only the whole
+eigenspace is defined; a truncation inside it keeps an arbitrary part of it (a
+tie-break, or a round-off mix that changes with particle order and resolution). So a
+truncation never splits a cluster: ``n_terms`` inside one is refused
+(:class:`KLTruncationError` with the admissible values), and an ``energy`` target is
+extended to the end of the cluster it lands in (:attr:`KLExpansion.cluster_extended_from`,
+:attr:`KLExpansion.truncation`).
+
 Examples
 --------
 >>> import numpy as np
 >>> x = np.array([[0.0, 0.0], [0.02, -0.01]])
 >>> kl = analytic_kl((0.1, 0.1), std=5.0, correlation_length=(0.1, 0.1),
-...                  positions=x, n_terms=4)
+...                  positions=x, n_terms=5)
 >>> kl.n_terms, kl.terms.shape
-(4, (2, 4))
+(5, (2, 5))
 >>> bool(kl.eigenvalues[0] > kl.eigenvalues[-1] > 0)
 True
 """
@@ -51,12 +65,18 @@ if TYPE_CHECKING:  # only for the type of ``compute_kl``'s spec
 
 __all__ = [
     "KLExpansion",
+    "KLTruncationError",
+    "CLUSTER_TOLERANCE",
+    "admissible_truncations",
+    "cluster_end",
+    "check_cluster_split",
     "AnalyticKL1D",
     "AnalyticKL2D",
     "NystromKL",
     "QuadratureSubset",
     "exponential_kl_roots",
     "analytic_eigenpairs",
+    "analytic_product_eigenvalues",
     "analytic_kl",
     "numerical_kl",
     "quadrature_subset",
@@ -70,6 +90,12 @@ FloatArray = NDArray[np.float64]
 MAX_TERMS = 10_000
 #: Entries of one covariance block C(x_chunk, x_q) in the Nyström extension (32 MiB).
 _CHUNK_ENTRIES = 1 << 22
+#: Default relative gap (λ_m − λ_{m+1}) / λ_m below which two consecutive sorted
+#: eigenvalues belong to one cluster (case key ``conductivity.kl_cluster_tolerance``).
+CLUSTER_TOLERANCE = 1e-8
+#: Eigenvalues computed beyond a requested M, to detect a cluster split at M and to
+#: list the admissible truncations in the refusal.
+_LOOKAHEAD = 16
 
 
 class TermEvaluator(Protocol):
@@ -102,6 +128,14 @@ class KLExpansion:
     evaluator : TermEvaluator or None
         Evaluates the same terms at other points (e.g. ghost particles); see
         :meth:`terms_at`.
+    truncation : str
+        One sentence saying how M was chosen (requested, or reached by an energy
+        target, and whether it was extended to the end of an eigenvalue cluster);
+        empty for the deterministic expansion.
+    cluster_extended_from : int or None
+        With an energy target whose smallest M lies inside a cluster of tied
+        eigenvalues: that M (the truncation was extended to the cluster's end,
+        :attr:`n_terms`); otherwise None.
     """
 
     eigenvalues: FloatArray
@@ -110,6 +144,8 @@ class KLExpansion:
     total_variance: float
     method: str
     evaluator: TermEvaluator | None = field(default=None, repr=False)
+    truncation: str = ""
+    cluster_extended_from: int | None = None
 
     @property
     def n_terms(self) -> int:
@@ -168,13 +204,202 @@ class KLExpansion:
         return cls(np.zeros(0), np.zeros((n_points, 0)), 1.0, 0.0, "none")
 
 
-def _check_truncation(n_terms: int | None, energy: float | None) -> None:
+def _check_truncation(n_terms: int | None, energy: float | None,
+                      cluster_tolerance: float = CLUSTER_TOLERANCE) -> None:
     if (n_terms is None) == (energy is None):
         raise ValueError("give exactly one of n_terms and energy")
     if n_terms is not None and (int(n_terms) != n_terms or n_terms < 1):
         raise ValueError(f"n_terms must be a positive integer, got {n_terms!r}")
     if energy is not None and not 0.0 < energy <= 1.0:
         raise ValueError(f"energy must be in (0, 1], got {energy!r}")
+    if not 0.0 <= cluster_tolerance < 1.0:
+        raise ValueError(f"cluster_tolerance must be in [0, 1), got {cluster_tolerance!r}")
+
+
+# --------------------------------------------------------------------------- clusters
+class KLTruncationError(ValueError):
+    """A requested truncation is not admissible (e.g. it splits an eigenvalue cluster).
+
+    Parameters
+    ----------
+    key : str
+        The case key the user should change (``"conductivity.kl_terms"``).
+    message : str
+        One line: what is wrong and what is admissible.
+    """
+
+    def __init__(self, key: str, message: str) -> None:
+        self.key = key
+        super().__init__(message)
+
+
+def _split_after(eigenvalues: FloatArray, tolerance: float) -> NDArray[np.bool_]:
+    """(K - 1,) bool: entry m - 1 is True when terms m and m + 1 are tied, i.e.
+    (λ_m − λ_{m+1}) / λ_m < tolerance (a truncation at M = m would split them)."""
+    lam = np.asarray(eigenvalues, dtype=np.float64)
+    if lam.size < 2:
+        return np.zeros(0, dtype=bool)
+    gap = lam[:-1] - lam[1:]
+    return np.asarray(gap < tolerance * np.abs(lam[:-1]), dtype=bool)
+
+
+def admissible_truncations(eigenvalues: ArrayLike,
+                           tolerance: float = CLUSTER_TOLERANCE) -> list[int]:
+    r"""The truncations M = 1 … K − 1 that split no cluster of the K sorted eigenvalues.
+
+    M is admissible when :math:`(\lambda_M - \lambda_{M+1})/\lambda_M \ge` ``tolerance``;
+    M = K is not listed (λ_{K+1} is not known).
+
+    Parameters
+    ----------
+    eigenvalues : (K,) array
+        Descending eigenvalues.
+    tolerance : float
+        Relative gap below which consecutive eigenvalues are tied (0: no ties).
+
+    Returns
+    -------
+    list of int, increasing.
+
+    Examples
+    --------
+    >>> admissible_truncations([4.0, 2.0, 2.0, 1.0, 1.0, 0.5, 0.1])
+    [1, 3, 5, 6]
+    """
+    tied = _split_after(np.asarray(eigenvalues, dtype=np.float64), tolerance)
+    return [int(m) + 1 for m in np.flatnonzero(~tied)]
+
+
+def cluster_end(eigenvalues: ArrayLike, m: int, tolerance: float = CLUSTER_TOLERANCE) -> int | None:
+    r"""The smallest admissible truncation M' >= m: the end of the cluster holding term m.
+
+    Parameters
+    ----------
+    eigenvalues : (K,) array
+        Descending eigenvalues, K >= m.
+    m : int
+        A truncation, 1 <= m <= K.
+    tolerance : float
+        Relative gap below which consecutive eigenvalues are tied.
+
+    Returns
+    -------
+    int or None
+        M' in [m, K − 1], or None when the cluster may continue beyond the K eigenvalues
+        given (all of terms m … K are tied). With m = K, None unless the caller knows
+        that K is the full spectrum.
+
+    Examples
+    --------
+    >>> cluster_end([4.0, 2.0, 2.0, 1.0], 2), cluster_end([4.0, 2.0, 2.0, 1.0], 1)
+    (3, 1)
+    >>> cluster_end([4.0, 2.0, 2.0], 2) is None
+    True
+    """
+    tied = _split_after(np.asarray(eigenvalues, dtype=np.float64), tolerance)
+    for k in range(int(m), tied.size + 1):
+        if not tied[k - 1]:
+            return k
+    return None
+
+
+def _cluster_start(tied: NDArray[np.bool_], m: int) -> int:
+    start = int(m)
+    while start > 1 and tied[start - 2]:
+        start -= 1
+    return start
+
+
+def check_cluster_split(eigenvalues: ArrayLike, m: int, tolerance: float = CLUSTER_TOLERANCE,
+                        *, key: str = "conductivity.kl_terms",
+                        complete: bool = False) -> None:
+    r"""Refuse a truncation at M = ``m`` that splits a cluster of tied eigenvalues.
+
+    Parameters
+    ----------
+    eigenvalues : (K,) array
+        Descending eigenvalues, K > m (at least λ_{m+1}); the more are given, the more
+        admissible values the message lists.
+    m : int
+        The requested number of terms.
+    tolerance : float
+        Relative gap (λ_m − λ_{m+1}) / λ_m below which two eigenvalues are tied; 0 turns
+        the check off.
+    key : str
+        The case key named by the error.
+    complete : bool
+        True when ``eigenvalues`` is the whole discrete spectrum (then M = K is
+        admissible too).
+
+    Raises
+    ------
+    KLTruncationError
+        One line: the cluster (its terms and their eigenvalue), the tolerance, the
+        nearest admissible values below and above M, and the admissible values up to
+        K − 1 (K with ``complete``; the first few and those around M when there are
+        many).
+
+    Examples
+    --------
+    >>> check_cluster_split([4.0, 2.0, 2.0, 1.0], 3)
+    >>> try:
+    ...     check_cluster_split([4.0, 2.0, 2.0, 1.0, 0.5], 2)
+    ... except KLTruncationError as err:
+    ...     print(err)                                        # doctest: +NORMALIZE_WHITESPACE
+    M = 2 splits the cluster of tied KL eigenvalues λ_2 = λ_3 = 2 (relative gap < 1e-08,
+    conductivity.kl_cluster_tolerance); use 1 or 3 (admissible values up to 4: 1, 3, 4),
+    or conductivity.kl_energy, which keeps clusters whole
+    """
+    lam = np.asarray(eigenvalues, dtype=np.float64)
+    m = int(m)
+    tied = _split_after(lam, tolerance)
+    if m >= lam.size or not tied[m - 1]:
+        return
+    start = _cluster_start(tied, m)
+    end = cluster_end(lam, m, tolerance)
+    if end is None:
+        names = f"λ_{start} = … = λ_{lam.size} (and maybe beyond)"
+    else:
+        names = " = ".join(f"λ_{k}" for k in range(start, end + 1)) if end - start < 3 \
+            else f"λ_{start} = … = λ_{end}"
+    ok = admissible_truncations(lam, tolerance) + ([lam.size] if complete else [])
+    bound = lam.size if complete else lam.size - 1
+    below = [k for k in ok if k < m]
+    above = [k for k in ok if k > m]
+    near = " or ".join(str(k[0]) for k in ([below[-1:]] if below else []) +
+                       ([above[:1]] if above else []))
+    if len(ok) > 12:     # the first few and those around m
+        keep = sorted(set(ok[:5]) | set(below[-3:]) | set(above[:3]))
+        shown = []
+        for i, k in enumerate(keep):
+            if i and ok.index(k) != ok.index(keep[i - 1]) + 1:
+                shown.append("…")
+            shown.append(str(k))
+        if keep[-1] != ok[-1]:
+            shown.append("…")
+        listed = ", ".join(shown)
+    else:
+        listed = ", ".join(str(k) for k in ok)
+    use = f"use {near} " if near else "use "
+    raise KLTruncationError(key, f"M = {m} splits the cluster of tied KL eigenvalues "
+                            f"{names} = {lam[m - 1]:.6g} (relative gap < {tolerance:g}, "
+                            f"conductivity.kl_cluster_tolerance); {use}(admissible values "
+                            f"up to {bound}: {listed or 'none'}), or "
+                            f"conductivity.kl_energy, which keeps clusters whole")
+
+
+def _truncation_note(m: int, energy: float | None, extended_from: int | None,
+                     lam: FloatArray, tolerance: float) -> str:
+    """The sentence of :attr:`KLExpansion.truncation` (``lam``: at least M eigenvalues)."""
+    if energy is None:
+        return f"M = {m} terms as requested"
+    if extended_from is None:
+        return (f"M = {m} terms: the fewest whose captured variance fraction reaches "
+                f"{energy:g}")
+    return (f"M = {m} terms: {extended_from} reach the captured variance fraction "
+            f"{energy:g}, extended to {m} so as not to split the cluster of tied KL "
+            f"eigenvalues {_cluster_start(_split_after(lam[:m], tolerance), extended_from)}"
+            f"-{m} (λ = {lam[m - 1]:.6g})")
 
 
 # --------------------------------------------------------------------------- analytic 1-D
@@ -356,15 +581,47 @@ def _sorted_products(lx: FloatArray, ly: FloatArray) -> tuple[FloatArray, NDArra
     return prod[order], np.stack([ii[order], jj[order]], axis=1).astype(np.int64)
 
 
+def analytic_product_eigenvalues(size: tuple[float, float], std: float,
+                                 correlation_length: tuple[float, float],
+                                 n_values: int) -> FloatArray:
+    r"""The ``n_values`` largest 2-D eigenvalues :math:`C_0 \lambda^x_i \lambda^y_j`.
+
+    The same values, in the same order, as :attr:`KLExpansion.eigenvalues` of
+    :func:`analytic_kl` with ``n_terms = n_values``, without evaluating any
+    eigenfunction (cheap: two sets of 1-D roots). Used to check a truncation before any
+    particle is built.
+
+    Returns
+    -------
+    (n_values,) float64, descending [field units² m²].
+
+    Examples
+    --------
+    >>> lam = analytic_product_eigenvalues((0.1, 0.1), 5.0, (0.1, 0.1), 6)
+    >>> admissible_truncations(lam)
+    [1, 3, 5]
+    """
+    n = int(n_values)
+    lx, ly = (float(s) for s in size)
+    bx, by = (float(b) for b in correlation_length)
+    ex, ey = analytic_eigenpairs(lx / 2, bx, n).eigenvalues, analytic_eigenpairs(ly / 2, by, n).eigenvalues
+    prod, _ = _sorted_products(ex, ey)
+    return float(std) ** 2 * prod[:n]
+
+
 def analytic_kl(size: tuple[float, float], std: float, correlation_length: tuple[float, float],
                 positions: ArrayLike, n_terms: int | None = None,
-                energy: float | None = None) -> KLExpansion:
+                energy: float | None = None,
+                cluster_tolerance: float = CLUSTER_TOLERANCE) -> KLExpansion:
     r"""Exact KL of :math:`C_0 \exp(-|\Delta x|/b_x - |\Delta y|/b_y)` on a centred rectangle.
 
     The rectangle is :math:`[-L_x/2, L_x/2]\times[-L_y/2, L_y/2]`; the 2-D eigenpairs are
     products of the 1-D ones (:func:`analytic_eigenpairs`), sorted by the product
     eigenvalue :math:`C_0 \lambda^x_i \lambda^y_j` and truncated at M (ERRATA.md).
-    The trace is :math:`C_0 L_x L_y`.
+    The trace is :math:`C_0 L_x L_y`. A truncation never splits a cluster of tied
+    eigenvalues (e.g. :math:`\lambda(i, j) = \lambda(j, i)` on a square with
+    :math:`b_x = b_y`): ``n_terms`` inside one is refused, an ``energy`` target is
+    extended to the cluster's end (see the module docstring).
 
     Parameters
     ----------
@@ -377,14 +634,27 @@ def analytic_kl(size: tuple[float, float], std: float, correlation_length: tuple
     n_terms : int, optional
         M.
     energy : float, optional
-        Instead of M: the smallest M with captured fraction >= energy (< 1).
+        Instead of M: the smallest M with captured fraction >= energy (< 1), extended
+        to the end of its eigenvalue cluster.
+    cluster_tolerance : float
+        Relative gap :math:`(\lambda_m - \lambda_{m+1})/\lambda_m` below which two
+        consecutive eigenvalues are tied (:data:`CLUSTER_TOLERANCE`; 0 turns the cluster
+        rule off).
 
     Returns
     -------
     KLExpansion
-        With ``method="analytic"`` and an :class:`AnalyticKL2D` evaluator.
+        With ``method="analytic"`` and an :class:`AnalyticKL2D` evaluator;
+        :attr:`~KLExpansion.truncation` and :attr:`~KLExpansion.cluster_extended_from`
+        say how M was chosen.
+
+    Raises
+    ------
+    KLTruncationError
+        ``n_terms`` splits a cluster of tied eigenvalues (the message lists the
+        admissible values), or ``energy`` needs more than :data:`MAX_TERMS` terms.
     """
-    _check_truncation(n_terms, energy)
+    _check_truncation(n_terms, energy, cluster_tolerance)
     lx, ly = (float(s) for s in size)
     bx, by = (float(b) for b in correlation_length)
     if not (std > 0 and np.isfinite(std)):
@@ -394,11 +664,15 @@ def analytic_kl(size: tuple[float, float], std: float, correlation_length: tuple
         raise ValueError(f"positions must have shape (N, 2), got {pts.shape}")
     c0 = float(std) ** 2
     total = c0 * lx * ly
+    extended_from: int | None = None
     if n_terms is not None:
         m = int(n_terms)
-        # The m largest products use 1-D indices i, j < m ((i+1)(j+1) <= m).
-        ex, ey = analytic_eigenpairs(lx / 2, bx, m), analytic_eigenpairs(ly / 2, by, m)
+        # The n largest products use 1-D indices i, j < n ((i+1)(j+1) <= n); n - m more
+        # than asked show whether term m + 1 is tied to term m.
+        n = m + _LOOKAHEAD
+        ex, ey = analytic_eigenpairs(lx / 2, bx, n), analytic_eigenpairs(ly / 2, by, n)
         prod, idx = _sorted_products(ex.eigenvalues, ey.eigenvalues)
+        check_cluster_split(c0 * prod[:n], m, cluster_tolerance)
     else:
         assert energy is not None
         if energy >= 1.0:
@@ -416,16 +690,23 @@ def analytic_kl(size: tuple[float, float], std: float, correlation_length: tuple
             frac = np.cumsum(prod[:n_exact]) / (lx * ly)
             hit = np.flatnonzero(frac >= energy)
             if hit.size:
-                m = int(hit[0]) + 1
-                break
+                m0 = int(hit[0]) + 1
+                end = cluster_end(prod[:n_exact], m0, cluster_tolerance)
+                if end is not None:     # else the cluster may go on beyond n_exact
+                    m = end
+                    extended_from = m0 if end > m0 else None
+                    break
             if n_exact >= MAX_TERMS:
-                raise ValueError(f"energy {energy} needs more than {MAX_TERMS} KL terms "
-                                 f"(captured {frac[-1]:.6f} with {n_exact}); lower it")
+                raise KLTruncationError("conductivity.kl_energy",
+                                        f"energy {energy} needs more than {MAX_TERMS} KL "
+                                        f"terms (captured {frac[-1]:.6f} with {n_exact}); "
+                                        f"lower it")
             k *= 2
     lam = c0 * prod[:m]
     model = AnalyticKL2D(ex, ey, idx[:m], c0, lam)
     return KLExpansion(lam, model.terms(pts), float(lam.sum() / total), total, "analytic",
-                       model)
+                       model, _truncation_note(m, energy, extended_from, lam,
+                                               cluster_tolerance), extended_from)
 
 
 # --------------------------------------------------------------------------- numerical
@@ -586,7 +867,8 @@ class NystromKL:
 
 def numerical_kl(covariance: Covariance, positions: ArrayLike, volumes: ArrayLike,
                  n_terms: int | None = None, energy: float | None = None,
-                 quadrature_size: int = 2500) -> KLExpansion:
+                 quadrature_size: int = 2500,
+                 cluster_tolerance: float = CLUSTER_TOLERANCE) -> KLExpansion:
     r"""KL by the Nyström method on a particle cloud, particle volumes as weights.
 
     Discretising the eigenproblem with a quadrature rule :math:`(x_q, w_q)`:
@@ -602,6 +884,13 @@ def numerical_kl(covariance: Covariance, positions: ArrayLike, volumes: ArrayLik
     uses the trace :math:`C_0 |\Omega|`, :math:`|\Omega| = \sum_i V_i`, which equals the
     sum of all discrete eigenvalues.
 
+    The truncation never splits a cluster of tied eigenvalues (module docstring): with
+    ``n_terms`` the eigenproblem is solved for up to 16 more eigenvalues than asked
+    (:func:`scipy.linalg.eigh` with ``subset_by_index``), and M inside a cluster is
+    refused; an ``energy`` target is extended to the end of its cluster. On a square
+    lattice with :math:`b_x = b_y` the discrete eigenvalues of a mirror pair agree to
+    about 1e-15 relative, far below the default tolerance 1e-8.
+
     Parameters
     ----------
     covariance : Covariance
@@ -610,15 +899,28 @@ def numerical_kl(covariance: Covariance, positions: ArrayLike, volumes: ArrayLik
     positions : (N, d) array [m]
     volumes : (N,) array [m^d], > 0
     n_terms, energy
-        Exactly one: M, or the smallest M whose captured fraction is >= energy.
+        Exactly one: M, or the smallest M whose captured fraction is >= energy
+        (extended to the end of its eigenvalue cluster).
     quadrature_size : int
         Largest quadrature set Q (an eigenproblem of size Q×Q is solved).
+    cluster_tolerance : float
+        Relative gap :math:`(\lambda_m - \lambda_{m+1})/\lambda_m` below which two
+        consecutive eigenvalues are tied (:data:`CLUSTER_TOLERANCE`; 0 turns the cluster
+        rule off).
 
     Returns
     -------
     KLExpansion
         ``method="numerical"``; eigenfunction signs are fixed so that each one's
-        largest-magnitude nodal value is positive.
+        largest-magnitude nodal value is positive; :attr:`~KLExpansion.truncation` and
+        :attr:`~KLExpansion.cluster_extended_from` say how M was chosen.
+
+    Raises
+    ------
+    KLTruncationError
+        ``n_terms`` splits a cluster of tied eigenvalues (the message lists the
+        admissible values), exceeds the quadrature points, or asks for eigenvalues that
+        are numerically zero.
 
     Examples
     --------
@@ -629,7 +931,7 @@ def numerical_kl(covariance: Covariance, positions: ArrayLike, volumes: ArrayLik
     >>> bool(kl.captured_fraction >= 0.5), kl.terms.shape[0]
     (True, 400)
     """
-    _check_truncation(n_terms, energy)
+    _check_truncation(n_terms, energy, cluster_tolerance)
     pos = np.asarray(positions, dtype=np.float64)
     vol = np.asarray(volumes, dtype=np.float64)
     if pos.ndim != 2 or pos.shape[1] != covariance.dim:
@@ -654,33 +956,50 @@ def numerical_kl(covariance: Covariance, positions: ArrayLike, volumes: ArrayLik
     a = covariance(qpts, qpts)
     a *= sw[:, None]
     a *= sw[None, :]
+    extended_from: int | None = None
     if n_terms is not None:
         m = int(n_terms)
         if m > q:
-            raise ValueError(f"n_terms = {m} exceeds the {q} quadrature points; "
-                             f"raise quadrature_size or lower n_terms")
-        lam, vec = eigh(a, subset_by_index=[q - m, q - 1], overwrite_a=True)
+            raise KLTruncationError("conductivity.kl_terms",
+                                    f"n_terms = {m} exceeds the {q} quadrature points; "
+                                    f"raise quadrature_size or lower n_terms")
+        k = min(q, m + _LOOKAHEAD)       # a few more, to see whether term m + 1 ties m
+        lam, vec = eigh(a, subset_by_index=[q - k, q - 1], overwrite_a=True)
         lam, vec = lam[::-1], vec[:, ::-1]
+        nonzero = lam > 1e-13 * lam[0]   # compare only numerically non-zero eigenvalues
+        if m < k and nonzero[m]:
+            check_cluster_split(lam[:int(np.count_nonzero(nonzero))], m, cluster_tolerance,
+                                complete=bool(np.all(nonzero)) and k == q)
+        lam, vec = lam[:m], vec[:, :m]
     else:
         assert energy is not None
         lam, vec = eigh(a, overwrite_a=True)
         lam, vec = lam[::-1], vec[:, ::-1]
         frac = np.cumsum(lam) / total
         # min(.., q): energy = 1 may miss the full trace by round-off; then keep all.
-        m = min(int(np.searchsorted(frac, energy)) + 1, q)
+        m0 = min(int(np.searchsorted(frac, energy)) + 1, q)
+        m = cluster_end(lam, m0, cluster_tolerance) or q
+        extended_from = m0 if m > m0 else None
         if m > MAX_TERMS:
-            raise ValueError(f"energy {energy} needs {m} > {MAX_TERMS} KL terms; lower it")
+            raise KLTruncationError("conductivity.kl_energy",
+                                    f"energy {energy} needs {m} > {MAX_TERMS} KL terms; "
+                                    f"lower it")
         lam, vec = lam[:m], vec[:, :m]
     if not lam[-1] > 1e-13 * lam[0]:
-        raise ValueError(f"only {int(np.count_nonzero(lam > 1e-13 * lam[0]))} of the "
-                         f"{m} requested eigenvalues are numerically non-zero for this "
-                         f"covariance and point set; lower the number of KL terms")
+        raise KLTruncationError("conductivity.kl_terms" if n_terms is not None
+                                else "conductivity.kl_energy",
+                                f"only {int(np.count_nonzero(lam > 1e-13 * lam[0]))} of the "
+                                f"{m} requested eigenvalues are numerically non-zero for "
+                                f"this covariance and point set; lower the number of KL "
+                                f"terms")
     big = np.argmax(np.abs(vec), axis=0)
     vec = vec * np.sign(vec[big, np.arange(m)])[None, :]
     model = NystromKL(covariance, qpts, w, vec * (sw[:, None] / np.sqrt(lam)[None, :]))
     terms = vec * (np.sqrt(lam)[None, :] / sw[:, None]) if direct else model.terms(pos)
     return KLExpansion(np.ascontiguousarray(lam), np.ascontiguousarray(terms),
-                       float(lam.sum() / total), total, "numerical", model)
+                       float(lam.sum() / total), total, "numerical", model,
+                       _truncation_note(m, energy, extended_from, lam, cluster_tolerance),
+                       extended_from)
 
 
 # --------------------------------------------------------------------------- dispatch
@@ -692,14 +1011,15 @@ def _analytic_from_spec(spec: ConductivitySpec, positions: FloatArray, volumes: 
                          f"use kl_method 'numerical'")
     bx, by = spec.correlation_length
     return analytic_kl(size, spec.std, (bx, by), positions, n_terms=spec.kl_terms,
-                       energy=spec.kl_energy)
+                       energy=spec.kl_energy, cluster_tolerance=spec.kl_cluster_tolerance)
 
 
 def _numerical_from_spec(spec: ConductivitySpec, positions: FloatArray, volumes: FloatArray,
                          size: tuple[float, float]) -> KLExpansion:
     cov = make_covariance(spec.covariance, spec.std, spec.correlation_length, spec.nu)
     return numerical_kl(cov, positions, volumes, n_terms=spec.kl_terms,
-                        energy=spec.kl_energy, quadrature_size=spec.kl_quadrature)
+                        energy=spec.kl_energy, quadrature_size=spec.kl_quadrature,
+                        cluster_tolerance=spec.kl_cluster_tolerance)
 
 
 #: KL methods by name: ``f(spec, positions (N, 2), volumes (N,), size) -> KLExpansion``.
@@ -718,7 +1038,7 @@ def compute_kl(spec: ConductivitySpec, positions: ArrayLike, volumes: ArrayLike,
     ----------
     spec : sssph.case.ConductivitySpec
         std, correlation_length, covariance, nu, kl_terms / kl_energy, kl_method,
-        kl_quadrature.
+        kl_quadrature, kl_cluster_tolerance.
     positions : (N, 2) array [m]
         Particle positions (the domain rectangle is centred at the origin).
     volumes : (N,) array [m^2]
@@ -736,6 +1056,9 @@ def compute_kl(spec: ConductivitySpec, positions: ArrayLike, volumes: ArrayLike,
     ValueError
         Unknown ``kl_method`` (the message lists the valid ones), or ``analytic`` with a
         covariance other than ``exponential``.
+    KLTruncationError
+        (a ValueError whose ``key`` names the case key) ``kl_terms`` splits a cluster
+        of tied eigenvalues, or is otherwise not admissible.
     """
     pos = np.asarray(positions, dtype=np.float64)
     vol = np.asarray(volumes, dtype=np.float64)
