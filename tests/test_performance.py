@@ -101,11 +101,11 @@ def test_fused_epilogue_matches_its_formula_on_padded_rows():
         np.testing.assert_allclose(dot, np.sum(X[:, :P] * want), rtol=1e-10)
 
 
+@pytest.mark.parametrize("kl_method", ["analytic", "numerical"])
 @pytest.mark.parametrize("order", [o for o in ORDERINGS if o != "morton"])
 def test_particle_order_changes_nothing(order, kl_method):
     """The same plate with particles in Morton order and in another order (a random
     permutation included): identical operators up to round-off, and identical runs of
-@pytest.mark.parametrize("kl_method", ["analytic", "numerical"])
     both integrators after mapping the particles back.
 
     With the numerical KL the Nyström matrix is permuted with the particles, and within
