@@ -147,7 +147,7 @@ def lattice_conduction_rates(kernel: Kernel, h: float, spacing: tuple[float, ...
     --------
     >>> from sssph.kernels import cubic_spline
     >>> r = lattice_conduction_rates(cubic_spline, 1.3, (1.0, 1.0))
-    >>> bool(abs(r[0] - 1.0) < 1e-3 and r[0] == r[1])
+    >>> bool(abs(r[0] - 1.0) < 1e-3 and abs(r[0] - r[1]) < 1e-14)
     True
     """
     sp_ = np.asarray(spacing, dtype=np.float64)
@@ -186,7 +186,8 @@ def correction_tensors(nbrs: NeighborList, F: FloatArray, volumes_all: FloatArra
     only the axis neighbours inside the support, h/dx < 1/√2, the off-diagonal entry is
     free and set to 0). Where it does not satisfy the conditions or is not positive
     definite (a one-sided neighbourhood, such as a corner of a particle set without
-    ghosts; the corrected weights would change sign), the row keeps the scalar correction :math:`c_i I`, which is exact for :math:`x^2 + y^2`; a
+    ghosts; the corrected weights would change sign), the row keeps the scalar
+    correction :math:`c_i I`, which is exact for :math:`x^2 + y^2`; a
     row without neighbours gets :math:`C_i = I`.
 
     Returns
@@ -198,13 +199,18 @@ def correction_tensors(nbrs: NeighborList, F: FloatArray, volumes_all: FloatArra
     rows = nbrs.rows()
     x = nbrs.xij
     g = volumes_all[nbrs.indices] * F / nbrs.r**2
-    # A[i, (a,b), (c,d)] = sum_j g x_a x_b x_c x_d (times 2 for c != d: C is symmetric)
+    # A[i, (a,b), (c,d)] = sum_j g x_a x_b x_c x_d (times 2 for c != d: C is symmetric),
+    # from the distinct fourth moments only (5 in 2-D, 15 in 3-D)
+    second = {ab: g * x[:, ab[0]] * x[:, ab[1]] for ab in idx}
+    moments: dict[tuple[int, ...], FloatArray] = {}
     A = np.empty((n, k, k))
     for u, (a, b) in enumerate(idx):
         for v, (c, d) in enumerate(idx):
-            m = np.bincount(rows, weights=g * x[:, a] * x[:, b] * x[:, c] * x[:, d],
-                            minlength=n)
-            A[:, u, v] = m * (1.0 if c == d else 2.0)
+            key = tuple(sorted((a, b, c, d)))
+            if key not in moments:
+                moments[key] = np.bincount(rows, weights=second[(a, b)] * x[:, c] * x[:, d],
+                                           minlength=n).astype(np.float64)
+            A[:, u, v] = moments[key] * (1.0 if c == d else 2.0)
     rhs = np.array([-1.0 if a == b else 0.0 for a, b in idx])
     empty = np.diff(nbrs.indptr) == 0
     # the scalar correction c_i = -d / sum_j V_j F_ij r_ij^2 (1 for an empty row)
@@ -213,12 +219,21 @@ def correction_tensors(nbrs: NeighborList, F: FloatArray, volumes_all: FloatArra
     C = scalar[:, None, None] * np.eye(dim)[None, :, :]
     # minimum-norm solution (an axis-only neighbourhood leaves C_xy free: it is set to 0),
     # kept where it satisfies the conditions and is positive definite
-    sol = (np.linalg.pinv(A, rcond=1e-10) @ rhs[:, None])[..., 0]
+    sol = np.zeros((n, k))
+    scale = np.max(np.abs(A), axis=(1, 2))
+    regular = np.abs(np.linalg.det(A)) > 1e-8 * np.where(scale > 0, scale, 1.0) ** k
+    if np.any(regular):
+        sol[regular] = np.linalg.solve(
+            A[regular], np.broadcast_to(rhs, (int(regular.sum()), k))[..., None])[..., 0]
+    if not np.all(regular):
+        sol[~regular] = (np.linalg.pinv(A[~regular], rcond=1e-10) @ rhs[:, None])[..., 0]
     resid = np.abs((A @ sol[..., None])[..., 0] - rhs).max(axis=1)
     T = np.empty((n, dim, dim))
     for u, (a, b) in enumerate(idx):
         T[:, a, b] = T[:, b, a] = sol[:, u]
-    good = (resid < 1e-9) & (np.linalg.eigvalsh(T)[:, 0] > 0) & ~empty
+    # positive definite: every leading principal minor > 0 (Sylvester)
+    definite = np.all([np.linalg.det(T[:, :m, :m]) > 0 for m in range(1, dim + 1)], axis=0)
+    good = (resid < 1e-9) & definite & ~empty
     C[good] = T[good]
     return C
 
@@ -232,8 +247,15 @@ def corrected_factors(nbrs: NeighborList, F: FloatArray, C: FloatArray,
     """
     rows = nbrs.rows()
     x = nbrs.xij
-    Cbar = 0.5 * (C[rows] + C[col])
-    return F * np.einsum("pa,pab,pb->p", x, Cbar, x) / nbrs.r**2
+    quad = np.zeros(F.shape[0])
+    for a, b in _pairs_of_axes(C.shape[1]):
+        cab = (1.0 if a == b else 2.0) * C[:, a, b]
+        pair = cab[rows]
+        pair += cab[col]
+        pair *= x[:, a]
+        pair *= x[:, b]
+        quad += pair
+    return F * (0.5 * quad) / nbrs.r**2
 
 
 def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cubic_spline,

@@ -12,8 +12,8 @@ Examples
 >>> rows = {row.key: row for row in schema()}
 >>> rows["domain.resolution"].type, rows["domain.resolution"].default
 ('int', '`50`')
->>> rows["domain.smoothing_ratio"].allowed
-'[0.5, 4]'
+>>> rows["domain.smoothing_ratio"].allowed.split(";")[0]
+'(0.5, 4]'
 >>> rows["boundary.<side>.heat_flux"].unit
 'W/m²'
 >>> "cubic_spline" in rows["domain.kernel"].allowed
