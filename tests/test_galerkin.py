@@ -1,4 +1,7 @@
-"""The fused Galerkin operator against the scipy reference Σ_k (L_k T) C_k."""
+"""Backend agreement: the fused Galerkin operator and the scipy backend Σ_k (L_k T) C_k
+(and ``assembled()``) give the same result. They share the pattern, the pair weights and the
+conductivity arrays, so this checks the compiled kernels against a plain formulation of the
+same code, not the operator against an independent reference."""
 
 import numpy as np
 import pytest
@@ -28,7 +31,7 @@ def random_coupling(rng, M, P, density=0.3):
 
 @pytest.mark.parametrize("M,P", [(0, 1), (1, 3), (2, 6), (4, 15), (3, 35)])
 @pytest.mark.parametrize("form", ["arithmetic", "neighbour"])
-def test_compiled_equals_reference_on_random_states(M, P, form):
+def test_compiled_and_scipy_backends_agree_on_random_states(M, P, form):
     rng = np.random.default_rng(100 * M + P)
     case = load_case("paper-neumann", ["domain.resolution=13", "chaos.order=0",
                                        'boundary.top={type="neumann", heat_flux=-3.0e4}'])
@@ -45,7 +48,7 @@ def test_compiled_equals_reference_on_random_states(M, P, form):
             T = rng.standard_normal((n, P))
             ra, rb = a.rhs(T), b.rhs(T)
             np.testing.assert_allclose(ra, rb, rtol=1e-11, atol=1e-11 * np.abs(rb).max())
-        # and the assembled matrix agrees with both
+        # and the operator's own assembled matrix agrees with both backends
         T = rng.standard_normal((n, P))
         np.testing.assert_allclose(a.apply(T).ravel(), a.assembled() @ T.ravel(),
                                    rtol=1e-11, atol=1e-11 * np.abs(a.apply(T)).max())

@@ -71,18 +71,116 @@ def _insulated(res=14, extra=()):
                                                        *extra]))
 
 
+def _pair_defect(pattern, volumes, k, T):
+    """½ Σ_p V_i w_p (k_j - k_i)(T_j - T_i) over the pairs (ghost pairs folded onto their
+    sources, which carry the source's k and, behind an insulated wall, its T): the
+    energy rate by which the k_j form differs from the arithmetic (k_i + k_j)/2 one,
+    because V_i w_ij is symmetric (columns of T: one defect per column)."""
+    i, j = pattern.rows(), pattern.col
+    vw = (volumes[i] * pattern.weight)[:, None] if np.ndim(T) > 1 else volumes[i] * pattern.weight
+    dk = (k[j] - k[i])[:, None] if np.ndim(T) > 1 else k[j] - k[i]
+    return 0.5 * np.sum(vw * dk * (T[j] - T[i]), axis=0)
+
+
+def _deterministic_operator(prob, k, form):
+    from sssph.galerkin import GalerkinOperator, deterministic_coupling
+
+    return GalerkinOperator(prob.pattern, k[:, None], deterministic_coupling(), 3.8e6,
+                            prob.particles.volumes, form=form)
+
+
+def _smooth_fields(prob):
+    """k = 50 + 10 cos(πu), T = cos(πu) + cos(2πv)/2 (u, v ∈ [0, 1] across the 0.1 m plate):
+    zero normal derivatives at the walls, ∫ ∇k·∇T dA = 10 (π/L)² L²/2 = 5π² W/m."""
+    x, y = prob.particles.positions.T
+    u, v = (x + 0.05) / 0.1, (y + 0.05) / 0.1
+    grad_dot = 10.0 * (np.pi / 0.1) ** 2 * np.sin(np.pi * u) ** 2
+    k = 50.0 + 10.0 * np.cos(np.pi * u)
+    return k, np.cos(np.pi * u) + 0.5 * np.cos(2 * np.pi * v), grad_dot
+
+
+@pytest.mark.parametrize("field", ["uniform", "smooth", "random"])
+def test_insulated_arithmetic_form_conserves_energy(field):
+    """(k_i + k_j)/2: Σ_i V_i (L T)_i = 0 to round-off on an insulated plate, for any k."""
+    prob = _insulated(extra=("chaos.order=0",))
+    rng = np.random.default_rng(1)
+    k = {"uniform": np.full(prob.particles.n, 50.0), "smooth": _smooth_fields(prob)[0],
+         "random": 50.0 + rng.uniform(-20.0, 20.0, prob.particles.n)}[field]
+    op = _deterministic_operator(prob, k, "arithmetic")
+    smooth = k if field != "uniform" else prob.particles.positions[:, 0] ** 2
+    for T in (rng.standard_normal(op.n), smooth):
+        r = op.rhs(T[:, None])[:, 0]
+        assert abs(np.sum(op.volumes * r)) < 1e-12 * np.sum(op.volumes * np.abs(r))
+
+
+def test_neighbour_form_does_not_conserve_energy():
+    """k_j (the paper's eq. 17): Σ_i V_i (L T)_i = ½ Σ_ij V_i w_ij (k_j - k_i)(T_j - T_i)
+    (to round-off), so it vanishes for a uniform k only; for T = k it is
+    ½ Σ V_i w_ij (k_j - k_i)² > 0: the plate heats itself. Measured at 14², T = k:
+    490 W/m of Σ V|LT| = 3.3 kW/m for the smooth k of _smooth_fields (≈ ∫ |∇k|² dA
+    = 50π² = 493 W/m), 5.6e4 of 2.3e5 W/m for a random k in 50 ± 20."""
+    prob = _insulated(extra=("chaos.order=0",))
+    rng = np.random.default_rng(2)
+    n = prob.particles.n
+    V = prob.particles.volumes
+    uniform = np.full(n, 50.0)
+    op = _deterministic_operator(prob, uniform, "neighbour")
+    for T in (rng.standard_normal(n), prob.particles.positions[:, 0] ** 2):
+        r = op.rhs(T[:, None])[:, 0]
+        assert abs(np.sum(V * r)) < 1e-12 * np.sum(V * np.abs(r))
+    for k in (_smooth_fields(prob)[0], 50.0 + rng.uniform(-20.0, 20.0, n)):
+        op = _deterministic_operator(prob, k, "neighbour")
+        for T in (rng.standard_normal(n), k):
+            r = op.rhs(T[:, None])[:, 0]
+            scale = np.sum(V * np.abs(r))
+            defect = _pair_defect(prob.pattern, V, k, T)
+            assert abs(np.sum(V * r) - defect) < 1e-12 * scale
+        assert defect > 1e-2 * scale                         # T = k: energy is created
+
+
+def test_neighbour_form_adds_grad_k_dot_grad_t():
+    """The k_j form is k ∇²T + 2 ∇k·∇T = ∇·(k∇T) + ∇k·∇T, not ∇·(k∇T): pointwise the
+    difference from the arithmetic form tends to ∇k·∇T, and the energy it creates on an
+    insulated plate to ∫ ∇k·∇T dA = 5π² W/m, both at second order (measured: relative
+    errors 6.9e-3, 1.7e-3 of the integral at 14², 28²). The error does not shrink with
+    refinement: this form solves another equation where k varies."""
+    errors, pointwise = [], []
+    for res in (14, 28):
+        prob = _insulated(res=res, extra=("chaos.order=0",))
+        k, T, grad_dot = _smooth_fields(prob)
+        V = prob.particles.volumes
+        rn = _deterministic_operator(prob, k, "neighbour").rhs(T[:, None])[:, 0]
+        ra = _deterministic_operator(prob, k, "arithmetic").rhs(T[:, None])[:, 0]
+        assert abs(np.sum(V * ra)) < 1e-12 * np.sum(V * np.abs(ra))
+        errors.append(abs(np.sum(V * rn) / (5 * np.pi**2) - 1.0))
+        pointwise.append(np.abs(rn - ra - grad_dot).max() / grad_dot.max())
+    assert errors[1] < 3e-3 and pointwise[1] < 1.5e-2
+    assert errors[0] / errors[1] > 3.5 and pointwise[0] / pointwise[1] > 3.5   # second order
+
+
 @pytest.mark.parametrize("form", ["arithmetic", "neighbour"])
-def test_insulated_operator_conserves_energy(form):
-    prob = _insulated(extra=(f"sph.conductivity_mean={form}", "chaos.order=0"))
+def test_insulated_galerkin_operator_energy(form):
+    """The stochastic run of an insulated plate: k̄ is uniform, but the KL terms
+    √λ_m φ_m(x) vary, so with k_j each L_m (m ≥ 1) creates or destroys energy in the
+    modes it couples:
+    Σ_i V_i (G T)_iβ = Σ_m Σ_α C_m[α, β] ½ Σ V_i w (κ_mj - κ_mi)(T_αj - T_αi);
+    the arithmetic form conserves every mode (measured at 14², order 1, random T:
+    |Σ V G T| up to 3.7 W/m of Σ V|G T| = 1.0e5 W/m with k_j)."""
+    prob = _insulated(extra=(f"sph.conductivity_mean={form}", "chaos.order=1"))
     op = prob.operator
     T = np.random.default_rng(1).standard_normal((op.n, op.P))
-    total = np.sum(op.volumes[:, None] * op.rhs(T))
-    scale = np.sum(op.volumes[:, None] * np.abs(op.rhs(T)))
+    r = op.rhs(T)
+    total = np.sum(op.volumes[:, None] * r, axis=0)             # (P,)
+    scale = np.sum(op.volumes[:, None] * np.abs(r))
     if form == "arithmetic":
-        assert abs(total) < 1e-12 * scale
-    else:
-        # the paper's k_j form is not symmetric; with a uniform k it still conserves
-        assert abs(total) < 1e-12 * scale
+        assert np.abs(total).max() < 1e-12 * scale
+        return
+    C = op.coupling.dense()                                      # (M+1, P, P)
+    want = sum(_pair_defect(prob.pattern, op.volumes, op.kappa[:, m], T) @ C[m]
+               for m in range(op.kappa.shape[1]))
+    np.testing.assert_allclose(total, want, rtol=0, atol=1e-12 * scale)
+    assert np.abs(total).max() > 1e-6 * scale
+    assert abs(_pair_defect(prob.pattern, op.volumes, op.kappa[:, 0], T[:, 0])) < 1e-12 * scale
 
 
 def test_volume_weighted_operator_is_symmetric_and_negative():
@@ -107,7 +205,8 @@ def test_heat_flows_from_hot_to_cold():
     assert (d > 0).sum() == 20   # the 20 neighbours of a lattice particle with h = 1.3 dx
 
 
-def test_compiled_operator_equals_reference_deterministic():
+def test_compiled_and_scipy_backends_agree_deterministic():
+    """Backend agreement (same pattern and arrays): not an independent reference."""
     case = load_case("paper-neumann", ["domain.resolution=15", "chaos.order=0",
                                        "sph.artificial_diffusion=0.5"])
     a = build_problem(case)

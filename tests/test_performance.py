@@ -1,6 +1,9 @@
-"""The fast paths agree with the reference ones: the tiled compiled operator and its fused
-epilogue, the block PCG and its preconditioners, the cell-list neighbour search, and
-results do not depend on the order of the particles. (Timings live in benchmarks/.)"""
+"""Backend agreement of the fast paths: the tiled compiled operator agrees with the scipy
+backend (both built from the same pattern and arrays, so the code is compared with itself,
+not with an independent reference), its fused epilogue with its formula, the block PCG
+solves the system of the operator's own ``assembled()`` matrix, the cell-list neighbour
+search equals the k-d tree, and results do not depend on the order of the particles.
+(Timings live in benchmarks/.)"""
 
 import numpy as np
 import pytest
@@ -34,14 +37,14 @@ def _operator(res, order="morton", chaos_order=2, backend="compiled", case_name=
     kappa = np.column_stack([np.full(p.n, case.material.conductivity), kl.terms])
     rho_c = case.material.density * case.material.specific_heat
     op = GalerkinOperator(pat, kappa, coup, rho_c, p.volumes,
-                          neumann_source(p, d.size, case.boundary), backend=backend,
+                          neumann_source(pat), backend=backend,
                           positions=p.positions, spacing=p.spacing)
     return p, op
 
 
 @pytest.mark.parametrize("chaos_order", [0, 1, 2, 3])
 @pytest.mark.parametrize("form", ["arithmetic", "neighbour"])
-def test_tiled_kernel_equals_reference_for_several_P(chaos_order, form):
+def test_tiled_backend_agrees_with_scipy_backend_for_several_P(chaos_order, form):
     rng = np.random.default_rng(chaos_order)
     prob = build_problem(load_case("paper-neumann", ["domain.resolution=23",
                                                      f"chaos.order={chaos_order}"]))
@@ -51,8 +54,9 @@ def test_tiled_kernel_equals_reference_for_several_P(chaos_order, form):
     b = GalerkinOperator(*args, form=form, backend="scipy")
     for _ in range(2):
         T = rng.standard_normal((o.n, o.P))
-        ref = b.rhs(T)
-        np.testing.assert_allclose(a.rhs(T), ref, rtol=1e-11, atol=1e-11 * np.abs(ref).max())
+        scipy_rhs = b.rhs(T)
+        np.testing.assert_allclose(a.rhs(T), scipy_rhs, rtol=1e-11,
+                                   atol=1e-11 * np.abs(scipy_rhs).max())
 
 
 @pytest.mark.parametrize("size", [16, 64, 4096])
@@ -166,7 +170,7 @@ def test_block_pcg_solves_the_implicit_system(method):
     M = np.repeat(op.rho_c, op.P) * np.tile(op.norms, op.n)
     V = np.repeat(op.volumes, op.P)
     import scipy.sparse as sp
-    sysA = sp.diags(V) @ (sp.diags(M) - theta * A)          # assembled independently
+    sysA = sp.diags(V) @ (sp.diags(M) - theta * A)   # from the operator's own matrix: tests PCG
     res = sysA @ x[:, :op.P].ravel() - b[:, :op.P].ravel()
     assert np.linalg.norm(res) <= 1e-11 * np.linalg.norm(b)
     assert 0 < pcg.iterations[-1] < 60

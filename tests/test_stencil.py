@@ -1,7 +1,12 @@
-"""The lattice stencil kernel (sssph.stencil) equals the CSR kernels and the scipy
-reference to round-off, on random states, for several P and M, both pair forms, both
-boundary kinds, several tile shapes and the fused epilogue; its plan finds exactly the
-interior rows, and anything that is not a lattice falls back to the CSR kernels."""
+"""Backend agreement: the lattice stencil kernel (sssph.stencil) agrees with the CSR
+kernels and the scipy backend to round-off, on random states, for several P and M, both
+pair forms, both boundary kinds, several tile shapes and the fused epilogue; its plan
+finds exactly the interior rows, and anything that is not a lattice falls back to the CSR
+kernels.
+
+Every backend is built from the same pattern, weights and conductivity arrays, so these
+tests compare the code with itself (the kernels, not the discretisation): they are not an
+independent reference for the operator."""
 
 import numpy as np
 import pytest
@@ -25,8 +30,8 @@ def _variant(op, backend="compiled", form=None, positions=True, diffusion=None):
                             backend=backend, positions=prob_pos[0], spacing=prob_pos[1])
 
 
-def _close(a, ref, tol=1e-11):
-    np.testing.assert_allclose(a, ref, rtol=tol, atol=tol * np.abs(ref).max())
+def _close(a, other, tol=1e-11):
+    np.testing.assert_allclose(a, other, rtol=tol, atol=tol * np.abs(other).max())
 
 
 @pytest.mark.parametrize("case", ["paper-dirichlet", "paper-neumann"])
@@ -73,19 +78,19 @@ def test_tiles_cover_every_particle_once_and_map_the_csr_rows():
 @pytest.mark.parametrize("chaos_order", [1, 2, 3])
 @pytest.mark.parametrize("form", ["arithmetic", "neighbour"])
 @pytest.mark.parametrize("case", ["paper-dirichlet", "paper-neumann"])
-def test_stencil_equals_reference_for_several_P(chaos_order, form, case):
+def test_stencil_backend_agrees_with_scipy_backend_for_several_P(chaos_order, form, case):
     rng = np.random.default_rng(chaos_order)
     prob = _problem(case, 37, f"chaos.order={chaos_order}", "domain.size=[0.1, 0.08]")
     a = _variant(prob.operator, form=form)
     assert a.uses_stencil
-    ref_op = _variant(prob.operator, backend="scipy", form=form)
+    scipy_op = _variant(prob.operator, backend="scipy", form=form)
     tiled = _variant(prob.operator, backend="tiled", form=form)
     assert not tiled.uses_stencil
     for _ in range(2):
         T = rng.standard_normal((a.n, a.P))
-        ref = ref_op.rhs(T)
-        _close(a.rhs(T), ref)
-        _close(tiled.rhs(T), ref)
+        scipy_rhs = scipy_op.rhs(T)
+        _close(a.rhs(T), scipy_rhs)
+        _close(tiled.rhs(T), scipy_rhs)
 
 
 @pytest.mark.parametrize("shape", [(32, 8), (32, 48), (64, 16), (96, 64)])
@@ -173,7 +178,7 @@ def test_fused_without_x_never_reads_x(backend):
 
 @pytest.mark.parametrize("M,P", [(1, 3), (2, 6), (4, 15), (3, 35)])
 @pytest.mark.parametrize("form", ["arithmetic", "neighbour"])
-def test_stencil_equals_reference_for_random_couplings(M, P, form):
+def test_stencil_backend_agrees_with_scipy_backend_for_random_couplings(M, P, form):
     """Random conductivity terms and random sparse couplings (any M, P), on the lattice."""
     from test_galerkin import random_coupling
 
@@ -187,10 +192,10 @@ def test_stencil_equals_reference_for_random_couplings(M, P, form):
     pos = dict(positions=prob.particles.positions, spacing=prob.particles.spacing)
     a = GalerkinOperator(*args, form=form, **pos)
     assert a.uses_stencil
-    ref_op = GalerkinOperator(*args, form=form, backend="scipy")
+    scipy_op = GalerkinOperator(*args, form=form, backend="scipy")
     for _ in range(2):
         T = rng.standard_normal((n, P))
-        _close(a.rhs(T), ref_op.rhs(T))
+        _close(a.rhs(T), scipy_op.rhs(T))
 
 
 def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):

@@ -76,7 +76,8 @@ REQUIRED_VARIABLES: tuple[str, ...] = ("position", "mean")
 
 _COMPRESSION_MIN_SIZE = 512  # float arrays at least this large are zlib-compressed
 _VTK_STATIC_FIELDS = ("conductivity_mean", "conductivity_std")
-_VTK_OPTIONAL_FIELDS = ("exceedance", "mean_stderr", "std_stderr")
+_VTK_OPTIONAL_FIELDS = ("exceedance", "exceedance_lower", "exceedance_upper", "mean_stderr",
+                        "std_stderr")
 
 
 class ResultsNotFoundError(SssphError, FileNotFoundError):
@@ -498,8 +499,9 @@ def write_vtk(ds: xr.Dataset, directory: str | os.PathLike[str], stem: str = "re
     the dataset has them:
     ``mean``, ``std``, ``mode_m`` (the first-order chaos coefficient of ξ_m, see
     :func:`first_order_modes`), ``conductivity_mean``, ``conductivity_std``,
-    ``sobol_first_m``, ``sobol_total_m`` (NaN where std = 0), ``exceedance``,
-    ``mean_stderr`` and ``std_stderr``. ``{stem}.pvd`` lists every file with its time,
+    ``sobol_first_m``, ``sobol_total_m`` (NaN where std = 0), ``exceedance`` with its
+    interval ``exceedance_lower`` and ``exceedance_upper``, ``mean_stderr`` and
+    ``std_stderr``. ``{stem}.pvd`` lists every file with its time,
     by a name relative to `directory` (meshio's VTU writer stores no field data, so
     the times live only there); open it in ParaView to step through time
     (render with the "Point Gaussian" representation). Each file is written

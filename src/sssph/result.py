@@ -9,7 +9,9 @@ Hermite Ψ (E[Ψ_α²] = α!):
 - total index: :math:`S^T_m = \sum_{\alpha_m > 0} T_\alpha^2 E[\Psi_\alpha^2] / D`
   (Sudret 2008);
 - exceedance P(T > T*) by sampling the chaos surrogate (seeded), with the binomial
-  standard error √(p(1-p)/n).
+  standard error √(p(1-p)/n) and a Wilson score interval at 95 % confidence
+  (:func:`exceedance_interval`): the standard error is 0 where the estimate is 0 or 1,
+  the interval is not (for 0 exceedances in n samples its upper end is z²/(n + z²)).
 
 Examples
 --------
@@ -35,7 +37,8 @@ from numpy.typing import NDArray
 
 from .case import Case
 
-__all__ = ["Result", "moments", "sobol_indices", "exceedance_probability", "build_dataset"]
+__all__ = ["Result", "moments", "sobol_indices", "exceedance_probability", "exceedance_interval",
+           "exceedance_variables", "EXCEEDANCE_CONFIDENCE", "build_dataset"]
 
 FloatArray = NDArray[np.float64]
 
@@ -109,6 +112,93 @@ def exceedance_probability(coefficients: FloatArray, evaluate: Callable[[FloatAr
         done += n
     p = count / samples
     return p, np.sqrt(p * (1.0 - p) / samples)
+
+
+#: Confidence level of the exceedance interval (``exceedance_lower``, ``exceedance_upper``).
+EXCEEDANCE_CONFIDENCE = 0.95
+
+
+def exceedance_interval(p: FloatArray, samples: int,
+                        confidence: float = EXCEEDANCE_CONFIDENCE) -> tuple[FloatArray, FloatArray]:
+    r"""Wilson score interval (lower, upper) of a binomial proportion p = count / n.
+
+    The bounds are the two roots π of :math:`(p - \pi)^2 = z^2 \pi (1 - \pi) / n`,
+    z = Φ⁻¹((1 + confidence) / 2) (1.96 at 95 %):
+
+    .. math:: \frac{p + z^2/2n \pm z \sqrt{p(1-p)/n + z^2/4n^2}}{1 + z^2/n}.
+
+    Unlike the standard error √(p(1-p)/n), which is 0 there, the interval is honest at
+    p = 0 and p = 1: [0, z²/(n + z²)] and [n/(n + z²), 1]. It always contains p. The
+    lower root is evaluated as the product of the roots over the upper one,
+    p² / ((1 + z²/n) upper), so that it has no cancellation (exactly 0 at p = 0).
+
+    Parameters
+    ----------
+    p : array
+        Estimated probabilities count / n in [0, 1].
+    samples : int
+        n, the number of samples behind each estimate (>= 1).
+    confidence : float
+        Confidence level in (0, 1).
+    """
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), not {confidence!r}")
+    if samples < 1:
+        raise ValueError(f"samples must be >= 1, not {samples!r}")
+    from statistics import NormalDist
+
+    p = np.asarray(p, np.float64)
+    n = float(samples)
+    z2 = NormalDist().inv_cdf(0.5 + 0.5 * confidence) ** 2
+    a = 1.0 + z2 / n
+    upper = (p + z2 / (2.0 * n) + np.sqrt(z2 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)))) / a
+    upper = np.where(p >= 1.0, 1.0, np.minimum(upper, 1.0))
+    lower = p * p / (a * upper)
+    return lower, upper
+
+
+def exceedance_variables(p: FloatArray, err: FloatArray, *, threshold: float, samples: int,
+                         method: str, seed: int | None = None, exact: bool = False,
+                         confidence: float = EXCEEDANCE_CONFIDENCE) -> dict[str, Any]:
+    """The dataset variables of an exceedance estimate (time, particle):
+    ``exceedance`` (p), ``exceedance_stderr`` (√(p(1-p)/n)) and the ends of its
+    :func:`exceedance_interval`, ``exceedance_lower`` and ``exceedance_upper``.
+
+    ``exact``: p is exact (a deterministic run: no sampling), so both ends equal p.
+    """
+    dims = ("time", "particle")
+    p = np.asarray(p, np.float64)
+    if exact:
+        lower, upper = p.copy(), p.copy()
+        how = "exact (deterministic run: no sampling)"
+        level = 1.0
+    else:
+        lower, upper = exceedance_interval(p, samples, confidence)
+        how = "Wilson score"
+        level = float(confidence)
+    pct = f"{100 * level:g} %"
+    attrs: dict[str, Any] = {
+        "long_name": f"P(T > {threshold:g} degC)", "threshold": threshold, "samples": samples}
+    if seed is not None:
+        attrs["seed"] = seed
+    attrs.update({
+        "standard_error_max": float(np.max(err)) if np.size(err) else 0.0, "method": method,
+        "units": "1", "ancillary_variables": "exceedance_lower exceedance_upper exceedance_stderr",
+        "interval": "exceedance_lower, exceedance_upper", "interval_method": how,
+        "confidence": level})
+    bound = {"units": "1", "method": how, "confidence": level, "samples": samples}
+    return {
+        "exceedance": (dims, p, attrs),
+        "exceedance_stderr": (dims, np.asarray(err, np.float64), {
+            "long_name": "binomial standard error of exceedance", "units": "1",
+            "formula": "sqrt(p (1 - p) / n)",
+            "comment": "0 where exceedance is 0 or 1, where it says nothing about the "
+                       "probability; exceedance_lower and exceedance_upper bound it there too"}),
+        "exceedance_lower": (dims, lower, {
+            "long_name": f"lower end of the {pct} interval of exceedance", **bound}),
+        "exceedance_upper": (dims, upper, {
+            "long_name": f"upper end of the {pct} interval of exceedance", **bound}),
+    }
 
 
 def build_dataset(*, case: Case, positions: FloatArray, volumes: FloatArray, times: FloatArray,

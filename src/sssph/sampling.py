@@ -599,7 +599,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     from .chaos.basis import ChaosBasis
     from .errors import CaseError, IllPosedError
     from .galerkin import deterministic_coupling
-    from .result import Result, build_dataset, exceedance_probability
+    from .result import Result, build_dataset, exceedance_probability, exceedance_variables
     from .simulation import build_problem, output_times
 
     case = load_case(case)
@@ -707,11 +707,8 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
                                             case.output.exceedance_samples, case.output.seed)
             how_p = "sampling of the chaos surrogate"
             samples = case.output.exceedance_samples
-        extra["exceedance"] = (("time", "particle"), p, {
-            "long_name": f"P(T > {thr:g} degC)", "threshold": thr, "samples": samples,
-            "standard_error_max": float(err.max()), "method": how_p})
-        extra["exceedance_stderr"] = (("time", "particle"), err,
-                                      {"long_name": "binomial standard error of exceedance"})
+        extra.update(exceedance_variables(p, err, threshold=thr, samples=samples,
+                                          method=how_p))
     ds = build_dataset(case=case, positions=problem.particles.positions,
                        volumes=problem.particles.volumes, times=times, coefficients=coef,
                        multi_index=np.asarray(basis.multi_indices, np.int64),

@@ -34,7 +34,7 @@ from .integrators import IntegratorState, get_integrator, step_counts
 from .kernels import get_kernel
 from .memory import check_memory
 from .particles import GhostLayer, Particles, lattice, mirror_ghosts
-from .result import Result, build_dataset, exceedance_probability
+from .result import Result, build_dataset, exceedance_probability, exceedance_variables
 
 __all__ = ["Problem", "build_problem", "run", "time_step", "output_times", "check_well_posed",
            "TemperatureGuard"]
@@ -570,13 +570,10 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
             p, err = exceedance_probability(out.snapshots, problem.basis.evaluate,
                                             problem.n_kl, case.output.threshold,
                                             case.output.exceedance_samples, case.output.seed)
-        extra["exceedance"] = (("time", "particle"), p, {
-            "long_name": f"P(T > {case.output.threshold:g} degC)",
-            "threshold": case.output.threshold, "samples": case.output.exceedance_samples,
-            "seed": case.output.seed, "standard_error_max": float(err.max()),
-            "method": "sampling of the chaos surrogate"})
-        extra["exceedance_stderr"] = (("time", "particle"), err,
-                                      {"long_name": "binomial standard error of exceedance"})
+        extra.update(exceedance_variables(
+            p, err, threshold=case.output.threshold, samples=case.output.exceedance_samples,
+            seed=case.output.seed, method="sampling of the chaos surrogate",
+            exact=problem.basis is None))
     kl_eig = problem.kl.eigenvalues if problem.kl is not None else np.zeros(0)
     kl_terms = problem.kappa[:, 1:]
     timings["postprocess"] = _time.perf_counter() - t0
