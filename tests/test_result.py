@@ -222,12 +222,12 @@ def test_run_returns_the_dataset_that_is_written(tmp_path):
                  "sobol_first", "sobol_total", "exceedance"):
         assert name in ds
     assert ds.sizes["mode"] == 21 and ds.sizes["kl"] == 5
+    # layout only (true of any index pair in the right order; the values are tested above)
     s1, st = ds["sobol_first"].isel(time=-1), ds["sobol_total"].isel(time=-1)
     assert float((s1 - st).max()) <= 1e-12 and float(s1.sum("kl").max()) <= 1 + 1e-12
     ex = ds["exceedance"]
     assert float(ex.min()) >= 0 and float(ex.max()) <= 1 and ex.attrs["standard_error_max"] > 0
     assert float(ex.isel(time=0).max()) == 0.0            # all at 20 °C at t = 0
-    res.write(str(tmp_path), ("netcdf",))
     # the interval: named on exceedance, honest where p = 0 (the standard error is 0 there)
     lo, up, err = ds["exceedance_lower"], ds["exceedance_upper"], ds["exceedance_stderr"]
     assert lo.dims == up.dims == ("time", "particle")
@@ -243,12 +243,13 @@ def test_run_returns_the_dataset_that_is_written(tmp_path):
     np.testing.assert_allclose(up.values[zero], Z95**2 / (2000 + Z95**2), rtol=1e-13)
     np.testing.assert_allclose(lo.values[one], 2000 / (2000 + Z95**2), rtol=1e-13)
     assert np.all(lo.values[inside] < ex.values[inside])
+    res.write(str(tmp_path), ("netcdf",))
     from sssph.io import read_results
     back = read_results(tmp_path)
     np.testing.assert_array_equal(back["coefficients"].values, ds["coefficients"].values)
-    assert back.attrs["case"] == ds.attrs["case"]
     np.testing.assert_array_equal(back["exceedance_upper"].values, up.values)
     assert back["exceedance"].attrs["interval_method"] == "Wilson score"
+    assert back.attrs["case"] == ds.attrs["case"]
     assert sssph.load_case(sssph.case.case_from_dict(
         __import__("tomllib").loads(back.attrs["case"])).to_dict()) == res.case
 
