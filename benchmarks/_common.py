@@ -29,6 +29,12 @@ os.environ.setdefault("GOMP_SPINCOUNT", "10000")
 import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
+#: The benchmarks' stochastic size: M = 4 KL terms, as in the recorded tables (P = 1, 5,
+#: 15, 35 at chaos orders 0..3). On the square plate terms 4 and 5 are tied, so the
+#: cluster rule is switched off here: which half of the pair is kept does not change
+#: the cost of anything measured (the built-in cases use M = 5).
+BENCH_KL = ["conductivity.kl_terms=4", "conductivity.kl_cluster_tolerance=0"]
+
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "out"
 ROOT = HERE.parent

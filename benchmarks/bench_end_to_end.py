@@ -39,7 +39,8 @@ from sssph.simulation import build_problem, run, time_step
 
 
 def one_run(res: int, integrator: str, order: int, max_steps: int) -> dict:
-    ov = [f"domain.resolution={res}", f'time.integrator="{integrator}"', f"chaos.order={order}"]
+    ov = [f"domain.resolution={res}", f'time.integrator="{integrator}"', f"chaos.order={order}",
+          *C.BENCH_KL]
     case = load_case("paper-dirichlet", ov)
     row = {"res": res, "integrator": integrator, "order": order}
     factor = 1
@@ -118,7 +119,7 @@ print(json.dumps({"timings": r.timings, "run_s": t1 - t0, "write_s": t2 - t1,
 
 
 def whole(res: int, integrator: str, threads: int) -> dict:
-    ov = [f"domain.resolution={res}", f'time.integrator="{integrator}"']
+    ov = [f"domain.resolution={res}", f'time.integrator="{integrator}"', *C.BENCH_KL]
     env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
     out = subprocess.run([sys.executable, "-c", CHILD, json.dumps(ov)], env=env,
                          capture_output=True, text=True, check=True)
@@ -162,7 +163,7 @@ def main() -> None:
     # warm the numba cache (and load every kernel) outside the timings
     for integ in ("predictor-corrector", "crank-nicolson"):
         for order in (0, 2):
-            run("paper-dirichlet", ["domain.resolution=50", f'time.integrator="{integ}"',
+            run("paper-dirichlet", ["domain.resolution=50", f'time.integrator="{integ}"', *C.BENCH_KL,
                                     f"chaos.order={order}", "time.end=1", "time.output_interval=1"],
                 progress=False)
     payload: dict = {"threads": a.threads}

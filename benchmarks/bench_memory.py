@@ -46,7 +46,7 @@ def main() -> None:
     rows = []
     for res in a.res:
         for integ in ("crank-nicolson", "predictor-corrector"):
-            ov = [f"domain.resolution={res}", f'time.integrator="{integ}"']
+            ov = [f"domain.resolution={res}", f'time.integrator="{integ}"', *C.BENCH_KL]
             if integ == "predictor-corrector" and res > 100:
                 if res > 400:
                     continue

@@ -87,7 +87,7 @@ def two_pass(op: GalerkinOperator):  # type: ignore[no-untyped-def]
 
 
 def problem(res: int, order: int) -> GalerkinOperator:
-    ov = [f"domain.resolution={res}", f"chaos.order={order}"]
+    ov = [f"domain.resolution={res}", f"chaos.order={order}", *C.BENCH_KL]
     return build_problem(load_case("paper-dirichlet", ov)).operator
 
 
@@ -97,7 +97,7 @@ def ordered_operator(res: int, order_name: str, template: GalerkinOperator,
     boundary maps follow the particles)."""
     from sssph.randomfield.kl import compute_kl
 
-    case = load_case("paper-dirichlet", [f"domain.resolution={res}"])
+    case = load_case("paper-dirichlet", [f"domain.resolution={res}", *C.BENCH_KL])
     d = case.domain
     p = lattice(d.size, d.resolution, d.smoothing_ratio, order=order_name)
     g = mirror_ghosts(p, d.size, case.boundary, depth=2 * p.h * (1 + 1e-9))
@@ -120,7 +120,8 @@ def compile_times() -> dict[str, float]:
             "t0 = time.perf_counter()\n"
             "from sssph.case import load_case\n"
             "from sssph.simulation import build_problem\n"
-            "op = build_problem(load_case('paper-dirichlet', ['domain.resolution=20']))"
+            "op = build_problem(load_case('paper-dirichlet', ['domain.resolution=20', "
+            "'conductivity.kl_terms=4', 'conductivity.kl_cluster_tolerance=0']))"
             ".operator\n"
             "T = np.zeros((op.n, op.P)); out = np.empty_like(T)\n"
             "t1 = time.perf_counter(); op.apply(T, out); t2 = time.perf_counter()\n"

@@ -36,7 +36,8 @@ def main() -> None:
     rows = []
     rng = np.random.default_rng(0)
     for res in a.res:
-        op = build_problem(load_case("paper-dirichlet", [f"domain.resolution={res}"])).operator
+        op = build_problem(load_case("paper-dirichlet", [f"domain.resolution={res}",
+                                                            *C.BENCH_KL])).operator
         for method in ("lu", "amg"):
             if method == "lu" and op.n > a.lu_max:
                 continue

@@ -47,7 +47,7 @@ def main() -> None:
     a = ap.parse_args()
     rows, sweep, cumulative = [], [], []
     for res in a.res:
-        ov = [f"domain.resolution={res}"] + (["sph.operator=tiled"] if a.kernel == "tiled"
+        ov = [f"domain.resolution={res}", *C.BENCH_KL] + (["sph.operator=tiled"] if a.kernel == "tiled"
                                              else [])
         op = build_problem(load_case("paper-dirichlet", ov)).operator
         assert op.uses_stencil == (a.kernel == "stencil")

@@ -867,7 +867,7 @@ def _check_kl_clusters(c: ConductivitySpec, size: tuple[float, float]) -> None:
     numerical KL checks the same rule in :func:`sssph.randomfield.kl.numerical_kl`.
     """
     from .randomfield.kl import (
-        _LOOKAHEAD,
+        CLUSTER_LOOKAHEAD,
         KLTruncationError,
         analytic_product_eigenvalues,
         check_cluster_split,
@@ -875,7 +875,7 @@ def _check_kl_clusters(c: ConductivitySpec, size: tuple[float, float]) -> None:
 
     assert c.kl_terms is not None
     bx, by = c.correlation_length
-    lam = analytic_product_eigenvalues(size, c.std, (bx, by), c.kl_terms + _LOOKAHEAD)
+    lam = analytic_product_eigenvalues(size, c.std, (bx, by), c.kl_terms + CLUSTER_LOOKAHEAD)
     try:
         check_cluster_split(lam, c.kl_terms, c.kl_cluster_tolerance)
     except KLTruncationError as err:

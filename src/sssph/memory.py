@@ -327,6 +327,19 @@ def _levers(case: Case) -> list[tuple[str, object, Callable[[int], Case], int, i
     return out
 
 
+def _admissible(case: Case, key: str, fit: int | None) -> int | None:
+    """``fit`` lowered to the largest ``kl_terms`` that splits no cluster of tied analytic
+    KL eigenvalues (the numerical KL's clusters are known only after its eigensolve)."""
+    c = case.conductivity
+    if key != "conductivity.kl_terms" or fit is None or c.kl_method != "analytic":
+        return fit
+    from .randomfield.kl import admissible_truncations, analytic_product_eigenvalues
+
+    lam = analytic_product_eigenvalues(case.domain.size, c.std, c.correlation_length, fit + 1)
+    ok = [m for m in admissible_truncations(lam, c.kl_cluster_tolerance) if m <= fit]
+    return ok[-1] if ok else None
+
+
 def _largest_fitting(make: Callable[[int], Case], lo: int, hi: int, budget: float) -> int | None:
     """Largest v in [lo, hi] whose estimate fits ``budget`` (bisection; None if none)."""
     if estimate_memory(make(lo)).total > budget:
@@ -384,6 +397,7 @@ def check_memory(case: Case, available: int | None = None) -> MemoryEstimate:
         return est
     levers = _levers(case)
     fits = [_largest_fitting(make, lo, cur, budget) for _, _, make, lo, cur in levers]
+    fits = [_admissible(case, key, fit) for (key, *_), fit in zip(levers, fits)]
     # the gentlest fix: the key that needs the smallest relative change to fit (ties:
     # the first listed, domain.resolution first); then the keys that cannot make the
     # run fit alone, by how much their step down (one less, or half) saves

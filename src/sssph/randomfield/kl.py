@@ -95,7 +95,7 @@ _CHUNK_ENTRIES = 1 << 22
 CLUSTER_TOLERANCE = 1e-8
 #: Eigenvalues computed beyond a requested M, to detect a cluster split at M and to
 #: list the admissible truncations in the refusal.
-_LOOKAHEAD = 16
+CLUSTER_LOOKAHEAD = 16
 
 
 class TermEvaluator(Protocol):
@@ -669,7 +669,7 @@ def analytic_kl(size: tuple[float, float], std: float, correlation_length: tuple
         m = int(n_terms)
         # The n largest products use 1-D indices i, j < n ((i+1)(j+1) <= n); n - m more
         # than asked show whether term m + 1 is tied to term m.
-        n = m + _LOOKAHEAD
+        n = m + CLUSTER_LOOKAHEAD
         ex, ey = analytic_eigenpairs(lx / 2, bx, n), analytic_eigenpairs(ly / 2, by, n)
         prod, idx = _sorted_products(ex.eigenvalues, ey.eigenvalues)
         check_cluster_split(c0 * prod[:n], m, cluster_tolerance)
@@ -963,7 +963,7 @@ def numerical_kl(covariance: Covariance, positions: ArrayLike, volumes: ArrayLik
             raise KLTruncationError("conductivity.kl_terms",
                                     f"n_terms = {m} exceeds the {q} quadrature points; "
                                     f"raise quadrature_size or lower n_terms")
-        k = min(q, m + _LOOKAHEAD)       # a few more, to see whether term m + 1 ties m
+        k = min(q, m + CLUSTER_LOOKAHEAD)       # a few more, to see whether term m + 1 ties m
         lam, vec = eigh(a, subset_by_index=[q - k, q - 1], overwrite_a=True)
         lam, vec = lam[::-1], vec[:, ::-1]
         nonzero = lam > 1e-13 * lam[0]   # compare only numerically non-zero eigenvalues
