@@ -164,8 +164,8 @@ def test_insulated_galerkin_operator_energy(form):
     √λ_m φ_m(x) vary, so with k_j each L_m (m ≥ 1) creates or destroys energy in the
     modes it couples:
     Σ_i V_i (G T)_iβ = Σ_m Σ_α C_m[α, β] ½ Σ V_i w (κ_mj - κ_mi)(T_αj - T_αi);
-    the arithmetic form conserves every mode (measured at 14², order 1, random T:
-    |Σ V G T| up to 3.7 W/m of Σ V|G T| = 1.0e5 W/m with k_j)."""
+    the arithmetic form conserves every mode (measured at 14², M = 5, order 1, random T:
+    |Σ V G T| up to 3.5 W/m of Σ V|G T| = 1.2e5 W/m with k_j)."""
     prob = _insulated(extra=(f"sph.conductivity_mean={form}", "chaos.order=1"))
     op = prob.operator
     T = np.random.default_rng(1).standard_normal((op.n, op.P))
