@@ -669,6 +669,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
         "coefficients_method": how,
         "kl_captured_fraction": float(problem.kl.captured_fraction),
         "kl_method": case.conductivity.kl_method,
+        "kl_truncation": problem.kl.truncation,
     }
     if kind == "monte-carlo":
         attrs.update(sampling=m.sampling, seed=int(m.seed))

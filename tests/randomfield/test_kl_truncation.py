@@ -231,6 +231,17 @@ def test_energy_extension_is_recorded_and_printed(tmp_path, capsys):
             assert ds.sizes["kl"] == 5
 
 
+def test_sampling_runs_record_the_truncation_too():
+    """Collocation on the same KL: the attribute is written by the sampling driver too."""
+    from sssph.simulation import run
+
+    r = run("paper-dirichlet", ["domain.resolution=10", "time.end=15",
+                                "time.output_interval=15", "conductivity.kl_energy=0.77",
+                                "method.name=collocation", "method.level=1",
+                                "method.workers=1", 'method.cache_dir="off"'], progress=False)
+    assert "extended to 5" in r.dataset.attrs["kl_truncation"]
+
+
 def test_frames_show_whole_clusters_of_first_order_modes():
     """The default case (M = 5, pairs 2-3 and 4-5): plot_frames' n_modes = 4 shows all
     five first-order modes; n_modes = 2 shows ξ1-ξ3, n_modes = 1 only ξ1. With the rule
