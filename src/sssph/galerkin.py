@@ -904,7 +904,8 @@ class GalerkinOperator:
         chaos mode.
     backend : {"compiled", "tiled", "scipy"}
         numba kernels (on a lattice, the stencil kernel of :mod:`sssph.stencil` for
-        P > 1), the CSR-tile kernel alone, or the scipy reference.
+        P > 1), the CSR-tile kernel alone, or the scipy sparse matrices (a second backend, not an
+        independent reference: it shares the pattern and sources).
     positions : (N, 2) array, optional
         Particle positions [m]; with ``spacing``, lets the compiled backend recognise a
         lattice and use the stencil kernel (:func:`sssph.stencil.plan_lattice`).
