@@ -1,7 +1,7 @@
 """Benchmark: what does each stochastic method cost to reach 1 % and 0.1 % error in the
 std field, and how does a Monte Carlo ensemble scale on a Dask cluster?
 
-1. ``compare`` (default): :func:`sssph.compare.run_comparison` on ``paper-dirichlet``
+1. ``compare`` (default): :func:`sssph.driver.compare.run_comparison` on ``paper-dirichlet``
    (resolution 50 unless given): Galerkin orders 1-4, tensor and Smolyak collocation
    levels 1-4, Monte Carlo 10^2-10^4 samples, all with Crank-Nicolson dt = 2.5 s,
    against tensor Gauss-Hermite with 6 points per variable (direct quadrature), one
@@ -35,8 +35,8 @@ OUT = Path(__file__).resolve().parent / "out"
 
 
 def compare(resolution: int, out_dir: Path, quick: bool) -> None:
-    from sssph.case import load_case
-    from sssph.compare import run_comparison
+    from sssph.config.case import load_case
+    from sssph.driver.compare import run_comparison
 
     case = load_case("paper-dirichlet", [f"domain.resolution={resolution}"])
     comp = run_comparison(case, out_dir, quick=quick)
@@ -49,9 +49,9 @@ def compare(resolution: int, out_dir: Path, quick: bool) -> None:
 def scaling(samples: int, resolution: int) -> None:
     from distributed import Client
 
-    from sssph.case import load_case
-    from sssph.distributed import local_cluster
-    from sssph.sampling import run_sampling
+    from sssph.config.case import load_case
+    from sssph.driver.distributed import local_cluster
+    from sssph.driver.sampling import run_sampling
 
     base = ["method.name=monte-carlo", f"method.samples={samples}", "method.batch_size=32",
             f"domain.resolution={resolution}", "time.integrator=crank-nicolson", "time.dt=2.5"]

@@ -34,8 +34,8 @@ import _common as C
 import numba
 import numpy as np
 
-from sssph.case import load_case
-from sssph.simulation import build_problem, run, time_step
+from sssph.config.case import load_case
+from sssph.driver.galerkin import build_problem, run, time_step
 
 
 def one_run(res: int, integrator: str, order: int, max_steps: int) -> dict:
@@ -91,9 +91,9 @@ def part1(args: argparse.Namespace) -> list[dict]:
 CHILD = r"""
 import json, os, resource, sys, tempfile, time
 t00 = time.perf_counter()
-from sssph.simulation import run
-from sssph.memory import estimate_memory
-from sssph.case import load_case
+from sssph.driver.galerkin import run
+from sssph.driver.memory import estimate_memory
+from sssph.config.case import load_case
 ov = json.loads(sys.argv[1])
 case = load_case("paper-dirichlet", ov)
 est = estimate_memory(case)

@@ -41,8 +41,8 @@ def lattice(n_side: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def one(n: int) -> dict:
-    from sssph.randomfield.covariance import make_covariance
-    from sssph.randomfield.kl import analytic_kl, numerical_kl
+    from sssph.uq.randomfield.covariance import make_covariance
+    from sssph.uq.randomfield.kl import analytic_kl, numerical_kl
 
     n_side = int(round(np.sqrt(n)))
     xy, vol = lattice(n_side)

@@ -1,7 +1,7 @@
 """Benchmark: peak memory of whole runs against the estimate printed before them.
 
 Each run (``sssph.run`` and writing all output files) is a fresh process; its peak
-resident memory (``getrusage``) is compared with :func:`sssph.memory.estimate_memory`.
+resident memory (``getrusage``) is compared with :func:`sssph.driver.memory.estimate_memory`.
 Explicit runs at large N are cut to a few steps (memory does not depend on the number of
 steps, only on the output times, which are kept).
 
@@ -21,9 +21,9 @@ import _common as C
 
 CHILD = r"""
 import json, resource, sys, tempfile, time
-from sssph.case import load_case
-from sssph.memory import estimate_memory
-from sssph.simulation import run
+from sssph.config.case import load_case
+from sssph.driver.memory import estimate_memory
+from sssph.driver.galerkin import run
 ov = json.loads(sys.argv[1])
 case = load_case("paper-dirichlet", ov)
 est = estimate_memory(case)

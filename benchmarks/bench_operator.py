@@ -4,7 +4,7 @@ For the paper's Dirichlet plate at N = 10^4, 10^5, 10^6 particles (resolution 10
 1000) and P = 1, 5, 15, 35 (M = 4 KL terms, chaos order 0..3), on 1 and 2 threads:
 
 - ``compiled``: :meth:`GalerkinOperator.apply` as a run uses it (on the lattice, for
-  P > 1, the stencil kernel of :mod:`sssph.stencil`; for N >= 20 000 and P <= 20 with
+  P > 1, the stencil kernel of :mod:`sssph.operator.backends.lattice`; for N >= 20 000 and P <= 20 with
   the coupling compiled in), median and best of the repeats; ``generic stencil``: the
   stencil kernel without the coupling compiled in (where that differs);
   ``tiled``: the CSR-tile kernel (backend ``tiled``, the compiled operator before the
@@ -40,11 +40,11 @@ import _common as C
 import numba
 import numpy as np
 
-from sssph.case import load_case
-from sssph.conduction import build_pattern
-from sssph.galerkin import GalerkinOperator, ModeCoupling, _apply_two_pass, deterministic_coupling
-from sssph.particles import ORDERINGS, lattice, mirror_ghosts
-from sssph.simulation import build_problem
+from sssph.config.case import load_case
+from sssph.sph.conduction import build_pattern
+from sssph.operator.galerkin import GalerkinOperator, ModeCoupling, _apply_two_pass, deterministic_coupling
+from sssph.sph.particles import ORDERINGS, lattice, mirror_ghosts
+from sssph.driver.galerkin import build_problem
 
 
 def minimal_bytes(op: GalerkinOperator) -> int:
@@ -95,7 +95,7 @@ def ordered_operator(res: int, order_name: str, template: GalerkinOperator,
                      backend: str = "compiled") -> GalerkinOperator:
     """The P = 15 operator on a lattice in another particle order (the KL terms and the
     boundary maps follow the particles)."""
-    from sssph.randomfield.kl import compute_kl
+    from sssph.uq.randomfield.kl import compute_kl
 
     case = load_case("paper-dirichlet", [f"domain.resolution={res}", *C.BENCH_KL])
     d = case.domain
@@ -118,8 +118,8 @@ def compile_times() -> dict[str, float]:
     """Cold compile and warm cache load of the operator, in fresh interpreters."""
     code = ("import time, numpy as np\n"
             "t0 = time.perf_counter()\n"
-            "from sssph.case import load_case\n"
-            "from sssph.simulation import build_problem\n"
+            "from sssph.config.case import load_case\n"
+            "from sssph.driver.galerkin import build_problem\n"
             "op = build_problem(load_case('paper-dirichlet', ['domain.resolution=20', "
             "'conductivity.kl_terms=4', 'conductivity.kl_cluster_tolerance=0']))"
             ".operator\n"

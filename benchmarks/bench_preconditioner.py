@@ -20,9 +20,9 @@ import _common as C
 import numba
 import numpy as np
 
-from sssph.case import load_case
-from sssph.integrators import BlockPCG
-from sssph.simulation import build_problem
+from sssph.config.case import load_case
+from sssph.solvers.timestepping import BlockPCG
+from sssph.driver.galerkin import build_problem
 
 
 def main() -> None:

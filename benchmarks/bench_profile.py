@@ -30,8 +30,8 @@ import _common as C
 import numba
 import numpy as np
 
-from sssph.case import load_case
-from sssph.simulation import build_problem
+from sssph.config.case import load_case
+from sssph.driver.galerkin import build_problem
 
 PARTS = {"Y contraction": 1, "pair sums": 2, "O contraction": 4, "transposes": 8,
          "copies": 16, "epilogue": 32}

@@ -5,7 +5,7 @@ Run from the repository root:  python docs/convergence.py
 docs/figures/convergence.json; ``--plot`` redraws the figure from that JSON file.
 
 - Space: paper-dirichlet with the mean conductivity (chaos.order = 0) at t = 60 s
-  against the exact series solution (sssph.analytic.hot_edge_plate), RMS error over the
+  against the exact series solution (sssph.sph.analytic.hot_edge_plate), RMS error over the
   far field (particles at least 10 % of the side from every edge), at resolutions
   20…160, without and with the artificial diffusion of the paper's eq. (18) (α_u = 1).
 - Time: the stochastic paper-dirichlet at resolution 20, all chaos coefficients at
@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 import sssph  # noqa: E402
-from sssph.analytic import hot_edge_plate  # noqa: E402
+from sssph.sph.analytic import hot_edge_plate  # noqa: E402
 
 OUT = ROOT / "docs" / "figures"
 DIFFUSIVITY = 50.0 / (7850.0 * 490.0)  # k / (rho c) of the paper cases [m^2/s]

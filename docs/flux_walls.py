@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from sssph.simulation import run  # noqa: E402
+from sssph.driver.galerkin import run  # noqa: E402
 
 COMMON = ["conductivity.kl_terms=5", "time.integrator=crank-nicolson", "time.dt=0.05"]
 

@@ -3,8 +3,8 @@
     python docs/gen_case_reference.py          # rewrite the tables in place
     python docs/gen_case_reference.py --check  # exit 1 if the page is out of date
 
-The tables come from :func:`sssph.schema.case_reference_markdown` (the dataclasses of
-``src/sssph/case.py`` and their metadata); the hand-written prose around the markers
+The tables come from :func:`sssph.config.reference.case_reference_markdown` (the dataclasses of
+``src/sssph/config/case.py`` and their metadata); the hand-written prose around the markers
 is kept. ``tests/test_docs.py`` fails when the committed page differs from this output.
 """
 
@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "case-reference.md"
 sys.path.insert(0, str(ROOT / "src"))  # document this checkout, not an installed copy
 
-from sssph.schema import replace_generated  # noqa: E402
+from sssph.config.reference import replace_generated  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

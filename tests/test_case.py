@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sssph.case import apply_overrides, builtin_cases, load_case, parse_override
+from sssph.config.case import apply_overrides, builtin_cases, load_case, parse_override
 from sssph.errors import CaseError
 
 
@@ -226,7 +226,7 @@ def test_missing_and_odd_case_paths(tmp_path):
 
 # ------------------------------------------------------------------ memory refusal
 def test_check_memory_passes_a_run_that_fits():
-    from sssph.memory import check_memory, estimate_memory
+    from sssph.driver.memory import check_memory, estimate_memory
 
     case = load_case("paper-dirichlet")
     est = check_memory(case, available=64 * 2**30)
@@ -234,7 +234,7 @@ def test_check_memory_passes_a_run_that_fits():
 
 
 def test_check_memory_refuses_naming_the_key_estimate_and_what_fits():
-    from sssph.memory import check_memory, estimate_memory, format_bytes
+    from sssph.driver.memory import check_memory, estimate_memory, format_bytes
 
     case = load_case("paper-dirichlet", ["domain.resolution=4000"])
     need = estimate_memory(case).total
@@ -270,7 +270,7 @@ def test_check_memory_refuses_naming_the_key_estimate_and_what_fits():
      {"time.output_interval", "domain.resolution"}),
 ])
 def test_check_memory_names_the_key_that_needs_the_smallest_change(overrides, keys):
-    from sssph.memory import check_memory
+    from sssph.driver.memory import check_memory
 
     case = load_case("paper-dirichlet", overrides)
     with pytest.raises(CaseError) as info:
@@ -284,7 +284,7 @@ def test_check_memory_names_the_key_that_needs_the_smallest_change(overrides, ke
 def test_memory_estimate_is_arithmetic_for_any_size():
     import time
 
-    from sssph.memory import estimate_memory, format_bytes
+    from sssph.driver.memory import estimate_memory, format_bytes
 
     t0 = time.perf_counter()
     huge = [load_case("paper-dirichlet", ["domain.resolution=20000", "chaos.order=12",
@@ -300,7 +300,7 @@ def test_memory_estimate_is_arithmetic_for_any_size():
 
 
 def test_memory_check_can_be_turned_off(monkeypatch):
-    from sssph.memory import check_memory
+    from sssph.driver.memory import check_memory
 
     case = load_case("paper-dirichlet", ["domain.resolution=20000"])
     monkeypatch.setenv("SSSPH_MEMORY_CHECK", "off")
@@ -311,29 +311,29 @@ def test_memory_check_can_be_turned_off(monkeypatch):
 
 
 def test_available_memory_is_positive_or_unknown():
-    from sssph.memory import available_memory
+    from sssph.driver.memory import available_memory
 
     avail = available_memory()
     assert avail is None or avail > 0
 
 
 def test_run_is_refused_before_building_anything(monkeypatch):
-    import sssph.memory
-    import sssph.simulation
+    import sssph.driver.memory
+    import sssph.driver.galerkin
 
     def boom(*args, **kwargs):
         raise AssertionError("build_problem must not be reached")
 
-    monkeypatch.setattr(sssph.simulation, "build_problem", boom)
-    monkeypatch.setattr(sssph.memory, "available_memory", lambda: 2**30)
+    monkeypatch.setattr(sssph.driver.galerkin, "build_problem", boom)
+    monkeypatch.setattr(sssph.driver.memory, "available_memory", lambda: 2**30)
     with pytest.raises(CaseError, match="domain.resolution"):
-        sssph.simulation.run("paper-dirichlet", ["domain.resolution=2000"], progress=False)
+        sssph.driver.galerkin.run("paper-dirichlet", ["domain.resolution=2000"], progress=False)
 
 
 def test_memory_refusal_offers_only_admissible_kl_terms():
     """The largest kl_terms that fits is lowered to one that splits no tied pair of the
     analytic spectrum (paper square: 1, 3, 5, 6, 8, ...)."""
-    from sssph.memory import _admissible
+    from sssph.driver.memory import _admissible
 
     case = load_case("paper-dirichlet", ["conductivity.kl_terms=12"])
     assert [_admissible(case, "conductivity.kl_terms", f) for f in range(1, 10)] == \

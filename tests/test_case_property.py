@@ -17,8 +17,8 @@ from importlib import resources
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sssph import case as case_mod
-from sssph.case import Case, load_case
+from sssph.config import case as case_mod
+from sssph.config.case import Case, load_case
 from sssph.errors import CaseError
 
 SETTINGS = settings(max_examples=1000, derandomize=True, deadline=None, database=None,
@@ -43,7 +43,7 @@ WORDS = sorted({*case_mod.OUTPUT_FORMATS, *case_mod.KL_METHODS, *case_mod.CONDUC
 
 
 def _builtin(name):
-    text = resources.files("sssph.cases").joinpath(f"{name}.toml").read_text("utf-8")
+    text = resources.files("sssph.config.cases").joinpath(f"{name}.toml").read_text("utf-8")
     return tomllib.loads(text)
 
 

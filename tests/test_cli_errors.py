@@ -17,7 +17,7 @@ import sys
 
 import pytest
 
-from sssph import memory
+from sssph.driver import memory
 from sssph.cli import main
 
 SMALL = ["--set", "domain.resolution=12", "--set", "chaos.order=1", "--set", "time.end=15"]

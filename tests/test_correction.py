@@ -8,12 +8,12 @@ weights alone: 2 sum_j V_j F~_ij (T_i - T_j) = -Laplacian(T) for T = x^2, y^2, x
 import numpy as np
 import pytest
 
-from sssph.case import load_case
-from sssph.conduction import (corrected_factors, correction_tensors, lattice_conduction_rates,
+from sssph.config.case import load_case
+from sssph.sph.conduction import (corrected_factors, correction_tensors, lattice_conduction_rates,
                               pair_geometry)
-from sssph.kernels import KERNELS, cubic_spline, get_kernel
-from sssph.neighbors import find_neighbors
-from sssph.particles import lattice, mirror_ghosts
+from sssph.sph.smoothing import KERNELS, cubic_spline, get_kernel
+from sssph.sph.neighbors import find_neighbors
+from sssph.sph.particles import lattice, mirror_ghosts
 
 
 def _operator_on(size, res, ratio=1.3, kernel=cubic_spline):

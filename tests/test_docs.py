@@ -15,10 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from sssph import case as case_mod
-from sssph.case import Bounds, Case, Registry
+from sssph.config import case as case_mod
+from sssph.config.case import Bounds, Case, Registry
 from sssph.errors import CaseError
-from sssph.schema import END_MARKER, BEGIN_MARKER, SIDE, replace_generated, schema
+from sssph.config.reference import END_MARKER, BEGIN_MARKER, SIDE, replace_generated, schema
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "case-reference.md"
@@ -222,7 +222,7 @@ def test_results_page_lists_every_variable_attribute_and_vtk_array(overrides, tm
     import re
 
     import sssph
-    from sssph.io import write_vtk
+    from sssph.output.io import write_vtk
 
     text = (ROOT / "docs" / "results.md").read_text(encoding="utf-8")
     ds = sssph.run("paper-dirichlet", overrides, progress=False).dataset

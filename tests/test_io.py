@@ -1,4 +1,4 @@
-"""Tests of sssph.io: netCDF round trips, atomic writes, VTK/PVD output, output directory."""
+"""Tests of sssph.output.io: netCDF round trips, atomic writes, VTK/PVD output, output directory."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import special
 
-import sssph.io as sio
+import sssph.output.io as sio
 from sssph.errors import SssphError
 
 # --------------------------------------------------------------------------- synthetic results
@@ -275,7 +275,7 @@ def test_write_outputs_single_format_and_unknown_format(tmp_path: Path, determin
 
 
 def test_io_does_not_import_matplotlib() -> None:
-    code = "import sys, sssph.io; print('matplotlib' in sys.modules)"
-    env = {**os.environ, "PYTHONPATH": str(Path(sio.__file__).parents[1])}
+    code = "import sys, sssph.output.io; print('matplotlib' in sys.modules)"
+    env = {**os.environ, "PYTHONPATH": str(Path(sio.__file__).parents[2])}
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     assert done.stdout.strip() == "False"

@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from sssph.kernels import KERNELS, get_kernel
+from sssph.sph.smoothing import KERNELS, get_kernel
 
 SECOND_MOMENT = {("cubic_spline", 1): 1 / 3, ("cubic_spline", 2): 31 / 49,
                  ("cubic_spline", 3): 9 / 10, ("wendland_c2", 2): 5 / 9,

@@ -8,18 +8,18 @@ search equals the k-d tree, and results do not depend on the order of the partic
 import numpy as np
 import pytest
 
-from sssph.case import load_case
-from sssph.chaos.basis import ChaosBasis
-from sssph.chaos.bounds import galerkin_radius
-from sssph.chaos.tensors import linear_tensor
-from sssph.conduction import build_pattern, neumann_source
-from sssph.galerkin import GalerkinOperator, ModeCoupling
-from sssph.integrators import BlockPCG, MeanBlockPreconditioner, get_integrator
-from sssph.memory import estimate_memory, peak_rss
-from sssph.neighbors import find_neighbors
-from sssph.particles import ORDERINGS, hilbert_order, lattice, mirror_ghosts
-from sssph.randomfield.kl import compute_kl
-from sssph.simulation import build_problem
+from sssph.config.case import load_case
+from sssph.uq.chaos.basis import ChaosBasis
+from sssph.uq.chaos.bounds import galerkin_radius
+from sssph.uq.chaos.tensors import linear_tensor
+from sssph.sph.conduction import build_pattern, neumann_source
+from sssph.operator.galerkin import GalerkinOperator, ModeCoupling
+from sssph.solvers.timestepping import BlockPCG, MeanBlockPreconditioner, get_integrator
+from sssph.driver.memory import estimate_memory, peak_rss
+from sssph.sph.neighbors import find_neighbors
+from sssph.sph.particles import ORDERINGS, hilbert_order, lattice, mirror_ghosts
+from sssph.uq.randomfield.kl import compute_kl
+from sssph.driver.galerkin import build_problem
 
 
 def _operator(res, order="morton", chaos_order=2, backend="compiled", case_name="paper-dirichlet",

@@ -1,4 +1,4 @@
-"""Tests of sssph.plots: figure structure, shared colour limits, PNG files."""
+"""Tests of sssph.output.figures: figure structure, shared colour limits, PNG files."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from matplotlib.collections import TriMesh
 from matplotlib.figure import Figure
 from scipy import special
 
-from sssph import plots
+from sssph.output import figures as plots
 
 # --------------------------------------------------------------------------- synthetic results
 from synthetic_results import CASE_TOML, LX, LY, TIMES, make_results  # noqa: E402,F401

@@ -13,8 +13,8 @@ from numpy.polynomial import hermite_e
 from scipy.stats import norm
 
 import sssph
-from sssph.chaos.basis import ChaosBasis
-from sssph.result import (exceedance_interval, exceedance_probability, exceedance_variables,
+from sssph.uq.chaos.basis import ChaosBasis
+from sssph.output.dataset import (exceedance_interval, exceedance_probability, exceedance_variables,
                           moments, sobol_indices)
 
 Z95 = float(norm.ppf(0.975))          # 1.959963984540054
@@ -244,13 +244,13 @@ def test_run_returns_the_dataset_that_is_written(tmp_path):
     np.testing.assert_allclose(lo.values[one], 2000 / (2000 + Z95**2), rtol=1e-13)
     assert np.all(lo.values[inside] < ex.values[inside])
     res.write(str(tmp_path), ("netcdf",))
-    from sssph.io import read_results
+    from sssph.output.io import read_results
     back = read_results(tmp_path)
     np.testing.assert_array_equal(back["coefficients"].values, ds["coefficients"].values)
     np.testing.assert_array_equal(back["exceedance_upper"].values, up.values)
     assert back["exceedance"].attrs["interval_method"] == "Wilson score"
     assert back.attrs["case"] == ds.attrs["case"]
-    assert sssph.load_case(sssph.case.case_from_dict(
+    assert sssph.load_case(sssph.config.case.case_from_dict(
         __import__("tomllib").loads(back.attrs["case"])).to_dict()) == res.case
 
 
@@ -258,7 +258,7 @@ def test_exceedance_does_not_depend_on_the_chunk_size():
     """The chunks only bound the memory: the same normal stream is drawn in order."""
     import numpy as np
 
-    from sssph.result import exceedance_chunk, exceedance_probability
+    from sssph.output.dataset import exceedance_chunk, exceedance_probability
 
     c = np.random.default_rng(1).standard_normal((3, 50, 5))
 

@@ -22,11 +22,11 @@ import pytest
 import xarray as xr
 
 from sssph import cli
-from sssph.case import load_case
-from sssph.checkpoint import CHECKPOINT_FILENAME, read_checkpoint
+from sssph.config.case import load_case
+from sssph.driver.checkpoint import CHECKPOINT_FILENAME, read_checkpoint
 from sssph.errors import RunError, RunInterrupted
-from sssph.io import MANIFEST_FILENAME, read_manifest, read_results, write_outputs
-from sssph.simulation import TemperatureGuard, build_problem, run
+from sssph.output.io import MANIFEST_FILENAME, read_manifest, read_results, write_outputs
+from sssph.driver.galerkin import TemperatureGuard, build_problem, run
 
 SMALL = ["domain.resolution=14", "time.end=24", "time.output_interval=8"]
 
@@ -142,7 +142,7 @@ def test_cli_resume_errors(tmp_path, capsys):
 # ----------------------------------------------------------------------- SIGKILL
 _KILL_SCRIPT = textwrap.dedent("""
     import os, signal, sys
-    from sssph.io import read_results, write_outputs
+    from sssph.output.io import read_results, write_outputs
     ds = read_results(sys.argv[1])
     target = int(sys.argv[3])
     count = [0]
@@ -258,7 +258,7 @@ def test_sigkill_during_the_run_keeps_previous_results(tmp_path):
 # ----------------------------------------------------------------------- guard
 def test_unstable_explicit_step_is_stopped_with_step_time_and_particle(monkeypatch, capsys,
                                                                        tmp_path):
-    import sssph.simulation as simulation
+    import sssph.driver.galerkin as simulation
 
     real = simulation.time_step
 
@@ -342,8 +342,8 @@ def test_output_manifest_lists_the_set(tmp_path):
 def test_resume_of_a_sampling_run_reruns_its_case(tmp_path, capsys):
     """A sampling run's checkpoint records its case; --resume finishes it (the cached
     batches are reused) and gives the same numbers as an uninterrupted run."""
-    from sssph.case import load_case
-    from sssph.checkpoint import write_case_checkpoint
+    from sssph.config.case import load_case
+    from sssph.driver.checkpoint import write_case_checkpoint
 
     ov = ["domain.resolution=12", "time.end=15", "method.name=monte-carlo",
           "method.samples=16", "method.batch_size=8", "method.workers=1",
@@ -375,7 +375,7 @@ def test_unstable_sample_batch_is_stopped(tmp_path, capsys):
 def test_progress_bar_shows_simulated_time_rate_and_eta():
     import io
 
-    from sssph.runtime import ProgressReporter
+    from sssph.driver.runtime import ProgressReporter
 
     buf = io.StringIO()
     rep = ProgressReporter(40, "case", mode="bar", stream=buf, step_time=0.5, end_time=20.0)
@@ -389,7 +389,7 @@ def test_progress_bar_shows_simulated_time_rate_and_eta():
 
 
 def test_a_second_run_into_a_busy_directory_is_refused(tmp_path, capsys):
-    from sssph.runtime import DirectoryBusy, directory_lock
+    from sssph.driver.runtime import DirectoryBusy, directory_lock
 
     out = tmp_path / "busy"
     with directory_lock(out):
@@ -443,7 +443,7 @@ def test_a_commit_that_cannot_complete_leaves_the_old_results(tmp_path, capsys):
 def test_the_lock_does_not_depend_on_tmpdir(tmp_path, monkeypatch):
     import tempfile
 
-    from sssph.runtime import DirectoryBusy, directory_lock
+    from sssph.driver.runtime import DirectoryBusy, directory_lock
 
     out = tmp_path / "o"
     with directory_lock(out):
@@ -467,7 +467,7 @@ def test_resume_accepts_the_checkpoint_file_itself(tmp_path):
 
 
 def test_ctrl_c_while_writing_completes_the_results_first(tmp_path, monkeypatch, capsys):
-    import sssph.io as sio
+    import sssph.output.io as sio
 
     real = sio.write_vtk
 

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from sssph.case import load_case
-from sssph.chaos.basis import ChaosBasis
-from sssph.distributed import BatchCache, case_key, default_cache_dir, run_batches
+from sssph.config.case import load_case
+from sssph.uq.chaos.basis import ChaosBasis
+from sssph.driver.distributed import BatchCache, case_key, default_cache_dir, run_batches
 from sssph.errors import CaseError
-from sssph.sampling import (
+from sssph.driver.sampling import (
     BatchStats,
     batch_statistics,
     collocation_rule,
@@ -238,7 +238,7 @@ def test_serial_run_reports_progress_and_the_dataset_contract():
 
 
 def test_run_batches_counts_cached_batches(tmp_path):
-    from sssph.sampling import SamplingSetup, solve_batch  # noqa: F401
+    from sssph.driver.sampling import SamplingSetup, solve_batch  # noqa: F401
 
     case = load_case("paper-dirichlet", SMALL + ["method.name=collocation", "method.level=2",
                                                  "method.batch_size=1", "method.workers=1"])

@@ -1,4 +1,4 @@
-"""Backend agreement: the lattice stencil kernel (sssph.stencil) agrees with the CSR
+"""Backend agreement: the lattice stencil kernel (sssph.operator.backends.lattice) agrees with the CSR
 kernels and the scipy backend to round-off, on random states, for several P and M, both
 pair forms, both boundary kinds, several tile shapes and the fused epilogue; its plan
 finds exactly the interior rows, and anything that is not a lattice falls back to the CSR
@@ -11,10 +11,10 @@ independent reference for the operator."""
 import numpy as np
 import pytest
 
-from sssph.case import load_case
-from sssph.galerkin import GalerkinOperator, ModeCoupling
-from sssph.simulation import build_problem
-from sssph.stencil import HALO, build_lattice_tiles, plan_lattice
+from sssph.config.case import load_case
+from sssph.operator.galerkin import GalerkinOperator, ModeCoupling
+from sssph.driver.galerkin import build_problem
+from sssph.operator.backends.lattice import HALO, build_lattice_tiles, plan_lattice
 
 
 def _problem(case="paper-dirichlet", res=30, *overrides):
@@ -201,7 +201,7 @@ def test_stencil_backend_agrees_with_scipy_backend_for_random_couplings(M, P, fo
 def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
     """The lattice kernel with the coupling compiled in (generated module, cached in
     SSSPH_KERNEL_DIR) gives the generic kernel's result; a second request reuses it."""
-    import sssph.kernel_cache as st
+    import sssph.operator.backends.specialise as st
 
     monkeypatch.setenv("SSSPH_KERNEL_DIR", str(tmp_path))
     rng = np.random.default_rng(12)
@@ -234,7 +234,7 @@ def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
 
 
 def test_specialized_kernel_falls_back_without_a_writable_directory(tmp_path, monkeypatch):
-    import sssph.kernel_cache as st
+    import sssph.operator.backends.specialise as st
 
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
@@ -259,7 +259,7 @@ def test_a_run_says_when_it_compiles_a_kernel_first(monkeypatch, capsys):
     """Before a long first compile, a run with progress output says so and compiles
     before the steps are timed; without it, it says nothing."""
     import sssph
-    from sssph.galerkin import GalerkinOperator as G
+    from sssph.operator.galerkin import GalerkinOperator as G
 
     calls = []
     monkeypatch.setattr(G, "needs_compile", lambda self: True)

@@ -13,13 +13,13 @@ Examples
 ['particle', 'time']
 """
 
-from .case import Case, builtin_cases, load_case
-from .errors import CaseError, IllPosedError, SssphError
-from .result import Result
-from .sampling import run_sampling
-from .simulation import Problem, build_problem, run
+from sssph.config.case import Case, builtin_cases, load_case
+from sssph.errors import CaseError, IllPosedError, SssphError
+from sssph.output.dataset import Result
+from sssph.driver.sampling import run_sampling
+from sssph.driver.galerkin import Problem, build_problem, run
 
-from ._version import __version__
+from sssph._version import __version__
 
 __all__ = [
     "Case",

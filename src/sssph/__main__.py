@@ -1,5 +1,5 @@
 """``python -m sssph`` runs the command-line tool."""
 
-from .cli import main
+from sssph.cli import main
 
 raise SystemExit(main())

@@ -14,11 +14,11 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn, Sequence
 
-from ._version import __version__
-from .errors import SssphError
+from sssph._version import __version__
+from sssph.errors import SssphError
 
 if TYPE_CHECKING:
-    from .case import Case
+    from sssph.config.case import Case
 
 __all__ = ["main", "build_parser"]
 
@@ -35,7 +35,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``sssph`` argument parser."""
-    from .case import METHODS
+    from sssph.config.case import METHODS
 
     p = _Parser(
         prog="sssph",
@@ -89,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_cases() -> int:
-    from .case import builtin_cases
+    from sssph.config.case import builtin_cases
 
     cases = builtin_cases()
     width = max(len(n) for n in cases)
@@ -99,7 +99,7 @@ def _cmd_cases() -> int:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
-    from .case import load_case
+    from sssph.config.case import load_case
 
     case = load_case(args.case, args.overrides)
     sys.stdout.write(case.to_toml())
@@ -107,9 +107,9 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .case import load_case
-    from .checkpoint import CHECKPOINT_FILENAME, read_checkpoint
-    from .memory import check_memory, estimate_memory, format_bytes
+    from sssph.config.case import load_case
+    from sssph.driver.checkpoint import CHECKPOINT_FILENAME, read_checkpoint
+    from sssph.driver.memory import check_memory, estimate_memory, format_bytes
 
     overrides = list(args.overrides)
     if args.method:
@@ -139,7 +139,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     quiet = args.quiet
     check_memory(case)        # refuse before printing anything
     progress: bool | str = False if quiet else args.progress
-    from .runtime import directory_lock
+    from sssph.driver.runtime import directory_lock
 
     with directory_lock(out):
         if not quiet:
@@ -159,9 +159,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, resume: bool,
                 progress: bool | str) -> int:
-    from .checkpoint import write_case_checkpoint
-    from .memory import format_bytes, peak_rss
-    from .simulation import run
+    from sssph.driver.checkpoint import write_case_checkpoint
+    from sssph.driver.memory import format_bytes, peak_rss
+    from sssph.driver.galerkin import run
 
     quiet = args.quiet
     if case.method.name == "galerkin":
@@ -183,7 +183,7 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
             ckpt.unlink(missing_ok=True)      # a failed run: nothing to resume
             raise
         except KeyboardInterrupt:
-            from .errors import RunInterrupted
+            from sssph.errors import RunInterrupted
             kept = ("the finished sample batches are kept in method.cache_dir"
                     if case.method.cache_dir != "off" else
                     "method.cache_dir is off, so the samples will be solved again")
@@ -192,14 +192,14 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
         finally:
             if term is not None:
                 signal.signal(signal.SIGTERM, term)
-    from .runtime import catch_interrupts
+    from sssph.driver.runtime import catch_interrupts
 
     with catch_interrupts(after="the results are written first") as flag:
         paths = result.write(str(out))
         if ckpt.exists():
             ckpt.unlink()
     if flag.set:
-        from .errors import RunInterrupted
+        from sssph.errors import RunInterrupted
         raise RunInterrupted(f"interrupted by {flag.name} after the run; the results were "
                              f"completed and written to {out}")
     if not quiet:
@@ -223,8 +223,8 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from .io import read_results
-    from .plots import write_figures
+    from sssph.output.io import read_results
+    from sssph.output.figures import write_figures
 
     src = Path(args.results)
     try:
@@ -238,8 +238,8 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from .case import load_case
-    from .compare import run_comparison
+    from sssph.config.case import load_case
+    from sssph.driver.compare import run_comparison
 
     case = load_case(args.case or "paper-dirichlet", args.overrides)
     out = Path(args.out) if args.out else Path("results") / f"compare-{case.name}"
@@ -268,7 +268,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SssphError as err:
         if args.debug:
             raise
-        from .errors import RunInterrupted
+        from sssph.errors import RunInterrupted
 
         kind = "" if isinstance(err, RunInterrupted) else "error: "
         print(f"sssph: {kind}{' '.join(str(err).split())}", file=sys.stderr)

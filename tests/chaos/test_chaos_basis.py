@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.polynomial import hermite_e as H
 
-from sssph.chaos.basis import ChaosBasis, hermite_he, make_basis, total_degree_indices
+from sssph.uq.chaos.basis import ChaosBasis, hermite_he, make_basis, total_degree_indices
 
 
 def gauss_hermite(dim, n):

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from sssph.chaos.basis import make_basis
-from sssph.chaos.bounds import galerkin_conductivity_bounds, galerkin_radius
-from sssph.chaos.tensors import linear_tensor
+from sssph.uq.chaos.basis import make_basis
+from sssph.uq.chaos.bounds import galerkin_conductivity_bounds, galerkin_radius
+from sssph.uq.chaos.tensors import linear_tensor
 
 
 def test_radius_values():

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.polynomial import hermite_e as H
 
-from sssph.chaos.basis import make_basis
-from sssph.chaos.tensors import (
+from sssph.uq.chaos.basis import make_basis
+from sssph.uq.chaos.tensors import (
     hermite_max_root,
     hermite_triple,
     hermite_triple_table,

@@ -4,7 +4,7 @@ closed forms, and registry errors."""
 import numpy as np
 import pytest
 
-from sssph.randomfield.covariance import COVARIANCES, MATERN_NU, make_covariance
+from sssph.uq.randomfield.covariance import COVARIANCES, MATERN_NU, make_covariance
 
 CASES = [
     ("exponential", 1.5),

@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import quad
 from scipy.linalg import eigvalsh
 
-from sssph.randomfield.kl import (
+from sssph.uq.randomfield.kl import (
     analytic_eigenpairs,
     analytic_kl,
     exponential_kl_roots,

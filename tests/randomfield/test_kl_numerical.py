@@ -4,9 +4,9 @@ covariance, through the bounded quadrature subset, and through compute_kl."""
 import numpy as np
 import pytest
 
-from sssph.case import ConductivitySpec
-from sssph.randomfield.covariance import make_covariance
-from sssph.randomfield.kl import (
+from sssph.config.case import ConductivitySpec
+from sssph.uq.randomfield.covariance import make_covariance
+from sssph.uq.randomfield.kl import (
     KL_METHODS,
     analytic_eigenpairs,
     analytic_kl,

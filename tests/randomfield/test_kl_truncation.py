@@ -10,11 +10,11 @@ values; an ``energy`` target is extended to the end of its cluster and says so.
 import numpy as np
 import pytest
 
-from sssph.case import ConductivitySpec, load_case
+from sssph.config.case import ConductivitySpec, load_case
 from sssph.errors import CaseError
-from sssph.particles import lattice
-from sssph.randomfield.covariance import make_covariance
-from sssph.randomfield.kl import (
+from sssph.sph.particles import lattice
+from sssph.uq.randomfield.covariance import make_covariance
+from sssph.uq.randomfield.kl import (
     CLUSTER_TOLERANCE,
     KLTruncationError,
     admissible_truncations,
@@ -174,7 +174,7 @@ def test_compute_kl_passes_the_case_tolerance():
 def test_case_validation_refuses_an_analytic_split_before_any_work(monkeypatch):
     """Analytic: load_case itself refuses (so `sssph run` and `sssph show` do, before
     particles exist); the message is one line naming the key."""
-    import sssph.simulation as sim
+    import sssph.driver.galerkin as sim
 
     def no_particles(*args, **kwargs):                    # pragma: no cover - must not run
         raise AssertionError("particles were built")
@@ -195,7 +195,7 @@ def test_case_validation_refuses_an_analytic_split_before_any_work(monkeypatch):
 
 
 def test_numerical_split_reaches_the_user_as_a_case_error_for_kl_terms():
-    from sssph.simulation import build_problem
+    from sssph.driver.galerkin import build_problem
 
     case = load_case("paper-dirichlet", ["domain.resolution=16", "conductivity.kl_terms=4",
                                          "conductivity.kl_method=numerical"])
@@ -233,7 +233,7 @@ def test_energy_extension_is_recorded_and_printed(tmp_path, capsys):
 
 def test_sampling_runs_record_the_truncation_too():
     """Collocation on the same KL: the attribute is written by the sampling driver too."""
-    from sssph.simulation import run
+    from sssph.driver.galerkin import run
 
     r = run("paper-dirichlet", ["domain.resolution=10", "time.end=15",
                                 "time.output_interval=15", "conductivity.kl_energy=0.77",
@@ -247,7 +247,7 @@ def test_frames_show_whole_clusters_of_first_order_modes():
     five first-order modes; n_modes = 2 shows ξ1-ξ3, n_modes = 1 only ξ1. With the rule
     turned off (kl_cluster_tolerance = 0 in the run's case) n_modes is taken as given."""
     import sssph
-    from sssph import plots
+    from sssph.output import figures as plots
 
     small = ["domain.resolution=12", "time.end=15", "time.output_interval=15",
              "chaos.order=1", "time.integrator=crank-nicolson"]

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from sssph.analytic import hot_edge_plate
-from sssph.case import load_case
-from sssph.simulation import build_problem, run
+from sssph.sph.analytic import hot_edge_plate
+from sssph.config.case import load_case
+from sssph.driver.galerkin import build_problem, run
 
 A = 50.0 / (7850.0 * 490.0)       # thermal diffusivity of the paper cases [m^2/s]
 
@@ -73,7 +73,7 @@ def test_insulated_plate_keeps_its_heat():
     prob = build_problem(case)
     x = prob.particles.positions
     T0 = (20.0 + 60.0 * np.exp(-((x[:, 0] + 0.02) ** 2 + x[:, 1] ** 2) / 2e-4))[:, None]
-    from sssph.integrators import get_integrator
+    from sssph.solvers.timestepping import get_integrator
     out = get_integrator("predictor-corrector").integrate(
         prob.operator, T0, np.array([0.0, 10.0, 20.0]), 0.05)
     heat = np.einsum("tn,n->t", out.snapshots[..., 0], prob.particles.volumes)

@@ -1,17 +1,17 @@
 """Heat-flux (Neumann) walls: second order at every particle, exact power in every mode.
 
 The flux enters through the ghosts beyond the wall, T_g = T_src + 2 d q / k, with the
-lever k (T_g - T_src) = 2 d q taken independent of k (sssph.conduction.neumann_source).
-The references are exact solutions (sssph.analytic.heated_slab: 1-D Fourier series),
+lever k (T_g - T_src) = 2 d q taken independent of k (sssph.sph.conduction.neumann_source).
+The references are exact solutions (sssph.sph.analytic.heated_slab: 1-D Fourier series),
 independent of the particle discretisation.
 """
 
 import numpy as np
 import pytest
 
-from sssph.analytic import heated_slab
-from sssph.case import load_case
-from sssph.simulation import build_problem, run
+from sssph.sph.analytic import heated_slab
+from sssph.config.case import load_case
+from sssph.driver.galerkin import build_problem, run
 
 K, RHO_C = 50.0, 7850.0 * 490.0
 A = K / RHO_C

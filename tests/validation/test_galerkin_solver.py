@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from sssph.case import load_case
+from sssph.config.case import load_case
 from sssph.errors import IllPosedError
-from sssph.integrators import get_integrator
-from sssph.sampling import pseudo_spectral, solve_samples, tensor_gauss_hermite
-from sssph.simulation import build_problem, check_well_posed, output_times, run, time_step
+from sssph.solvers.timestepping import get_integrator
+from sssph.driver.sampling import pseudo_spectral, solve_samples, tensor_gauss_hermite
+from sssph.driver.galerkin import build_problem, check_well_posed, output_times, run, time_step
 
 RES = ["domain.resolution=16"]
 

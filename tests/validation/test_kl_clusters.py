@@ -15,9 +15,9 @@ tolerance, so the mirror holds to round-off).
 import numpy as np
 import pytest
 
-from sssph.case import load_case
+from sssph.config.case import load_case
 from sssph.errors import CaseError
-from sssph.simulation import build_problem, run
+from sssph.driver.galerkin import build_problem, run
 
 SHORT = ["time.end=15", "time.output_interval=15", "time.integrator=predictor-corrector"]
 BOTTOM_HOT = ["boundary.left.temperature=20.0", "boundary.bottom.temperature=100.0"]

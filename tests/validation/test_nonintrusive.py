@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sssph.case import load_case
-from sssph.sampling import run_sampling
-from sssph.simulation import run
+from sssph.config.case import load_case
+from sssph.driver.sampling import run_sampling
+from sssph.driver.galerkin import run
 
 # M = 2 keeps one half of the tied pair λ2 = λ3 of the square (refused by default); every
 # method here sees the same truncated field, so the cluster rule is turned off.
@@ -68,7 +68,7 @@ def test_collocation_coefficients_agree_with_galerkin(galerkin, grid):
 
 
 def test_sampling_results_plot_like_galerkin_results(tmp_path):
-    from sssph.plots import write_figures
+    from sssph.output.figures import write_figures
 
     ds = _sampling("method.name=collocation", "method.level=2", "method.workers=1",
                    "domain.resolution=12")

@@ -1,0 +1,782 @@
+"""Figures of a results dataset: fields, the table of frames, std and Sobol maps.
+
+Per-particle fields are drawn on a Delaunay triangulation of the particle positions
+with Gouraud shading (values interpolated linearly between particles); triangles
+whose longest edge exceeds ``max_edge_ratio`` times the median edge length are
+masked, so that a non-convex cloud (an annulus, an L shape) is not bridged across its
+gaps. Axes are in millimetres with equal aspect.
+
+Only matplotlib's object API is used (:class:`matplotlib.figure.Figure`, no
+``pyplot``), so figures can be drawn headless and from several threads; PNGs are
+written atomically through :func:`sssph.output.io.atomic_path`. This module writes no
+netCDF or VTK.
+
+Examples
+--------
+>>> import numpy as np, xarray as xr
+>>> x, y = np.meshgrid(np.linspace(-0.05, 0.05, 6), np.linspace(-0.05, 0.05, 5))
+>>> pos = np.column_stack([x.ravel(), y.ravel()])
+>>> ds = xr.Dataset({"position": (("particle", "dim"), pos),
+...                  "mean": (("time", "particle"), [20 + 100 * pos[:, 0], 20 + 200 * pos[:, 0]],
+...                           {"units": "degC", "long_name": "mean temperature"})},
+...                 coords={"time": [15.0, 30.0]})
+>>> fig = plot_field(ds, "mean", time=30.0)
+>>> [ax.get_label() for ax in fig.axes], fig.axes[1].get_xlabel()
+(['', '<colorbar>'], 'mean temperature [°C]')
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+from matplotlib.axes import Axes
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
+from matplotlib.tri import Triangulation
+
+from sssph.output.io import atomic_path, first_order_modes
+
+__all__ = [
+    "particle_triangulation",
+    "plot_field",
+    "plot_frames",
+    "frame_modes",
+    "plot_std_sobol",
+    "plot_exceedance",
+    "write_figures",
+    "DPI",
+]
+
+#: Resolution of the PNG files written by :func:`write_figures`.
+DPI = 120
+_MM = 1e3  # metres to millimetres
+_UNITS = {"degC": "°C", "deg_C": "°C", "celsius": "°C", "1": "", "": "", "m^2": "m²", "m2": "m²"}
+_DIVERGING = "RdBu_r"
+
+
+@dataclass(frozen=True)
+class _Style:
+    """How a variable is coloured: colormap and the rule for its colour limits.
+
+    limits : "auto" (data range), "zero" (0 to max), "symmetric" (-max|v| to max|v|)
+    or "unit" (0 to 1, for probabilities and Sobol indices).
+    """
+
+    cmap: str
+    limits: str
+
+
+_STYLES = {
+    "mean": _Style("inferno", "auto"),
+    "std": _Style("viridis", "zero"),
+    "coefficients": _Style(_DIVERGING, "symmetric"),
+    "kl_terms": _Style(_DIVERGING, "symmetric"),
+    "conductivity_mean": _Style("cividis", "auto"),
+    "conductivity_std": _Style("viridis", "zero"),
+    "sobol_first": _Style("magma", "unit"),
+    "sobol_total": _Style("magma", "unit"),
+    "exceedance": _Style("cividis", "unit"),
+    "mean_stderr": _Style("viridis", "zero"),
+    "std_stderr": _Style("viridis", "zero"),
+}
+
+
+# --------------------------------------------------------------------------- helpers
+def _unit(units: Any) -> str:
+    text = "" if units is None else str(units)
+    return _UNITS.get(text, text)
+
+
+def _bracket(units: Any) -> str:
+    text = _unit(units)
+    return f" [{text}]" if text else ""
+
+
+def _style(name: Any) -> _Style:
+    return _STYLES.get(str(name), _Style("viridis", "auto"))
+
+
+def _times(ds: xr.Dataset) -> np.ndarray:
+    if "time" not in ds.variables:
+        raise ValueError("the dataset has no 'time' coordinate")
+    return np.atleast_1d(np.asarray(ds["time"].values, dtype=np.float64))
+
+
+def _time_index(ds: xr.Dataset, time: int | float | None) -> int:
+    """Position along ``time``: None is the last, an int an index, a float a value [s]."""
+    times = _times(ds)
+    if time is None:
+        return len(times) - 1
+    if isinstance(time, (int, np.integer)) and not isinstance(time, bool):
+        index = int(time)
+        if not -len(times) <= index < len(times):
+            raise ValueError(
+                f"time index {index} is out of range for {len(times)} output times; "
+                f"pass a float (e.g. {float(times[-1])!r}) to select a time by value"
+            )
+        return index % len(times)
+    value = float(time)
+    scale = max(1.0, float(np.max(np.abs(times))))
+    hits = np.flatnonzero(np.isclose(times, value, rtol=0.0, atol=1e-9 * scale))
+    if hits.size == 0:
+        shown = ", ".join(f"{t:g}" for t in times[:12]) + (" ..." if len(times) > 12 else "")
+        raise ValueError(f"no output at t = {value:g} s; output times are {shown}")
+    return int(hits[0])
+
+
+def _positions_mm(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray]:
+    pos = np.asarray(ds["position"].transpose("particle", ...).values, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] < 2:
+        raise ValueError(f"plots need 2-D positions (particle, dim), not shape {pos.shape}")
+    return pos[:, 0] * _MM, pos[:, 1] * _MM
+
+
+def particle_triangulation(ds: xr.Dataset, max_edge_ratio: float = 3.0) -> Triangulation | None:
+    """Delaunay triangulation of the particles, in millimetres, with long triangles masked.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results dataset (``position`` [m]).
+    max_edge_ratio : float
+        A triangle is masked when its longest edge exceeds this multiple of the
+        median edge length of the triangulation.
+
+    Returns
+    -------
+    matplotlib.tri.Triangulation or None
+        None when the particles cannot be triangulated (fewer than 3, or collinear);
+        the figures then fall back to a scatter plot.
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> angle = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    >>> ring = np.concatenate([np.column_stack([r * np.cos(angle), r * np.sin(angle)])
+    ...                        for r in (0.040, 0.045, 0.050)])
+    >>> tri = particle_triangulation(xr.Dataset({"position": (("particle", "dim"), ring)}))
+    >>> bool(tri.mask.any())  # the hole of the annulus is not bridged
+    True
+    """
+    x, y = _positions_mm(ds)
+    if x.size < 3:
+        return None
+    try:
+        tri = Triangulation(x, y)
+    except (ValueError, RuntimeError):
+        return None
+    if len(tri.triangles) == 0:
+        return None
+    edges = tri.edges
+    lengths = np.hypot(x[edges[:, 0]] - x[edges[:, 1]], y[edges[:, 0]] - y[edges[:, 1]])
+    median = float(np.median(lengths))
+    corners = tri.triangles
+    longest = np.zeros(len(corners))
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        i, j = corners[:, a], corners[:, b]
+        longest = np.maximum(longest, np.hypot(x[i] - x[j], y[i] - y[j]))
+    tri.set_mask(longest > max_edge_ratio * median)
+    return tri
+
+
+def _limits(values: np.ndarray, rule: str) -> tuple[float, float]:
+    """Colour limits of the finite `values` under a `_Style` rule, never degenerate."""
+    finite = values[np.isfinite(values)]
+    if rule == "unit":
+        return 0.0, 1.0
+    if finite.size == 0:
+        return (-1.0, 1.0) if rule == "symmetric" else (0.0, 1.0)
+    if rule == "symmetric":
+        top = float(np.max(np.abs(finite)))
+        return (-top, top) if top > 0 else (-1.0, 1.0)
+    low = 0.0 if rule == "zero" else float(np.min(finite))
+    high = float(np.max(finite))
+    if high <= low:
+        pad = max(abs(low), 1.0) * 1e-3 if low != 0 else 1.0
+        low, high = (low - pad, high + pad) if rule != "zero" else (0.0, high + pad)
+    return low, high
+
+
+def _draw(
+    ax: Axes,
+    tri: Triangulation | None,
+    xy: tuple[np.ndarray, np.ndarray],
+    values: np.ndarray,
+    cmap: str,
+    vmin: float,
+    vmax: float,
+) -> ScalarMappable:
+    """Draw one per-particle field on `ax`; NaN particles are left blank."""
+    values = np.asarray(values, dtype=np.float64)
+    finite = np.isfinite(values)
+    mappable: ScalarMappable
+    if tri is not None:
+        base = tri.mask if tri.mask is not None else np.zeros(len(tri.triangles), dtype=bool)
+        mask = base | ~finite[tri.triangles].all(axis=1)
+        if not mask.all():
+            shown = Triangulation(tri.x, tri.y, tri.triangles, mask=mask)
+            mappable = ax.tripcolor(
+                shown, np.where(finite, values, 0.0), shading="gouraud",
+                cmap=cmap, vmin=vmin, vmax=vmax, rasterized=True,
+            )
+        else:
+            mappable = ScalarMappable(norm=Normalize(vmin, vmax), cmap=cmap)
+            ax.text(0.5, 0.5, "undefined", transform=ax.transAxes, ha="center", va="center")
+    else:
+        mappable = ax.scatter(
+            xy[0][finite], xy[1][finite], c=values[finite], cmap=cmap, vmin=vmin, vmax=vmax, s=12
+        )
+    x, y = xy
+    if x.size:
+        pad_x = 0.0 if np.ptp(x) > 0 else 1.0
+        pad_y = 0.0 if np.ptp(y) > 0 else 1.0
+        ax.set_xlim(float(x.min()) - pad_x, float(x.max()) + pad_x)
+        ax.set_ylim(float(y.min()) - pad_y, float(y.max()) + pad_y)
+    ax.set_aspect("equal")
+    return mappable
+
+
+def _aspect(ds: xr.Dataset) -> float:
+    """Height / width of the particle cloud, clipped to [0.25, 4]."""
+    x, y = _positions_mm(ds)
+    width, height = float(np.ptp(x)) if x.size else 1.0, float(np.ptp(y)) if y.size else 1.0
+    if width <= 0 or height <= 0:
+        return 1.0
+    return float(np.clip(height / width, 0.25, 4.0))
+
+
+def _field_values(da: xr.DataArray, ds: xr.Dataset, time: int | float | None) -> tuple[np.ndarray, int | None]:
+    """The (particle,) values of `da` at `time`, and the time index used (None if static)."""
+    index = None
+    if "time" in da.dims:
+        index = _time_index(ds, time)
+        da = da.isel(time=index)
+    extra = [str(d) for d in da.dims if d != "particle"]
+    if extra or "particle" not in da.dims:
+        raise ValueError(
+            f"variable {da.name!r} has dimensions {tuple(map(str, da.dims))}; plot_field needs "
+            f"(particle,) or (time, particle): select the others first, e.g. "
+            f"plot_field(ds, ds['coefficients'].isel(mode=1))"
+        )
+    return np.asarray(da.values, dtype=np.float64), index
+
+
+def _is_stochastic(ds: xr.Dataset) -> bool:
+    if ds.sizes.get("mode", 1) > 1:
+        return True
+    if "std" in ds:
+        std = np.asarray(ds["std"].values, dtype=np.float64)
+        return bool(np.any(std[np.isfinite(std)] > 0))
+    return False
+
+
+def _frame_times(ds: xr.Dataset, times: Sequence[int | float] | None) -> list[int]:
+    if times is not None:
+        return [_time_index(ds, t) for t in times]
+    all_times = _times(ds)
+    chosen = [i for i, t in enumerate(all_times) if t != 0.0]
+    return chosen or list(range(len(all_times)))
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """A figure of equal-aspect map panels with colour bars below groups of columns.
+
+    axes : (nrows, ncols) array of Axes; bars : one horizontal colour-bar Axes per
+    group of columns. The layout is computed in inches (no layout engine), which keeps
+    panels flush with their colour bars and drawing fast for large tables.
+    """
+
+    figure: Figure
+    axes: np.ndarray
+    bars: list[Axes]
+
+
+def _grid(
+    aspect: float,
+    nrows: int,
+    ncols: int,
+    groups: Sequence[tuple[int, int]],
+    *,
+    panel: float = 2.3,
+    row_labels: bool = False,
+    title_lines: int = 1,
+    bar_labels: bool = False,
+    suptitle: bool = False,
+    fontsize: float = 7.5,
+) -> _Grid:
+    """Lay out `nrows` x `ncols` map panels; `groups` are column ranges [a, b) sharing a bar."""
+    # panel size [in]: tall domains get narrower panels, but never too narrow for titles
+    width = max(min(panel, 3.2 / aspect), 1.5)
+    height = width * aspect
+    left = 0.62 + (0.2 if row_labels else 0.0)  # y tick labels, y label, row label
+    right = 0.25
+    top = 0.1 + 0.2 * title_lines + (0.35 if suptitle else 0.0)
+    wgap, hgap = 0.14, 0.1
+    below = 0.45  # x tick labels and x label
+    bar_height, bar_below = 0.11, 0.3 + (0.2 if bar_labels else 0.0)
+    fig_w = left + ncols * width + (ncols - 1) * wgap + right
+    grid_h = nrows * height + (nrows - 1) * hgap
+    fig_h = top + grid_h + below + bar_height + bar_below
+    fig = Figure(figsize=(fig_w, fig_h))
+    axes = np.empty((nrows, ncols), dtype=object)
+    for r in range(nrows):
+        for j in range(ncols):
+            x0 = left + j * (width + wgap)
+            y0 = fig_h - top - (r + 1) * height - r * hgap
+            ax = fig.add_axes((x0 / fig_w, y0 / fig_h, width / fig_w, height / fig_h))
+            ax.tick_params(labelleft=j == 0, labelbottom=r == nrows - 1, labelsize=fontsize)
+            if r == nrows - 1:
+                ax.set_xlabel("x [mm]", fontsize=fontsize + 0.5, labelpad=2)
+            if j == 0 and not row_labels:
+                ax.set_ylabel("y [mm]", fontsize=fontsize + 0.5, labelpad=2)
+            axes[r, j] = ax
+    bars = []
+    bar_y = fig_h - top - grid_h - below - bar_height
+    for a, b in groups:
+        span = (b - a) * width + (b - a - 1) * wgap
+        bar_w = 0.86 * width if b - a == 1 else 0.6 * span
+        x0 = left + a * (width + wgap) + (span - bar_w) / 2
+        cax = fig.add_axes((x0 / fig_w, bar_y / fig_h, bar_w / fig_w, bar_height / fig_h),
+                           label="<colorbar>")  # the label matplotlib gives the bars it makes
+        cax.tick_params(labelsize=fontsize)
+        bars.append(cax)
+    if suptitle:
+        fig.suptitle(" ", y=1 - 0.08 / fig_h, va="top")
+    return _Grid(fig, axes, bars)
+
+
+def _colorbar(fig: Figure, mappable: ScalarMappable, cax: Axes, low: float, high: float, label: str = "") -> None:
+    bar = fig.colorbar(mappable, cax=cax, orientation="horizontal")
+    bar.ax.xaxis.set_major_locator(MaxNLocator(nbins=4, symmetric=math.isclose(low, -high)))
+    if label:
+        bar.set_label(label, fontsize=8, labelpad=2)
+
+
+def _time_label(ds: xr.Dataset, index: int) -> str:
+    return f"t = {_times(ds)[index]:g} s"
+
+
+# --------------------------------------------------------------------------- figures
+def plot_field(
+    ds: xr.Dataset,
+    variable: str | xr.DataArray = "mean",
+    time: int | float | None = None,
+    ax: Axes | None = None,
+    cmap: str | None = None,
+    title: str | None = None,
+    *,
+    vmin: float | None = None,
+    vmax: float | None = None,
+    triangulation: Triangulation | None = None,
+) -> Figure:
+    """Map of one per-particle field at one output time, with a colour bar.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results dataset (``position`` [m], ``time`` [s]).
+    variable : str or xarray.DataArray
+        Name of a ``(particle,)`` or ``(time, particle)`` variable of `ds`, or such an
+        array, e.g. ``ds["coefficients"].isel(mode=1)`` or
+        ``ds["sobol_first"].sel(kl=2)``.
+    time : int, float or None
+        Output time: an int is an index (negative from the end), a float a value in
+        seconds; None is the last output. Ignored for a static field.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into (its colour bar takes space from it); by default a new
+        figure with the colour bar below the map.
+    cmap : str, optional
+        Colormap; by default one suited to the variable (diverging and centred at 0
+        for chaos coefficients, 0 to 1 for probabilities and Sobol indices).
+    title : str, optional
+        Axes title; by default the long name and the time.
+    vmin, vmax : float, optional
+        Colour limits; by default from the data at this time.
+    triangulation : matplotlib.tri.Triangulation, optional
+        :func:`particle_triangulation` of `ds`, to reuse across figures.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure that holds the map.
+
+    Raises
+    ------
+    ValueError
+        For a variable with dimensions other than ``time`` and ``particle``, or a time
+        that is not an output time.
+    """
+    da = ds[variable] if isinstance(variable, str) else variable
+    values, index = _field_values(da, ds, time)
+    style = _style(da.name)
+    low, high = _limits(values, style.limits)
+    low = low if vmin is None else float(vmin)
+    high = high if vmax is None else float(vmax)
+    name = str(da.attrs.get("long_name", da.name))
+    label = f"{name}{_bracket(da.attrs.get('units'))}"
+    if title is None:
+        title = name if index is None else f"{name}, {_time_label(ds, index)}"
+    tri = triangulation if triangulation is not None else particle_triangulation(ds)
+    xy = _positions_mm(ds)
+    if ax is None:
+        grid = _grid(_aspect(ds), 1, 1, [(0, 1)], panel=4.2, bar_labels=True,
+                     title_lines=title.count("\n") + 1, fontsize=8)
+        fig, target = grid.figure, grid.axes[0, 0]
+        mappable = _draw(target, tri, xy, values, cmap or style.cmap, low, high)
+        _colorbar(fig, mappable, grid.bars[0], low, high, label)
+    else:
+        fig, target = ax.get_figure(root=True), ax  # type: ignore[assignment]
+        mappable = _draw(target, tri, xy, values, cmap or style.cmap, low, high)
+        fig.colorbar(mappable, ax=target, label=label)
+        target.set_xlabel("x [mm]")
+        target.set_ylabel("y [mm]")
+    target.set_title(title, fontsize=10)
+    return fig
+
+
+@dataclass(frozen=True)
+class _Column:
+    """One column of the table of frames: a title, a per-time getter and a style."""
+
+    title: str
+    values: Callable[[int], np.ndarray]
+    style: _Style
+
+
+def _cluster_tolerance(ds: xr.Dataset) -> float:
+    """``conductivity.kl_cluster_tolerance`` of the run (its ``case`` attribute), else the
+    default."""
+    import tomllib
+
+    try:
+        return float(tomllib.loads(str(ds.attrs["case"]))["conductivity"]["kl_cluster_tolerance"])
+    except (KeyError, TypeError, ValueError, tomllib.TOMLDecodeError):
+        from sssph.uq.randomfield.kl import CLUSTER_TOLERANCE
+
+        return CLUSTER_TOLERANCE
+
+
+def frame_modes(ds: xr.Dataset, n_modes: int) -> list[tuple[int, int]]:
+    """The first-order chaos modes that :func:`plot_frames` shows.
+
+    The first ``n_modes`` of :func:`sssph.output.io.first_order_modes`, extended while the next
+    mode's KL variable has an eigenvalue tied to that of the last one shown
+    (``kl_eigenvalues``, relative gap below the run's ``conductivity.kl_cluster_tolerance``):
+    the modes of a cluster of tied eigenvalues span one eigenspace, and any one of them
+    alone is an arbitrary choice, so a cluster is shown whole or not at all. For the
+    paper's square (M = 5, clusters {1}, {2, 3}, {4, 5}) ``n_modes = 4`` shows all five.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results dataset.
+    n_modes : int
+        Number of first-order modes to show at least (fewer if there are fewer).
+
+    Returns
+    -------
+    list of (int, int)
+        ``(position, m)`` pairs as :func:`~sssph.output.io.first_order_modes` gives them.
+
+    Examples
+    --------
+    >>> ds = xr.Dataset({"multi_index": (("mode", "kl"), [[0, 0, 0], [1, 0, 0], [0, 1, 0],
+    ...                                                    [0, 0, 1]]),
+    ...                  "kl_eigenvalues": ("kl", [3.0, 1.0, 1.0])}, coords={"kl": [1, 2, 3]})
+    >>> frame_modes(ds, 1), frame_modes(ds, 2)
+    ([(1, 1)], [(1, 1), (2, 2), (3, 3)])
+    """
+    modes = first_order_modes(ds)
+    n = max(0, min(int(n_modes), len(modes)))
+    if n == 0 or n == len(modes) or "kl_eigenvalues" not in ds:
+        return modes[:n]
+    lam = np.asarray(ds["kl_eigenvalues"].values, dtype=np.float64)
+    names = (list(np.asarray(ds["kl"].values).tolist()) if "kl" in ds.coords
+             else list(range(1, lam.size + 1)))
+    tol = _cluster_tolerance(ds)
+    while n < len(modes):
+        last, nxt = names.index(modes[n - 1][1]), names.index(modes[n][1])
+        if nxt == last + 1 and lam[last] - lam[nxt] < tol * abs(lam[last]):
+            n += 1
+        else:
+            break
+    return modes[:n]
+
+
+def _frame_columns(ds: xr.Dataset, n_modes: int) -> list[_Column]:
+    def getter(name: str, mode: int | None = None) -> Callable[[int], np.ndarray]:
+        def get(index: int) -> np.ndarray:
+            da = ds[name].isel(time=index)
+            if mode is not None:
+                da = da.isel(mode=mode)
+            return np.asarray(da.transpose("particle").values, dtype=np.float64)
+
+        return get
+
+    columns = [_Column(f"mean{_bracket(ds['mean'].attrs.get('units'))}", getter("mean"), _STYLES["mean"])]
+    if not _is_stochastic(ds):
+        return columns
+    if "std" in ds:
+        columns.append(_Column(f"std{_bracket(ds['std'].attrs.get('units'))}", getter("std"), _STYLES["std"]))
+    if "coefficients" in ds and n_modes > 0:
+        units = _bracket(ds["coefficients"].attrs.get("units"))
+        for position, kl in frame_modes(ds, n_modes):
+            columns.append(
+                _Column(f"mode ξ{kl}{units}", getter("coefficients", position), _STYLES["coefficients"])
+            )
+    return columns
+
+
+def plot_frames(
+    ds: xr.Dataset,
+    times: Sequence[int | float] | None = None,
+    n_modes: int = 4,
+    *,
+    triangulation: Triangulation | None = None,
+) -> Figure:
+    """Table of frames: one row per output time, one column per field.
+
+    The columns are the mean, the standard deviation and the first `n_modes`
+    first-order chaos coefficients (the modes of degree 1, whose coefficient is the
+    linear response to ξ_m), as in the tables of frames of a stochastic SPH paper,
+    extended so as not to cut a cluster of tied KL eigenvalues (:func:`frame_modes`:
+    the paper's cases, M = 5 with the pair λ_4 = λ_5, show all five modes). Each
+    column has one colour bar, below it, shared by all its rows (common colour
+    limits); the chaos modes use a diverging colormap centred at 0. A deterministic
+    dataset gives the mean column only; fewer modes than `n_modes` give fewer
+    columns.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results dataset.
+    times : sequence of int or float, optional
+        Rows, each an index or a value [s] as for :func:`plot_field`; by default every
+        output time except t = 0.
+    n_modes : int
+        Number of chaos-mode columns, extended to the end of a cluster of tied
+        eigenvalues.
+    triangulation : matplotlib.tri.Triangulation, optional
+        :func:`particle_triangulation` of `ds`, to reuse.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        ``rows x columns`` map axes, then one colour-bar axes per column.
+    """
+    rows = _frame_times(ds, times)
+    columns = _frame_columns(ds, n_modes)
+    tri = triangulation if triangulation is not None else particle_triangulation(ds)
+    xy = _positions_mm(ds)
+    grid = _grid(_aspect(ds), len(rows), len(columns), [(j, j + 1) for j in range(len(columns))],
+                 panel=2.3 if len(columns) > 1 else 3.0, row_labels=True)
+    for j, column in enumerate(columns):
+        data = [column.values(i) for i in rows]
+        low, high = _limits(np.concatenate(data), column.style.limits)
+        for r, values in enumerate(data):
+            ax = grid.axes[r, j]
+            mappable = _draw(ax, tri, xy, values, column.style.cmap, low, high)
+            if r == 0:
+                ax.set_title(column.title, fontsize=10)
+            if j == 0:
+                ax.set_ylabel(f"{_time_label(ds, rows[r])}\ny [mm]", fontsize=9, labelpad=2)
+        _colorbar(grid.figure, mappable, grid.bars[j], low, high)
+    return grid.figure
+
+
+def plot_std_sobol(
+    ds: xr.Dataset,
+    time: int | float | None = None,
+    max_variables: int = 5,
+    *,
+    triangulation: Triangulation | None = None,
+) -> Figure | None:
+    """Standard deviation and first-order Sobol index maps at one output time.
+
+    The first-order index S_m = Var(E[T | ξ_m]) / Var(T) is the share of the variance
+    explained by KL variable ξ_m alone; the panels, in one row, show the std and S_m
+    for the first `max_variables` variables. The Sobol panels share one colour bar on
+    [0, 1]; particles where std = 0 (S undefined, NaN) are left blank.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results dataset with ``std`` and ``sobol_first(time, particle, kl)``.
+    time : int, float or None
+        Output time as for :func:`plot_field`; default the last.
+    max_variables : int
+        Largest number of Sobol panels.
+    triangulation : matplotlib.tri.Triangulation, optional
+        :func:`particle_triangulation` of `ds`, to reuse.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        Map axes, then two colour-bar axes (std, Sobol); None when the dataset has no
+        Sobol indices.
+    """
+    if "sobol_first" not in ds or "std" not in ds or ds["sobol_first"].sizes.get("kl", 0) == 0:
+        return None
+    index = _time_index(ds, time)
+    sobol = ds["sobol_first"].isel(time=index)
+    labels = ds["kl"].values if "kl" in ds.coords else np.arange(1, sobol.sizes["kl"] + 1)
+    count = min(int(sobol.sizes["kl"]), max(1, max_variables))
+    grid = _grid(_aspect(ds), 1, 1 + count, [(0, 1), (1, 1 + count)],
+                 panel=2.5 if count < 5 else 2.2, bar_labels=True, suptitle=True)
+    tri = triangulation if triangulation is not None else particle_triangulation(ds)
+    xy = _positions_mm(ds)
+    std = np.asarray(ds["std"].isel(time=index).transpose("particle").values, dtype=np.float64)
+    low, high = _limits(std, "zero")
+    fig, axes = grid.figure, grid.axes[0]
+    mappable = _draw(axes[0], tri, xy, std, _STYLES["std"].cmap, low, high)
+    _colorbar(fig, mappable, grid.bars[0], low, high, f"std{_bracket(ds['std'].attrs.get('units'))}")
+    axes[0].set_title("standard deviation", fontsize=10)
+    for j in range(count):
+        values = np.asarray(sobol.isel(kl=j).transpose("particle").values, dtype=np.float64)
+        mappable = _draw(axes[1 + j], tri, xy, values, _STYLES["sobol_first"].cmap, 0.0, 1.0)
+        kl = int(labels[j])
+        axes[1 + j].set_title(f"$S_{{{kl}}}$ (ξ{kl})", fontsize=10)
+    _colorbar(fig, mappable, grid.bars[1], 0.0, 1.0, "first-order Sobol index")
+    fig.suptitle(f"std and first-order Sobol indices, {_time_label(ds, index)}",
+                 y=1 - 0.08 / fig.get_figheight(), va="top", fontsize=11)
+    return fig
+
+
+def plot_exceedance(
+    ds: xr.Dataset,
+    time: int | float | None = None,
+    *,
+    triangulation: Triangulation | None = None,
+) -> Figure | None:
+    """Map of the exceedance probability P(T > threshold) at one output time.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results dataset with ``exceedance(time, particle)`` (attrs ``threshold`` [°C],
+        and optionally ``samples`` and ``standard_error``).
+    time : int, float or None
+        Output time as for :func:`plot_field`; default the last.
+    triangulation : matplotlib.tri.Triangulation, optional
+        :func:`particle_triangulation` of `ds`, to reuse.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        One map and its colour bar; None when the dataset has no exceedance
+        probability.
+    """
+    if "exceedance" not in ds:
+        return None
+    da = ds["exceedance"]
+    index = _time_index(ds, time)
+    threshold = da.attrs.get("threshold")
+    event = f"T > {float(threshold):g} °C" if threshold is not None else "T > threshold"
+    title = f"P({event}), {_time_label(ds, index)}"
+    details = []
+    if da.attrs.get("samples") is not None:
+        details.append(f"{int(da.attrs['samples'])} samples")
+    if da.attrs.get("standard_error") is not None:
+        details.append(f"standard error {float(da.attrs['standard_error']):.2g}")
+    if details:
+        title += "\n" + ", ".join(details)
+    labelled = da.copy()
+    labelled.attrs["long_name"] = f"P({event})"
+    labelled.attrs["units"] = ""
+    return plot_field(ds, labelled, time=index, title=title, triangulation=triangulation)
+
+
+# --------------------------------------------------------------------------- files
+def _save(fig: Figure, path: Path, dpi: int) -> Path:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi)
+    fig.clear()
+    return path
+
+
+def _temperature_names(times: np.ndarray) -> list[str]:
+    """``temperature_t{time:06.1f}s.png``, with more decimals if times would collide."""
+    for decimals in range(1, 7):
+        names = [f"temperature_t{t:0{5 + decimals}.{decimals}f}s.png" for t in times]
+        if len(set(names)) == len(names):
+            return names
+    return [f"temperature_{i:04d}.png" for i in range(len(times))]
+
+
+def _temperature_figure(
+    ds: xr.Dataset, index: int, tri: Triangulation | None, limits: dict[str, tuple[float, float]]
+) -> Figure:
+    """Mean (and std) at output `index`, on the colour limits given per variable."""
+    names = [n for n in ("mean", "std") if n in limits]
+    grid = _grid(_aspect(ds), 1, len(names), [(j, j + 1) for j in range(len(names))],
+                 panel=3.4, bar_labels=True, fontsize=8)
+    xy = _positions_mm(ds)
+    for j, name in enumerate(names):
+        da = ds[name]
+        low, high = limits[name]
+        values = np.asarray(da.isel(time=index).transpose("particle").values, dtype=np.float64)
+        mappable = _draw(grid.axes[0, j], tri, xy, values, _STYLES[name].cmap, low, high)
+        long_name = str(da.attrs.get("long_name", name))
+        _colorbar(grid.figure, mappable, grid.bars[j], low, high,
+                  f"{long_name}{_bracket(da.attrs.get('units'))}")
+        grid.axes[0, j].set_title(f"{name}, {_time_label(ds, index)}", fontsize=10)
+    return grid.figure
+
+
+def write_figures(
+    ds: xr.Dataset, directory: str | os.PathLike[str], *, dpi: int = DPI
+) -> list[Path]:
+    """Write the standard PNG figures of a results dataset.
+
+    ==================================  =============================================
+    ``temperature_t{time:06.1f}s.png``  mean (and std, for a stochastic run) at each
+                                        output time, on colour limits common to all
+                                        times (more decimals if times would collide)
+    ``frames.png``                      :func:`plot_frames`
+    ``std_sobol.png``                   :func:`plot_std_sobol`, if Sobol indices exist
+    ``exceedance.png``                  :func:`plot_exceedance`, if it exists
+    ==================================  =============================================
+
+    Each file is written atomically and each figure is cleared once saved.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results dataset.
+    directory : path-like
+        Created with its parents if missing.
+    dpi : int
+        Resolution of the PNGs.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files, in the order above.
+    """
+    out_dir = Path(directory)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tri = particle_triangulation(ds)
+    limits = {"mean": _limits(np.asarray(ds["mean"].values, dtype=np.float64).ravel(), "auto")}
+    if _is_stochastic(ds) and "std" in ds:
+        limits["std"] = _limits(np.asarray(ds["std"].values, dtype=np.float64).ravel(), "zero")
+    written = []
+    for index, name in enumerate(_temperature_names(_times(ds))):
+        written.append(_save(_temperature_figure(ds, index, tri, limits), out_dir / name, dpi))
+    written.append(_save(plot_frames(ds, triangulation=tri), out_dir / "frames.png", dpi))
+    sobol = plot_std_sobol(ds, triangulation=tri)
+    if sobol is not None:
+        written.append(_save(sobol, out_dir / "std_sobol.png", dpi))
+    exceedance = plot_exceedance(ds, triangulation=tri)
+    if exceedance is not None:
+        written.append(_save(exceedance, out_dir / "exceedance.png", dpi))
+    return written

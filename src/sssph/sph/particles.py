@@ -1,0 +1,308 @@
+r"""Particle sets: the lattice that fills the plate and the mirrored ghost layers.
+
+The plate [-Lx/2, Lx/2] x [-Ly/2, Ly/2] is filled with a cell-centred lattice
+(particle i sits at the centre of its cell, volume dx*dy), so every edge lies half a
+spacing outside the outermost particle row. Beyond each edge, ghost particles are the
+mirror images of the interior particles within one kernel support (>= 2h) of it.
+
+A ghost carries an affine image of its source particle's temperature,
+T_g = a_g + s_g T_src, which is how boundary conditions enter:
+
+- Dirichlet wall at T_w: the odd mirror :math:`T_g = 2T_w - T_{src}` (s = -1,
+  a = 2 T_w), so that the wall value, half way between the two, is T_w to second order;
+- Neumann wall with a heat flux q into the plate: the linear continuation
+  :math:`T_g = T_{src} + 2 d\, q / k` (d the source's distance to the wall, so
+  :math:`-k\,\partial T/\partial n = -q` at the wall to second order and a linear
+  profile is continued exactly). It is stored as an even mirror (s = +1, a = 0) plus a
+  *flux lever* :math:`f_g = k (T_g - T_{src}) = 2 d q` [W/m] that does not depend on k:
+  in a pair term :math:`k_p (T_g - T_i)` the part :math:`k_p (T_g - T_{src})` is taken
+  as :math:`f_g`, which makes the flux a deterministic source
+  (:func:`sssph.sph.conduction.neumann_source`) of exactly the prescribed power.
+
+Corner ghosts (beyond two edges) are point reflections. Their temperature map is the
+average of the two orders of composing the two edge maps, which is exact when both
+edges agree. Their flux lever is the sum of the two edges' levers, each seen through
+the other edge's mirror (the method of images): :math:`f_g = 2 (s_y q_x d_x + s_x q_y
+d_y)`, so a flux edge's lever is kept across an insulated or flux edge and reversed
+across a Dirichlet edge, whose odd mirror turns the flux into its image sink. This is
+the reflection that keeps the extended field a solution of the heat equation; it is
+the same in both orders of composition (the opposite sign at a Dirichlet corner would
+be the inconsistent one, measured 4x larger corner error).
+Ghosts also carry their source's conductivity (the random field is mirrored).
+
+Examples
+--------
+>>> p = lattice((0.1, 0.1), 10, smoothing_ratio=1.3)
+>>> p.n, p.spacing
+(100, (0.01, 0.01))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sssph.config.case import SIDES, BoundarySet
+
+__all__ = ["Particles", "GhostLayer", "lattice", "mirror_ghosts", "morton_order",
+           "hilbert_order", "ORDERINGS"]
+
+
+@dataclass(frozen=True)
+class Particles:
+    """Fixed particles.
+
+    Attributes
+    ----------
+    positions : (N, d) float64
+        Coordinates [m].
+    volumes : (N,) float64
+        Particle volumes (areas in 2-D) [m^d].
+    h : float
+        Smoothing length [m].
+    spacing : tuple of float
+        Lattice spacing (dx, dy) [m] (nominal for non-lattice sets).
+    """
+
+    positions: NDArray[np.float64]
+    volumes: NDArray[np.float64]
+    h: float
+    spacing: tuple[float, ...]
+
+    @property
+    def n(self) -> int:
+        """Number of particles N."""
+        return int(self.positions.shape[0])
+
+    @property
+    def dim(self) -> int:
+        """Spatial dimension d."""
+        return int(self.positions.shape[1])
+
+    def reordered(self, order: NDArray[np.intp]) -> "Particles":
+        """The same particles in the order ``order`` (a permutation of range(N))."""
+        return Particles(self.positions[order], self.volumes[order], self.h, self.spacing)
+
+
+@dataclass(frozen=True)
+class GhostLayer:
+    """Ghost particles beyond the walls, each an affine image of an interior particle.
+
+    Attributes
+    ----------
+    positions : (G, d) float64
+        Ghost coordinates [m].
+    volumes : (G,) float64
+        Volumes, equal to their sources' [m^d].
+    source : (G,) int64
+        Interior particle whose mirror image each ghost is.
+    sign : (G,) float64
+        s_g in T_g = a_g + s_g T_src (+1 even mirror, -1 odd mirror).
+    offset : (G,) float64
+        a_g [°C] (2 T_w for a Dirichlet wall, 0 for a Neumann wall).
+    flux : (G,) float64
+        Flux lever f_g = k (T_g - a_g - s_g T_src) = 2 d q [W/m] of a ghost beyond a
+        wall with heat flux q into the plate (d: the source's distance to that wall);
+        0 elsewhere.
+    """
+
+    positions: NDArray[np.float64]
+    volumes: NDArray[np.float64]
+    source: NDArray[np.int64]
+    sign: NDArray[np.float64]
+    offset: NDArray[np.float64]
+    flux: NDArray[np.float64] = None  # type: ignore[assignment]  # None: no flux levers
+
+    def __post_init__(self) -> None:
+        if self.flux is None:
+            object.__setattr__(self, "flux", np.zeros(self.source.shape[0]))
+
+    @property
+    def n(self) -> int:
+        """Number of ghosts G."""
+        return int(self.positions.shape[0])
+
+    def values(self, t_interior: NDArray[np.float64],
+               conductivity: float | None = None) -> NDArray[np.float64]:
+        """Ghost temperatures a_g + s_g T_src + f_g / k for interior temperatures (N,) or
+        (N, P) (the offsets apply to the mean, column 0, only); ``conductivity`` k is
+        needed when a ghost has a flux lever."""
+        t = np.asarray(t_interior, dtype=np.float64)
+        offset = self.offset
+        if np.any(self.flux != 0.0):
+            if conductivity is None:
+                raise ValueError("ghosts beyond a flux wall need the conductivity k")
+            offset = offset + self.flux / float(conductivity)
+        if t.ndim == 1:
+            return offset + self.sign * t[self.source]
+        out = self.sign[:, None] * t[self.source]
+        out[:, 0] += offset
+        return out
+
+
+def lattice(size: tuple[float, float], resolution: int,
+            smoothing_ratio: float = 1.3, order: str = "morton") -> Particles:
+    """Cell-centred lattice on [-Lx/2, Lx/2] x [-Ly/2, Ly/2].
+
+    dx = Lx / resolution; the number of rows is ny = round(Ly / dx) and dy = Ly / ny,
+    so the particles tile the rectangle exactly; h = smoothing_ratio * max(dx, dy).
+    Particles are ordered along a Morton (Z-order) curve so that neighbours are near
+    in memory (``order``: any of :data:`ORDERINGS`; the operator's tiles of consecutive
+    particles then need the fewest outside neighbours, ``benchmarks/bench_operator.py``).
+    """
+    lx, ly = float(size[0]), float(size[1])
+    nx = int(resolution)
+    dx = lx / nx
+    ny = max(1, int(round(ly / dx)))
+    dy = ly / ny
+    xs = -lx / 2 + (np.arange(nx) + 0.5) * dx
+    ys = -ly / 2 + (np.arange(ny) + 0.5) * dy
+    xx, yy = np.meshgrid(xs, ys, indexing="ij")
+    pos = np.column_stack([xx.ravel(), yy.ravel()])
+    vol = np.full(pos.shape[0], dx * dy)
+    p = Particles(pos, vol, smoothing_ratio * max(dx, dy), (dx, dy))
+    return p.reordered(_ordering(pos, order))
+
+
+def _quantize(positions: NDArray[np.float64], bits: int) -> NDArray[np.uint64]:
+    pos = np.asarray(positions, dtype=np.float64)
+    lo = pos.min(axis=0)
+    span = np.maximum(pos.max(axis=0) - lo, 1e-300)
+    return np.floor((pos - lo) / span * (2**bits - 1)).astype(np.uint64)
+
+
+def hilbert_order(positions: NDArray[np.float64], bits: int = 16) -> NDArray[np.intp]:
+    """Permutation that sorts 2-D points along a Hilbert curve (consecutive points are
+    always adjacent cells, unlike Morton's jumps); other dimensions fall back to
+    :func:`morton_order`.
+
+    >>> g = np.array([[x, y] for x in range(4) for y in range(4)], float)
+    >>> o = hilbert_order(g, bits=2)
+    >>> bool(np.all(np.abs(np.diff(g[o], axis=0)).sum(axis=1) == 1))   # unit steps
+    True
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 2 or pos.shape[0] == 0:
+        return morton_order(pos, bits)
+    q = _quantize(pos, bits).astype(np.int64)
+    x, y = q[:, 0].copy(), q[:, 1].copy()
+    n = np.int64(1) << bits
+    d = np.zeros(pos.shape[0], np.int64)
+    s = n >> 1
+    while s > 0:
+        rx = (x & s) > 0
+        ry = (y & s) > 0
+        d += s * s * ((3 * rx.astype(np.int64)) ^ ry.astype(np.int64))
+        flip = ~ry & rx
+        x = np.where(flip, n - 1 - x, x)
+        y = np.where(flip, n - 1 - y, y)
+        swap = ~ry
+        x, y = np.where(swap, y, x), np.where(swap, x, y)
+        s >>= 1
+    return np.argsort(d, kind="stable")
+
+
+def morton_order(positions: NDArray[np.float64], bits: int = 16) -> NDArray[np.intp]:
+    """Permutation that sorts points along a Morton (Z-order) space-filling curve."""
+    pos = np.asarray(positions, dtype=np.float64)
+    q = _quantize(pos, bits)
+    code = np.zeros(pos.shape[0], dtype=np.uint64)
+    d = pos.shape[1]
+    for b in range(bits):
+        for a in range(d):
+            code |= ((q[:, a] >> np.uint64(b)) & np.uint64(1)) << np.uint64(d * b + a)
+    return np.argsort(code, kind="stable")
+
+
+#: Particle orderings by name (``lattice(order=...)``): space-filling curves, the plain
+#: row-major lattice order, and a random permutation (a worst case, for benchmarks).
+ORDERINGS = ("morton", "hilbert", "lattice", "random")
+
+
+def _ordering(positions: NDArray[np.float64], order: str) -> NDArray[np.intp]:
+    if order == "morton":
+        return morton_order(positions)
+    if order == "hilbert":
+        return hilbert_order(positions)
+    if order == "lattice":
+        return np.arange(positions.shape[0])
+    if order == "random":
+        return np.random.default_rng(0).permutation(positions.shape[0])
+    raise ValueError(f"unknown particle order {order!r}; allowed: {', '.join(ORDERINGS)}")
+
+
+_AXIS = {"left": (0, -1.0), "right": (0, 1.0), "bottom": (1, -1.0), "top": (1, 1.0)}
+
+
+def _edge_map(boundary: BoundarySet, side: str) -> tuple[float, float, float]:
+    """(sign, offset, heat flux into the plate) of the affine ghost map across ``side``."""
+    b = boundary.side(side)
+    if b.type == "dirichlet":
+        assert b.temperature is not None
+        return -1.0, 2.0 * b.temperature, 0.0
+    return 1.0, 0.0, float(b.heat_flux or 0.0)
+
+
+def mirror_ghosts(particles: Particles, size: tuple[float, float],
+                  boundary: BoundarySet, depth: float) -> GhostLayer:
+    """Mirror images of the particles within ``depth`` of each edge (and corner).
+
+    Parameters
+    ----------
+    particles : Particles
+        Interior particles of the rectangle.
+    size : (Lx, Ly)
+        Rectangle centred at the origin [m].
+    boundary : BoundarySet
+        Edge conditions, giving each ghost its affine temperature map.
+    depth : float
+        Layer depth [m]; use at least the kernel support (2h).
+    """
+    pos = particles.positions
+    half = np.array([size[0] / 2.0, size[1] / 2.0])
+    parts_pos, parts_src, parts_sign, parts_off, parts_flux = [], [], [], [], []
+    maps = {s: _edge_map(boundary, s) for s in SIDES}
+    tol = 1e-12 * max(size)
+
+    def dist(side: str) -> NDArray[np.float64]:
+        axis, direction = _AXIS[side]
+        return half[axis] - direction * pos[:, axis]
+
+    def reflect(x: NDArray[np.float64], side: str) -> NDArray[np.float64]:
+        axis, direction = _AXIS[side]
+        y = x.copy()
+        y[:, axis] = 2.0 * direction * half[axis] - x[:, axis]
+        return y
+
+    for side in SIDES:
+        idx = np.flatnonzero(dist(side) < depth - tol)
+        s, a, q = maps[side]
+        parts_pos.append(reflect(pos[idx], side))
+        parts_src.append(idx)
+        parts_sign.append(np.full(idx.size, s))
+        parts_off.append(np.full(idx.size, a))
+        parts_flux.append(2.0 * q * dist(side)[idx])
+    for sx in ("left", "right"):
+        for sy in ("bottom", "top"):
+            idx = np.flatnonzero((dist(sx) < depth - tol) & (dist(sy) < depth - tol))
+            (s1, a1, q1), (s2, a2, q2) = maps[sx], maps[sy]
+            # average of the two compositions map_x(map_y(T)) and map_y(map_x(T))
+            off = 0.5 * ((a1 + s1 * a2) + (a2 + s2 * a1))
+            parts_pos.append(reflect(reflect(pos[idx], sx), sy))
+            parts_src.append(idx)
+            parts_sign.append(np.full(idx.size, s1 * s2))
+            parts_off.append(np.full(idx.size, off))
+            # each edge's lever seen through the other edge's mirror (method of images):
+            # across an insulated or flux edge it stays, across a Dirichlet edge it flips
+            parts_flux.append(2.0 * (s2 * q1 * dist(sx)[idx] + s1 * q2 * dist(sy)[idx]))
+    src = np.concatenate(parts_src).astype(np.int64)
+    return GhostLayer(
+        positions=np.concatenate(parts_pos).reshape(-1, pos.shape[1]),
+        volumes=particles.volumes[src],
+        source=src,
+        sign=np.concatenate(parts_sign),
+        offset=np.concatenate(parts_off),
+        flux=np.concatenate(parts_flux),
+    )
