@@ -9,7 +9,7 @@ For the paper's Dirichlet plate at N = 10^4, 10^5, 10^6 particles (resolution 10
   stencil kernel without the coupling compiled in (where that differs);
   ``tiled``: the CSR-tile kernel (backend ``tiled``, the compiled operator before the
   stencil kernel), timed interleaved with it; ``two-pass``: the first fused kernel (kept
-  as ``_apply_two_pass``); ``scipy``: the reference Σ_k (L_k T) C_kᵀ (N <= 10^5);
+  as ``baselines.apply_two_pass``); ``scipy``: the sparse matrices Σ_k (L_k T) C_kᵀ (N <= 10^5);
 - minimal bytes (the issue's count: CSR pattern with int32 columns and int64 row
   pointers, pair weights, per-particle mode conductivities, T read once, result written
   once) and the floor = minimal bytes / triad bandwidth measured in this run on the same
@@ -42,7 +42,8 @@ import numpy as np
 
 from sssph.config.case import load_case
 from sssph.sph.conduction import build_pattern
-from sssph.operator.galerkin import GalerkinOperator, ModeCoupling, _apply_two_pass, deterministic_coupling
+from baselines import apply_two_pass
+from sssph.operator.galerkin import GalerkinOperator, ModeCoupling, deterministic_coupling
 from sssph.sph.particles import ORDERINGS, lattice, mirror_ghosts
 from sssph.driver.galerkin import build_problem
 
@@ -81,7 +82,7 @@ def two_pass(op: GalerkinOperator):  # type: ignore[no-untyped-def]
     k, a, b = (np.asarray(x, np.int64) for x in (c.k, c.alpha, c.beta))
 
     def run(T: np.ndarray) -> None:
-        _apply_two_pass(op.pattern.indptr, op.pattern.col, op._ws, op.kappa, op._dcoef,
+        apply_two_pass(op.pattern.indptr, op.pattern.col, op._ws, op.kappa, op._dcoef,
                         k, a, b, c.value, op._half[0], op._half[1], T, Y, out)
     return run
 

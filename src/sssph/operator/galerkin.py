@@ -56,21 +56,14 @@ import os
 from dataclasses import dataclass
 from typing import Any, Callable
 
-# numba's OpenMP workers spin ~300 000 times at each barrier by default; on a machine
-# shared with other processes that costs milliseconds per parallel region (measured:
-# 1.7 ms instead of 20 µs). A shorter spin changes nothing on a quiet machine. Must be
-# set before the OpenMP runtime loads (at numba's first parallel call); a user's own
-# value wins.
-os.environ.setdefault("GOMP_SPINCOUNT", "10000")
-
-import numba  # noqa: E402
+import numba
 import numpy as np
 import scipy.sparse as sp
-from llvmlite import ir
-from numba.core import cgutils
-from numba.extending import intrinsic, models, register_model
 from numpy.typing import NDArray
 
+from sssph._kernels.simd import LANES
+from sssph.operator.backends.csr import (apply_scalar, apply_tiles, build_tiles, pair_range,
+                                         pair_range_samples, pair_sums, spmm_add, tile_size)
 from sssph.sph.conduction import ConductionPattern, laplacian_matrix
 
 __all__ = [
@@ -188,634 +181,6 @@ class WellPosedness:
         return self.minimum > 0.0
 
 
-# ----------------------------------------------------------------------------- kernels
-# Index arithmetic in the compiled kernels is unsigned (np.uint64): numba then omits the
-# negative-index wrap-around test on every array access, which otherwise blocks
-# vectorisation.  Never mix signed and unsigned integers there (numba promotes the pair
-# to float64).
-_U = np.uint64
-_FASTMATH = {"contract"}          # fused multiply-adds only; results equal to round-off
-_LANES = 8
-
-
-class _Vec8Type(numba.types.Type):
-    """Eight float64 lanes held in registers (LLVM ``<8 x double>``)."""
-
-    def __init__(self) -> None:
-        super().__init__(name="sssph.Vec8")
-
-
-_vec8 = _Vec8Type()
-_VT = ir.VectorType(ir.DoubleType(), _LANES)
-
-
-@register_model(_Vec8Type)
-class _Vec8Model(models.PrimitiveModel):
-    def __init__(self, dmm: Any, fe_type: Any) -> None:
-        super().__init__(dmm, fe_type, _VT)
-
-
-def _vec_ptr(context: Any, builder: Any, arrty: Any, arr: Any, off: Any) -> Any:
-    data = context.make_array(arrty)(context, builder, arr).data
-    return builder.bitcast(builder.gep(data, [off]), _VT.as_pointer())
-
-
-def _flat_f64(arr: Any) -> bool:
-    return (isinstance(arr, numba.types.Array) and arr.dtype == numba.types.float64
-            and arr.ndim == 1 and arr.layout == "C")
-
-
-def _splat(builder: Any, s: Any) -> Any:
-    i32 = ir.IntType(32)
-    sv = builder.insert_element(ir.Constant(_VT, ir.Undefined), s, ir.Constant(i32, 0))
-    return builder.shuffle_vector(sv, sv, ir.Constant(ir.VectorType(i32, _LANES), [0] * _LANES))
-
-
-def _fma_decl(builder: Any) -> Any:
-    return cgutils.get_or_insert_function(builder.module, ir.FunctionType(_VT, [_VT] * 3),
-                                          "llvm.fma.v8f64")
-
-
-def _vzero_typer(typingctx: Any) -> Any:
-    """Eight zeros."""
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return ir.Constant(_VT, [0.0] * _LANES)
-    return _vec8(), codegen
-
-
-_vzero: Any = intrinsic(_vzero_typer)
-
-
-def _vload_typer(typingctx: Any, arr: Any, off: Any) -> Any:
-    """arr[off:off+8] of a flat float64 array (unaligned load, no bounds check)."""
-    if not (_flat_f64(arr) and isinstance(off, numba.types.Integer)):
-        return None
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return builder.load(_vec_ptr(context, builder, signature.args[0], *args), align=8)
-    return _vec8(arr, off), codegen
-
-
-_vload: Any = intrinsic(_vload_typer)
-
-
-def _vstore_typer(typingctx: Any, arr: Any, off: Any, v: Any) -> Any:
-    """arr[off:off+8] = v."""
-    if not (_flat_f64(arr) and isinstance(off, numba.types.Integer) and v == _vec8):
-        return None
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        builder.store(args[2], _vec_ptr(context, builder, signature.args[0], args[0], args[1]),
-                      align=8)
-        return context.get_dummy_value()
-    return numba.types.void(arr, off, v), codegen
-
-
-_vstore: Any = intrinsic(_vstore_typer)
-
-
-def _vfma_typer(typingctx: Any, acc: Any, w: Any, v: Any) -> Any:
-    """acc + w * v (w a float64 scalar), one fused multiply-add per lane."""
-    if not (acc == _vec8 and v == _vec8 and isinstance(w, numba.types.Float)):
-        return None
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        a, s, x = args
-        return builder.call(_fma_decl(builder), [_splat(builder, s), x, a])
-    return _vec8(acc, w, v), codegen
-
-
-_vfma: Any = intrinsic(_vfma_typer)
-
-
-def _vscale_typer(typingctx: Any, w: Any, v: Any) -> Any:
-    """w * v (w a float64 scalar)."""
-    if not (v == _vec8 and isinstance(w, numba.types.Float)):
-        return None
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return builder.fmul(_splat(builder, args[0]), args[1])
-    return _vec8(w, v), codegen
-
-
-_vscale: Any = intrinsic(_vscale_typer)
-
-
-def _lanewise(op: str, doc: str) -> Any:
-    """An intrinsic ``x <op> y`` on two 8-lane vectors (``op`` an llvmlite builder
-    method: ``fadd``, ``fmul``)."""
-    def typer(typingctx: Any, x: Any, y: Any) -> Any:
-        if not (x == _vec8 and y == _vec8):
-            return None
-
-        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-            return getattr(builder, op)(args[0], args[1])
-        return _vec8(x, y), codegen
-
-    typer.__name__ = typer.__qualname__ = f"_v{op[1:]}_typer"
-    typer.__doc__ = doc
-    return intrinsic(typer)
-
-
-_vadd: Any = _lanewise("fadd", "x + y, lane by lane.")
-_vmul: Any = _lanewise("fmul", "x * y, lane by lane.")
-
-
-def _vsum_typer(typingctx: Any, x: Any) -> Any:
-    """Sum of the eight lanes."""
-    if x != _vec8:
-        return None
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        i32 = ir.IntType(32)
-        acc = builder.extract_element(args[0], ir.Constant(i32, 0))
-        for k in range(1, _LANES):
-            acc = builder.fadd(acc, builder.extract_element(args[0], ir.Constant(i32, k)))
-        return acc
-    return numba.types.float64(x), codegen
-
-
-_vsum: Any = intrinsic(_vsum_typer)
-
-
-def _vfmav_typer(typingctx: Any, acc: Any, x: Any, y: Any) -> Any:
-    """acc + x * y, lane by lane."""
-    if not (acc == _vec8 and x == _vec8 and y == _vec8):
-        return None
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        a, u, v = args
-        return builder.call(_fma_decl(builder), [u, v, a])
-    return _vec8(acc, x, y), codegen
-
-
-_vfmav: Any = intrinsic(_vfmav_typer)
-
-
-@numba.njit(cache=True)
-def _build_tiles(indptr, col, size):  # pragma: no cover - compiled
-    """Cut rows into tiles of ``size`` consecutive particles; for each tile list the
-    columns outside it (its halo, ascending) and give every pair a local column:
-    rows of the tile first (j - start), then the halo."""
-    n = indptr.size - 1
-    nblk = (n + size - 1) // size
-    seen = np.full(n, -1, np.int64)
-    loc = np.zeros(n, np.int64)
-    halo_ptr = np.zeros(nblk + 1, np.int64)
-    for blk in range(nblk):
-        b0 = blk * size
-        b1 = min(n, b0 + size)
-        cnt = 0
-        for p in range(indptr[b0], indptr[b1]):
-            c = col[p]
-            if (c < b0 or c >= b1) and seen[c] != blk:
-                seen[c] = blk
-                cnt += 1
-        halo_ptr[blk + 1] = halo_ptr[blk] + cnt
-    halo = np.empty(halo_ptr[-1], np.int64)
-    lcol = np.empty(col.size, np.uint32)
-    seen[:] = -1
-    for blk in range(nblk):
-        b0 = blk * size
-        b1 = min(n, b0 + size)
-        h = halo_ptr[blk]
-        for p in range(indptr[b0], indptr[b1]):
-            c = col[p]
-            if (c < b0 or c >= b1) and seen[c] != blk:
-                seen[c] = blk
-                halo[h] = c
-                h += 1
-        hs = halo[halo_ptr[blk]:halo_ptr[blk + 1]]
-        hs.sort()
-        for q in range(hs.size):
-            loc[hs[q]] = (b1 - b0) + q
-        for p in range(indptr[b0], indptr[b1]):
-            c = col[p]
-            lcol[p] = c - b0 if (c >= b0 and c < b1) else loc[c]
-    return halo_ptr, halo, lcol
-
-
-def _transpose8_typer(typingctx: Any, src: Any, soff: Any, sstride: Any, dst: Any,
-                      doff: Any, dstride: Any) -> Any:
-    """dst[doff + c dstride + r] = src[soff + r sstride + c] for r, c < 8: an 8 x 8 block
-    transposed in registers (three rounds of shuffles)."""
-    if not (_flat_f64(src) and _flat_f64(dst)):
-        return None
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        s, so, ss, d, do, ds = args
-        i64 = ir.IntType(64)
-        so, ss, do, ds = (builder.zext(v, i64) if v.type.width < 64 else v
-                          for v in (so, ss, do, ds))
-        rows = [builder.load(_vec_ptr(context, builder, signature.args[0], s,
-                                      builder.add(so, builder.mul(ss, ir.Constant(i64, r)))),
-                             align=8) for r in range(_LANES)]
-
-        def shuf(x: Any, y: Any, mask: list[int]) -> Any:
-            return builder.shuffle_vector(x, y, ir.Constant(ir.VectorType(ir.IntType(32), 8),
-                                                            mask))
-        lo1, hi1 = [0, 8, 2, 10, 4, 12, 6, 14], [1, 9, 3, 11, 5, 13, 7, 15]
-        t = []
-        for r in range(0, 8, 2):
-            t += [shuf(rows[r], rows[r + 1], lo1), shuf(rows[r], rows[r + 1], hi1)]
-        lo2, hi2 = [0, 1, 8, 9, 4, 5, 12, 13], [2, 3, 10, 11, 6, 7, 14, 15]
-        u = [shuf(t[0], t[2], lo2), shuf(t[0], t[2], hi2), shuf(t[1], t[3], lo2),
-             shuf(t[1], t[3], hi2), shuf(t[4], t[6], lo2), shuf(t[4], t[6], hi2),
-             shuf(t[5], t[7], lo2), shuf(t[5], t[7], hi2)]
-        lo3, hi3 = [0, 1, 2, 3, 8, 9, 10, 11], [4, 5, 6, 7, 12, 13, 14, 15]
-        cols = [shuf(u[0], u[4], lo3), shuf(u[2], u[6], lo3), shuf(u[1], u[5], lo3),
-                shuf(u[3], u[7], lo3), shuf(u[0], u[4], hi3), shuf(u[2], u[6], hi3),
-                shuf(u[1], u[5], hi3), shuf(u[3], u[7], hi3)]
-        for c in range(_LANES):
-            off = builder.add(do, builder.mul(ds, ir.Constant(i64, c)))
-            builder.store(cols[c], _vec_ptr(context, builder, signature.args[3], d, off),
-                          align=8)
-        return context.get_dummy_value()
-    return numba.types.void(src, soff, sstride, dst, doff, dstride), codegen
-
-
-_transpose8: Any = intrinsic(_transpose8_typer)
-
-
-@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
-def _gather4(p0, p1, w, cols, X, stride, c, nch, v0, v1, v2, v3):  # pragma: no cover
-    """v_q += Σ_{p0 ≤ p < p1} w_p X[cols_p·stride + c + 8q : +8] for the first `nch` of
-    four 8-lane chunks (one sparse row times up to 32 columns); returns (v0..v3)."""
-    for p in range(p0, p1):
-        wp = w[p]
-        base = _U(cols[p]) * stride + c
-        v0 = _vfma(v0, wp, _vload(X, base))
-        if nch > _U(1):
-            v1 = _vfma(v1, wp, _vload(X, base + _U(8)))
-        if nch > _U(2):
-            v2 = _vfma(v2, wp, _vload(X, base + _U(16)))
-        if nch > _U(3):
-            v3 = _vfma(v3, wp, _vload(X, base + _U(24)))
-    return v0, v1, v2, v3
-
-
-@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
-def _copy_row(Tf, src, Z, so, P, Pp):  # pragma: no cover - compiled
-    """Z[so:so+Pp] = the row of T at Tf[src:], eight lanes at a time; the array's last
-    row (whose Pp lanes would run past its end) lane by lane, zeros after lane P."""
-    if src + Pp <= _U(Tf.size):
-        for c in range(_U(0), Pp, _U(_LANES)):
-            _vstore(Z, so + c, _vload(Tf, src + c))
-    else:
-        for a in range(_U(0), Pp):
-            Z[so + a] = Tf[src + a] if a < P else 0.0
-
-
-@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
-def _epilogue_row(i, ro, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf, Af, Xf, ldx, outf, ldo,
-                  R):  # pragma: no cover - compiled
-    """out_i = cx xs_i xp X_i + gs_i gp (O_i + cs S_i) for one row (O in Af[ro:]), eight
-    lanes at a time where the row's X is readable (the tail of a row that ends before Pp
-    is stored lane by lane); returns X_i · out_i (0 when cx = 0: X is not read)."""
-    ax = cx * xs[i]
-    ag = gs[i]
-    so = _U(srow[i]) * Pp
-    xo = i * ldx
-    oo = i * ldo
-    if xo + Pp > _U(Xf.size):
-        local = 0.0
-        for b in range(_U(0), P):
-            res1 = ag * gp[b] * (Af[ro + b] + cs * svf[so + b])
-            if cx != 0.0:                 # X is not read when cx = 0 (it may be garbage)
-                x1 = Xf[xo + b]
-                res1 = ax * xp[b] * x1 + res1
-                local += x1 * res1
-            outf[oo + b] = res1
-        return local
-    dv = _vzero()
-    if cx == 0.0:
-        # no X term (and no X · out): the output only
-        for c in range(_U(0), Pp, _U(_LANES)):
-            val = _vload(Af, ro + c)
-            if cs != 0.0:
-                val = _vfma(val, cs, _vload(svf, so + c))
-            res = _vmul(_vscale(ag, _vload(gp, c)), val)
-            if c + _U(_LANES) <= ldo:
-                _vstore(outf, oo + c, res)
-            else:
-                _vstore(R, _U(0), res)
-                for q in range(_U(0), P - c):
-                    outf[oo + c + q] = R[q]
-        return 0.0
-    for c in range(_U(0), Pp, _U(_LANES)):
-        x = _vload(Xf, xo + c)
-        val = _vfma(_vload(Af, ro + c), cs, _vload(svf, so + c))
-        res = _vfmav(_vmul(_vscale(ax, _vload(xp, c)), x), _vscale(ag, _vload(gp, c)), val)
-        dv = _vfmav(dv, x, res)
-        if c + _U(_LANES) <= ldo:
-            _vstore(outf, oo + c, res)
-        else:
-            _vstore(R, _U(0), res)
-            for q in range(_U(0), P - c):
-                outf[oo + c + q] = R[q]
-    return _vsum(dv)
-
-
-@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
-def _apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb, ev,
-                 a_half, b_half, P_, W_, Tf, ldt, outf, ldo, cx, Xf, ldx, xs, xp, gs, gp, cs,
-                 srow, svf, Zs, As, Ts, Ks, Ys, Os, Rs, phases=63):  # pragma: no cover
-    r"""The fused Galerkin operator, tile by tile (module docstring), with an epilogue:
-
-    out = cx·xs_i·xp_β·X_iβ + gs_i·gp_β·((G T)_iβ + cs·S_iβ); returns Σ X ⊙ out.
-
-    Per tile of ``size`` consecutive particles (rows), with its halo:
-    (1) copy the T rows into a local buffer Z (rows of W = 2 Pp lanes, Pp = P rounded up
-    to 8: T in lanes 0..P-1, Y = K T in lanes Pp..Pp+P-1) and κ, d into column tables;
-    transpose T (8 x 8 blocks) so that the chaos contraction Y_β = Σ_e c_e κ_k T_α runs
-    over eight particles per vector; transpose Y back into Z;
-    (2) for every row, Σ_p w_p s_p Z_{j_p} with 8-lane fused multiply-adds (A, B);
-    (3) transpose A, B and form ½ K_i A_i + ½ B_i − D_i T_i eight particles at a time,
-    transpose back and write the epilogue row by row.
-    Coupling entries (k, α, β, c) are sorted by β (``ek, ea, eb, ev``), every β < P
-    present. T, out and X are flat C arrays with row strides ldt, ldo, ldx >= P; ``kdt``
-    is (2K, N): κᵀ over dᵀ; xp, gp and the source rows ``svf`` are padded to Pp lanes
-    with zeros. ``phases`` (a bit mask, all by default) leaves parts out, for profiling
-    only (``benchmarks/bench_profile.py``): 1 Y contraction, 2 pair sums, 4 O
-    contraction, 8 transposes, 16 copies into the tile, 32 epilogue.
-    """
-    do_y = (phases & 1) != 0
-    do_pairs = (phases & 2) != 0
-    do_o = (phases & 4) != 0
-    do_tr = (phases & 8) != 0
-    do_copy = (phases & 16) != 0
-    do_epi = (phases & 32) != 0
-    n = _U(kdt.shape[1])
-    P = _U(P_)
-    W = _U(W_)
-    K = _U(kappa.shape[1])
-    Pp = W // _U(2)
-    L8 = _U(Ts.shape[1]) // Pp                   # column stride of the local-row tables
-    S8 = _U(Os.shape[1]) // Pp                   # column stride of the tile-row tables
-    eight = _U(_LANES)
-    bs = _U(size)
-    nblk = halo_ptr.size - 1
-    four = _U(4)
-    ne = _U(ev.size)
-    dot = 0.0
-    for blk_ in numba.prange(nblk):
-        blk = _U(blk_)
-        tid = numba.get_thread_id()
-        Zf = Zs[tid]
-        Af = As[tid]
-        Tt = Ts[tid]
-        Kt = Ks[tid]
-        Yt = Ys[tid]
-        Ot = Os[tid]
-        b0 = blk * bs
-        b1 = min(n, b0 + bs)
-        nb = b1 - b0
-        h0 = _U(halo_ptr[blk])
-        nloc = nb + _U(halo_ptr[blk + _U(1)]) - h0
-        n8 = eight * ((nloc + eight - _U(1)) // eight)
-        nb8 = eight * ((nb + eight - _U(1)) // eight)
-        # (1) T rows into Z; κ (all local rows) and d (the tile's rows) as columns
-        for l in range(_U(0), nloc if do_copy else _U(0)):
-            g = b0 + l if l < nb else _U(halo[h0 + l - nb])
-            _copy_row(Tf, g * _U(ldt), Zf, l * W, P, Pp)
-            if l >= nb:
-                for k in range(_U(0), K):
-                    Kt[k * L8 + l] = kdt[k, g]
-        for k in range(_U(0), K + K if do_copy else _U(0)):
-            row = kdt[k]
-            cc = _U(0)
-            while cc + eight <= nb:
-                _vstore(Kt, k * L8 + cc, _vload(row, b0 + cc))
-                cc += eight
-            while cc < nb:
-                Kt[k * L8 + cc] = row[b0 + cc]
-                cc += _U(1)
-        for r0 in range(_U(0), n8 if do_tr else _U(0), eight):
-            for c0 in range(_U(0), Pp, eight):
-                _transpose8(Zf, r0 * W + c0, W, Tt, c0 * L8 + r0, L8)
-        # Y_β = Σ_e c_e κ_k T_α, eight particles per vector
-        for ch in range(_U(0), n8 if do_y else _U(0), eight):
-            acc = _vzero()
-            prev = _U(eb[0])
-            for e in range(_U(0), ne):
-                b = _U(eb[e])
-                if b != prev:
-                    _vstore(Yt, prev * L8 + ch, acc)
-                    acc = _vzero()
-                    prev = b
-                acc = _vfmav(acc, _vscale(ev[e], _vload(Kt, _U(ek[e]) * L8 + ch)),
-                             _vload(Tt, _U(ea[e]) * L8 + ch))
-            _vstore(Yt, prev * L8 + ch, acc)
-        for r0 in range(_U(0), n8 if do_tr else _U(0), eight):
-            for c0 in range(_U(0), Pp, eight):
-                _transpose8(Yt, c0 * L8 + r0, L8, Zf, r0 * W + Pp + c0, W)
-        # (2) pair sums A (lanes 0..Pp-1) and B (lanes Pp..2Pp-1), 8 lanes at a time.
-        # The inner loop is _gather4 written out: calling the inlined helper here
-        # measured 1.4x slower for the whole apply (10^5, P = 15), in the PCG kernels not.
-        for li in range(_U(0), nb if do_pairs else _U(0)):
-            i = b0 + li
-            p0 = _U(indptr[i])
-            p1 = _U(indptr[i + _U(1)])
-            for c in range(_U(0), W, _U(4 * _LANES)):
-                nch = min(four, (W - c) // eight)
-                v0 = _vzero()
-                v1 = _vzero()
-                v2 = _vzero()
-                v3 = _vzero()
-                for p in range(p0, p1):
-                    w = ws[p]
-                    base = _U(lcol[p]) * W + c
-                    v0 = _vfma(v0, w, _vload(Zf, base))
-                    if nch > _U(1):
-                        v1 = _vfma(v1, w, _vload(Zf, base + _U(8)))
-                    if nch > _U(2):
-                        v2 = _vfma(v2, w, _vload(Zf, base + _U(16)))
-                    if nch > _U(3):
-                        v3 = _vfma(v3, w, _vload(Zf, base + _U(24)))
-                ob_ = li * W + c
-                _vstore(Af, ob_, v0)
-                if nch > _U(1):
-                    _vstore(Af, ob_ + _U(8), v1)
-                if nch > _U(2):
-                    _vstore(Af, ob_ + _U(16), v2)
-                if nch > _U(3):
-                    _vstore(Af, ob_ + _U(24), v3)
-        # (3) O = ½ K A + ½ B − D T (neighbour form: B − D T), eight particles per vector
-        for r0 in range(_U(0), nb8 if do_tr else _U(0), eight):
-            for c0 in range(_U(0), W, eight):
-                _transpose8(Af, r0 * W + c0, W, Yt, c0 * S8 + r0, S8)     # Yt: A, B columns
-        for ch in range(_U(0), nb8 if do_o else _U(0), eight):
-            prev = _U(eb[0])
-            acc = _vscale(b_half, _vload(Yt, (Pp + prev) * S8 + ch))
-            acd = _vzero()
-            for e in range(_U(0), ne):
-                b = _U(eb[e])
-                if b != prev:
-                    _vstore(Ot, prev * S8 + ch, _vadd(acc, acd))
-                    prev = b
-                    acc = _vscale(b_half, _vload(Yt, (Pp + b) * S8 + ch))
-                    acd = _vzero()
-                v = ev[e]
-                kk = _U(ek[e])
-                aa = _U(ea[e])
-                acc = _vfmav(acc, _vscale(v * a_half, _vload(Kt, kk * L8 + ch)),
-                             _vload(Yt, aa * S8 + ch))
-                acd = _vfmav(acd, _vscale(-v, _vload(Kt, (K + kk) * L8 + ch)),
-                             _vload(Tt, aa * L8 + ch))
-            _vstore(Ot, prev * S8 + ch, _vadd(acc, acd))
-        for r0 in range(_U(0), nb8 if do_tr else _U(0), eight):
-            for c0 in range(_U(0), Pp, eight):
-                _transpose8(Ot, c0 * S8 + r0, S8, Af, r0 * W + c0, W)     # rows of O in Af
-        local = 0.0
-        R = Rs[tid]
-        for li in range(_U(0), nb if do_epi else _U(0)):
-            local += _epilogue_row(b0 + li, li * W, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf,
-                                   Af, Xf, _U(ldx), outf, _U(ldo), R)
-        dot += local
-    return dot
-
-
-@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
-def _apply_scalar(indptr, col, a, diag, Tf, ldt, outf, ldo, cx, Xf, ldx, xs, xp0, gs, gp0, cs,
-                  srow, svf):  # pragma: no cover - compiled
-    """P = 1: (G T)_i = Σ_p a_p T_{j_p} + diag_i T_i with the pair coefficients
-    a_p = w_p s_p Σ_k c_k κ_{k,p} formed once (a CSR product, 12 bytes per pair), and the
-    epilogue of :func:`_apply_tiles`; returns Σ X out when cx ≠ 0."""
-    n = indptr.size - 1
-    dot = 0.0
-    for i_ in numba.prange(n):
-        i = _U(i_)
-        acc = diag[i] * Tf[i * _U(ldt)]
-        for p in range(_U(indptr[i]), _U(indptr[i + _U(1)])):
-            acc += a[p] * Tf[_U(col[p]) * _U(ldt)]
-        res = gs[i] * gp0 * (acc + cs * svf[_U(srow[i]) * _U(_LANES)])
-        if cx != 0.0:
-            x = Xf[i * _U(ldx)]
-            res += cx * xs[i] * xp0 * x
-            dot += x * res
-        outf[i * _U(ldo)] = res
-    return dot
-
-
-@numba.njit(parallel=True, cache=True, fastmath=False, boundscheck=False)
-def _apply_two_pass(indptr, col, ws, kappa, dcoef, ck, ca, cb, cv, a_half, b_half,
-                    T, Y, out):  # pragma: no cover - compiled
-    """The first fused kernel (Y = K T in a first pass, then one pass over the rows with
-    2P multiply-adds per pair); kept as the baseline of ``benchmarks/bench_operator.py``."""
-    n, P = T.shape
-    nnzc = ck.size
-    for i in numba.prange(n):
-        for b in range(P):
-            Y[i, b] = 0.0
-        for e in range(nnzc):
-            Y[i, cb[e]] += kappa[i, ck[e]] * cv[e] * T[i, ca[e]]
-    nblk = (n + 255) // 256
-    for blk in numba.prange(nblk):
-        A = np.empty(P)
-        B = np.empty(P)
-        stop = min(n, (blk + 1) * 256)
-        for i in range(blk * 256, stop):
-            for a in range(P):
-                A[a] = 0.0
-                B[a] = 0.0
-            for p in range(indptr[i], indptr[i + 1]):
-                j = col[p]
-                w = ws[p]
-                for a in range(P):
-                    A[a] += w * T[j, a]
-                    B[a] += w * Y[j, a]
-            for b in range(P):
-                out[i, b] = b_half * B[b]
-            for e in range(nnzc):
-                k = ck[e]
-                out[i, cb[e]] += cv[e] * (a_half * kappa[i, k] * A[ca[e]]
-                                          - dcoef[i, k] * T[i, ca[e]])
-
-
-@numba.njit(parallel=True, cache=True, boundscheck=False)
-def _spmm_add(indptr, col, val, diag, norms, T, out):  # pragma: no cover - compiled
-    """out += norms * (A T) for a CSR matrix with separate diagonal."""
-    n, P = T.shape
-    for i in numba.prange(n):
-        for a in range(P):
-            acc = diag[i] * T[i, a]
-            for p in range(indptr[i], indptr[i + 1]):
-                acc += val[p] * T[col[p], a]
-            out[i, a] += norms[a] * acc
-
-
-@numba.njit(parallel=True, cache=True, boundscheck=False)
-def _pair_sums(indptr, col, weight, offset, kappa, arithmetic, dcoef, bk):  # pragma: no cover
-    """d_{k,i} = Σ_p w_p κ_{k,p} and b_{k,i} = Σ_p w_p κ_{k,p} a_p without storing κ_{k,p}."""
-    n, K = kappa.shape
-    for i in numba.prange(n):
-        for k in range(K):
-            dcoef[i, k] = 0.0
-            bk[i, k] = 0.0
-        for p in range(indptr[i], indptr[i + 1]):
-            j = col[p]
-            w = weight[p]
-            a = offset[p]
-            for k in range(K):
-                pk = 0.5 * (kappa[i, k] + kappa[j, k]) if arithmetic else kappa[j, k]
-                dcoef[i, k] += w * pk
-                bk[i, k] += w * pk * a
-
-
-@numba.njit(parallel=True, cache=True, boundscheck=False)
-def _pair_range(indptr, col, kappa, arithmetic, radius):  # pragma: no cover - compiled
-    """Per row: min and max of κ_{0,p} ∓ r ‖κ_{1:M,p}‖ over its pairs, and the smallest
-    κ_{0,p} / (r ‖κ_{1:M,p}‖)."""
-    n, K = kappa.shape
-    lo = np.full(n, np.inf)
-    hi = np.full(n, -np.inf)
-    fac = np.full(n, np.inf)
-    for i in numba.prange(n):
-        for p in range(indptr[i], indptr[i + 1]):
-            j = col[p]
-            k0 = 0.5 * (kappa[i, 0] + kappa[j, 0]) if arithmetic else kappa[j, 0]
-            s2 = 0.0
-            for k in range(1, K):
-                pk = 0.5 * (kappa[i, k] + kappa[j, k]) if arithmetic else kappa[j, k]
-                s2 += pk * pk
-            sig = math.sqrt(s2)
-            lo[i] = min(lo[i], k0 - radius * sig)
-            hi[i] = max(hi[i], k0 + radius * sig)
-            if sig > 0.0:
-                fac[i] = min(fac[i], k0 / (radius * sig + 1e-300))
-    return lo, hi, fac
-
-
-@numba.njit(parallel=True, cache=True, boundscheck=False)
-def _pair_range_samples(indptr, col, kappa, arithmetic, full):  # pragma: no cover
-    """Per row: min and max over pairs and samples of Σ_k κ_{k,p} ξ_{s,k}."""
-    n, K = kappa.shape
-    S = full.shape[0]
-    lo = np.full(n, np.inf)
-    hi = np.full(n, -np.inf)
-    for i in numba.prange(n):
-        pk = np.empty(K)
-        for p in range(indptr[i], indptr[i + 1]):
-            j = col[p]
-            for k in range(K):
-                pk[k] = 0.5 * (kappa[i, k] + kappa[j, k]) if arithmetic else kappa[j, k]
-            for s in range(S):
-                v = 0.0
-                for k in range(K):
-                    v += pk[k] * full[s, k]
-                lo[i] = min(lo[i], v)
-                hi[i] = max(hi[i], v)
-    return lo, hi
-
-
-def _tile_size(width: int) -> int:
-    """Particles per tile: a power of two with the tile's buffer (about 1.2 x size rows of
-    ``width`` lanes with the halo) near 1.5 MB. Measured (``bench_profile.py``): fewer
-    halo rows to copy and contract outweigh the buffer outgrowing the 1 MiB L2."""
-    size = 1 << int(math.log2(max(1, 1_500_000 // (8 * width))))
-    return int(min(4096, max(256, size)))
-
-
 def _default_specialize(n: int, P: int, entries: int) -> bool:
     """Whether the lattice kernel gets the coupling compiled in (see
     :attr:`GalerkinOperator.specialize`): ``SSSPH_SPECIALIZE`` = off / on, else large
@@ -861,7 +226,7 @@ def _precompute(pattern: ConductionPattern, kappa: FloatArray, form: str,
     n, K = kappa.shape
     dcoef = np.empty((n, K))
     bk = np.empty((n, K))
-    _pair_sums(pattern.indptr, pattern.col, pattern.weight, pattern.offset, kappa,
+    pair_sums(pattern.indptr, pattern.col, pattern.weight, pattern.offset, kappa,
                form == "arithmetic", dcoef, bk)
     art = None
     if diffusion > 0.0:
@@ -983,7 +348,7 @@ class GalerkinOperator:
         self._srow = np.full(self.n, rows.size, np.int64)
         self._srow[rows] = np.arange(rows.size)
         self._sval = np.ascontiguousarray(np.vstack([source[rows], np.zeros((1, self.P))]))
-        Pp = _LANES * (-(-self.P // _LANES))
+        Pp = LANES * (-(-self.P // LANES))
         self._svf = np.zeros((rows.size + 1) * Pp)
         self._svf.reshape(-1, Pp)[:, :self.P] = self._sval
         self._source_rows = rows
@@ -991,9 +356,9 @@ class GalerkinOperator:
         self._entries = _coupling_entries(coupling)
         self._ones_p = np.ones(self.P)
         self._inv_m: FloatArray | None = None
-        self._width = 2 * _LANES * (-(-self.P // _LANES))
+        self._width = 2 * LANES * (-(-self.P // LANES))
         #: particles per tile of the compiled kernel (results do not depend on it)
-        self.tile_size = _tile_size(self._width)
+        self.tile_size = tile_size(self._width)
         self._scratch: tuple[FloatArray, ...] | None = None
         self._scalar: tuple[Any, ...] | None = None
         self._phases = 63                  # all parts of the kernel (profiling switch)
@@ -1046,7 +411,7 @@ class GalerkinOperator:
         size = self.tile_size if size is None else int(size)
         cache = self._shared["tiles"]
         if size not in cache:
-            cache[size] = _build_tiles(self.pattern.indptr, self.pattern.col, size)
+            cache[size] = build_tiles(self.pattern.indptr, self.pattern.col, size)
         return (size, *cache[size])
 
     @property
@@ -1124,16 +489,16 @@ class GalerkinOperator:
             counts = np.minimum(size, self.n - size * np.arange(hp.size - 1)) + np.diff(hp)
             # strides of the transposed tables: whole vectors, plus one cache line so
             # that consecutive table rows do not fall into the same L1 set
-            L8 = _LANES * (-(-int(counts.max() if counts.size else 1) // _LANES)) + _LANES
-            S8 = _LANES * (-(-size // _LANES)) + _LANES
+            L8 = LANES * (-(-int(counts.max() if counts.size else 1) // LANES)) + LANES
+            S8 = LANES * (-(-size // LANES)) + LANES
             nth = int(getattr(numba.config, "NUMBA_NUM_THREADS"))
             W = self._width
             Pp, K = W // 2, self.kappa.shape[1]
-            slack = 2 * _LANES
+            slack = 2 * LANES
             self._scratch = (np.zeros((nth, L8 * W + slack)), np.zeros((nth, S8 * W + slack)),
                              np.zeros((nth, Pp * L8)), np.zeros((nth, 2 * K * L8)),
                              np.zeros((nth, max(Pp * L8, W * S8))), np.zeros((nth, Pp * S8)),
-                             np.zeros((nth, _LANES)))
+                             np.zeros((nth, LANES)))
         return self._scratch
 
     def fused(self, T: FloatArray, out: FloatArray, *, cx: float = 0.0,
@@ -1172,7 +537,7 @@ class GalerkinOperator:
                 self._fused_compiled(T, g, 0.0, g, self._ones_n, self._ones_p, self._ones_n,
                                      self._ones_p, 0.0)
                 ip, ix, val, d = self._art[:4]
-                _spmm_add(ip, ix, val, d, self.norms, np.ascontiguousarray(Tv), g)
+                spmm_add(ip, ix, val, d, self.norms, np.ascontiguousarray(Tv), g)
             if cs != 0.0:
                 g += cs * self.source
             g *= gs[:, None] * gp[None, :]
@@ -1203,7 +568,7 @@ class GalerkinOperator:
                         cs: float) -> float:
         if self.P == 1 and self._phases == 63:
             col, a, diag = self._scalar_pairs()
-            return float(_apply_scalar(self.pattern.indptr, col, a, diag, T.reshape(-1),
+            return float(apply_scalar(self.pattern.indptr, col, a, diag, T.reshape(-1),
                                        T.shape[1], out.reshape(-1), out.shape[1], float(cx),
                                        X.reshape(-1), X.shape[1], xs, float(xp[0]), gs,
                                        float(gp[0]), float(cs), self._srow, self._svf))
@@ -1233,7 +598,7 @@ class GalerkinOperator:
                     self._phases))
         size, hp, halo, lcol = self.tiles()
         with numba.parallel_chunksize(1):
-            return float(_apply_tiles(  # type: ignore[call-arg]
+            return float(apply_tiles(  # type: ignore[call-arg]
                 size, self.pattern.indptr, lcol, self._ws, hp, halo, self.kappa,
                 self._shared["kdt"], ek, ea, eb, ev, self._half[0], self._half[1], self.P,
                 self._width, T.reshape(-1), T.shape[1], out.reshape(-1), out.shape[1],
@@ -1340,10 +705,10 @@ class GalerkinOperator:
             # a batch of deterministic samples: the extreme sampled pair conductivities
             xi = self.coupling.samples
             full = np.ascontiguousarray(np.column_stack([np.ones(xi.shape[0]), xi]))
-            lo, hi = _pair_range_samples(pat.indptr, pat.col, self.kappa, arith, full)
+            lo, hi = pair_range_samples(pat.indptr, pat.col, self.kappa, arith, full)
             p = int(np.argmin(lo))
             return WellPosedness(float(lo[p]), float(hi.max()), p, 0.0, float(np.inf))
-        lo, hi, fac = _pair_range(pat.indptr, pat.col, self.kappa, arith, float(r))
+        lo, hi, fac = pair_range(pat.indptr, pat.col, self.kappa, arith, float(r))
         p = int(np.argmin(lo))
         return WellPosedness(float(lo[p]), float(hi.max()), p, r, float(fac.min()))
 

@@ -37,8 +37,10 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
-from sssph.operator.galerkin import (_FASTMATH, _LANES, _U, GalerkinOperator, _gather4, _vadd, _vfma,
-                       _vfmav, _vload, _vmul, _vscale, _vstore, _vsum, _vzero)
+from sssph._kernels.rows import gather4
+from sssph._kernels.simd import (FASTMATH, LANES, U, vadd, vfma, vfmav, vload, vmul, vscale,
+                                 vstore, vsum, vzero)
+from sssph.operator.galerkin import GalerkinOperator
 
 __all__ = ["Integration", "Integrator", "IntegratorState", "StepControl", "INTEGRATORS",
            "get_integrator", "step_counts", "MeanBlockPreconditioner", "BlockPCG",
@@ -208,49 +210,49 @@ class PredictorCorrector:
 
 
 # ----------------------------------------------------------------------------- kernels
-@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
+@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=FASTMATH)
 def _csr_block(indptr, indices, data, X, Y, mode, B, dw, Xo, Pp_):  # pragma: no cover
     """Row-parallel sparse times block (rows of Pp lanes, Pp a multiple of 8), flat
     arrays. mode 0: Y = A X; 1: Y = B − A X; 2: Xo = X + dw_i (B − A X) (a weighted
     Jacobi sweep); 3: Y += A X."""
     n = indptr.size - 1
-    Pp = _U(Pp_)
-    four = _U(4)
+    Pp = U(Pp_)
+    four = U(4)
     for i_ in numba.prange(n):
-        i = _U(i_)
-        p0 = _U(indptr[i])
-        p1 = _U(indptr[i + _U(1)])
+        i = U(i_)
+        p0 = U(indptr[i])
+        p1 = U(indptr[i + U(1)])
         row = i * Pp
-        for c in range(_U(0), Pp, _U(4 * _LANES)):
-            nch = min(four, (Pp - c) // _U(_LANES))
-            v0, v1, v2, v3 = _gather4(p0, p1, data, indices, X, Pp, c, nch, _vzero(),
-                                      _vzero(), _vzero(), _vzero())
-            for q in range(_U(0), nch):
-                v = v0 if q == _U(0) else (v1 if q == _U(1) else (v2 if q == _U(2) else v3))
-                o = row + c + q * _U(_LANES)
+        for c in range(U(0), Pp, U(4 * LANES)):
+            nch = min(four, (Pp - c) // U(LANES))
+            v0, v1, v2, v3 = gather4(p0, p1, data, indices, X, Pp, c, nch, vzero(),
+                                      vzero(), vzero(), vzero())
+            for q in range(U(0), nch):
+                v = v0 if q == U(0) else (v1 if q == U(1) else (v2 if q == U(2) else v3))
+                o = row + c + q * U(LANES)
                 if mode == 0:
-                    _vstore(Y, o, v)
+                    vstore(Y, o, v)
                 elif mode == 1:
-                    _vstore(Y, o, _vfma(_vload(B, o), -1.0, v))
+                    vstore(Y, o, vfma(vload(B, o), -1.0, v))
                 elif mode == 2:
-                    _vstore(Xo, o, _vfma(_vload(X, o), dw[i], _vfma(_vload(B, o), -1.0, v)))
+                    vstore(Xo, o, vfma(vload(X, o), dw[i], vfma(vload(B, o), -1.0, v)))
                 else:
-                    _vstore(Y, o, _vadd(_vload(Y, o), v))
+                    vstore(Y, o, vadd(vload(Y, o), v))
 
 
-@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
+@numba.njit(inline="always", boundscheck=False, fastmath=FASTMATH)
 def _tile_out(mode, v, off, own, o, B, Y, Xl, dwi, scale, c, dv):  # pragma: no cover
     """Output of one 8-lane chunk of :func:`_tile_spmm`; returns the updated B·Y lanes."""
-    bv = _vload(B, o + off)
+    bv = vload(B, o + off)
     if mode == 1:
-        _vstore(Y, o + off, _vfma(bv, -1.0, v))
+        vstore(Y, o + off, vfma(bv, -1.0, v))
         return dv
-    y = _vmul(_vfma(_vload(Xl, own + off), dwi, _vfma(bv, -1.0, v)), _vload(scale, c + off))
-    _vstore(Y, o + off, y)
-    return _vfmav(dv, bv, y)
+    y = vmul(vfma(vload(Xl, own + off), dwi, vfma(bv, -1.0, v)), vload(scale, c + off))
+    vstore(Y, o + off, y)
+    return vfmav(dv, bv, y)
 
 
-@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
+@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=FASTMATH)
 def _tile_spmm(size, indptr, lcol, a, halo_ptr, halo, diag, mode, B, dw, X, Y, scale, Xs,
                Pp_):  # pragma: no cover - compiled
     """The finest level of the V-cycle on the operator's tiles (halo rows copied into a
@@ -259,66 +261,66 @@ def _tile_spmm(size, indptr, lcol, a, halo_ptr, halo, diag, mode, B, dw, X, Y, s
     mode 1: X_i = dw_i B_i (tile rows) and Y = B − K X (first smoothing sweep from 0 and
     the residual); mode 2: Y = (X + dw (B − K X)) ⊙ scale (last sweep, then the mode
     scaling 1/E[Ψ²]), returns Σ B ⊙ Y."""
-    n = _U(indptr.size - 1)
-    Pp = _U(Pp_)
-    bs = _U(size)
-    four = _U(4)
+    n = U(indptr.size - 1)
+    Pp = U(Pp_)
+    bs = U(size)
+    four = U(4)
     nblk = halo_ptr.size - 1
     dot = 0.0
     for blk_ in numba.prange(nblk):
-        blk = _U(blk_)
+        blk = U(blk_)
         Xl = Xs[numba.get_thread_id()]
         b0 = blk * bs
         b1 = min(n, b0 + bs)
         nb = b1 - b0
-        h0 = _U(halo_ptr[blk])
-        nloc = nb + _U(halo_ptr[blk + _U(1)]) - h0
-        for l in range(_U(0), nloc):
-            g = b0 + l if l < nb else _U(halo[h0 + l - nb])
+        h0 = U(halo_ptr[blk])
+        nloc = nb + U(halo_ptr[blk + U(1)]) - h0
+        for l in range(U(0), nloc):
+            g = b0 + l if l < nb else U(halo[h0 + l - nb])
             if mode == 1:
                 s = dw[g]
-                for c in range(_U(0), Pp, _U(_LANES)):
-                    v = _vscale(s, _vload(B, g * Pp + c))
-                    _vstore(Xl, l * Pp + c, v)
+                for c in range(U(0), Pp, U(LANES)):
+                    v = vscale(s, vload(B, g * Pp + c))
+                    vstore(Xl, l * Pp + c, v)
                     if l < nb:
-                        _vstore(X, g * Pp + c, v)
+                        vstore(X, g * Pp + c, v)
             else:
-                for c in range(_U(0), Pp, _U(_LANES)):
-                    _vstore(Xl, l * Pp + c, _vload(X, g * Pp + c))
-        dv = _vzero()
-        for li in range(_U(0), nb):
+                for c in range(U(0), Pp, U(LANES)):
+                    vstore(Xl, l * Pp + c, vload(X, g * Pp + c))
+        dv = vzero()
+        for li in range(U(0), nb):
             i = b0 + li
-            p0 = _U(indptr[i])
-            p1 = _U(indptr[i + _U(1)])
+            p0 = U(indptr[i])
+            p1 = U(indptr[i + U(1)])
             di = diag[i]
-            for c in range(_U(0), Pp, _U(4 * _LANES)):
-                nch = min(four, (Pp - c) // _U(_LANES))
+            for c in range(U(0), Pp, U(4 * LANES)):
+                nch = min(four, (Pp - c) // U(LANES))
                 own = li * Pp + c
-                v0 = _vscale(di, _vload(Xl, own))
-                v1 = _vzero()
-                v2 = _vzero()
-                v3 = _vzero()
-                if nch > _U(1):
-                    v1 = _vscale(di, _vload(Xl, own + _U(8)))
-                if nch > _U(2):
-                    v2 = _vscale(di, _vload(Xl, own + _U(16)))
-                if nch > _U(3):
-                    v3 = _vscale(di, _vload(Xl, own + _U(24)))
-                v0, v1, v2, v3 = _gather4(p0, p1, a, lcol, Xl, Pp, c, nch, v0, v1, v2, v3)
-                dv = _tile_out(mode, v0, _U(0), own, i * Pp + c, B, Y, Xl, dw[i], scale, c, dv)
-                if nch > _U(1):
-                    dv = _tile_out(mode, v1, _U(8), own, i * Pp + c, B, Y, Xl, dw[i], scale, c, dv)
-                if nch > _U(2):
-                    dv = _tile_out(mode, v2, _U(16), own, i * Pp + c, B, Y, Xl, dw[i], scale, c,
+                v0 = vscale(di, vload(Xl, own))
+                v1 = vzero()
+                v2 = vzero()
+                v3 = vzero()
+                if nch > U(1):
+                    v1 = vscale(di, vload(Xl, own + U(8)))
+                if nch > U(2):
+                    v2 = vscale(di, vload(Xl, own + U(16)))
+                if nch > U(3):
+                    v3 = vscale(di, vload(Xl, own + U(24)))
+                v0, v1, v2, v3 = gather4(p0, p1, a, lcol, Xl, Pp, c, nch, v0, v1, v2, v3)
+                dv = _tile_out(mode, v0, U(0), own, i * Pp + c, B, Y, Xl, dw[i], scale, c, dv)
+                if nch > U(1):
+                    dv = _tile_out(mode, v1, U(8), own, i * Pp + c, B, Y, Xl, dw[i], scale, c, dv)
+                if nch > U(2):
+                    dv = _tile_out(mode, v2, U(16), own, i * Pp + c, B, Y, Xl, dw[i], scale, c,
                                    dv)
-                if nch > _U(3):
-                    dv = _tile_out(mode, v3, _U(24), own, i * Pp + c, B, Y, Xl, dw[i], scale, c,
+                if nch > U(3):
+                    dv = _tile_out(mode, v3, U(24), own, i * Pp + c, B, Y, Xl, dw[i], scale, c,
                                    dv)
-        dot += _vsum(dv)
+        dot += vsum(dv)
     return dot
 
 
-@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
+@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=FASTMATH)
 def _scale_rows(d, B, X, Pp):  # pragma: no cover - compiled
     """X = d_i B (flat rows of Pp lanes)."""
     n = d.size
@@ -328,7 +330,7 @@ def _scale_rows(d, B, X, Pp):  # pragma: no cover - compiled
             X[a] = s * B[a]
 
 
-@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
+@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=FASTMATH)
 def _update_xr(x, r, p, q, alpha):  # pragma: no cover - compiled
     """x += α p, r −= α q; returns r·r."""
     rr = 0.0
@@ -340,14 +342,14 @@ def _update_xr(x, r, p, q, alpha):  # pragma: no cover - compiled
     return rr
 
 
-@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
+@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=FASTMATH)
 def _update_p(p, z, beta):  # pragma: no cover - compiled
     """p = z + β p."""
     for a in numba.prange(p.size):
         p[a] = z[a] + beta * p[a]
 
 
-@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
+@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=FASTMATH)
 def _residual_start(b, q, r):  # pragma: no cover - compiled
     """r = b + q (q = −A x0 from the fused pass); returns (r·r, b·b)."""
     rr = 0.0
@@ -360,7 +362,7 @@ def _residual_start(b, q, r):  # pragma: no cover - compiled
     return rr, bb
 
 
-@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
+@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=FASTMATH)
 def _dot(a, b):  # pragma: no cover - compiled
     s = 0.0
     for k in numba.prange(a.size):
@@ -368,7 +370,7 @@ def _dot(a, b):  # pragma: no cover - compiled
     return s
 
 
-@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=_FASTMATH)
+@numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=FASTMATH)
 def _mode_scale(z, inv_norm, P, Pp):  # pragma: no cover - compiled
     """z[:, β] /= E[Ψ_β²] (flat rows of Pp lanes, lanes ≥ P untouched); returns nothing."""
     n = z.size // Pp
@@ -527,7 +529,7 @@ class MeanBlockPreconditioner:
         self.norms = op.norms
         self.inv_norms = 1.0 / op.norms
         self.n, self.P = op.n, op.P
-        self.Pp = _LANES * (-(-self.P // _LANES))
+        self.Pp = LANES * (-(-self.P // LANES))
         if method == "auto":
             method = "lu" if op.n <= AMG_THRESHOLD else "amg"
         if method == "amg":

@@ -17,19 +17,11 @@ Examples
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-import math
-import os
-
-# numba's OpenMP workers spin ~300 000 times at each barrier by default; on a machine
-# shared with other processes that costs milliseconds per parallel region (measured:
-# 1.7 ms instead of 20 µs). A shorter spin changes nothing on a quiet machine. Must be
-# set before the OpenMP runtime loads (at numba's first parallel call); a user's own
-# value wins.
-os.environ.setdefault("GOMP_SPINCOUNT", "10000")
-
-import numba  # noqa: E402
+import sssph._kernels  # noqa: F401  (sets the OpenMP spin count before numba loads it)
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree

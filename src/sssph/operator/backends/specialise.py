@@ -51,17 +51,17 @@ globals().update({{k: v for k, v in vars(_stencil).items()
 
 {contractions}
 
-@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
+@numba.njit(inline="always", boundscheck=False, fastmath=FASTMATH)
 def _contract_y(kt, Tt, Yt, PS, n32, es, ek, ea, ev, P):  # pragma: no cover
-    for ch in range(_U(0), n32, _U(_LANES)):
+    for ch in range(U(0), n32, U(LANES)):
         _y8(kt, Tt, Yt, PS, ch)
 
 
-@numba.njit(inline="always", boundscheck=False, fastmath=_FASTMATH)
+@numba.njit(inline="always", boundscheck=False, fastmath=FASTMATH)
 def _contract_o(kt, At, Tt, Ot, PS, K, nxl, ty, nvx, es, ek, ea, ev, P):  # pragma: no cover
-    for ly in range(_U(HALO), _U(HALO) + ty):
-        for m in range(_U(0), nvx):
-            _o8(kt, At, Tt, Ot, PS, K, ly * nxl + _U(_LANES) + m * _U(_LANES))
+    for ly in range(U(HALO), U(HALO) + ty):
+        for m in range(U(0), nvx):
+            _o8(kt, At, Tt, Ot, PS, K, ly * nxl + U(LANES) + m * U(LANES))
 
 
 {kernel}
