@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 from sssph.config.case import load_case
-from sssph.solvers.timestepping import BlockPCG
+from sssph.solvers.krylov import BlockPCG
 from sssph.driver.galerkin import build_problem
 
 

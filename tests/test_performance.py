@@ -14,7 +14,9 @@ from sssph.uq.chaos.bounds import galerkin_radius
 from sssph.uq.chaos.tensors import linear_tensor
 from sssph.sph.conduction import build_pattern, neumann_source
 from sssph.operator.galerkin import GalerkinOperator, ModeCoupling
-from sssph.solvers.timestepping import BlockPCG, MeanBlockPreconditioner, get_integrator
+from sssph.solvers.krylov import BlockPCG
+from sssph.solvers.preconditioners import MeanBlockPreconditioner
+from sssph.solvers.timestepping import get_integrator
 from sssph.driver.memory import estimate_memory, peak_rss
 from sssph.sph.neighbors import find_neighbors
 from sssph.sph.particles import ORDERINGS, hilbert_order, lattice, mirror_ghosts
