@@ -101,7 +101,7 @@ def ordered_operator(res: int, order_name: str, template: GalerkinOperator,
     case = load_case("paper-dirichlet", [f"domain.resolution={res}", *C.BENCH_KL])
     d = case.domain
     p = lattice(d.size, d.resolution, d.smoothing_ratio, order=order_name)
-    g = mirror_ghosts(p, d.size, case.boundary, depth=2 * p.h * (1 + 1e-9))
+    g = mirror_ghosts(p, d.size, case.boundary.walls(), depth=2 * p.h * (1 + 1e-9))
     pat = build_pattern(p, g)
     kl = compute_kl(case.conductivity, p.positions, p.volumes, d.size)
     kappa = np.column_stack([np.full(p.n, case.material.conductivity), kl.terms])

@@ -20,7 +20,7 @@ def _operator_on(size, res, ratio=1.3, kernel=cubic_spline):
     case = load_case("paper-dirichlet", [f"domain.size={list(size)}",
                                          f"domain.resolution={res}"])
     p = lattice(size, res, ratio)
-    g = mirror_ghosts(p, size, case.boundary, depth=kernel.support * p.h * (1 + 1e-9))
+    g = mirror_ghosts(p, size, case.boundary.walls(), depth=kernel.support * p.h * (1 + 1e-9))
     pos = np.vstack([p.positions, g.positions])
     vol = np.concatenate([p.volumes, g.volumes])
     nb = find_neighbors(p.positions, pos, kernel.support * p.h)

@@ -30,7 +30,7 @@ def _operator(res, order="morton", chaos_order=2, backend="compiled", case_name=
     case = load_case(case_name, [f"domain.resolution={res}", *overrides])
     d = case.domain
     p = lattice(d.size, d.resolution, d.smoothing_ratio, order=order)
-    g = mirror_ghosts(p, d.size, case.boundary, depth=2 * p.h * (1 + 1e-9))
+    g = mirror_ghosts(p, d.size, case.boundary.walls(), depth=2 * p.h * (1 + 1e-9))
     pat = build_pattern(p, g)
     kl = compute_kl(case.conductivity, p.positions, p.volumes, d.size)
     basis = ChaosBasis.create(kl.n_terms, chaos_order)

@@ -30,6 +30,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import tomli_w
 
 from sssph.errors import CaseError
+from sssph.sph.domain import SIDES, Wall, lattice_shape
 
 __all__ = [
     "Case",
@@ -53,7 +54,6 @@ __all__ = [
     "OUTPUT_FORMATS",
 ]
 
-SIDES = ("left", "right", "bottom", "top")
 OUTPUT_FORMATS = ("netcdf", "vtk", "png")
 KL_METHODS = ("analytic", "numerical")
 CONDUCTIVITY_MEANS = ("arithmetic", "neighbour")
@@ -243,6 +243,15 @@ class BoundarySet:
     def side(self, name: str) -> BoundarySpec:
         """The boundary on side ``name`` (one of :data:`SIDES`)."""
         return getattr(self, name)  # type: ignore[no-any-return]
+
+    def walls(self) -> dict[str, Wall]:
+        """The four edges as the numerics' plain :class:`~sssph.sph.domain.Wall` data."""
+        out = {}
+        for name in SIDES:
+            b = self.side(name)
+            out[name] = (Wall.dirichlet(b.temperature) if b.type == "dirichlet"
+                         and b.temperature is not None else Wall.neumann(b.heat_flux or 0.0))
+        return out
 
 
 @dataclass(frozen=True)
@@ -620,9 +629,9 @@ def _registry_names(kind: str) -> list[str]:
 
 
 def _rows(size: tuple[float, float], resolution: int) -> int:
-    """Particle rows along y, ny = round(Ly / dx) (as :func:`sssph.sph.particles.lattice`);
-    the size and resolution are validated, so the division is finite."""
-    return round(size[1] / (size[0] / resolution))
+    """Particle rows along y (:func:`sssph.sph.domain.lattice_shape`); the size and
+    resolution are validated, so the division is finite."""
+    return lattice_shape(size, resolution)[1]
 
 
 def _domain(raw: Any) -> DomainSpec:
@@ -946,10 +955,12 @@ def _cross_checks(case: Case) -> None:
                         f"domain.smoothing_ratio (1.3 is the default) or set "
                         f"sph.laplacian_correction = true")
     if sph.artificial_diffusion > 0:
-        # rho c alpha v_sig (sssph.driver.galerkin._diffusion), and its equivalent conductivity
-        # in the explicit step bound, about h times that (at least h/2 of it)
-        v = sph.signal_velocity or mat.conductivity / (rho_c * min(lx, ly))
-        k_art = 0.5 * rho_c * sph.artificial_diffusion * v * h
+        from sssph.sph.conduction import artificial_diffusion
+
+        # rho c alpha v_sig, and its equivalent conductivity in the explicit step bound,
+        # about h times that (at least h/2 of it)
+        k_art = 0.5 * artificial_diffusion(sph.artificial_diffusion, rho_c, mat.conductivity,
+                                           d.size, sph.signal_velocity) * h
         key = "sph.signal_velocity" if sph.signal_velocity else "sph.artificial_diffusion"
         if not k_art <= 1e6 * mat.conductivity:
             raise _fail(key, f"({getattr(sph, key.split('.')[1]):g}) gives an artificial "

@@ -27,7 +27,8 @@ from numpy.typing import NDArray
 
 from sssph._version import __version__
 from sssph.config.case import SIDES, Case, load_case
-from sssph.sph.conduction import ConductionPattern, build_pattern, neumann_source
+from sssph.sph.conduction import (ConductionPattern, artificial_diffusion, build_pattern,
+                                  neumann_source)
 from sssph.errors import CaseError, IllPosedError, RunError, RunInterrupted
 from sssph.operator.galerkin import GalerkinOperator, ModeCoupling, WellPosedness, deterministic_coupling
 from sssph.solvers.timestepping import IntegratorState, get_integrator, step_counts
@@ -110,18 +111,10 @@ class Problem:
 
 
 def _diffusion(case: Case, h: float) -> float:
-    """ρc α_u v_sig of the artificial diffusion (eq. 18).
-
-    The default signal velocity is the diffusion velocity a / L of the plate (a = k̄/ρc,
-    L the shorter side), independent of h, so the added diffusivity ~ α_u v_sig h is
-    O(h): the term is a first-order error that vanishes under refinement.
-    """
-    alpha = case.sph.artificial_diffusion
-    if alpha <= 0.0:
-        return 0.0
-    rho_c = case.material.density * case.material.specific_heat
-    v = case.sph.signal_velocity or case.material.conductivity / (rho_c * min(case.domain.size))
-    return rho_c * alpha * v
+    """ρc α_u v_sig of the case's artificial diffusion (:func:`sssph.sph.conduction.artificial_diffusion`)."""
+    m = case.material
+    return artificial_diffusion(case.sph.artificial_diffusion, m.density * m.specific_heat,
+                                m.conductivity, case.domain.size, case.sph.signal_velocity)
 
 
 def build_problem(case: Case | str, overrides: Sequence[str] = ()) -> Problem:
@@ -133,7 +126,7 @@ def build_problem(case: Case | str, overrides: Sequence[str] = ()) -> Problem:
     d = case.domain
     kernel = get_kernel(d.kernel)
     particles = lattice(d.size, d.resolution, d.smoothing_ratio)
-    ghosts = mirror_ghosts(particles, d.size, case.boundary,
+    ghosts = mirror_ghosts(particles, d.size, case.boundary.walls(),
                            depth=kernel.support * particles.h * (1 + 1e-9))
     pattern = build_pattern(particles, ghosts, kernel, correction=case.sph.laplacian_correction)
     flux = neumann_source(pattern)
@@ -149,7 +142,13 @@ def build_problem(case: Case | str, overrides: Sequence[str] = ()) -> Problem:
         from sssph.uq.randomfield.kl import compute_kl
 
         try:
-            kl = compute_kl(case.conductivity, particles.positions, particles.volumes, d.size)
+            c = case.conductivity
+            kl = compute_kl(c.kl_method, covariance=c.covariance, std=c.std,
+                            correlation_length=c.correlation_length, nu=c.nu,
+                            positions=particles.positions, volumes=particles.volumes,
+                            size=d.size, n_terms=c.kl_terms, energy=c.kl_energy,
+                            quadrature_size=c.kl_quadrature,
+                            cluster_tolerance=c.kl_cluster_tolerance)
         except ValueError as err:     # KLTruncationError names its key (kl_terms, ...)
             raise CaseError(getattr(err, "key", "conductivity"), str(err)) from None
         timings["kl"] = _time.perf_counter() - t0

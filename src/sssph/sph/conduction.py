@@ -49,6 +49,7 @@ __all__ = [
     "corrected_factors",
     "build_pattern",
     "neumann_source",
+    "artificial_diffusion",
     "laplacian_matrix",
 ]
 
@@ -364,3 +365,24 @@ def neumann_source(pattern: ConductionPattern) -> FloatArray:
     """
     return np.bincount(pattern.rows(), weights=pattern.weight * pattern.flux,
                        minlength=pattern.n).astype(np.float64)
+
+
+def artificial_diffusion(alpha: float, rho_c: float, conductivity: float,
+                         size: tuple[float, ...], signal_velocity: float | None = None) -> float:
+    r"""Coefficient :math:`\rho c\,\alpha_u v_{sig}` [W/(m² K)] of the artificial diffusion
+    of the paper's eq. (18), 0 when ``alpha`` is 0.
+
+    The default signal velocity is the diffusion velocity :math:`a / L` of the plate
+    (:math:`a = \bar k / \rho c`, L the shorter side), independent of h, so the added
+    diffusivity :math:`\sim \alpha_u v_{sig} h` is O(h): a first-order error that vanishes
+    under refinement (docs/theory.md, section 3).
+
+    Examples
+    --------
+    >>> artificial_diffusion(1.0, 3.85e6, 50.0, (0.1, 0.1))
+    500.0
+    """
+    if alpha <= 0.0:
+        return 0.0
+    v = signal_velocity or conductivity / (rho_c * min(size))
+    return float(rho_c * alpha * v)

@@ -40,11 +40,12 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 from numpy.typing import NDArray
 
-from sssph.config.case import SIDES, BoundarySet
+from sssph.sph.domain import SIDES, Wall, lattice_shape
 
 __all__ = ["Particles", "GhostLayer", "lattice", "mirror_ghosts", "morton_order",
            "hilbert_order", "ORDERINGS"]
@@ -153,10 +154,7 @@ def lattice(size: tuple[float, float], resolution: int,
     particles then need the fewest outside neighbours, ``benchmarks/bench_operator.py``).
     """
     lx, ly = float(size[0]), float(size[1])
-    nx = int(resolution)
-    dx = lx / nx
-    ny = max(1, int(round(ly / dx)))
-    dy = ly / ny
+    nx, ny, dx, dy = lattice_shape(size, resolution)
     xs = -lx / 2 + (np.arange(nx) + 0.5) * dx
     ys = -ly / 2 + (np.arange(ny) + 0.5) * dy
     xx, yy = np.meshgrid(xs, ys, indexing="ij")
@@ -236,17 +234,8 @@ def _ordering(positions: NDArray[np.float64], order: str) -> NDArray[np.intp]:
 _AXIS = {"left": (0, -1.0), "right": (0, 1.0), "bottom": (1, -1.0), "top": (1, 1.0)}
 
 
-def _edge_map(boundary: BoundarySet, side: str) -> tuple[float, float, float]:
-    """(sign, offset, heat flux into the plate) of the affine ghost map across ``side``."""
-    b = boundary.side(side)
-    if b.type == "dirichlet":
-        assert b.temperature is not None
-        return -1.0, 2.0 * b.temperature, 0.0
-    return 1.0, 0.0, float(b.heat_flux or 0.0)
-
-
 def mirror_ghosts(particles: Particles, size: tuple[float, float],
-                  boundary: BoundarySet, depth: float) -> GhostLayer:
+                  walls: Mapping[str, Wall], depth: float) -> GhostLayer:
     """Mirror images of the particles within ``depth`` of each edge (and corner).
 
     Parameters
@@ -255,15 +244,16 @@ def mirror_ghosts(particles: Particles, size: tuple[float, float],
         Interior particles of the rectangle.
     size : (Lx, Ly)
         Rectangle centred at the origin [m].
-    boundary : BoundarySet
-        Edge conditions, giving each ghost its affine temperature map.
+    walls : mapping of side name to Wall
+        Edge conditions (one per name in :data:`~sssph.sph.domain.SIDES`), giving each
+        ghost its affine temperature map.
     depth : float
         Layer depth [m]; use at least the kernel support (2h).
     """
     pos = particles.positions
     half = np.array([size[0] / 2.0, size[1] / 2.0])
     parts_pos, parts_src, parts_sign, parts_off, parts_flux = [], [], [], [], []
-    maps = {s: _edge_map(boundary, s) for s in SIDES}
+    maps = {s: walls[s].ghost_map() for s in SIDES}
     tol = 1e-12 * max(size)
 
     def dist(side: str) -> NDArray[np.float64]:

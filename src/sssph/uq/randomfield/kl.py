@@ -50,7 +50,7 @@ from __future__ import annotations
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, Protocol
+from typing import Callable, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -59,9 +59,6 @@ from scipy.optimize.elementwise import find_root
 from scipy.spatial import cKDTree
 
 from sssph.uq.randomfield.covariance import Covariance, make_covariance
-
-if TYPE_CHECKING:  # only for the type of ``compute_kl``'s spec
-    from sssph.config.case import ConductivitySpec
 
 __all__ = [
     "KLExpansion",
@@ -1003,69 +1000,88 @@ def numerical_kl(covariance: Covariance, positions: ArrayLike, volumes: ArrayLik
 
 
 # --------------------------------------------------------------------------- dispatch
-def _analytic_from_spec(spec: ConductivitySpec, positions: FloatArray, volumes: FloatArray,
-                        size: tuple[float, float]) -> KLExpansion:
-    if spec.covariance != "exponential":
+def _analytic_method(covariance: str, std: float, correlation_length: tuple[float, ...],
+                     nu: float, positions: FloatArray, volumes: FloatArray,
+                     size: tuple[float, float], n_terms: int | None, energy: float | None,
+                     quadrature_size: int, cluster_tolerance: float) -> KLExpansion:
+    if covariance != "exponential":
         raise ValueError(f"kl_method 'analytic' exists only for the separable "
-                         f"'exponential' covariance, not {spec.covariance!r}; "
+                         f"'exponential' covariance, not {covariance!r}; "
                          f"use kl_method 'numerical'")
-    bx, by = spec.correlation_length
-    return analytic_kl(size, spec.std, (bx, by), positions, n_terms=spec.kl_terms,
-                       energy=spec.kl_energy, cluster_tolerance=spec.kl_cluster_tolerance)
+    bx, by = correlation_length
+    return analytic_kl(size, std, (bx, by), positions, n_terms=n_terms, energy=energy,
+                       cluster_tolerance=cluster_tolerance)
 
 
-def _numerical_from_spec(spec: ConductivitySpec, positions: FloatArray, volumes: FloatArray,
-                         size: tuple[float, float]) -> KLExpansion:
-    cov = make_covariance(spec.covariance, spec.std, spec.correlation_length, spec.nu)
-    return numerical_kl(cov, positions, volumes, n_terms=spec.kl_terms,
-                        energy=spec.kl_energy, quadrature_size=spec.kl_quadrature,
-                        cluster_tolerance=spec.kl_cluster_tolerance)
+def _numerical_method(covariance: str, std: float, correlation_length: tuple[float, ...],
+                      nu: float, positions: FloatArray, volumes: FloatArray,
+                      size: tuple[float, float], n_terms: int | None, energy: float | None,
+                      quadrature_size: int, cluster_tolerance: float) -> KLExpansion:
+    cov = make_covariance(covariance, std, correlation_length, nu)
+    return numerical_kl(cov, positions, volumes, n_terms=n_terms, energy=energy,
+                        quadrature_size=quadrature_size, cluster_tolerance=cluster_tolerance)
 
 
-#: KL methods by name: ``f(spec, positions (N, 2), volumes (N,), size) -> KLExpansion``.
-KL_METHODS: dict[str, Callable[[ConductivitySpec, FloatArray, FloatArray,
-                                tuple[float, float]], KLExpansion]] = {
-    "analytic": _analytic_from_spec,
-    "numerical": _numerical_from_spec,
+#: KL methods by name (``conductivity.kl_method``); each takes the keyword arguments of
+#: :func:`compute_kl` and returns a :class:`KLExpansion`.
+KL_METHODS: dict[str, Callable[..., KLExpansion]] = {
+    "analytic": _analytic_method,
+    "numerical": _numerical_method,
 }
 
 
-def compute_kl(spec: ConductivitySpec, positions: ArrayLike, volumes: ArrayLike,
-               size: tuple[float, float]) -> KLExpansion:
-    """KL expansion of the conductivity described by a case's ``[conductivity]`` table.
+def compute_kl(method: str, *, covariance: str, std: float,
+               correlation_length: tuple[float, ...], positions: ArrayLike,
+               volumes: ArrayLike, size: tuple[float, float], nu: float = 1.5,
+               n_terms: int | None = None, energy: float | None = None,
+               quadrature_size: int = 2500,
+               cluster_tolerance: float = CLUSTER_TOLERANCE) -> KLExpansion:
+    """KL expansion of a Gaussian field by the method named ``method``.
 
     Parameters
     ----------
-    spec : sssph.config.case.ConductivitySpec
-        std, correlation_length, covariance, nu, kl_terms / kl_energy, kl_method,
-        kl_quadrature, kl_cluster_tolerance.
+    method : str
+        A name of :data:`KL_METHODS`: ``analytic`` (:func:`analytic_kl`, the
+        exponential covariance on the rectangle) or ``numerical`` (:func:`numerical_kl`).
+    covariance, std, correlation_length, nu
+        The covariance family (:func:`~sssph.uq.randomfield.covariance.make_covariance`),
+        its standard deviation (0: deterministic), correlation lengths [m] and Matérn
+        smoothness.
     positions : (N, 2) array [m]
-        Particle positions (the domain rectangle is centred at the origin).
+        Where to evaluate the terms (the particles; the rectangle is centred at the
+        origin).
     volumes : (N,) array [m^2]
-        Particle volumes (quadrature weights of the numerical method).
+        Quadrature weights of the numerical method (the particle volumes).
     size : (Lx, Ly) [m]
         The rectangle (used by the analytic method).
+    n_terms, energy
+        Exactly one: M, or the smallest M whose captured variance fraction reaches it.
+    quadrature_size : int
+        Largest Nyström set of the numerical method.
+    cluster_tolerance : float
+        Relative eigenvalue gap below which terms are tied (never split).
 
     Returns
     -------
     KLExpansion
-        ``KLExpansion.empty(N)`` (M = 0) when ``spec.std == 0``.
+        ``KLExpansion.empty(N)`` (M = 0) when ``std == 0``.
 
     Raises
     ------
     ValueError
-        Unknown ``kl_method`` (the message lists the valid ones), or ``analytic`` with a
+        Unknown ``method`` (the message lists the valid ones), or ``analytic`` with a
         covariance other than ``exponential``.
     KLTruncationError
-        (a ValueError whose ``key`` names the case key) ``kl_terms`` splits a cluster
+        (a ValueError whose ``key`` names the case key) ``n_terms`` splits a cluster
         of tied eigenvalues, or is otherwise not admissible.
     """
     pos = np.asarray(positions, dtype=np.float64)
     vol = np.asarray(volumes, dtype=np.float64)
-    if spec.kl_method not in KL_METHODS:
-        raise ValueError(f"unknown kl_method {spec.kl_method!r}; valid names: "
+    if method not in KL_METHODS:
+        raise ValueError(f"unknown kl_method {method!r}; valid names: "
                          f"{', '.join(sorted(KL_METHODS))}")
-    if spec.std == 0:
+    if std == 0:
         return KLExpansion.empty(pos.shape[0])
-    return KL_METHODS[spec.kl_method](spec, pos, vol, (float(size[0]), float(size[1])))
-
+    return KL_METHODS[method](covariance, std, tuple(correlation_length), nu, pos, vol,
+                              (float(size[0]), float(size[1])), n_terms, energy,
+                              quadrature_size, cluster_tolerance)

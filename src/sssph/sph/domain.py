@@ -1,0 +1,72 @@
+r"""The plate and its edges: the rectangle, its lattice shape and the wall conditions.
+
+The plate is the rectangle :math:`[-L_x/2, L_x/2] \times [-L_y/2, L_y/2]`, its edges
+are named by :data:`SIDES`, and each edge carries a :class:`Wall` (plain data: the
+numerics never see the case file).
+
+Examples
+--------
+>>> lattice_shape((0.1, 0.07), 24)
+(24, 17, 0.004166666666666667, 0.00411764705882353)
+>>> Wall.dirichlet(100.0).ghost_map()
+(-1.0, 200.0, 0.0)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["SIDES", "Wall", "lattice_shape"]
+
+#: The edges of the rectangle: x = −Lx/2, x = +Lx/2, y = −Ly/2, y = +Ly/2.
+SIDES = ("left", "right", "bottom", "top")
+
+
+@dataclass(frozen=True)
+class Wall:
+    """The condition on one edge.
+
+    Attributes
+    ----------
+    kind : {"dirichlet", "neumann"}
+        A fixed temperature, or a heat flux (0: insulated).
+    temperature : float or None
+        Wall temperature [°C] (Dirichlet).
+    heat_flux : float
+        Heat flux into the plate [W/m²] (Neumann; 0 for a Dirichlet wall).
+    """
+
+    kind: str
+    temperature: float | None = None
+    heat_flux: float = 0.0
+
+    @classmethod
+    def dirichlet(cls, temperature: float) -> "Wall":
+        """A wall held at ``temperature`` [°C]."""
+        return cls("dirichlet", float(temperature), 0.0)
+
+    @classmethod
+    def neumann(cls, heat_flux: float = 0.0) -> "Wall":
+        """A wall with ``heat_flux`` [W/m²] into the plate (0: insulated)."""
+        return cls("neumann", None, float(heat_flux))
+
+    def ghost_map(self) -> tuple[float, float, float]:
+        r"""(s, a, q) of the mirror across this wall: :math:`T_g = a + s T_{src}` plus, for a
+        flux wall, the lever 2 d q (:mod:`sssph.sph.particles`)."""
+        if self.kind == "dirichlet":
+            assert self.temperature is not None
+            return -1.0, 2.0 * self.temperature, 0.0
+        return 1.0, 0.0, float(self.heat_flux)
+
+
+def lattice_shape(size: tuple[float, float], resolution: int) -> tuple[int, int, float, float]:
+    """(nx, ny, dx, dy) of the cell-centred lattice on a rectangle of ``size`` [m].
+
+    dx = Lx / resolution; ny = round(Ly / dx) rows (at least 1) and dy = Ly / ny, so the
+    cells tile the rectangle exactly (dx = dy when Ly / dx is an integer).
+    """
+    lx, ly = float(size[0]), float(size[1])
+    nx = int(resolution)
+    dx = lx / nx
+    ny = max(1, int(round(ly / dx)))
+    return nx, ny, dx, ly / ny
