@@ -4,7 +4,6 @@ covariance, through the bounded quadrature subset, and through compute_kl."""
 import numpy as np
 import pytest
 
-from sssph.config.case import ConductivitySpec
 from sssph.uq.randomfield.covariance import make_covariance
 from sssph.uq.randomfield.kl import (
     KL_METHODS,
@@ -207,28 +206,29 @@ def test_subset_converges_to_analytic():
 
 def test_compute_kl_dispatch():
     xy, v = lattice(30, 15)
-    spec = ConductivitySpec(std=STD, correlation_length=(BX, BY), kl_terms=5)
-    an = compute_kl(spec, xy, v, (LX, LY))
+
+    def kl(method="analytic", covariance="exponential", std=STD, **kw):
+        kw.setdefault("n_terms", 5)
+        return compute_kl(method, covariance=covariance, std=std, correlation_length=(BX, BY),
+                          positions=xy, volumes=v, size=(LX, LY), **kw)
+    an = kl()
     assert an.method == "analytic" and an.n_terms == 5
     np.testing.assert_allclose(
         an.terms, analytic_kl((LX, LY), STD, (BX, BY), xy, n_terms=5).terms, rtol=1e-15)
-    num = compute_kl(ConductivitySpec(std=STD, correlation_length=(BX, BY), kl_terms=5,
-                                      kl_method="numerical"), xy, v, (LX, LY))
+    num = kl("numerical")
     assert num.method == "numerical"
     np.testing.assert_allclose(num.eigenvalues, an.eigenvalues, rtol=0.05)
-    en = compute_kl(ConductivitySpec(std=STD, correlation_length=(BX, BY), kl_terms=None,
-                                     kl_energy=0.6), xy, v, (LX, LY))
+    en = kl(n_terms=None, energy=0.6)
     assert en.captured_fraction >= 0.6
-    mat = compute_kl(ConductivitySpec(std=STD, covariance="matern", nu=2.5, kl_terms=3,
-                                      kl_method="numerical"), xy, v, (LX, LY))
+    mat = kl("numerical", covariance="matern", nu=2.5, n_terms=3)
     assert mat.n_terms == 3
-    empty = compute_kl(ConductivitySpec(std=0.0), xy, v, (LX, LY))
+    empty = kl(std=0.0)
     assert empty.n_terms == 0 and empty.terms.shape == (xy.shape[0], 0)
     np.testing.assert_array_equal(empty.sigma(), 0.0)
     with pytest.raises(ValueError, match="numerical"):
-        compute_kl(ConductivitySpec(std=STD, covariance="matern"), xy, v, (LX, LY))
+        kl(covariance="matern")
     with pytest.raises(ValueError) as err:
-        compute_kl(ConductivitySpec(std=STD, kl_method="galerkin"), xy, v, (LX, LY))
+        kl("galerkin")
     assert all(name in str(err.value) for name in KL_METHODS)
 
 

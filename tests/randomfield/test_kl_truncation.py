@@ -10,7 +10,7 @@ values; an ``energy`` target is extended to the end of its cluster and says so.
 import numpy as np
 import pytest
 
-from sssph.config.case import ConductivitySpec, load_case
+from sssph.config.case import load_case
 from sssph.errors import CaseError
 from sssph.sph.particles import lattice
 from sssph.uq.randomfield.covariance import make_covariance
@@ -161,14 +161,16 @@ def test_numerical_without_ties_accepts_every_m():
 
 
 # --------------------------------------------------------------------------- case keys
-def test_compute_kl_passes_the_case_tolerance():
+def test_compute_kl_passes_the_cluster_tolerance():
     xy, v = _square_particles(16)
     for method in ("analytic", "numerical"):
-        spec = ConductivitySpec(std=STD, kl_terms=4, kl_method=method)
+        def kl(**kw):
+            return compute_kl(method, covariance="exponential", std=STD,
+                              correlation_length=(0.1, 0.1), positions=xy, volumes=v,
+                              size=SQUARE, n_terms=4, **kw)
         with pytest.raises(KLTruncationError):
-            compute_kl(spec, xy, v, SQUARE)
-        off = ConductivitySpec(std=STD, kl_terms=4, kl_method=method, kl_cluster_tolerance=0.0)
-        assert compute_kl(off, xy, v, SQUARE).n_terms == 4
+            kl()
+        assert kl(cluster_tolerance=0.0).n_terms == 4
 
 
 def test_case_validation_refuses_an_analytic_split_before_any_work(monkeypatch):
