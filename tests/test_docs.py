@@ -222,7 +222,7 @@ def test_results_page_lists_every_variable_attribute_and_vtk_array(overrides, tm
     import re
 
     import sssph
-    from sssph.output.io import write_vtk
+    from sssph.output.vtk import write_vtk
 
     text = (ROOT / "docs" / "results.md").read_text(encoding="utf-8")
     ds = sssph.run("paper-dirichlet", overrides, progress=False).dataset

@@ -1,4 +1,5 @@
-"""Tests of sssph.output.io: netCDF round trips, atomic writes, VTK/PVD output, output directory."""
+"""Tests of sssph.output.files, .netcdf, .vtk, .modes and .write: netCDF round trips, atomic writes,
+VTK/PVD output, output directory."""
 
 from __future__ import annotations
 
@@ -19,7 +20,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import special
 
-import sssph.output.io as sio
+import sssph
+from sssph.output.files import OutputError, atomic_path
+from sssph.output.modes import first_order_modes
+from sssph.output.netcdf import (ResultsFormatError, ResultsNotFoundError, read_results,
+                                 sanitize_attrs, write_netcdf)
+from sssph.output.vtk import write_vtk
+from sssph.output.write import write_outputs
 from sssph.errors import SssphError
 
 # --------------------------------------------------------------------------- synthetic results
@@ -44,9 +51,9 @@ def deterministic() -> xr.Dataset:
 @pytest.mark.parametrize("kind", ["lattice", "disk", "deterministic"])
 def test_netcdf_roundtrip_preserves_every_variable(tmp_path: Path, kind: str) -> None:
     ds = make_results(n_kl=0, optional=False) if kind == "deterministic" else make_results(kind)
-    path = sio.write_netcdf(ds, tmp_path / "results.nc")
+    path = write_netcdf(ds, tmp_path / "results.nc")
     assert path == tmp_path / "results.nc"
-    back = sio.read_results(path)
+    back = read_results(path)
     assert set(back.variables) == set(ds.variables)
     assert dict(back.sizes) == dict(ds.sizes)
     for name, var in ds.variables.items():
@@ -58,7 +65,7 @@ def test_netcdf_roundtrip_preserves_every_variable(tmp_path: Path, kind: str) ->
 
 
 def test_netcdf_attributes_are_sanitised(tmp_path: Path, results: xr.Dataset) -> None:
-    back = sio.read_results(sio.write_netcdf(results, tmp_path / "results.nc"))
+    back = read_results(write_netcdf(results, tmp_path / "results.nc"))
     assert back.attrs["stochastic"] == 1 and type(back.attrs["stochastic"]) is int
     assert "seed" not in back.attrs  # None is dropped
     assert back.attrs["case"] == CASE_TOML
@@ -68,13 +75,13 @@ def test_netcdf_attributes_are_sanitised(tmp_path: Path, results: xr.Dataset) ->
     assert results.attrs["stochastic"] is True and results.attrs["seed"] is None
     flagged = results.copy()
     flagged["volume"] = flagged["volume"].assign_attrs(uniform=True, note=None)
-    back = sio.read_results(sio.write_netcdf(flagged, tmp_path / "flagged.nc"))
+    back = read_results(write_netcdf(flagged, tmp_path / "flagged.nc"))
     assert back["volume"].attrs == {"units": "m^2", "long_name": "particle volume", "uniform": 1}
     assert flagged["volume"].attrs["uniform"] is True and "note" in flagged["volume"].attrs
 
 
 def test_netcdf_is_plain_hdf5_with_compression(tmp_path: Path, results: xr.Dataset) -> None:
-    path = sio.write_netcdf(results, tmp_path / "results.nc")
+    path = write_netcdf(results, tmp_path / "results.nc")
     with h5py.File(path, "r") as f:
         assert f["coefficients"].shape == results["coefficients"].shape
         assert f["coefficients"].compression == "gzip"
@@ -90,22 +97,22 @@ def test_netcdf_is_plain_hdf5_with_compression(tmp_path: Path, results: xr.Datas
 def test_netcdf_rejects_nested_attributes_and_writes_nothing(tmp_path: Path, results: xr.Dataset) -> None:
     bad = results.copy()
     bad.attrs = {**results.attrs, "solver": {"tol": 1e-8}}
-    with pytest.raises(sio.OutputError, match=r"'solver'.*dict.*str, int, float or bool"):
-        sio.write_netcdf(bad, tmp_path / "results.nc")
+    with pytest.raises(OutputError, match=r"'solver'.*dict.*str, int, float or bool"):
+        write_netcdf(bad, tmp_path / "results.nc")
     assert list(tmp_path.iterdir()) == []
     nested = results.copy()
     nested["mean"] = nested["mean"].assign_attrs(bounds=[[0, 1], [2, 3]])
     with pytest.raises(ValueError, match="variable 'mean' attribute 'bounds'"):
-        sio.write_netcdf(nested, tmp_path / "results.nc")
+        write_netcdf(nested, tmp_path / "results.nc")
 
 
 def test_failed_write_leaves_existing_file_and_no_temporary(tmp_path: Path, results: xr.Dataset) -> None:
-    path = sio.write_netcdf(results, tmp_path / "results.nc")
+    path = write_netcdf(results, tmp_path / "results.nc")
     before = path.read_bytes()
     broken = results.copy()
     broken["bad/name"] = broken["volume"]  # h5netcdf refuses this mid-write
     with pytest.raises(ValueError):
-        sio.write_netcdf(broken, path)
+        write_netcdf(broken, path)
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["results.nc"]
 
@@ -114,7 +121,7 @@ def test_atomic_path_cleans_up_after_an_interrupted_writer(tmp_path: Path) -> No
     target = tmp_path / "file.bin"
     target.write_bytes(b"old")
     with pytest.raises(RuntimeError):
-        with sio.atomic_path(target) as tmp:
+        with atomic_path(target) as tmp:
             tmp.write_bytes(b"half")
             raise RuntimeError("disk full")
     assert target.read_bytes() == b"old"
@@ -122,8 +129,8 @@ def test_atomic_path_cleans_up_after_an_interrupted_writer(tmp_path: Path) -> No
 
 
 def test_write_netcdf_refuses_a_directory(tmp_path: Path, results: xr.Dataset) -> None:
-    with pytest.raises(sio.OutputError, match="is a directory"):
-        sio.write_netcdf(results, tmp_path)
+    with pytest.raises(OutputError, match="is a directory"):
+        write_netcdf(results, tmp_path)
 
 
 scalars = st.one_of(
@@ -135,7 +142,7 @@ scalars = st.one_of(
 @settings(max_examples=60, deadline=None)
 @given(st.dictionaries(st.text(min_size=1, max_size=10), scalars, max_size=8))
 def test_sanitize_attrs_keeps_storable_scalars(attrs: dict[str, object]) -> None:
-    clean = sio.sanitize_attrs(attrs)
+    clean = sanitize_attrs(attrs)
     assert set(clean) == {k for k, v in attrs.items() if v is not None}
     for key, value in clean.items():
         assert type(value) in (str, int, float)
@@ -144,25 +151,25 @@ def test_sanitize_attrs_keeps_storable_scalars(attrs: dict[str, object]) -> None
 
 
 def test_sanitize_attrs_flat_sequences() -> None:
-    clean = sio.sanitize_attrs({"size": (0.1, 0.075), "flags": np.array([True, False]), "names": ["a", "b"]})
+    clean = sanitize_attrs({"size": (0.1, 0.075), "flags": np.array([True, False]), "names": ["a", "b"]})
     np.testing.assert_array_equal(clean["size"], [0.1, 0.075])
     assert clean["flags"].tolist() == [1, 0]
     assert clean["names"] == ["a", "b"]
     for bad in ({"x": [1, "a"]}, {"x": np.zeros((2, 2))}, {"x": object()}, {"x": [None]}):
-        with pytest.raises(sio.OutputError):
-            sio.sanitize_attrs(bad)
+        with pytest.raises(OutputError):
+            sanitize_attrs(bad)
 
 
 # --------------------------------------------------------------------------- reading
 def test_read_results_accepts_the_output_directory(tmp_path: Path, results: xr.Dataset) -> None:
-    sio.write_netcdf(results, tmp_path / "results.nc")
-    back = sio.read_results(tmp_path)
+    write_netcdf(results, tmp_path / "results.nc")
+    back = read_results(tmp_path)
     _nan_equal(back["sobol_first"].values, results["sobol_first"].values)
 
 
 def test_read_results_loads_into_memory_and_closes(tmp_path: Path, results: xr.Dataset) -> None:
-    path = sio.write_netcdf(results, tmp_path / "results.nc")
-    back = sio.read_results(path)
+    path = write_netcdf(results, tmp_path / "results.nc")
+    back = read_results(path)
     path.write_bytes(b"overwritten")  # a lazily loaded dataset would now fail
     np.testing.assert_array_equal(back["coefficients"].values, results["coefficients"].values)
     path.unlink()
@@ -171,35 +178,35 @@ def test_read_results_loads_into_memory_and_closes(tmp_path: Path, results: xr.D
 
 def test_read_results_errors_say_what_was_expected(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match=r"does not exist: expected a results\.nc"):
-        sio.read_results(tmp_path / "missing.nc")
+        read_results(tmp_path / "missing.nc")
     with pytest.raises(FileNotFoundError, match=r"has no results\.nc"):
-        sio.read_results(tmp_path)
+        read_results(tmp_path)
     text = tmp_path / "results.nc"
     text.write_text("not netCDF")
     with pytest.raises(ValueError, match="not a netCDF-4/HDF5 file"):
-        sio.read_results(text)
+        read_results(text)
     other = tmp_path / "other.nc"
     xr.Dataset({"u": ("x", np.arange(3.0))}).to_netcdf(other, engine="h5netcdf")
     with pytest.raises(ValueError, match="not sssph results: it lacks position, mean"):
-        sio.read_results(other)
+        read_results(other)
 
 
 def test_errors_are_sssph_errors() -> None:
-    assert issubclass(sio.ResultsNotFoundError, SssphError)
-    assert issubclass(sio.ResultsFormatError, SssphError)
-    assert issubclass(sio.OutputError, SssphError)
+    assert issubclass(ResultsNotFoundError, SssphError)
+    assert issubclass(ResultsFormatError, SssphError)
+    assert issubclass(OutputError, SssphError)
 
 
 # --------------------------------------------------------------------------- VTK
 def test_first_order_modes_follow_the_multi_index(results: xr.Dataset, deterministic: xr.Dataset) -> None:
-    assert sio.first_order_modes(results) == [(1, 1), (2, 2), (3, 3), (4, 4)]
-    assert sio.first_order_modes(deterministic) == []
+    assert first_order_modes(results) == [(1, 1), (2, 2), (3, 3), (4, 4)]
+    assert first_order_modes(deterministic) == []
     shuffled = results.isel(mode=[0, 3, 1, 2, 4] + list(range(5, 15)))
-    assert sio.first_order_modes(shuffled) == [(1, 3), (2, 1), (3, 2), (4, 4)]
+    assert first_order_modes(shuffled) == [(1, 3), (2, 1), (3, 2), (4, 4)]
 
 
 def test_vtk_files_hold_every_field(tmp_path: Path, results: xr.Dataset) -> None:
-    paths = sio.write_vtk(results, tmp_path / "vtk")
+    paths = write_vtk(results, tmp_path / "vtk")
     n_times = results.sizes["time"]
     assert [p.name for p in paths] == [f"results_{i:04d}.vtu" for i in range(n_times)] + ["results.pvd"]
     n = results.sizes["particle"]
@@ -229,7 +236,7 @@ def test_vtk_files_hold_every_field(tmp_path: Path, results: xr.Dataset) -> None
 
 
 def test_pvd_lists_every_step_with_its_time(tmp_path: Path, results: xr.Dataset) -> None:
-    paths = sio.write_vtk(results, tmp_path, stem="plate")
+    paths = write_vtk(results, tmp_path, stem="plate")
     root = ET.parse(paths[-1]).getroot()
     assert root.tag == "VTKFile" and root.get("type") == "Collection"
     datasets = root.findall("./Collection/DataSet")
@@ -240,25 +247,25 @@ def test_pvd_lists_every_step_with_its_time(tmp_path: Path, results: xr.Dataset)
 
 
 def test_vtk_deterministic_and_disk(tmp_path: Path, deterministic: xr.Dataset) -> None:
-    paths = sio.write_vtk(deterministic, tmp_path / "det")
+    paths = write_vtk(deterministic, tmp_path / "det")
     mesh = meshio.read(paths[-2])
     assert sorted(mesh.point_data) == ["conductivity_mean", "conductivity_std", "mean", "std"]
     disk = make_results("disk")
-    mesh = meshio.read(sio.write_vtk(disk, tmp_path / "disk")[1])
+    mesh = meshio.read(write_vtk(disk, tmp_path / "disk")[1])
     np.testing.assert_array_equal(mesh.points[:, :2], disk["position"].values)
     _nan_equal(mesh.point_data["mode_2"], disk["coefficients"].isel(time=1, mode=2).values)
 
 
 def test_vtk_rejects_a_stem_with_a_directory(tmp_path: Path, results: xr.Dataset) -> None:
-    with pytest.raises(sio.OutputError, match="stem"):
-        sio.write_vtk(results, tmp_path, stem="sub/results")
+    with pytest.raises(OutputError, match="stem"):
+        write_vtk(results, tmp_path, stem="sub/results")
 
 
 # --------------------------------------------------------------------------- directory
 def test_write_outputs_writes_each_format_where_documented(tmp_path: Path) -> None:
     small = make_results(times=(0.0, 30.0))
     out = tmp_path / "runs" / "a"
-    paths = sio.write_outputs(small, out, ["netcdf", "vtk", "png", "netcdf"])
+    paths = write_outputs(small, out, ["netcdf", "vtk", "png", "netcdf"])
     assert paths[0] == out / "results.nc"
     assert {p.parent for p in paths} == {out, out / "vtk", out / "figures"}
     assert (out / "vtk" / "results.pvd") in paths
@@ -268,14 +275,15 @@ def test_write_outputs_writes_each_format_where_documented(tmp_path: Path) -> No
 
 
 def test_write_outputs_single_format_and_unknown_format(tmp_path: Path, deterministic: xr.Dataset) -> None:
-    assert sio.write_outputs(deterministic, tmp_path / "nc", "netcdf") == [tmp_path / "nc" / "results.nc"]
+    assert write_outputs(deterministic, tmp_path / "nc", "netcdf") == [tmp_path / "nc" / "results.nc"]
     with pytest.raises(ValueError, match=r"unknown output format\(s\) 'hdf5'; valid formats are netcdf, vtk, png"):
-        sio.write_outputs(deterministic, tmp_path / "never", ["netcdf", "hdf5"])
+        write_outputs(deterministic, tmp_path / "never", ["netcdf", "hdf5"])
     assert not (tmp_path / "never").exists()
 
 
-def test_io_does_not_import_matplotlib() -> None:
-    code = "import sys, sssph.output.io; print('matplotlib' in sys.modules)"
-    env = {**os.environ, "PYTHONPATH": str(Path(sio.__file__).parents[2])}
+def test_writers_do_not_import_matplotlib() -> None:
+    code = ("import sys, sssph.output.files, sssph.output.netcdf, sssph.output.vtk, "
+            "sssph.output.write, sssph.output.modes, sssph.output.dataset; print('matplotlib' in sys.modules)")
+    env = {**os.environ, "PYTHONPATH": str(Path(sssph.__file__).parents[1])}
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     assert done.stdout.strip() == "False"

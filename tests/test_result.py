@@ -14,8 +14,8 @@ from scipy.stats import norm
 
 import sssph
 from sssph.uq.chaos.basis import ChaosBasis
-from sssph.output.dataset import (exceedance_interval, exceedance_probability, exceedance_variables,
-                          moments, sobol_indices)
+from sssph.output.dataset import exceedance_variables
+from sssph.uq.statistics import exceedance_interval, exceedance_probability, moments, sobol_indices
 
 Z95 = float(norm.ppf(0.975))          # 1.959963984540054
 
@@ -244,7 +244,7 @@ def test_run_returns_the_dataset_that_is_written(tmp_path):
     np.testing.assert_allclose(lo.values[one], 2000 / (2000 + Z95**2), rtol=1e-13)
     assert np.all(lo.values[inside] < ex.values[inside])
     res.write(str(tmp_path), ("netcdf",))
-    from sssph.output.io import read_results
+    from sssph.output.netcdf import read_results
     back = read_results(tmp_path)
     np.testing.assert_array_equal(back["coefficients"].values, ds["coefficients"].values)
     np.testing.assert_array_equal(back["exceedance_upper"].values, up.values)
@@ -258,7 +258,7 @@ def test_exceedance_does_not_depend_on_the_chunk_size():
     """The chunks only bound the memory: the same normal stream is drawn in order."""
     import numpy as np
 
-    from sssph.output.dataset import exceedance_chunk, exceedance_probability
+    from sssph.uq.statistics import exceedance_chunk, exceedance_probability
 
     c = np.random.default_rng(1).standard_normal((3, 50, 5))
 

@@ -25,7 +25,9 @@ from sssph import cli
 from sssph.config.case import load_case
 from sssph.driver.checkpoint import CHECKPOINT_FILENAME, read_checkpoint
 from sssph.errors import RunError, RunInterrupted
-from sssph.output.io import MANIFEST_FILENAME, read_manifest, read_results, write_outputs
+from sssph.output.files import MANIFEST_FILENAME, read_manifest
+from sssph.output.netcdf import read_results
+from sssph.output.write import write_outputs
 from sssph.driver.galerkin import TemperatureGuard, build_problem, run
 
 SMALL = ["domain.resolution=14", "time.end=24", "time.output_interval=8"]
@@ -142,7 +144,8 @@ def test_cli_resume_errors(tmp_path, capsys):
 # ----------------------------------------------------------------------- SIGKILL
 _KILL_SCRIPT = textwrap.dedent("""
     import os, signal, sys
-    from sssph.output.io import read_results, write_outputs
+    from sssph.output.netcdf import read_results
+    from sssph.output.write import write_outputs
     ds = read_results(sys.argv[1])
     target = int(sys.argv[3])
     count = [0]
@@ -467,15 +470,15 @@ def test_resume_accepts_the_checkpoint_file_itself(tmp_path):
 
 
 def test_ctrl_c_while_writing_completes_the_results_first(tmp_path, monkeypatch, capsys):
-    import sssph.output.io as sio
+    import sssph.output.write as writer
 
-    real = sio.write_vtk
+    real = writer.write_vtk
 
     def interrupted_write_vtk(*a, **k):
         os.kill(os.getpid(), signal.SIGINT)
         return real(*a, **k)
 
-    monkeypatch.setattr(sio, "write_vtk", interrupted_write_vtk)
+    monkeypatch.setattr(writer, "write_vtk", interrupted_write_vtk)
     out = tmp_path / "o"
     code = cli.main(["run", "--set", "domain.resolution=12", "--set", "time.end=15",
                      "--set", "chaos.order=1", "--out", str(out), "-q"])

@@ -223,7 +223,7 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from sssph.output.io import read_results
+    from sssph.output.netcdf import read_results
     from sssph.output.figures import write_figures
 
     src = Path(args.results)

@@ -43,7 +43,7 @@ from sssph._version import __version__
 from sssph.config.case import Case, load_case
 from sssph.errors import SssphError
 from sssph.solvers.timestepping import IntegratorState
-from sssph.output.io import atomic_path
+from sssph.output.files import atomic_path
 
 __all__ = ["Checkpoint", "CHECKPOINT_FILENAME", "write_checkpoint", "write_case_checkpoint",
            "read_checkpoint", "CheckpointError"]

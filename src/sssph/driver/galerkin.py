@@ -35,7 +35,8 @@ from sssph.solvers.timestepping import IntegratorState, get_integrator, step_cou
 from sssph.sph.smoothing import get_kernel
 from sssph.driver.memory import check_memory
 from sssph.sph.particles import GhostLayer, Particles, lattice, mirror_ghosts
-from sssph.output.dataset import Result, build_dataset, exceedance_probability, exceedance_variables
+from sssph.output.dataset import Result, build_dataset, exceedance_variables
+from sssph.uq.statistics import exceedance_probability
 
 __all__ = ["Problem", "build_problem", "run", "time_step", "output_times", "check_well_posed",
            "TemperatureGuard"]

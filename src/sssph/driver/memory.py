@@ -98,7 +98,7 @@ EXCEEDANCE_CHUNK = 2000
 
 
 def _exceedance_chunk(n_values: int, samples: int) -> int:
-    from sssph.output.dataset import exceedance_chunk
+    from sssph.uq.statistics import exceedance_chunk
 
     return exceedance_chunk(n_values, samples, EXCEEDANCE_CHUNK)
 

@@ -599,7 +599,8 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     from sssph.uq.chaos.basis import ChaosBasis
     from sssph.errors import CaseError, IllPosedError
     from sssph.operator.galerkin import deterministic_coupling
-    from sssph.output.dataset import Result, build_dataset, exceedance_probability, exceedance_variables
+    from sssph.output.dataset import Result, build_dataset, exceedance_variables
+    from sssph.uq.statistics import exceedance_probability
     from sssph.driver.galerkin import build_problem, output_times
 
     case = load_case(case)

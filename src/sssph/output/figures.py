@@ -8,7 +8,7 @@ gaps. Axes are in millimetres with equal aspect.
 
 Only matplotlib's object API is used (:class:`matplotlib.figure.Figure`, no
 ``pyplot``), so figures can be drawn headless and from several threads; PNGs are
-written atomically through :func:`sssph.output.io.atomic_path`. This module writes no
+written atomically through :func:`sssph.output.files.atomic_path`. This module writes no
 netCDF or VTK.
 
 Examples
@@ -43,7 +43,8 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 from matplotlib.tri import Triangulation
 
-from sssph.output.io import atomic_path, first_order_modes
+from sssph.output.files import atomic_path
+from sssph.output.modes import first_order_modes
 
 __all__ = [
     "particle_triangulation",
@@ -469,7 +470,7 @@ def _cluster_tolerance(ds: xr.Dataset) -> float:
 def frame_modes(ds: xr.Dataset, n_modes: int) -> list[tuple[int, int]]:
     """The first-order chaos modes that :func:`plot_frames` shows.
 
-    The first ``n_modes`` of :func:`sssph.output.io.first_order_modes`, extended while the next
+    The first ``n_modes`` of :func:`sssph.output.modes.first_order_modes`, extended while the next
     mode's KL variable has an eigenvalue tied to that of the last one shown
     (``kl_eigenvalues``, relative gap below the run's ``conductivity.kl_cluster_tolerance``):
     the modes of a cluster of tied eigenvalues span one eigenspace, and any one of them
@@ -486,7 +487,7 @@ def frame_modes(ds: xr.Dataset, n_modes: int) -> list[tuple[int, int]]:
     Returns
     -------
     list of (int, int)
-        ``(position, m)`` pairs as :func:`~sssph.output.io.first_order_modes` gives them.
+        ``(position, m)`` pairs as :func:`~sssph.output.modes.first_order_modes` gives them.
 
     Examples
     --------
