@@ -1,26 +1,51 @@
 r"""Time integrators for :math:`M \dot T = G T + s`, chosen by name (``time.integrator``).
 
 Here :math:`M = \rho c\,E[\Psi_\beta^2]` (diagonal), G the Galerkin operator and s the
-boundary sources (:class:`~sssph.operator.galerkin.GalerkinOperator`).
+boundary sources (:class:`~sssph.operator.galerkin.GalerkinOperator`), and
+:math:`f(T) = M^{-1}(G T + s)`.
 
-- ``predictor-corrector`` (the paper's scheme, explicit, second order):
-  :math:`T^{n+1/2} = T^n + \tfrac{\Delta t}{2} f(T^n)`,
+A scheme is data (:class:`Scheme`: name, order, how one step is composed) and one loop,
+:func:`integrate`, advances any of them: the step counting, the snapshots at the output
+times, progress, :class:`StepControl` and the restart from an :class:`IntegratorState`
+are written once. A step is composed in one of two ways:
+
+- explicit stages :math:`c_1, \dots, c_s` (``Scheme.stages``, :math:`c_s = 1`):
+  :math:`Y_0 = T^n`, :math:`Y_i = T^n + c_i\,\Delta t\, f(Y_{i-1})`,
+  :math:`T^{n+1} = Y_s`. Each stage is one fused pass of the operator
+  (:meth:`~sssph.operator.galerkin.GalerkinOperator.fused`: source, mass and update
+  included);
+- an implicit θ-step (``Scheme.theta``):
+  :math:`(M - \theta\Delta t\,G)\,T^{n+1} = (M + (1-\theta)\Delta t\,G)\,T^n + \Delta t\,s`,
+  one Krylov solve per step, optionally started (``Scheme.startup`` = m, with
+  :math:`m\theta = 1`) by taking each of the first ``startup_steps // m`` steps as m
+  implicit-Euler steps of :math:`\theta\Delta t` (Rannacher), whose matrix is the same.
+
+The registered schemes (:data:`INTEGRATORS`):
+
+- ``predictor-corrector`` (the paper's scheme, explicit midpoint, second order), stages
+  (1/2, 1): :math:`T^{n+1/2} = T^n + \tfrac{\Delta t}{2} f(T^n)`,
   :math:`T^{n+1} = T^n + \Delta t\, f(T^{n+1/2})`; stable for
-  :math:`\Delta t\,\rho(M^{-1}G) \le 2`. Each stage is one fused pass of the operator
-  (:meth:`~sssph.operator.galerkin.GalerkinOperator.fused`: source, mass and update included).
-- ``crank-nicolson`` (A-stable, second order):
+  :math:`\Delta t\,\rho(M^{-1}G) \le 2`.
+- ``crank-nicolson`` (A-stable, second order), θ = 1/2:
   :math:`(M - \tfrac{\Delta t}{2}G)T^{n+1} = (M + \tfrac{\Delta t}{2}G)T^n + \Delta t\,s`,
-  solved by preconditioned conjugate gradients in the V-weighted (symmetric) form,
+  solved by preconditioned conjugate gradients in the V-weighted (symmetric) form
+  (:class:`~sssph.solvers.krylov.BlockPCG`), or GMRES for the non-symmetric form,
   with the mean block :math:`E[\Psi_\beta^2]\,V(\rho c - \tfrac{\Delta t}{2}L_0)`
   factorised once (sparse LU for small N, an algebraic-multigrid V-cycle for large N)
   and applied to all chaos coefficients at once; started with ``startup_steps``
-  implicit-Euler half steps (Rannacher), whose matrix is the same, so that the jump
-  between a hot edge and a cold plate at t = 0 does not ring.
-- ``backward-euler`` (L-stable, first order), same solver.
+  implicit-Euler half steps (Rannacher, m = 2), so that the jump between a hot edge and
+  a cold plate at t = 0 does not ring.
+- ``backward-euler`` (L-stable, first order), θ = 1, same solver:
+  :math:`(M - \Delta t\,G)\,T^{n+1} = M T^n + \Delta t\,s`.
 
-The conjugate gradients run over (N, P) blocks in compiled loops (:class:`BlockPCG`):
-one fused operator pass per iteration (which also returns p·Ap), the preconditioner on
-all columns at once, and the vector updates fused in pairs.
+The initial guess of every solve is the Lagrange extrapolation in time of the last
+``Scheme.extrapolation`` states (:func:`~sssph.solvers.krylov.extrapolate`).
+
+>>> s = get_integrator("crank-nicolson")
+>>> s.explicit, s.order, s.theta, s.startup
+(False, 2, 0.5, 2)
+>>> get_integrator("predictor-corrector").stages
+(0.5, 1.0)
 """
 
 from __future__ import annotations
@@ -38,11 +63,12 @@ from sssph.operator.galerkin import GalerkinOperator
 from sssph.solvers.krylov import BlockPCG, extrapolate
 from sssph.solvers.preconditioners import MeanBlockPreconditioner
 
-__all__ = ["Integration", "Integrator", "IntegratorState", "StepControl", "INTEGRATORS",
-           "get_integrator", "step_counts"]
+__all__ = ["Integration", "Integrator", "IntegratorState", "Scheme", "StepControl",
+           "INTEGRATORS", "get_integrator", "integrate", "step_counts"]
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[int], None]
+Solve = Callable[[FloatArray, FloatArray], FloatArray]
 
 
 @dataclass(frozen=True)
@@ -103,13 +129,69 @@ class StepControl(Protocol):
 class Integrator(Protocol):
     """A time stepper: ``integrate(op, T0, times, dt, ...) -> Integration``."""
 
-    name: str
-    explicit: bool
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def explicit(self) -> bool: ...
 
     def integrate(self, op: GalerkinOperator, T0: FloatArray, times: FloatArray, dt: float,
                   *, tolerance: float = 1e-10, startup_steps: int = 4,
                   progress: Progress | None = None, control: StepControl | None = None,
                   start: IntegratorState | None = None) -> Integration: ...
+
+
+@dataclass(frozen=True)
+class Scheme:
+    """A time-stepping scheme as data (the module docstring gives the equations).
+
+    name : the ``time.integrator`` name (also stored in :class:`IntegratorState`);
+    order : order of accuracy in Δt;
+    stages : explicit stage coefficients :math:`c_i` (empty for implicit schemes);
+    theta : the implicit weight θ, 1/2 ≤ θ ≤ 1 (0 for explicit schemes);
+    startup : m > 0: the first ``startup_steps // m`` steps are each m implicit-Euler
+    steps of θΔt (Rannacher; needs mθ = 1), 0: none;
+    preconditioner : the mean-block preconditioner method of the implicit solves
+    (:data:`~sssph.solvers.preconditioners.PRECONDITIONERS`);
+    extrapolation : the initial guess of each solve extrapolates this many past states
+    in time (1: the current state; 2: linear; 3: quadratic; …).
+    """
+
+    name: str
+    order: int
+    stages: tuple[float, ...] = ()
+    theta: float = 0.0
+    startup: int = 0
+    preconditioner: str = "auto"
+    extrapolation: int = 4
+
+    def __post_init__(self) -> None:
+        if bool(self.stages) == bool(self.theta):
+            raise ValueError(f"scheme {self.name!r}: give explicit stages or an implicit "
+                             "theta, not both or neither")
+        if self.stages and self.stages[-1] != 1.0:
+            raise ValueError(f"scheme {self.name!r}: the last stage must be a full step")
+        if self.theta and not 0.5 <= self.theta <= 1.0:
+            raise ValueError(f"scheme {self.name!r}: theta {self.theta} is not in [1/2, 1]")
+        if self.startup and (self.stages or self.startup * self.theta != 1.0):
+            raise ValueError(f"scheme {self.name!r}: the start-up substeps must be "
+                             "implicit-Euler steps of theta dt (startup * theta = 1)")
+        if self.extrapolation < 1:
+            raise ValueError(f"scheme {self.name!r}: extrapolation must be >= 1")
+
+    @property
+    def explicit(self) -> bool:
+        """True for explicit stages (the step is then bounded by stability)."""
+        return not self.theta
+
+    def integrate(self, op: GalerkinOperator, T0: FloatArray, times: FloatArray, dt: float,
+                  *, tolerance: float = 1e-10, startup_steps: int = 4,
+                  progress: Progress | None = None, control: StepControl | None = None,
+                  start: IntegratorState | None = None) -> Integration:
+        """:func:`integrate` with this scheme."""
+        return integrate(self, op, T0, times, dt, tolerance=tolerance,
+                         startup_steps=startup_steps, progress=progress, control=control,
+                         start=start)
 
 
 def step_counts(times: FloatArray, dt: float) -> tuple[NDArray[np.int64], float]:
@@ -151,216 +233,224 @@ def _check_start(start: IntegratorState | None, name: str, shape: tuple[int, ...
         raise ValueError(f"the restart state is at step {start.step} of a {total}-step run")
 
 
-class PredictorCorrector:
-    """The paper's explicit predictor-corrector (explicit midpoint) scheme."""
+class _Stages:
+    """The run-time side of explicit stages: one fused operator pass per stage, the
+    stages alternating between T and at most two scratch states (no allocation)."""
 
-    name = "predictor-corrector"
-    explicit = True
+    def __init__(self, scheme: Scheme, op: GalerkinOperator, h: float, T0: FloatArray,
+                 start: IntegratorState | None) -> None:
+        self.op, self.h = op, h
+        self.T = np.array(T0 if start is None else start.T, dtype=np.float64, copy=True,
+                          order="C")
+        inv_rc, self.inv_norm = op.inverse_mass
+        s = len(scheme.stages)
+        scratch = [np.empty_like(self.T) for _ in range(min(s - 1, 2))]
+        #: (input state, output state, c_i h / ρc) of each stage
+        self.passes = [(self.T if i == 0 else scratch[(i - 1) % 2],
+                        self.T if i == s - 1 else scratch[i % 2],
+                        (c * h) * inv_rc) for i, c in enumerate(scheme.stages)]
 
-    def integrate(self, op: GalerkinOperator, T0: FloatArray, times: FloatArray, dt: float,
-                  *, tolerance: float = 1e-10, startup_steps: int = 4,
-                  progress: Progress | None = None, control: StepControl | None = None,
-                  start: IntegratorState | None = None) -> Integration:
-        counts, h = step_counts(times, dt)
-        n_sub = int(counts[0]) if counts.size else 1
-        total = int(counts.sum())
-        T0 = np.asarray(T0, dtype=np.float64)
-        _check_start(start, self.name, T0.shape, total)
-        T = np.array(T0 if start is None else start.T, dtype=np.float64, copy=True, order="C")
-        half = np.empty_like(T)
-        inv_rc, inv_norm = op.inverse_mass
-        g_half = 0.5 * h * inv_rc
-        g_full = h * inv_rc
-        snaps = _snapshots(T0, counts.size + 1, start)
-        first = 0 if start is None else start.step
-        start = None          # copied: let the caller's checkpoint arrays go
+    def step(self, k: int) -> None:
+        # Y_i = T + c_i h M⁻¹(G Y_{i-1} + s)
+        T, op, gp = self.T, self.op, self.inv_norm
+        for U, out, g in self.passes:
+            op.fused(U, out, cx=1.0, X=T, cs=1.0, gs=g, gp=gp)
 
-        def state(k: int) -> IntegratorState:
-            # views, not copies (a checkpoint at 10^6 particles would double the memory):
-            # valid until the next step
-            return IntegratorState(k, k * h, T, (), snaps[: k // n_sub + 1],
-                                   np.zeros(0, np.int64), self.name)
+    def time(self, k: int) -> float:
+        return k * self.h
 
-        for k in range(first, total):
-            # T^{n+1/2} = T + h/2 M⁻¹(G T + s);  T^{n+1} = T + h M⁻¹(G T^{n+1/2} + s)
-            op.fused(T, half, cx=1.0, X=T, cs=1.0, gs=g_half, gp=inv_norm)
-            op.fused(half, T, cx=1.0, X=T, cs=1.0, gs=g_full, gp=inv_norm)
-            done = k + 1
-            if done % n_sub == 0:
-                snaps[done // n_sub] = T
-            if progress is not None:
-                progress(1)
-            if control is not None:
-                control.after_step(done, done * h, T, functools.partial(state, done))
-        return Integration(snaps, np.asarray(times, float), h, total)
+    def history(self) -> tuple[tuple[float, FloatArray], ...]:
+        return ()
+
+    def iterations(self) -> NDArray[np.int64]:
+        return np.zeros(0, np.int64)
 
 
+def _gmres_solver(op: GalerkinOperator, theta: float, tolerance: float, method: str
+                  ) -> tuple[Solve, list[int]]:
+    """GMRES with the mean-block preconditioner (the paper's non-symmetric k_j form)."""
+    n, P = op.n, op.P
+    V = op.volumes[:, None]
+    M = op.rho_c[:, None] * op.norms[None, :]
+    pre = MeanBlockPreconditioner(op, theta, method)
+    buf = np.empty((n, P))
 
-class _Implicit:
-    """theta-scheme machinery shared by Crank-Nicolson and backward Euler."""
+    def matvec(x: FloatArray) -> FloatArray:
+        X = x.reshape(n, P)
+        op.apply(X, buf)
+        return (V * (M * X - theta * buf)).ravel()
 
-    name = "implicit"
-    explicit = False
-    #: mean-block preconditioner method (:data:`PRECONDITIONERS`)
-    preconditioner = "auto"
-    #: the initial guess of each solve extrapolates this many past states in time
-    #: (1: the current state; 2: linear; 3: quadratic)
-    extrapolation = 4
+    A = spla.LinearOperator((n * P, n * P), matvec=matvec, dtype=np.float64)
+    Mi = spla.LinearOperator((n * P, n * P), dtype=np.float64,
+                             matvec=lambda r: pre.solve(r.reshape(n, P)).ravel())
+    iters: list[int] = []
 
-    def _theta(self, h: float) -> float:
-        return 0.5 * h
+    def solve(b: FloatArray, x0: FloatArray) -> FloatArray:
+        count = [0]
 
-    def _gmres_solver(self, op: GalerkinOperator, theta: float, tolerance: float
-                      ) -> tuple[Callable[[FloatArray, FloatArray], FloatArray], list[int]]:
-        """GMRES with the mean-block preconditioner (the paper's non-symmetric k_j form)."""
+        def cb(_: object) -> None:
+            count[0] += 1
+
+        x, info = spla.gmres(A, b[:, :P].ravel(), x0=x0[:, :P].ravel(), rtol=tolerance,
+                             atol=0.0, M=Mi, maxiter=2000, callback=cb,
+                             callback_type="legacy", restart=50)
+        if info != 0:
+            raise RuntimeError(f"the implicit solve did not converge in {count[0]} "
+                               f"iterations (tolerance {tolerance:g})")
+        iters.append(count[0])
+        x0[:, :P] = x.reshape(n, P)
+        return x0
+
+    return solve, iters
+
+
+class _Theta:
+    """The run-time side of an implicit θ-step: the Krylov solver (factorised once), the
+    right-hand side, and the states padded to Pp lanes (padding stays 0): the current
+    one, the history used for the initial guess, and spares for the new ones."""
+
+    def __init__(self, scheme: Scheme, op: GalerkinOperator, h: float, T0: FloatArray,
+                 start: IntegratorState | None, tolerance: float, startup_steps: int,
+                 n_sub: int) -> None:
+        self.op, self.h, self.P = op, h, op.P
+        self.keep = scheme.extrapolation - 1
+        theta = scheme.theta * h              # θΔt [s]
         n, P = op.n, op.P
-        V = op.volumes[:, None]
-        M = op.rho_c[:, None] * op.norms[None, :]
-        pre = MeanBlockPreconditioner(op, theta, self.preconditioner)
-        buf = np.empty((n, P))
-
-        def matvec(x: FloatArray) -> FloatArray:
-            X = x.reshape(n, P)
-            op.apply(X, buf)
-            return (V * (M * X - theta * buf)).ravel()
-
-        A = spla.LinearOperator((n * P, n * P), matvec=matvec, dtype=np.float64)
-        Mi = spla.LinearOperator((n * P, n * P), dtype=np.float64,
-                                 matvec=lambda r: pre.solve(r.reshape(n, P)).ravel())
-        iters: list[int] = []
-
-        def solve(b: FloatArray, x0: FloatArray) -> FloatArray:
-            count = [0]
-
-            def cb(_: object) -> None:
-                count[0] += 1
-
-            x, info = spla.gmres(A, b[:, :P].ravel(), x0=x0[:, :P].ravel(), rtol=tolerance,
-                                 atol=0.0, M=Mi, maxiter=2000, callback=cb, restart=50)
-            if info != 0:
-                raise RuntimeError(f"the implicit solve did not converge in {count[0]} "
-                                   f"iterations (tolerance {tolerance:g})")
-            iters.append(count[0])
-            x0[:, :P] = x.reshape(n, P)
-            return x0
-
-        return solve, iters
-
-    def _startup(self) -> bool:
-        return False
-
-    def integrate(self, op: GalerkinOperator, T0: FloatArray, times: FloatArray, dt: float,
-                  *, tolerance: float = 1e-10, startup_steps: int = 4,
-                  progress: Progress | None = None, control: StepControl | None = None,
-                  start: IntegratorState | None = None) -> Integration:
-        counts, h = step_counts(times, dt)
-        n_sub = int(counts[0]) if counts.size else 1
-        total = int(counts.sum())
-        theta = self._theta(h)
-        n, P = op.n, op.P
-        T0 = np.asarray(T0, dtype=np.float64)
-        _check_start(start, self.name, T0.shape, total)
-        solve: Callable[[FloatArray, FloatArray], FloatArray]
+        self.solve: Solve
         if op.symmetric:
-            pcg = BlockPCG(op, theta, tolerance, self.preconditioner)
-            solve, iters, Pp = pcg.solve, pcg.iterations, pcg.Pp
+            pcg = BlockPCG(op, theta, tolerance, scheme.preconditioner)
+            self.solve, self.iters, Pp = pcg.solve, pcg.iterations, pcg.Pp
         else:
-            solve, iters = self._gmres_solver(op, theta, tolerance)
+            self.solve, self.iters = _gmres_solver(op, theta, tolerance,
+                                                   scheme.preconditioner)
             Pp = P
-        vrc = op.volumes * op.rho_c
-        tv = theta * op.volumes
-        src = op.source
-        # states padded to Pp lanes (padding stays 0): the current one, the history used
-        # for the initial guess (Lagrange extrapolation in time), and the new one
-        T = np.zeros((n, Pp))
-        hist: list[tuple[float, FloatArray]] = []
-        spare = [np.zeros((n, Pp)) for _ in range(self.extrapolation + 1)]
-        t = 0.0
+        self.vrc = op.volumes * op.rho_c
+        self.tv = theta * op.volumes
+        # the θ-step's right-hand side V(M T + (1-θ)Δt (G T + s Δt/((1-θ)Δt)))
+        self.euler = scheme.theta == 1.0
+        if not self.euler:
+            explicit = h - theta
+            self.gs, self.cs = explicit * op.volumes, h / explicit
+        # start-up: the first n_start steps are m implicit-Euler steps of θΔt = Δt/m
+        self.m = scheme.startup
+        self.n_start = min(int(startup_steps) // self.m, n_sub) if self.m else 0
+        self.T = np.zeros((n, Pp))
+        self.hist: list[tuple[float, FloatArray]] = []
+        self.spare = [np.zeros((n, Pp)) for _ in range(scheme.extrapolation + 1)]
+        self.t = 0.0
         if start is None:
-            T[:, :P] = T0
+            self.T[:, :P] = T0
         else:
-            T[:, :P] = start.T
+            self.T[:, :P] = start.T
             for th, Th in start.history:
-                buf = spare.pop()
+                buf = self.spare.pop()
                 buf[:, :P] = Th
-                hist.append((float(th), buf))
-            iters.extend(int(i) for i in start.iterations)
-            t = float(start.time)
-        b = np.zeros((n, Pp))
-        snaps = _snapshots(T0, counts.size + 1, start)
-        n_half = 0
-        if self._startup() and counts.size:
-            n_half = 2 * min(int(startup_steps) // 2, n_sub)
-        first = 0 if start is None else start.step
-        start = None          # copied: let the caller's checkpoint arrays go
+                self.hist.append((float(th), buf))
+            self.iters.extend(int(i) for i in start.iterations)
+            self.t = float(start.time)
+        self.b = np.zeros((n, Pp))
 
-        def advance(dt_: float) -> None:
-            nonlocal T, t
-            new = spare.pop()
-            extrapolate(new, T, t, hist, t + dt_)
-            solve(b, new)
-            hist.append((t, T))
-            if len(hist) > self.extrapolation - 1:
-                spare.append(hist.pop(0)[1])
-            T, t = new, t + dt_
+    def _euler_rhs(self) -> None:
+        # b = V M T + θΔt V s, into b and the next spare (overwritten by the extrapolation)
+        P, op = self.P, self.op
+        b = self.b[:, :P]
+        np.multiply(self.vrc[:, None], op.norms[None, :], out=b)
+        b *= self.T[:, :P]
+        tmp = self.spare[-1][:, :P]
+        np.multiply(self.tv[:, None], op.source, out=tmp)
+        b += tmp
 
-        def state(k: int) -> IntegratorState:
-            # views (valid until the next step), see PredictorCorrector
-            return IntegratorState(k, t, T[:, :P], tuple((th, Th[:, :P]) for th, Th in hist),
-                                   snaps[: k // n_sub + 1], np.asarray(iters, np.int64),
-                                   self.name)
+    def _advance(self, dt: float) -> None:
+        new = self.spare.pop()
+        extrapolate(new, self.T, self.t, self.hist, self.t + dt)
+        self.solve(self.b, new)
+        self.hist.append((self.t, self.T))
+        if len(self.hist) > self.keep:
+            self.spare.append(self.hist.pop(0)[1])
+        self.T, self.t = new, self.t + dt
 
-        for k in range(first, total):
-            if k < n_half // 2 or not self._startup():
-                # implicit Euler with step theta (two per full step when starting up)
-                reps = 2 if self._startup() else 1
-                for _ in range(reps):
-                    b[:, :P] = vrc[:, None] * op.norms[None, :] * T[:, :P] \
-                        + tv[:, None] * src
-                    advance(h / reps)
-            else:
-                # b = V (M T + θ G T + 2θ s)
-                op.fused(T, b, cx=1.0, X=T, xs=vrc, xp=op.norms, gs=tv, cs=2.0)
-                advance(h)
-            done = k + 1
-            if done % n_sub == 0:
-                snaps[done // n_sub] = T[:, :P]
-            if progress is not None:
-                progress(1)
-            if control is not None:
-                control.after_step(done, t, T, functools.partial(state, done))
-        return Integration(snaps, np.asarray(times, float), h, total,
-                           np.asarray(iters, np.int64))
+    def step(self, k: int) -> None:
+        if k < self.n_start:
+            for _ in range(self.m):
+                self._euler_rhs()
+                self._advance(self.h / self.m)
+        elif self.euler:
+            self._euler_rhs()
+            self._advance(self.h)
+        else:
+            # b = V (M T + (1-θ)Δt G T + Δt s)
+            T, op = self.T, self.op
+            op.fused(T, self.b, cx=1.0, X=T, xs=self.vrc, xp=op.norms, gs=self.gs,
+                     cs=self.cs)
+            self._advance(self.h)
 
+    def time(self, k: int) -> float:
+        return self.t
 
-class CrankNicolson(_Implicit):
-    """Crank-Nicolson with implicit-Euler (Rannacher) start-up, PCG with the mean block."""
+    def history(self) -> tuple[tuple[float, FloatArray], ...]:
+        return tuple((th, Th[:, :self.P]) for th, Th in self.hist)
 
-    name = "crank-nicolson"
-
-    def _startup(self) -> bool:
-        return True
+    def iterations(self) -> NDArray[np.int64]:
+        return np.asarray(self.iters, np.int64)
 
 
-class BackwardEuler(_Implicit):
-    """Implicit Euler (first order, L-stable): (M - dt G) T^{n+1} = M T^n + dt s."""
+def integrate(scheme: Scheme, op: GalerkinOperator, T0: FloatArray, times: FloatArray,
+              dt: float, *, tolerance: float = 1e-10, startup_steps: int = 4,
+              progress: Progress | None = None, control: StepControl | None = None,
+              start: IntegratorState | None = None) -> Integration:
+    """Advance ``T0`` (N, P) over the output ``times`` with steps of at most ``dt``.
 
-    name = "backward-euler"
+    tolerance : relative residual of the implicit solves; startup_steps : the start-up
+    substeps (``Scheme.startup``); progress(1) is called after every step and
+    ``control.after_step`` too (:class:`StepControl`); start : continue from this state
+    (bit-identical to the uninterrupted run).
+    """
+    counts, h = step_counts(times, dt)
+    n_sub = int(counts[0]) if counts.size else 1
+    total = int(counts.sum())
+    T0 = np.asarray(T0, dtype=np.float64)
+    _check_start(start, scheme.name, T0.shape, total)
+    stepper: _Stages | _Theta
+    if scheme.explicit:
+        stepper = _Stages(scheme, op, h, T0, start)
+    else:
+        stepper = _Theta(scheme, op, h, T0, start, tolerance, startup_steps, n_sub)
+    P = op.P
+    snaps = _snapshots(T0, counts.size + 1, start)
+    first = 0 if start is None else start.step
+    start = None          # copied: let the caller's checkpoint arrays go
 
-    def _theta(self, h: float) -> float:
-        return h
+    def state(k: int) -> IntegratorState:
+        # views, not copies (a checkpoint at 10^6 particles would double the memory):
+        # valid until the next step
+        return IntegratorState(k, stepper.time(k), stepper.T[:, :P], stepper.history(),
+                               snaps[: k // n_sub + 1], stepper.iterations(), scheme.name)
+
+    for k in range(first, total):
+        stepper.step(k)
+        done = k + 1
+        if done % n_sub == 0:
+            snaps[done // n_sub] = stepper.T[:, :P]
+        if progress is not None:
+            progress(1)
+        if control is not None:
+            control.after_step(done, stepper.time(done), stepper.T,
+                               functools.partial(state, done))
+    return Integration(snaps, np.asarray(times, float), h, total, stepper.iterations())
 
 
-#: Integrators by name (``time.integrator``).
-INTEGRATORS: dict[str, type] = {
-    c.name: c for c in (PredictorCorrector, CrankNicolson, BackwardEuler)
-}
+#: Schemes by name (``time.integrator``).
+INTEGRATORS: dict[str, Scheme] = {s.name: s for s in (
+    Scheme("predictor-corrector", order=2, stages=(0.5, 1.0)),
+    Scheme("crank-nicolson", order=2, theta=0.5, startup=2),
+    Scheme("backward-euler", order=1, theta=1.0),
+)}
 
 
-def get_integrator(name: str) -> Integrator:
-    """A new integrator registered as ``name``; an unknown name lists the valid ones."""
+def get_integrator(name: str) -> Scheme:
+    """The scheme registered as ``name``; an unknown name lists the valid ones."""
     try:
-        return INTEGRATORS[name]()
+        return INTEGRATORS[name]
     except KeyError:
         raise ValueError(f"unknown integrator {name!r}; allowed: "
                          f"{', '.join(sorted(INTEGRATORS))}") from None
