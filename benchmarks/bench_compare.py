@@ -35,7 +35,7 @@ OUT = Path(__file__).resolve().parent / "out"
 
 
 def compare(resolution: int, out_dir: Path, quick: bool) -> None:
-    from sssph.config.case import load_case
+    from sssph.config import load_case
     from sssph.driver.compare import run_comparison
 
     case = load_case("paper-dirichlet", [f"domain.resolution={resolution}"])
@@ -49,7 +49,7 @@ def compare(resolution: int, out_dir: Path, quick: bool) -> None:
 def scaling(samples: int, resolution: int) -> None:
     from distributed import Client
 
-    from sssph.config.case import load_case
+    from sssph.config import load_case
     from sssph.driver.distributed import local_cluster
     from sssph.driver.sampling import run_sampling
 

@@ -34,8 +34,9 @@ import _common as C
 import numba
 import numpy as np
 
-from sssph.config.case import load_case
-from sssph.driver.galerkin import build_problem, run, time_step
+from sssph.config import load_case
+from sssph.driver.problem import build_problem, time_step
+from sssph.driver.dispatch import run
 
 
 def one_run(res: int, integrator: str, order: int, max_steps: int) -> dict:
@@ -91,9 +92,9 @@ def part1(args: argparse.Namespace) -> list[dict]:
 CHILD = r"""
 import json, os, resource, sys, tempfile, time
 t00 = time.perf_counter()
-from sssph.driver.galerkin import run
+from sssph.driver.dispatch import run
 from sssph.driver.memory import estimate_memory
-from sssph.config.case import load_case
+from sssph.config import load_case
 ov = json.loads(sys.argv[1])
 case = load_case("paper-dirichlet", ov)
 est = estimate_memory(case)

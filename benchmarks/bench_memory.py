@@ -21,9 +21,9 @@ import _common as C
 
 CHILD = r"""
 import json, resource, sys, tempfile, time
-from sssph.config.case import load_case
+from sssph.config import load_case
 from sssph.driver.memory import estimate_memory
-from sssph.driver.galerkin import run
+from sssph.driver.dispatch import run
 ov = json.loads(sys.argv[1])
 case = load_case("paper-dirichlet", ov)
 est = estimate_memory(case)

@@ -40,12 +40,12 @@ import _common as C
 import numba
 import numpy as np
 
-from sssph.config.case import load_case
+from sssph.config import load_case
 from sssph.sph.conduction import build_pattern
 from baselines import apply_two_pass
-from sssph.operator.galerkin import GalerkinOperator, ModeCoupling, deterministic_coupling
+from sssph.operator.galerkin import GalerkinOperator
 from sssph.sph.particles import ORDERINGS, lattice, mirror_ghosts
-from sssph.driver.galerkin import build_problem
+from sssph.driver.problem import build_problem
 
 
 def minimal_bytes(op: GalerkinOperator) -> int:
@@ -58,9 +58,9 @@ def kernel_bytes(op: GalerkinOperator) -> int:
     weights, halo lists, κ and d (N x K each), T once, out written (+ its write-allocate
     read), boundary-source rows."""
     n, nnz, K, P = op.n, op.pattern.nnz, op.kappa.shape[1], op.P
-    nh = int(op.tiles()[1][-1])
+    nh = int(op.tiles().halo_ptr[-1])
     return (8 * (n + 1) + 4 * nnz + 8 * nnz + 8 * nh + 2 * 8 * n * K + 3 * 8 * n * P
-            + 8 * n + op._sval.nbytes)
+            + 8 * n + op.cdata.sval.nbytes)
 
 
 def stencil_bytes(op: GalerkinOperator) -> int:
@@ -72,7 +72,7 @@ def stencil_bytes(op: GalerkinOperator) -> int:
         return 0
     return int(lt.kts.nbytes + 8 * op.P * lt.ag.size + 2 * 8 * op.n * op.P
                + lt.ag.nbytes + lt.al.nbytes + lt.og.nbytes + lt.ol.nbytes
-               + lt.bcol.nbytes + lt.bw.nbytes + op._sval.nbytes)
+               + lt.bcol.nbytes + lt.bw.nbytes + op.cdata.sval.nbytes)
 
 
 def two_pass(op: GalerkinOperator):  # type: ignore[no-untyped-def]
@@ -82,8 +82,9 @@ def two_pass(op: GalerkinOperator):  # type: ignore[no-untyped-def]
     k, a, b = (np.asarray(x, np.int64) for x in (c.k, c.alpha, c.beta))
 
     def run(T: np.ndarray) -> None:
-        apply_two_pass(op.pattern.indptr, op.pattern.col, op._ws, op.kappa, op._dcoef,
-                        k, a, b, c.value, op._half[0], op._half[1], T, Y, out)
+        apply_two_pass(op.pattern.indptr, op.pattern.col, op.data.signed_weights, op.kappa,
+                       op.data.pair_sums, k, a, b, c.value, op.data.half[0], op.data.half[1],
+                       T, Y, out)
     return run
 
 
@@ -103,7 +104,11 @@ def ordered_operator(res: int, order_name: str, template: GalerkinOperator,
     p = lattice(d.size, d.resolution, d.smoothing_ratio, order=order_name)
     g = mirror_ghosts(p, d.size, case.boundary.walls(), depth=2 * p.h * (1 + 1e-9))
     pat = build_pattern(p, g)
-    kl = compute_kl(case.conductivity, p.positions, p.volumes, d.size)
+    c = case.conductivity
+    kl = compute_kl(c.kl_method, covariance=c.covariance, std=c.std,
+                    correlation_length=c.correlation_length, positions=p.positions,
+                    volumes=p.volumes, size=d.size, n_terms=c.kl_terms,
+                    cluster_tolerance=c.kl_cluster_tolerance)
     kappa = np.column_stack([np.full(p.n, case.material.conductivity), kl.terms])
     return GalerkinOperator(pat, kappa, template.coupling, template.rho_c[0], p.volumes,
                             backend=backend, positions=p.positions, spacing=p.spacing)
@@ -119,7 +124,7 @@ def compile_times() -> dict[str, float]:
     """Cold compile and warm cache load of the operator, in fresh interpreters."""
     code = ("import time, numpy as np\n"
             "t0 = time.perf_counter()\n"
-            "from sssph.config.case import load_case\n"
+            "from sssph.config import load_case\n"
             "from sssph.driver.galerkin import build_problem\n"
             "op = build_problem(load_case('paper-dirichlet', ['domain.resolution=20', "
             "'conductivity.kl_terms=4', 'conductivity.kl_cluster_tolerance=0']))"
@@ -200,8 +205,8 @@ def main() -> None:
                      "two_pass_ms": 1e3 * old["median"],
                      "scipy_ms": 1e3 * sc if sc is not None else float("nan"),
                      "gfma": op.flops_per_apply() / comp["median"] / 1e9,
-                     "halo_per_particle": float(op.tiles()[1][-1] / op.n),
-                     "tile": op.tiles()[0],
+                     "halo_per_particle": float(op.tiles().halo_ptr[-1] / op.n),
+                     "tile": op.tiles().size,
                      "lattice_tile": list(op.lattice_tile) if op.uses_stencil else None,
                      "stencil_rows": op.lattice.stencil_fraction if op.lattice else 0.0}
                 rows.append(r)

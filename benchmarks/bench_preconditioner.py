@@ -20,9 +20,9 @@ import _common as C
 import numba
 import numpy as np
 
-from sssph.config.case import load_case
+from sssph.config import load_case
 from sssph.solvers.krylov import BlockPCG
-from sssph.driver.galerkin import build_problem
+from sssph.driver.problem import build_problem
 
 
 def main() -> None:

@@ -4,7 +4,7 @@
     python docs/gen_case_reference.py --check  # exit 1 if the page is out of date
 
 The tables come from :func:`sssph.config.reference.case_reference_markdown` (the dataclasses of
-``src/sssph/config/case.py`` and their metadata); the hand-written prose around the markers
+``src/sssph/config/schema.py`` and their metadata); the hand-written prose around the markers
 is kept. ``tests/test_docs.py`` fails when the committed page differs from this output.
 """
 

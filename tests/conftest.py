@@ -10,7 +10,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
 
 import pytest  # noqa: E402
 
-from sssph.config.case import load_case  # noqa: E402
+from sssph.config import load_case  # noqa: E402
 
 
 @pytest.fixture

@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sssph.config.case import apply_overrides, builtin_cases, load_case, parse_override
+from sssph.config import apply_overrides, builtin_cases, load_case, parse_override
 from sssph.errors import CaseError
 
 
@@ -156,6 +156,10 @@ def test_valid_resolutions_accepted_or_refused_cleanly(res, ratio):
      "domain.smoothing_ratio", "conducts 0.35 times the right rate"),
     (["time.startup_steps=1"], "time.startup_steps", "use 0 or 2"),
     (["time.startup_steps=5"], "time.startup_steps", "must be even"),
+    (["domain.smoothing_ratio=0.4"], "domain.smoothing_ratio",
+     "must be > 0.5, got 0.4: the kernel support 2h = 0.8 dx reaches no neighbour"),
+    (["conductivity.nu=2"], "conductivity.nu", "must be 1.5 or 2.5, got 2"),
+    (["initial.temperature=-274"], "initial.temperature", "must be >= -273.15, got -274"),
 ])
 def test_physical_and_cross_checks(overrides, key, needle):
     with pytest.raises(CaseError) as info:
@@ -168,6 +172,27 @@ def test_deterministic_case_may_have_no_kl_terms():
     c = load_case("paper-dirichlet", ["conductivity.std=0", "conductivity.kl_terms=0"])
     assert c.conductivity.kl_terms == 0 and not c.stochastic
     assert load_case(c.to_dict()) == c
+
+
+def test_exclusive_keys_are_refused_together():
+    with pytest.raises(CaseError) as info:
+        load_case({"conductivity": {"std": 5.0, "kl_terms": 3, "kl_energy": 0.9}})
+    assert info.value.key == "conductivity.kl_energy" and "not both" in str(info.value)
+    c = load_case("paper-dirichlet", ["conductivity.kl_energy=0.9"])
+    assert c.conductivity.kl_terms is None and c.conductivity.kl_energy == 0.9
+
+
+def test_none_is_unset_only_where_the_default_is_unset():
+    """As Case.to_dict leaves None out: a None value of a dict is the key's unset default."""
+    c = load_case({"method": {"batch_size": None, "scheduler": None}, "time": {"dt": None},
+                   "boundary": {"left": {"type": "neumann", "heat_flux": None}}})
+    assert c.method.batch_size is None and c.time.dt is None
+    assert c.boundary.left.heat_flux == 0.0
+    for table, key in [("conductivity", "kl_terms"), ("domain", "resolution")]:
+        with pytest.raises(CaseError, match="expected an integer, got None"):
+            load_case({table: {key: None}})
+    with pytest.raises(CaseError, match="needs a temperature"):
+        load_case({"boundary": {"left": {"type": "dirichlet", "temperature": None}}})
 
 
 @pytest.mark.parametrize("value,shown", [
@@ -318,8 +343,9 @@ def test_available_memory_is_positive_or_unknown():
 
 
 def test_run_is_refused_before_building_anything(monkeypatch):
-    import sssph.driver.memory
+    import sssph
     import sssph.driver.galerkin
+    import sssph.driver.memory
 
     def boom(*args, **kwargs):
         raise AssertionError("build_problem must not be reached")
@@ -327,7 +353,7 @@ def test_run_is_refused_before_building_anything(monkeypatch):
     monkeypatch.setattr(sssph.driver.galerkin, "build_problem", boom)
     monkeypatch.setattr(sssph.driver.memory, "available_memory", lambda: 2**30)
     with pytest.raises(CaseError, match="domain.resolution"):
-        sssph.driver.galerkin.run("paper-dirichlet", ["domain.resolution=2000"], progress=False)
+        sssph.run("paper-dirichlet", ["domain.resolution=2000"], progress=False)
 
 
 def test_memory_refusal_offers_only_admissible_kl_terms():

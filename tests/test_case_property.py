@@ -9,6 +9,7 @@ type TOML can represent (integers of any size, floats incl. nan/inf, booleans, s
 arrays, tables, dates and times).
 """
 
+import copy
 import dataclasses
 import datetime as _dt
 import tomllib
@@ -17,8 +18,8 @@ from importlib import resources
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sssph.config import case as case_mod
-from sssph.config.case import Case, load_case
+from sssph.config import Case, load_case
+from sssph.config import schema
 from sssph.errors import CaseError
 
 SETTINGS = settings(max_examples=1000, derandomize=True, deadline=None, database=None,
@@ -26,17 +27,17 @@ SETTINGS = settings(max_examples=1000, derandomize=True, deadline=None, database
 
 SECTIONS = {f.name: f.type for f in dataclasses.fields(Case)}
 SECTION_KEYS = {
-    "domain": case_mod.DomainSpec, "material": case_mod.MaterialSpec,
-    "conductivity": case_mod.ConductivitySpec, "chaos": case_mod.ChaosSpec,
-    "initial": case_mod.InitialSpec, "time": case_mod.TimeSpec, "sph": case_mod.SphSpec,
-    "output": case_mod.OutputSpec, "method": case_mod.MethodSpec,
+    "domain": schema.DomainSpec, "material": schema.MaterialSpec,
+    "conductivity": schema.ConductivitySpec, "chaos": schema.ChaosSpec,
+    "initial": schema.InitialSpec, "time": schema.TimeSpec, "sph": schema.SphSpec,
+    "output": schema.OutputSpec, "method": schema.MethodSpec,
 }
 KEYS = {s: [f.name for f in dataclasses.fields(cls)] for s, cls in SECTION_KEYS.items()}
-KEYS["boundary"] = list(case_mod.SIDES)
-SIDE_KEYS = [f.name for f in dataclasses.fields(case_mod.BoundarySpec)]
-WORDS = sorted({*case_mod.OUTPUT_FORMATS, *case_mod.KL_METHODS, *case_mod.CONDUCTIVITY_MEANS,
-                *case_mod.METHODS, *case_mod.SAMPLINGS, *case_mod.GRIDS,
-                *case_mod.DISTRIBUTIONS, "dirichlet", "neumann", "exponential",
+KEYS["boundary"] = list(schema.SIDES)
+SIDE_KEYS = [f.name for f in dataclasses.fields(schema.BoundarySpec)]
+WORDS = sorted({*schema.OUTPUT_FORMATS, *schema.registry("kl_method"),
+                *schema.CONDUCTIVITY_MEANS, *schema.METHODS, *schema.SAMPLINGS, *schema.GRIDS,
+                *schema.DISTRIBUTIONS, "dirichlet", "neumann", "exponential",
                 "squared_exponential", "matern", "cubic_spline", "wendland_c2",
                 "predictor-corrector", "crank-nicolson", "backward-euler", "compiled",
                 "scipy", "off", "tcp://127.0.0.1:8786", ""})
@@ -132,7 +133,7 @@ def mutation(draw):
     if kind == 2:                                   # a whole section
         return [section], draw(st.one_of(values, st.none()))
     if section == "boundary":
-        side = draw(st.sampled_from(case_mod.SIDES))
+        side = draw(st.sampled_from(schema.SIDES))
         if kind < 8:
             return [section, side], draw(side_tables)
         return [section, side, draw(st.sampled_from(SIDE_KEYS))], draw(
@@ -164,7 +165,7 @@ def _apply(doc, path, value):
 def documents(draw):
     if draw(st.integers(0, 5)) == 0:
         return draw(st.dictionaries(names, values, max_size=5))
-    doc = case_mod._deepcopy(draw(st.sampled_from(BASES)))
+    doc = copy.deepcopy(draw(st.sampled_from(BASES)))
     for path, value in draw(st.lists(mutation(), min_size=1, max_size=5)):
         _apply(doc, path, value)
     return doc
@@ -193,7 +194,7 @@ def test_random_documents_load_or_raise_case_error(doc):
 # ------------------------------------------------------------------ --set strings
 dotted_keys = st.one_of(
     st.sampled_from([f"{s}.{k}" for s, ks in KEYS.items() for k in ks]
-                    + [f"boundary.{s}.{k}" for s in case_mod.SIDES for k in SIDE_KEYS]
+                    + [f"boundary.{s}.{k}" for s in schema.SIDES for k in SIDE_KEYS]
                     + ["name", "description", "domain", "boundary.left"]),
     st.text(max_size=15))
 toml_pieces = st.one_of(

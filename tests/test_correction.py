@@ -8,7 +8,7 @@ weights alone: 2 sum_j V_j F~_ij (T_i - T_j) = -Laplacian(T) for T = x^2, y^2, x
 import numpy as np
 import pytest
 
-from sssph.config.case import load_case
+from sssph.config import load_case
 from sssph.sph.conduction import (corrected_factors, correction_tensors, lattice_conduction_rates,
                               pair_geometry)
 from sssph.sph.smoothing import KERNELS, cubic_spline, get_kernel

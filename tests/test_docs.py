@@ -15,10 +15,11 @@ from pathlib import Path
 
 import pytest
 
-from sssph.config import case as case_mod
-from sssph.config.case import Bounds, Case, Registry
-from sssph.errors import CaseError
+from sssph.config import load_case
 from sssph.config.reference import END_MARKER, BEGIN_MARKER, SIDE, replace_generated, schema
+from sssph.config.schema import Bounds, Case, Registry, registry
+from sssph.config.validate import validate_table
+from sssph.errors import CaseError
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "case-reference.md"
@@ -64,9 +65,10 @@ def test_every_field_has_unit_and_doc(cls):
 def test_registry_keys_list_the_registry():
     rows = {r.key: r for r in schema()}
     for key, kind in [("domain.kernel", "kernel"), ("time.integrator", "integrator"),
-                      ("conductivity.covariance", "covariance"), ("sph.operator", "operator")]:
+                      ("conductivity.covariance", "covariance"), ("sph.operator", "operator"),
+                      ("conductivity.kl_method", "kl_method"), ("conductivity.nu", "matern_nu")]:
         assert rows[key].field.metadata["allowed"] == Registry(kind)
-        for name in case_mod._registry_names(kind):
+        for name in registry(kind):
             assert f"`{name}`" in rows[key].allowed
 
 
@@ -92,13 +94,13 @@ def _context(key: str, value: object) -> dict[str, object]:
 
 
 def _parse(key: str, value: object) -> None:
-    """Run the validation of ``key``'s table on a table that sets ``key = value``."""
+    """Run the validator of ``key``'s table on a table that sets ``key = value``."""
     parts = key.split(".")
     section, name = parts[0], parts[-1]
     table = _context(key, value)
     table[name] = value
     raw: dict[str, object] = {"left": table} if SIDE in key else table
-    case_mod._SECTIONS[section](raw)
+    validate_table(typing.get_type_hints(Case)[section], raw, section)
 
 
 def _refused(key: str, value: object) -> None:
@@ -133,7 +135,7 @@ def test_documented_bounds_are_enforced(row):
         step = 1 if is_int else max(abs(b.hi) * 1e-6, 1e-9)
         _parse(row.key, value(b.hi))
         _refused(row.key, value(b.hi + step))
-    if b.lo is None and b.hi is None:  # pragma: no cover - no such key today
+    if b.lo is None and b.hi is None:  # any finite number
         _parse(row.key, value(0.0))
     if not is_int:
         _refused(row.key, value(math.inf) if not pair else [math.inf, 1.0])
@@ -142,7 +144,7 @@ def test_documented_bounds_are_enforced(row):
 @pytest.mark.parametrize("row", _rows_with(tuple) + _rows_with(Registry), ids=lambda r: r.key)
 def test_documented_choices_are_the_accepted_ones(row):
     allowed = row.field.metadata["allowed"]
-    choices = (case_mod._registry_names(allowed.kind) if isinstance(allowed, Registry)
+    choices = (registry(allowed.kind) if isinstance(allowed, Registry)
                else list(allowed))
     as_list = row.type.startswith("[")
     for choice in choices:
@@ -204,7 +206,7 @@ def test_case_files_in_the_docs_are_valid():
         for block in _fenced(page.read_text(encoding="utf-8"), "toml"):
             if "--8<--" in block:  # an included file (a built-in case, loaded elsewhere)
                 continue
-            case_mod.load_case(tomllib.loads(block))
+            load_case(tomllib.loads(block))
             found += 1
     assert found >= 1
 

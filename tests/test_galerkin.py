@@ -6,9 +6,10 @@ same code, not the operator against an independent reference."""
 import numpy as np
 import pytest
 
-from sssph.config.case import load_case
-from sssph.operator.galerkin import GalerkinOperator, ModeCoupling
-from sssph.driver.galerkin import build_problem
+from sssph.config import load_case
+from sssph.operator.galerkin import GalerkinOperator
+from sssph.operator.coupling import ModeCoupling
+from sssph.driver.problem import build_problem
 
 
 def random_coupling(rng, M, P, density=0.3):

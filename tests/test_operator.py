@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from sssph.config.case import load_case
+from sssph.config import load_case
 from sssph.sph.conduction import build_pattern, laplacian_matrix
 from sssph.sph.particles import GhostLayer, lattice
-from sssph.driver.galerkin import build_problem
+from sssph.driver.problem import build_problem
 
 
 def _free_pattern(res=30, correction=True, size=(1.0, 1.0)):
@@ -83,7 +83,8 @@ def _pair_defect(pattern, volumes, k, T):
 
 
 def _deterministic_operator(prob, k, form):
-    from sssph.operator.galerkin import GalerkinOperator, deterministic_coupling
+    from sssph.operator.galerkin import GalerkinOperator
+    from sssph.operator.coupling import deterministic_coupling
 
     return GalerkinOperator(prob.pattern, k[:, None], deterministic_coupling(), 3.8e6,
                             prob.particles.volumes, form=form)

@@ -8,12 +8,13 @@ search equals the k-d tree, and results do not depend on the order of the partic
 import numpy as np
 import pytest
 
-from sssph.config.case import load_case
+from sssph.config import load_case
 from sssph.uq.chaos.basis import ChaosBasis
 from sssph.uq.chaos.bounds import galerkin_radius
 from sssph.uq.chaos.tensors import linear_tensor
 from sssph.sph.conduction import build_pattern, neumann_source
-from sssph.operator.galerkin import GalerkinOperator, ModeCoupling
+from sssph.operator.galerkin import GalerkinOperator
+from sssph.operator.coupling import ModeCoupling
 from sssph.solvers.krylov import BlockPCG
 from sssph.solvers.preconditioners import MeanBlockPreconditioner
 from sssph.solvers.timestepping import get_integrator
@@ -21,7 +22,7 @@ from sssph.driver.memory import estimate_memory, peak_rss
 from sssph.sph.neighbors import find_neighbors
 from sssph.sph.particles import ORDERINGS, hilbert_order, lattice, mirror_ghosts
 from sssph.uq.randomfield.kl import compute_kl
-from sssph.driver.galerkin import build_problem
+from sssph.driver.problem import build_problem
 
 
 def _operator(res, order="morton", chaos_order=2, backend="compiled", case_name="paper-dirichlet",
@@ -32,7 +33,10 @@ def _operator(res, order="morton", chaos_order=2, backend="compiled", case_name=
     p = lattice(d.size, d.resolution, d.smoothing_ratio, order=order)
     g = mirror_ghosts(p, d.size, case.boundary.walls(), depth=2 * p.h * (1 + 1e-9))
     pat = build_pattern(p, g)
-    kl = compute_kl(case.conductivity, p.positions, p.volumes, d.size)
+    c = case.conductivity
+    kl = compute_kl(c.kl_method, covariance=c.covariance, std=c.std,
+                    correlation_length=c.correlation_length, positions=p.positions,
+                    volumes=p.volumes, size=d.size, n_terms=c.kl_terms)
     basis = ChaosBasis.create(kl.n_terms, chaos_order)
     coup = ModeCoupling.from_tensor(linear_tensor(basis), basis.norms,
                                     galerkin_radius(chaos_order))
@@ -68,13 +72,14 @@ def test_result_does_not_depend_on_the_tile_size(size):
                                                      "sph.operator=tiled"])).operator
     T = rng.standard_normal((op.n, op.P))
     ref = op.apply(T).copy()
-    op.tile_size, op._scratch = size, None
+    op.tile_size = size
     np.testing.assert_allclose(op.apply(T), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
 
 
 def test_tiles_reproduce_the_columns():
     op = build_problem(load_case("paper-dirichlet", ["domain.resolution=40"])).operator
-    size, hp, halo, lcol = op.tiles(128)
+    t = op.tiles(128)
+    size, hp, halo, lcol = t.size, t.halo_ptr, t.halo, t.lcol
     ip, col = op.pattern.indptr, op.pattern.col
     for blk in range(hp.size - 1):
         b0, b1 = blk * size, min(op.n, (blk + 1) * size)

@@ -250,7 +250,7 @@ def test_run_returns_the_dataset_that_is_written(tmp_path):
     np.testing.assert_array_equal(back["exceedance_upper"].values, up.values)
     assert back["exceedance"].attrs["interval_method"] == "Wilson score"
     assert back.attrs["case"] == ds.attrs["case"]
-    assert sssph.load_case(sssph.config.case.case_from_dict(
+    assert sssph.load_case(sssph.config.case_from_dict(
         __import__("tomllib").loads(back.attrs["case"])).to_dict()) == res.case
 
 

@@ -22,13 +22,15 @@ import pytest
 import xarray as xr
 
 from sssph import cli
-from sssph.config.case import load_case
+from sssph.config import load_case
 from sssph.driver.checkpoint import CHECKPOINT_FILENAME, read_checkpoint
 from sssph.errors import RunError, RunInterrupted
 from sssph.output.files import MANIFEST_FILENAME, read_manifest
 from sssph.output.netcdf import read_results
 from sssph.output.write import write_outputs
-from sssph.driver.galerkin import TemperatureGuard, build_problem, run
+from sssph.driver.guard import TemperatureGuard
+from sssph.driver.problem import build_problem
+from sssph.driver.dispatch import run
 
 SMALL = ["domain.resolution=14", "time.end=24", "time.output_interval=8"]
 
@@ -345,7 +347,7 @@ def test_output_manifest_lists_the_set(tmp_path):
 def test_resume_of_a_sampling_run_reruns_its_case(tmp_path, capsys):
     """A sampling run's checkpoint records its case; --resume finishes it (the cached
     batches are reused) and gives the same numbers as an uninterrupted run."""
-    from sssph.config.case import load_case
+    from sssph.config import load_case
     from sssph.driver.checkpoint import write_case_checkpoint
 
     ov = ["domain.resolution=12", "time.end=15", "method.name=monte-carlo",

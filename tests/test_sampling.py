@@ -6,22 +6,15 @@ import math
 import numpy as np
 import pytest
 
-from sssph.config.case import load_case
+from sssph.config import load_case
 from sssph.uq.chaos.basis import ChaosBasis
 from sssph.driver.distributed import BatchCache, case_key, default_cache_dir, run_batches
 from sssph.errors import CaseError
-from sssph.driver.sampling import (
-    BatchStats,
-    batch_statistics,
-    collocation_rule,
-    default_batch_size,
-    merge_stats,
-    monte_carlo_moments,
-    projection_coefficients,
-    run_sampling,
-    sample_points,
-    smolyak_gauss_hermite,
-)
+from sssph.driver.batches import default_batch_size
+from sssph.driver.sampling import run_sampling
+from sssph.uq.quadrature import collocation_rule, sample_points, smolyak_gauss_hermite
+from sssph.uq.statistics import (BatchStats, batch_statistics, merge_stats, monte_carlo_moments,
+                                 projection_coefficients)
 
 # M = 2 keeps one half of the tied pair λ2 = λ3 of the square (refused by default); every
 # method here sees the same truncated field, so the cluster rule is turned off.
@@ -238,7 +231,7 @@ def test_serial_run_reports_progress_and_the_dataset_contract():
 
 
 def test_run_batches_counts_cached_batches(tmp_path):
-    from sssph.driver.sampling import SamplingSetup, solve_batch  # noqa: F401
+    from sssph.driver.batches import SamplingSetup, solve_batch  # noqa: F401
 
     case = load_case("paper-dirichlet", SMALL + ["method.name=collocation", "method.level=2",
                                                  "method.batch_size=1", "method.workers=1"])

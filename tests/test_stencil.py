@@ -11,9 +11,10 @@ independent reference for the operator."""
 import numpy as np
 import pytest
 
-from sssph.config.case import load_case
-from sssph.operator.galerkin import GalerkinOperator, ModeCoupling
-from sssph.driver.galerkin import build_problem
+from sssph.config import load_case
+from sssph.operator.galerkin import GalerkinOperator
+from sssph.operator.coupling import ModeCoupling
+from sssph.driver.problem import build_problem
 from sssph.operator.backends.lattice import HALO, build_lattice_tiles, plan_lattice
 
 
@@ -23,7 +24,7 @@ def _problem(case="paper-dirichlet", res=30, *overrides):
 
 def _variant(op, backend="compiled", form=None, positions=True, diffusion=None):
     """The same operator with another backend / form (positions kept or dropped)."""
-    prob_pos = op._shared["lattice_in"] if positions else (None, None)
+    prob_pos = (op.data.positions, op.data.spacing) if positions else (None, None)
     return GalerkinOperator(op.pattern, op.kappa, op.coupling, op.rho_c, op.volumes,
                             op.flux_source, form=form or op.form,
                             diffusion=op.diffusion if diffusion is None else diffusion,
@@ -48,7 +49,7 @@ def test_plan_finds_exactly_the_interior_rows(case):
     w = plan.weights
     assert w[0, 0] == 0.0 and np.all(w[0, 1:] > 0) and w[1, 1] > 0 and w[2, 2] == 0.0
     # the stencil is the rows' own weights: a stencil row's pairs sum to the table
-    pat, ws = prob.operator.pattern, prob.operator._ws
+    pat, ws = prob.operator.pattern, prob.operator.data.signed_weights
     i = int(np.flatnonzero(plan.is_stencil)[0])
     s, e = pat.indptr[i], pat.indptr[i + 1]
     mult = np.array([[0, 2, 2], [2, 4, 4], [2, 4, 0]])
@@ -72,7 +73,7 @@ def test_tiles_cover_every_particle_once_and_map_the_csr_rows():
         assert np.all(np.diff(own) > 0)                      # memory order
         np.testing.assert_array_equal(local[lt.ol[lt.optr[t]:lt.optr[t + 1]]], own)
     with pytest.raises(ValueError, match="multiple of 32"):
-        build_lattice_tiles(op.lattice, pat, op._ws, op._shared["kdt"], 24, 8)
+        build_lattice_tiles(op.lattice, pat, op.data.signed_weights, op.data.kdt, 24, 8)
 
 
 @pytest.mark.parametrize("chaos_order", [1, 2, 3])
@@ -134,7 +135,7 @@ def test_sample_batches_and_artificial_diffusion_use_the_stencil():
     rng = np.random.default_rng(2)
     prob = _problem("paper-dirichlet", 36, "sph.artificial_diffusion=0.5")
     op = prob.operator
-    assert op.uses_stencil and op._art is not None
+    assert op.uses_stencil and op.data.artificial is not None
     T = rng.standard_normal((op.n, op.P))
     _close(op.rhs(T), _variant(op, backend="scipy").rhs(T))
     xi = rng.standard_normal((11, op.kappa.shape[1] - 1))
@@ -151,8 +152,8 @@ def test_non_lattices_fall_back_to_the_csr_kernels():
     pos = prob.particles.positions
     jitter = pos + 1e-3 * prob.particles.spacing[0] * np.random.default_rng(0).standard_normal(
         pos.shape)
-    assert plan_lattice(op.pattern, op._ws, jitter, prob.particles.spacing) is None
-    assert plan_lattice(op.pattern, op._ws, pos, (prob.particles.spacing[0] / 2,) * 2) is None
+    assert plan_lattice(op.pattern, op.data.signed_weights, jitter, prob.particles.spacing) is None
+    assert plan_lattice(op.pattern, op.data.signed_weights, pos, (prob.particles.spacing[0] / 2,) * 2) is None
     # a wider kernel reaches three sites: no stencil, the CSR kernel, same operator
     wide = _problem("paper-dirichlet", 24, "domain.smoothing_ratio=1.6").operator
     assert wide.lattice is None and not wide.uses_stencil
@@ -201,7 +202,7 @@ def test_stencil_backend_agrees_with_scipy_backend_for_random_couplings(M, P, fo
 def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
     """The lattice kernel with the coupling compiled in (generated module, cached in
     SSSPH_KERNEL_DIR) gives the generic kernel's result; a second request reuses it."""
-    import sssph.operator.backends.specialise as st
+    import sssph.operator.backends.generated as gen
 
     monkeypatch.setenv("SSSPH_KERNEL_DIR", str(tmp_path))
     rng = np.random.default_rng(12)
@@ -218,9 +219,8 @@ def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
     np.testing.assert_allclose(op.rhs(T), generic, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
     files = sorted(p.name for p in tmp_path.glob("sssph_lattice_*.py"))
     assert len(files) == 1
-    ek, ea, eb, ev = op._entries
-    k = st.specialized_kernel(ek, ea, eb, ev, op.kappa.shape[1], op.P)
-    assert k is op._lattice_fns[True]
+    k = gen.load_lattice_kernel(gen.render_lattice_kernel(op.entries, op.kappa.shape[1], op.P))
+    assert k is op.lattice_kernel
     # the same through the fused epilogue of an explicit stage
     X = rng.standard_normal((op.n, op.P))
     outs = []
@@ -234,14 +234,14 @@ def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
 
 
 def test_specialized_kernel_falls_back_without_a_writable_directory(tmp_path, monkeypatch):
-    import sssph.operator.backends.specialise as st
+    import sssph.operator.backends.generated as gen
 
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
     monkeypatch.setenv("SSSPH_KERNEL_DIR", str(blocker / "kernels"))
     op = _problem("paper-dirichlet", 20, "chaos.order=1").operator
-    ek, ea, eb, ev = op._entries
-    assert st.specialized_kernel(ek, ea, eb, ev, op.kappa.shape[1], op.P) is None
+    src = gen.render_lattice_kernel(op.entries, op.kappa.shape[1], op.P)
+    assert gen.load_lattice_kernel(src) is None
     op.specialize = True                              # falls back to the generic kernel
     T = np.random.default_rng(3).standard_normal((op.n, op.P))
     _close(op.apply(T), _variant(op, backend="scipy").apply(T))
@@ -270,3 +270,18 @@ def test_a_run_says_when_it_compiles_a_kernel_first(monkeypatch, capsys):
     assert "compiling the operator kernel" in err and calls == [144]
     sssph.run("paper-dirichlet", case, progress=False)
     assert "compiling" not in capsys.readouterr().err and calls == [144, 144]
+
+
+def test_the_generic_kernel_module_is_the_rendering():
+    """sssph/operator/backends/lattice_kernel.py is generated: it must equal the template's
+    generic rendering (regenerate with sssph.operator.backends.generated.write_generic_kernel())."""
+    from pathlib import Path
+
+    import sssph.operator.backends.generated as gen
+    import sssph.operator.backends.lattice_kernel as lk
+
+    assert Path(lk.__file__).read_text() == gen.render_lattice_kernel()
+    with pytest.raises(ValueError, match="unknown kernel parts"):
+        gen.render_lattice_kernel(parts=("copy", "nonsense"))
+    partial = gen.render_lattice_kernel(parts=("copy", "epilogue"))
+    assert "stencil_plane(Tt" not in partial and "copy_row(" in partial

@@ -8,7 +8,7 @@ import pytest
 import scipy.linalg as sla
 
 from sssph.config import load_case
-from sssph.driver.galerkin import build_problem
+from sssph.driver.problem import build_problem
 from sssph.solvers.timestepping import (INTEGRATORS, Integrator, IntegratorState, Scheme,
                                         get_integrator, integrate)
 

@@ -13,11 +13,12 @@ Examples
 ['particle', 'time']
 """
 
-from sssph.config.case import Case, builtin_cases, load_case
+from sssph.config import Case, builtin_cases, load_case
 from sssph.errors import CaseError, IllPosedError, SssphError
 from sssph.output.dataset import Result
 from sssph.driver.sampling import run_sampling
-from sssph.driver.galerkin import Problem, build_problem, run
+from sssph.driver.problem import Problem, build_problem
+from sssph.driver.dispatch import run
 
 from sssph._version import __version__
 

@@ -18,7 +18,7 @@ from sssph._version import __version__
 from sssph.errors import SssphError
 
 if TYPE_CHECKING:
-    from sssph.config.case import Case
+    from sssph.config import Case
 
 __all__ = ["main", "build_parser"]
 
@@ -35,7 +35,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``sssph`` argument parser."""
-    from sssph.config.case import METHODS
+    from sssph.config import METHODS
 
     p = _Parser(
         prog="sssph",
@@ -89,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_cases() -> int:
-    from sssph.config.case import builtin_cases
+    from sssph.config import builtin_cases
 
     cases = builtin_cases()
     width = max(len(n) for n in cases)
@@ -99,7 +99,7 @@ def _cmd_cases() -> int:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
-    from sssph.config.case import load_case
+    from sssph.config import load_case
 
     case = load_case(args.case, args.overrides)
     sys.stdout.write(case.to_toml())
@@ -107,7 +107,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from sssph.config.case import load_case
+    from sssph.config import load_case
     from sssph.driver.checkpoint import CHECKPOINT_FILENAME, read_checkpoint
     from sssph.driver.memory import check_memory, estimate_memory, format_bytes
 
@@ -161,7 +161,7 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
                 progress: bool | str) -> int:
     from sssph.driver.checkpoint import write_case_checkpoint
     from sssph.driver.memory import format_bytes, peak_rss
-    from sssph.driver.galerkin import run
+    from sssph.driver.dispatch import run
 
     quiet = args.quiet
     if case.method.name == "galerkin":
@@ -238,7 +238,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from sssph.config.case import load_case
+    from sssph.config import load_case
     from sssph.driver.compare import run_comparison
 
     case = load_case(args.case or "paper-dirichlet", args.overrides)

@@ -10,7 +10,7 @@ values; an ``energy`` target is extended to the end of its cluster and says so.
 import numpy as np
 import pytest
 
-from sssph.config.case import load_case
+from sssph.config import load_case
 from sssph.errors import CaseError
 from sssph.sph.particles import lattice
 from sssph.uq.randomfield.covariance import make_covariance
@@ -176,14 +176,15 @@ def test_compute_kl_passes_the_cluster_tolerance():
 def test_case_validation_refuses_an_analytic_split_before_any_work(monkeypatch):
     """Analytic: load_case itself refuses (so `sssph run` and `sssph show` do, before
     particles exist); the message is one line naming the key."""
-    import sssph.driver.galerkin as sim
+    import sssph
+    import sssph.driver.problem as problem
 
     def no_particles(*args, **kwargs):                    # pragma: no cover - must not run
         raise AssertionError("particles were built")
 
-    monkeypatch.setattr(sim, "lattice", no_particles)
+    monkeypatch.setattr(problem, "lattice", no_particles)
     with pytest.raises(CaseError) as err:
-        sim.run("paper-dirichlet", ["conductivity.kl_terms=4"], progress=False)
+        sssph.run("paper-dirichlet", ["conductivity.kl_terms=4"], progress=False)
     assert err.value.key == "conductivity.kl_terms" and "\n" not in str(err.value)
     assert str(err.value).startswith("case key 'conductivity.kl_terms': M = 4 splits")
     assert "use 3 or 5 (admissible values up to 19: 1, 3, 5, 6, 8, 10, 12, 14, 16, 18)" \
@@ -197,7 +198,7 @@ def test_case_validation_refuses_an_analytic_split_before_any_work(monkeypatch):
 
 
 def test_numerical_split_reaches_the_user_as_a_case_error_for_kl_terms():
-    from sssph.driver.galerkin import build_problem
+    from sssph.driver.problem import build_problem
 
     case = load_case("paper-dirichlet", ["domain.resolution=16", "conductivity.kl_terms=4",
                                          "conductivity.kl_method=numerical"])
@@ -235,7 +236,7 @@ def test_energy_extension_is_recorded_and_printed(tmp_path, capsys):
 
 def test_sampling_runs_record_the_truncation_too():
     """Collocation on the same KL: the attribute is written by the sampling driver too."""
-    from sssph.driver.galerkin import run
+    from sssph.driver.dispatch import run
 
     r = run("paper-dirichlet", ["domain.resolution=10", "time.end=15",
                                 "time.output_interval=15", "conductivity.kl_energy=0.77",

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from sssph.sph.analytic import hot_edge_plate
-from sssph.config.case import load_case
-from sssph.driver.galerkin import build_problem, run
+from sssph.config import load_case
+from sssph.driver.problem import build_problem
+from sssph.driver.dispatch import run
 
 A = 50.0 / (7850.0 * 490.0)       # thermal diffusivity of the paper cases [m^2/s]
 

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from sssph.sph.analytic import heated_slab
-from sssph.config.case import load_case
-from sssph.driver.galerkin import build_problem, run
+from sssph.config import load_case
+from sssph.driver.problem import build_problem
+from sssph.driver.dispatch import run
 
 K, RHO_C = 50.0, 7850.0 * 490.0
 A = K / RHO_C

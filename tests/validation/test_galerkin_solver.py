@@ -4,11 +4,13 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from sssph.config.case import load_case
+from sssph.config import load_case
 from sssph.errors import IllPosedError
 from sssph.solvers.timestepping import get_integrator
-from sssph.driver.sampling import pseudo_spectral, solve_samples, tensor_gauss_hermite
-from sssph.driver.galerkin import build_problem, check_well_posed, output_times, run, time_step
+from sssph.uq.quadrature import pseudo_spectral, tensor_gauss_hermite
+from sssph.driver.batches import solve_samples
+from sssph.driver.problem import build_problem, check_well_posed, output_times, time_step
+from sssph.driver.dispatch import run
 
 RES = ["domain.resolution=16"]
 

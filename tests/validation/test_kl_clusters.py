@@ -15,9 +15,10 @@ tolerance, so the mirror holds to round-off).
 import numpy as np
 import pytest
 
-from sssph.config.case import load_case
+from sssph.config import load_case
 from sssph.errors import CaseError
-from sssph.driver.galerkin import build_problem, run
+from sssph.driver.problem import build_problem
+from sssph.driver.dispatch import run
 
 SHORT = ["time.end=15", "time.output_interval=15", "time.integrator=predictor-corrector"]
 BOTTOM_HOT = ["boundary.left.temperature=20.0", "boundary.bottom.temperature=100.0"]

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sssph.config.case import load_case
+from sssph.config import load_case
 from sssph.driver.sampling import run_sampling
-from sssph.driver.galerkin import run
+from sssph.driver.dispatch import run
 
 # M = 2 keeps one half of the tied pair λ2 = λ3 of the square (refused by default); every
 # method here sees the same truncated field, so the cluster rule is turned off.

@@ -49,7 +49,7 @@ from numpy.polynomial import hermite_e
 from scipy import integrate
 from scipy.spatial import cKDTree
 
-from sssph.driver.galerkin import build_problem
+from sssph.driver.problem import build_problem
 
 SIDES = ("left", "right", "bottom", "top")
 #: relative tolerance (of the max norm over all particles and modes)

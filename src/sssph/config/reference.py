@@ -1,9 +1,9 @@
 """The case-file schema as data: every key with its type, unit, default and allowed values.
 
-Read from the dataclasses of :mod:`sssph.config.case` (the annotations give the types, the
-defaults the defaults, the field metadata the units, meanings and the ranges that the
-validation enforces; registries such as the kernels are listed from the registries
-themselves), so that the case reference (``docs/case-reference.md``, written by
+Read from the dataclasses of :mod:`sssph.config.schema` (the annotations give the types,
+the defaults the defaults, the field metadata the units, meanings and the values that
+:mod:`sssph.config.validate` accepts; registries such as the kernels are listed from the
+registries themselves), so that the case reference (``docs/case-reference.md``, written by
 ``docs/gen_case_reference.py``) cannot drift from the code. Nothing here reads or
 writes files.
 
@@ -29,8 +29,7 @@ import typing
 from dataclasses import dataclass
 from typing import Any, Iterator
 
-from sssph.config import case as _case
-from sssph.config.case import Bounds, Case, Registry
+from sssph.config.schema import Bounds, Case, Registry, Text, registry
 
 __all__ = [
     "KeyInfo",
@@ -44,7 +43,7 @@ __all__ = [
 
 #: The generated part of ``docs/case-reference.md`` lies between these two lines.
 BEGIN_MARKER = ("<!-- BEGIN GENERATED: the key tables below are written by "
-                "docs/gen_case_reference.py from src/sssph/config/case.py; do not edit them here -->")
+                "docs/gen_case_reference.py from src/sssph/config/schema.py; do not edit them here -->")
 END_MARKER = "<!-- END GENERATED -->"
 
 #: Placeholder for the four edges in the keys of ``[boundary]``.
@@ -145,9 +144,11 @@ def _allowed_text(f: dataclasses.Field, tp: Any) -> str:  # type: ignore[type-ar
         if typing.get_origin(tp) is tuple:
             text = f"each {text}"
     elif isinstance(allowed, Registry):
-        text = ", ".join(_choice(n) for n in _case._registry_names(allowed.kind))
+        text = ", ".join(_choice(n) for n in registry(allowed.kind))
     elif isinstance(allowed, tuple):
         text = ", ".join(_choice(v) for v in allowed)
+    elif isinstance(allowed, Text):
+        text = allowed.shown
     elif isinstance(allowed, str):
         text = allowed
     elif tp is bool:
@@ -196,7 +197,7 @@ def _walk(cls: type, prefix: str, section: str) -> Iterator[KeyInfo]:
 
 
 def schema() -> list[KeyInfo]:
-    """Every key of a case file, in the order of the dataclasses of :mod:`sssph.config.case`.
+    """Every key of a case file, in the order of the dataclasses of :mod:`sssph.config.schema`.
 
     Returns
     -------

@@ -157,7 +157,7 @@ def monte_carlo_error_spread(coefficients: FloatArray, basis: Any, ref_std: Floa
     reference's own order-5 projection, whose error is far below the sampling error),
     so that the seed-to-seed spread of a Monte Carlo run is known without re-solving.
     Returns (len(seeds),) errors."""
-    from sssph.driver.sampling import sample_points
+    from sssph.uq.quadrature import sample_points
 
     c = np.asarray(coefficients, np.float64)                  # (N, P)
     out = []
@@ -227,7 +227,7 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
     import numba
 
     from sssph.driver.sampling import run_sampling
-    from sssph.driver.galerkin import run
+    from sssph.driver.dispatch import run
 
     out = Path(out_dir)
     (out / "runs").mkdir(parents=True, exist_ok=True)

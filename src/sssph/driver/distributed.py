@@ -1,11 +1,11 @@
 """Execution of sample batches: in-process, or on a Dask cluster, with checkpoints.
 
 :func:`run_batches` solves the batches of a Monte Carlo or collocation run
-(:func:`sssph.driver.sampling.solve_batch`) and merges their statistics in batch order, so
+(:func:`sssph.driver.batches.solve_batch`) and merges their statistics in batch order, so
 the numbers do not depend on where or in which order the batches finished.
 
 - Serial: in this process, one batch after another.
-- Dask: the :class:`~sssph.driver.sampling.SamplingSetup` (operator pair data and KL terms,
+- Dask: the :class:`~sssph.driver.batches.SamplingSetup` (operator pair data and KL terms,
   built once) is scattered to every worker with ``broadcast=True``; each batch is one
   task (``retries=2``; the scheduler also re-runs the tasks of a lost worker). Worker
   processes run single-threaded (numba and BLAS), one task per worker
@@ -33,7 +33,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from sssph.driver.sampling import BatchStats, SamplingSetup, merge_stats, solve_batch
+from sssph.uq.statistics import BatchStats, merge_stats
+from sssph.driver.batches import SamplingSetup, solve_batch
 
 __all__ = ["BatchCache", "ExecutionReport", "case_key", "default_cache_dir", "run_batches",
            "local_cluster", "WORKER_ENV"]

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from sssph.config.case import Case
+from sssph.solvers.timestepping import get_integrator
 
 __all__ = ["MemoryEstimate", "estimate_memory", "check_memory", "available_memory", "peak_rss",
            "format_bytes"]
@@ -135,7 +136,7 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     Pp = 8 * _ceil_div(P, 8)
     n_out = int(round(case.time.end / case.time.output_interval)) + 1
     f8 = 8
-    implicit = case.time.integrator != "predictor-corrector"
+    implicit = not get_integrator(case.time.integrator).explicit
     parts: dict[str, int] = {}
     parts["pattern"] = nnz * 5 * f8 + (n + 1) * f8                 # col, w, sign, offset, dw
     parts["neighbour search (transient)"] = nnz * (f8 + f8 + 2 * f8 + 3 * f8)
@@ -186,7 +187,7 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     else:
         import os
 
-        from sssph.driver.sampling import default_batch_size
+        from sssph.driver.batches import default_batch_size
 
         q_pts = _n_points(case, M)
         meth = case.method

@@ -19,7 +19,7 @@ import numpy as np
 import xarray as xr
 
 from sssph._typing import FloatArray, IntArray
-from sssph.config.case import Case
+from sssph.config import Case
 from sssph.uq.statistics import EXCEEDANCE_CONFIDENCE, exceedance_interval, moments, sobol_indices
 
 __all__ = ["Result", "exceedance_variables", "build_dataset"]

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import xarray as xr
 
-from sssph.config.case import OUTPUT_FORMATS
+from sssph.config import OUTPUT_FORMATS
 from sssph.output.files import OutputError, check_targets, commit_staged, open_staging
 from sssph.output.netcdf import RESULTS_FILENAME, write_netcdf
 from sssph.output.vtk import write_vtk

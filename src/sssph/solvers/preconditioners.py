@@ -22,7 +22,7 @@ from sssph._kernels.blas import dot, mode_scale, scale_rows
 from sssph._kernels.rows import gather4
 from sssph._kernels.simd import (FASTMATH, LANES, U, vadd, vfma, vfmav, vload, vmul, vscale,
                                  vstore, vsum, vzero)
-from sssph.operator.galerkin import GalerkinOperator
+from sssph.operator.galerkin import GalerkinOperator, MeanBlock
 
 __all__ = ["MeanBlockPreconditioner", "AMGCycle", "PRECONDITIONERS", "AMG_THRESHOLD",
            "csr_block", "tile_spmm"]
@@ -170,11 +170,11 @@ class AMGCycle:
     block of right-hand sides: one weighted-Jacobi sweep before and after the coarse
     correction, dense Cholesky on the coarsest level, all levels applied to the Pp
     columns at once. The finest level can run on the Galerkin operator's tiles
-    (``fine``: (size, indptr, local columns, pair values, halo_ptr, halo, diagonal)),
+    (``fine``: the operator's :class:`~sssph.operator.galerkin.MeanBlock`),
     where its neighbours are read from a cache-resident buffer."""
 
     def __init__(self, A: sp.csr_matrix, Pp: int, scale: FloatArray,
-                 fine: tuple[Any, ...] | None = None, **options: Any) -> None:
+                 fine: MeanBlock | None = None, **options: Any) -> None:
         import pyamg
 
         # 'local' (Gershgorin) weights for the prolongation smoother: no eigenvalue
@@ -207,7 +207,7 @@ class AMGCycle:
         self.scale = np.ascontiguousarray(scale, np.float64)
         self.fine = fine
         if fine is not None:
-            size, hp = fine[0], fine[4]
+            size, hp = fine.tiles.size, fine.tiles.halo_ptr
             counts = np.minimum(size, A.shape[0] - size * np.arange(hp.size - 1)) + np.diff(hp)
             self._xs = np.zeros((int(getattr(numba.config, "NUMBA_NUM_THREADS")),
                                  int(counts.max() if counts.size else 1) * Pp))
@@ -231,7 +231,10 @@ class AMGCycle:
             self.cycle(b, z, 0)
             mode_scale(z, self.scale, self.Pp, self.Pp)
             return float(dot(b, z))
-        size, ip, lcol, a, hp, halo, diag = self.fine
+        fb = self.fine
+        t = fb.tiles
+        size, ip, lcol, a, hp, halo, diag = (t.size, t.indptr, t.lcol, fb.values, t.halo_ptr,
+                                             t.halo, fb.diagonal)
         e, w, Pp = self.levels[0], self.work[0], self.Pp
         x, y = w["x"], w["y"]
         tile_spmm(size, ip, lcol, a, hp, halo, diag, 1, b, e["dw"], x, y, self.scale,
@@ -265,20 +268,6 @@ class AMGCycle:
         x[:] = y
 
 
-def _fine_level(op: GalerkinOperator, theta: float) -> tuple[Any, ...] | None:
-    """The mean block V(ρc − θ L_0) on the operator's tiles: diagonal V_i(ρc + θ d_{0,i})
-    and pair values −θ V_i w_p s_p κ_{0,p} (None with artificial diffusion, whose extra
-    matrix is not in the pattern)."""
-    if op._art is not None:
-        return None
-    pat = op.pattern
-    size, hp, halo, lcol = op.tiles()
-    vrow = np.repeat(op.volumes, np.diff(pat.indptr))
-    a = -theta * vrow * op._ws * pat.pair_conductivity(op.kappa[:, 0], op.form)
-    diag = op.volumes * (op.rho_c + theta * op._dcoef[:, 0])
-    return (size, pat.indptr, lcol, np.ascontiguousarray(a), hp, halo, diag)
-
-
 class MeanBlockPreconditioner:
     r"""Solve :math:`E[\Psi_\beta^2]\,(V\rho c - \theta\,V L_0)\,z_\beta = r_\beta` for all β.
 
@@ -310,7 +299,7 @@ class MeanBlockPreconditioner:
         if method == "amg":
             scale = np.zeros(self.Pp)
             scale[:self.P] = self.inv_norms
-            self._amg = AMGCycle(K0, self.Pp, scale, _fine_level(op, theta))
+            self._amg = AMGCycle(K0, self.Pp, scale, op.mean_block(theta))
         else:
             self._lu = spla.splu(K0.tocsc(), permc_spec="MMD_AT_PLUS_A")
 

@@ -32,15 +32,20 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
+from dataclasses import dataclass
 from statistics import NormalDist  # the standard library's
+from typing import Any
 
 import numpy as np
 
 from sssph._typing import FloatArray, IntArray
 
 __all__ = ["moments", "sobol_indices", "exceedance_probability", "exceedance_chunk",
-           "exceedance_interval", "EXCEEDANCE_CHUNK_BYTES", "EXCEEDANCE_CONFIDENCE"]
+           "exceedance_interval", "EXCEEDANCE_CHUNK_BYTES", "EXCEEDANCE_CONFIDENCE",
+           "BatchStats", "batch_statistics", "merge_stats", "SampleMoments",
+           "monte_carlo_moments", "projection_coefficients"]
 
 
 def moments(coefficients: FloatArray, norms: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -221,3 +226,214 @@ def exceedance_interval(p: FloatArray, samples: int,
     upper = np.where(p >= 1.0, 1.0, np.minimum(upper, 1.0))
     lower = p * p / (a * upper)
     return lower, upper
+
+
+# ----------------------------------------------------------------------------- sample batches
+@dataclass(frozen=True)
+class BatchStats:
+    r"""Sufficient statistics of a batch of samples, over (time, particle).
+
+    Attributes
+    ----------
+    n : int
+        Number of samples (deterministic solves).
+    mean : (n_out, N)
+        Sample mean [°C] (Monte Carlo; weighted mean for collocation).
+    m2, m3, m4 : (n_out, N) or None
+        Sums of the 2nd, 3rd, 4th powers of deviations from ``mean`` (Monte Carlo).
+    wsum, wsq : (n_out, N) or None
+        :math:`\sum_q w_q (T_q - T_0)` and :math:`\sum_q w_q (T_q - T_0)^2` with
+        T_0 = ``shift`` (collocation's direct quadrature moments).
+    proj : (n_out, N, P)
+        :math:`\sum_q w_q T_q \Psi_\alpha(\xi_q)` (w = 1 for Monte Carlo).
+    gram : (P, P)
+        :math:`\sum_q w_q \Psi(\xi_q) \Psi(\xi_q)^T`.
+    exceed : (n_out, N) or None
+        Number of samples with T > threshold (Monte Carlo).
+    weight : float
+        Σ w_q.
+    iterations : int
+        Krylov iterations of the batch's implicit steps (0 for explicit schemes).
+    steps : int
+        Time steps.
+    seconds : float
+        Wall time of the batch's solve [s].
+    shift : float
+        T_0 [°C] of ``wsum`` and ``wsq``.
+    """
+
+    n: int
+    mean: FloatArray
+    proj: FloatArray
+    gram: FloatArray
+    weight: float
+    m2: FloatArray | None = None
+    m3: FloatArray | None = None
+    m4: FloatArray | None = None
+    wsum: FloatArray | None = None
+    wsq: FloatArray | None = None
+    exceed: FloatArray | None = None
+    iterations: int = 0
+    steps: int = 0
+    seconds: float = 0.0
+    shift: float = 0.0
+
+    def arrays(self) -> dict[str, Any]:
+        """The fields as a flat dict of arrays (None left out), for ``np.savez``."""
+        return {f: np.asarray(getattr(self, f)) for f in self.__dataclass_fields__
+                if getattr(self, f) is not None}
+
+    @classmethod
+    def from_arrays(cls, data: Any) -> "BatchStats":
+        """Inverse of :meth:`arrays`."""
+        kw: dict[str, Any] = {}
+        for f in cls.__dataclass_fields__:
+            if f in data:
+                v = np.asarray(data[f])
+                kw[f] = v.item() if v.ndim == 0 else v
+        kw["n"] = int(kw["n"])
+        kw["iterations"] = int(kw.get("iterations", 0))
+        kw["steps"] = int(kw.get("steps", 0))
+        for f in ("weight", "seconds", "shift"):
+            if f in kw:
+                kw[f] = float(kw[f])
+        return cls(**kw)
+
+
+def batch_statistics(values: FloatArray, xi: FloatArray, weights: FloatArray | None,
+                     basis: Any, kind: str, shift: float = 0.0,
+                     threshold: float | None = None) -> BatchStats:
+    """Reduce sample values (n_out, N, S) at points ``xi`` (S, M) to :class:`BatchStats`
+    (``weights`` None: equal weights 1, Monte Carlo)."""
+    S = values.shape[-1]
+    psi = np.asarray(basis.evaluate(xi), np.float64)                 # (S, P)
+    w = np.ones(S) if weights is None else np.asarray(weights, np.float64)
+    proj = np.einsum("tns,s,sp->tnp", values, w, psi, optimize=True)
+    gram = (psi * w[:, None]).T @ psi
+    if kind == "monte-carlo":
+        mean = values.mean(axis=-1)
+        d = values - mean[..., None]
+        d2 = d * d
+        exceed = None if threshold is None else (values > threshold).sum(axis=-1).astype(float)
+        return BatchStats(S, mean, proj, gram, float(S), m2=d2.sum(-1), m3=(d2 * d).sum(-1),
+                          m4=(d2 * d2).sum(-1), exceed=exceed)
+    d = values - shift
+    W = float(w.sum())
+    wsum = d @ w
+    mean = wsum / W + shift if W != 0 else np.full(values.shape[:-1], shift)
+    return BatchStats(S, mean, proj, gram, W, wsum=wsum, wsq=(d * d) @ w, shift=shift)
+
+
+def merge_stats(a: BatchStats, b: BatchStats) -> BatchStats:
+    r"""Statistics of the union of two batches.
+
+    Central sums combine exactly (Chan, Golub & LeVeque 1979; Pébay 2008): with
+    δ = mean_b − mean_a and n = n_a + n_b,
+
+    .. math::
+
+        M_2 &= M_{2a} + M_{2b} + \delta^2 n_a n_b / n, \\
+        M_3 &= M_{3a} + M_{3b} + \delta^3 n_a n_b (n_a - n_b)/n^2
+               + 3\delta (n_a M_{2b} - n_b M_{2a})/n, \\
+        M_4 &= M_{4a} + M_{4b} + \delta^4 n_a n_b (n_a^2 - n_a n_b + n_b^2)/n^3
+               + 6\delta^2 (n_a^2 M_{2b} + n_b^2 M_{2a})/n^2
+               + 4\delta (n_a M_{3b} - n_b M_{3a})/n;
+
+    projection sums, Gram matrices, weighted sums and counts add.
+
+    >>> rng = np.random.default_rng(0); x = rng.standard_normal((1, 1, 50)) ** 3
+    >>> class B:  # the constant basis
+    ...     def evaluate(self, xi): return np.ones((len(xi), 1))
+    >>> s = [batch_statistics(x[..., i:j], np.zeros((j - i, 1)), None, B(), "monte-carlo")
+    ...      for i, j in ((0, 17), (17, 50))]
+    >>> m = merge_stats(*s); d = x - x.mean()
+    >>> got = [float(m.m2[0, 0]), float(m.m3[0, 0]), float(m.m4[0, 0])]
+    >>> bool(np.allclose(got, [(d**2).sum(), (d**3).sum(), (d**4).sum()]))
+    True
+    """
+    n = a.n + b.n
+    exceed = None if a.exceed is None or b.exceed is None else a.exceed + b.exceed
+    common = dataclasses.replace(
+        a, n=n, proj=a.proj + b.proj, gram=a.gram + b.gram, weight=a.weight + b.weight,
+        iterations=a.iterations + b.iterations, steps=a.steps + b.steps,
+        seconds=a.seconds + b.seconds, exceed=exceed)
+    if a.m2 is None or b.m2 is None:                         # collocation: plain sums
+        if a.wsum is None or b.wsum is None or a.wsq is None or b.wsq is None:
+            raise ValueError("cannot merge Monte Carlo and collocation statistics")
+        if a.shift != b.shift:
+            raise ValueError("batches with different shifts cannot be merged")
+        wsum = a.wsum + b.wsum
+        W = common.weight
+        mean = wsum / W + a.shift if W != 0 else a.mean
+        return dataclasses.replace(common, mean=mean, wsum=wsum, wsq=a.wsq + b.wsq)
+    assert a.m3 is not None and a.m4 is not None and b.m3 is not None and b.m4 is not None
+    na, nb = float(a.n), float(b.n)
+    nf = na + nb
+    delta = b.mean - a.mean
+    mean = a.mean + delta * (nb / nf)
+    m2 = a.m2 + b.m2 + delta**2 * (na * nb / nf)
+    m3 = (a.m3 + b.m3 + delta**3 * (na * nb * (na - nb) / nf**2)
+          + 3.0 * delta * (na * b.m2 - nb * a.m2) / nf)
+    m4 = (a.m4 + b.m4 + delta**4 * (na * nb * (na * na - na * nb + nb * nb) / nf**3)
+          + 6.0 * delta**2 * (na * na * b.m2 + nb * nb * a.m2) / nf**2
+          + 4.0 * delta * (na * b.m3 - nb * a.m3) / nf)
+    return dataclasses.replace(common, mean=mean, m2=m2, m3=m3, m4=m4)
+
+
+@dataclass(frozen=True)
+class SampleMoments:
+    """Moments of the merged samples (time, particle), with standard errors for
+    Monte Carlo (NaN for collocation)."""
+
+    mean: FloatArray
+    std: FloatArray
+    mean_stderr: FloatArray
+    std_stderr: FloatArray
+
+
+def monte_carlo_moments(stats: BatchStats) -> SampleMoments:
+    r"""Sample mean and standard deviation with their standard errors.
+
+    :math:`s^2 = M_2/(n-1)`; :math:`\mathrm{se}(\bar T) = s/\sqrt n`; for the standard
+    deviation the delta method on the large-sample variance of :math:`s^2`,
+    :math:`\mathrm{Var}(s^2) \approx (\mu_4 - \tfrac{n-3}{n-1} s^4)/n` with
+    :math:`\mu_4 = M_4/n`, gives :math:`\mathrm{se}(s) = \sqrt{\mathrm{Var}(s^2)}/(2s)`
+    (0 where s = 0). For Gaussian T this is :math:`s/\sqrt{2(n-1)}`. Both formulas
+    assume independent samples; for Latin hypercube and scrambled Sobol points they
+    overestimate the error.
+    """
+    n = stats.n
+    if n < 2:
+        raise ValueError("Monte Carlo moments need at least 2 samples")
+    var = stats.m2 / (n - 1)                                  # type: ignore[operator]
+    std = np.sqrt(var)
+    mu4 = stats.m4 / n                                        # type: ignore[operator]
+    var_s2 = np.maximum(mu4 - (n - 3) / (n - 1) * var**2, 0.0) / n
+    with np.errstate(invalid="ignore", divide="ignore"):
+        se_std = np.where(std > 0, np.sqrt(var_s2) / (2.0 * np.where(std > 0, std, 1.0)), 0.0)
+    return SampleMoments(stats.mean.copy(), std, std / np.sqrt(n), se_std)
+
+
+def projection_coefficients(stats: BatchStats, basis: Any, kind: str) -> tuple[FloatArray, str]:
+    r"""Chaos coefficients (n_out, N, P) from merged statistics, and how they were got.
+
+    Collocation: pseudo-spectral projection :math:`T_\alpha = \sum_q w_q T_q
+    \Psi_\alpha(\xi_q) / E[\Psi_\alpha^2]`. Monte Carlo: least-squares regression
+    :math:`(\Psi^T\Psi)\,T = \Psi^T \mathbf T` on the samples when n >= 2P (and the Gram
+    matrix is well conditioned), else the sample-average projection
+    :math:`T_\alpha = \tfrac1n \sum_s T_s \Psi_\alpha(\xi_s)/E[\Psi_\alpha^2]`.
+    """
+    norms = np.asarray(basis.norms, np.float64)
+    P = norms.size
+    if kind == "collocation":
+        return np.asarray(stats.proj / norms, np.float64), \
+            "pseudo-spectral projection on the collocation grid"
+    if stats.n >= 2 * P and np.linalg.cond(stats.gram) < 1e10:
+        flat = stats.proj.reshape(-1, P)
+        coef = np.asarray(np.linalg.solve(stats.gram, flat.T).T.reshape(stats.proj.shape),
+                          np.float64)
+        return coef, (f"least-squares regression of the {stats.n} samples on the chaos "
+                      f"basis (P = {P})")
+    avg = np.asarray(stats.proj / (stats.n * norms), np.float64)
+    return avg, (f"sample-average projection of the {stats.n} samples on the chaos basis "
+                 f"(P = {P})")

@@ -15,16 +15,66 @@ ranges used by the operator's set-up and bounds. Measurements: ``benchmarks/READ
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
+from numpy.typing import NDArray
 
 from sssph._kernels.rows import copy_row, epilogue_row
 from sssph._kernels.simd import (FASTMATH, LANES, U, transpose8, vadd, vfma, vfmav, vload,
                                  vscale, vstore, vzero)
 
-__all__ = ["build_tiles", "apply_tiles", "apply_scalar", "spmm_add", "pair_sums",
-           "pair_range", "pair_range_samples", "tile_size"]
+__all__ = ["TileArrays", "TileScratch", "ScalarPairs", "build_tiles", "apply_tiles",
+           "apply_scalar", "run_tiles", "run_scalar", "tile_buffers", "spmm_add",
+           "pair_sums", "pair_range", "pair_range_samples", "tile_size"]
+
+FloatArray = NDArray[np.float64]
+
+
+class TileArrays(NamedTuple):
+    """The pair pattern cut into tiles, as :func:`apply_tiles` reads it.
+
+    size : particles per tile; indptr : (N+1,) int64 rows; lcol : (nnz,) uint32 tile-local
+    columns (rows of the tile first, then its halo); ws : (nnz,) signed weights w_p s_p;
+    halo_ptr, halo : CSR of each tile's halo particles; kappa : (N, K) conductivity
+    terms; kdt : (2K, N) κᵀ over dᵀ.
+    """
+
+    size: int
+    indptr: NDArray[np.int64]
+    lcol: NDArray[np.uint32]
+    ws: FloatArray
+    halo_ptr: NDArray[np.int64]
+    halo: NDArray[np.int64]
+    kappa: FloatArray
+    kdt: FloatArray
+
+
+class TileScratch(NamedTuple):
+    """Per-thread work space of :func:`apply_tiles`: the tile's rows Z, the pair sums A,
+    the transposed tables of T, κ/d, Y and O, and an 8-lane row R."""
+
+    Zs: FloatArray
+    As: FloatArray
+    Ts: FloatArray
+    Ks: FloatArray
+    Ys: FloatArray
+    Os: FloatArray
+    Rs: FloatArray
+
+
+class ScalarPairs(NamedTuple):
+    """P = 1: the CSR rows with the pair coefficients formed once.
+
+    indptr : (N+1,) int64; col : (nnz,) uint32; a : (nnz,) w_p s_p Σ_k c_k κ_{k,p};
+    diag : (N,) −Σ_k c_k d_{k,i}.
+    """
+
+    indptr: NDArray[np.int64]
+    col: NDArray[np.uint32]
+    a: FloatArray
+    diag: FloatArray
 
 
 @numba.njit(cache=True)
@@ -74,7 +124,7 @@ def build_tiles(indptr, col, size):  # pragma: no cover - compiled
 @numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=FASTMATH)
 def apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb, ev,
                  a_half, b_half, P_, W_, Tf, ldt, outf, ldo, cx, Xf, ldx, xs, xp, gs, gp, cs,
-                 srow, svf, Zs, As, Ts, Ks, Ys, Os, Rs, phases=63):  # pragma: no cover
+                 srow, svf, Zs, As, Ts, Ks, Ys, Os, Rs):  # pragma: no cover
     r"""The fused Galerkin operator, tile by tile (module docstring), with an epilogue:
 
     out = cx·xs_i·xp_β·X_iβ + gs_i·gp_β·((G T)_iβ + cs·S_iβ); returns Σ X ⊙ out.
@@ -90,16 +140,8 @@ def apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb, 
     Coupling entries (k, α, β, c) are sorted by β (``ek, ea, eb, ev``), every β < P
     present. T, out and X are flat C arrays with row strides ldt, ldo, ldx >= P; ``kdt``
     is (2K, N): κᵀ over dᵀ; xp, gp and the source rows ``svf`` are padded to Pp lanes
-    with zeros. ``phases`` (a bit mask, all by default) leaves parts out, for profiling
-    only (``benchmarks/bench_profile.py``): 1 Y contraction, 2 pair sums, 4 O
-    contraction, 8 transposes, 16 copies into the tile, 32 epilogue.
+    with zeros.
     """
-    do_y = (phases & 1) != 0
-    do_pairs = (phases & 2) != 0
-    do_o = (phases & 4) != 0
-    do_tr = (phases & 8) != 0
-    do_copy = (phases & 16) != 0
-    do_epi = (phases & 32) != 0
     n = U(kdt.shape[1])
     P = U(P_)
     W = U(W_)
@@ -130,13 +172,13 @@ def apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb, 
         n8 = eight * ((nloc + eight - U(1)) // eight)
         nb8 = eight * ((nb + eight - U(1)) // eight)
         # (1) T rows into Z; κ (all local rows) and d (the tile's rows) as columns
-        for l in range(U(0), nloc if do_copy else U(0)):
+        for l in range(U(0), nloc):
             g = b0 + l if l < nb else U(halo[h0 + l - nb])
             copy_row(Tf, g * U(ldt), Zf, l * W, P, Pp)
             if l >= nb:
                 for k in range(U(0), K):
                     Kt[k * L8 + l] = kdt[k, g]
-        for k in range(U(0), K + K if do_copy else U(0)):
+        for k in range(U(0), K + K):
             row = kdt[k]
             cc = U(0)
             while cc + eight <= nb:
@@ -145,11 +187,11 @@ def apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb, 
             while cc < nb:
                 Kt[k * L8 + cc] = row[b0 + cc]
                 cc += U(1)
-        for r0 in range(U(0), n8 if do_tr else U(0), eight):
+        for r0 in range(U(0), n8, eight):
             for c0 in range(U(0), Pp, eight):
                 transpose8(Zf, r0 * W + c0, W, Tt, c0 * L8 + r0, L8)
         # Y_β = Σ_e c_e κ_k T_α, eight particles per vector
-        for ch in range(U(0), n8 if do_y else U(0), eight):
+        for ch in range(U(0), n8, eight):
             acc = vzero()
             prev = U(eb[0])
             for e in range(U(0), ne):
@@ -161,13 +203,13 @@ def apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb, 
                 acc = vfmav(acc, vscale(ev[e], vload(Kt, U(ek[e]) * L8 + ch)),
                              vload(Tt, U(ea[e]) * L8 + ch))
             vstore(Yt, prev * L8 + ch, acc)
-        for r0 in range(U(0), n8 if do_tr else U(0), eight):
+        for r0 in range(U(0), n8, eight):
             for c0 in range(U(0), Pp, eight):
                 transpose8(Yt, c0 * L8 + r0, L8, Zf, r0 * W + Pp + c0, W)
         # (2) pair sums A (lanes 0..Pp-1) and B (lanes Pp..2Pp-1), 8 lanes at a time.
         # The inner loop is gather4 written out: calling the inlined helper here
         # measured 1.4x slower for the whole apply (10^5, P = 15), in the PCG kernels not.
-        for li in range(U(0), nb if do_pairs else U(0)):
+        for li in range(U(0), nb):
             i = b0 + li
             p0 = U(indptr[i])
             p1 = U(indptr[i + U(1)])
@@ -196,10 +238,10 @@ def apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb, 
                 if nch > U(3):
                     vstore(Af, ob_ + U(24), v3)
         # (3) O = ½ K A + ½ B − D T (neighbour form: B − D T), eight particles per vector
-        for r0 in range(U(0), nb8 if do_tr else U(0), eight):
+        for r0 in range(U(0), nb8, eight):
             for c0 in range(U(0), W, eight):
                 transpose8(Af, r0 * W + c0, W, Yt, c0 * S8 + r0, S8)     # Yt: A, B columns
-        for ch in range(U(0), nb8 if do_o else U(0), eight):
+        for ch in range(U(0), nb8, eight):
             prev = U(eb[0])
             acc = vscale(b_half, vload(Yt, (Pp + prev) * S8 + ch))
             acd = vzero()
@@ -218,12 +260,12 @@ def apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb, 
                 acd = vfmav(acd, vscale(-v, vload(Kt, (K + kk) * L8 + ch)),
                              vload(Tt, aa * L8 + ch))
             vstore(Ot, prev * S8 + ch, vadd(acc, acd))
-        for r0 in range(U(0), nb8 if do_tr else U(0), eight):
+        for r0 in range(U(0), nb8, eight):
             for c0 in range(U(0), Pp, eight):
                 transpose8(Ot, c0 * S8 + r0, S8, Af, r0 * W + c0, W)     # rows of O in Af
         local = 0.0
         R = Rs[tid]
-        for li in range(U(0), nb if do_epi else U(0)):
+        for li in range(U(0), nb):
             local += epilogue_row(b0 + li, li * W, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf,
                                    Af, Xf, U(ldx), outf, U(ldo), R)
         dot += local
@@ -334,3 +376,39 @@ def tile_size(width: int) -> int:
     halo rows to copy and contract outweigh the buffer outgrowing the 1 MiB L2."""
     size = 1 << int(math.log2(max(1, 1_500_000 // (8 * width))))
     return int(min(4096, max(256, size)))
+
+
+@numba.njit(cache=True)
+def run_tiles(t, c, e, s):  # pragma: no cover - compiled
+    """:func:`apply_tiles` with its arguments from the NamedTuples (TileArrays t,
+    KernelCoupling c, Epilogue e, TileScratch s). The parallel kernel takes them one by
+    one: numba 0.68's parfors write to copies of arrays taken from tuples inside them."""
+    return apply_tiles(t.size, t.indptr, t.lcol, t.ws, t.halo_ptr, t.halo, t.kappa, t.kdt,
+                       c.ek, c.ea, c.eb, c.ev, c.a_half, c.b_half, c.P, 2 * c.Pp, e.Tf,
+                       e.ldt, e.outf, e.ldo, e.cx, e.Xf, e.ldx, e.xs, e.xp, e.gs, e.gp, e.cs,
+                       e.srow, e.svf, s.Zs, s.As, s.Ts, s.Ks, s.Ys, s.Os, s.Rs)
+
+
+@numba.njit(cache=True)
+def run_scalar(a, e):  # pragma: no cover - compiled
+    """:func:`apply_scalar` with its arguments from ScalarPairs a and Epilogue e."""
+    return apply_scalar(a.indptr, a.col, a.a, a.diag, e.Tf, e.ldt, e.outf, e.ldo, e.cx, e.Xf,
+                        e.ldx, e.xs, e.xp[0], e.gs, e.gp[0], e.cs, e.srow, e.svf)
+
+
+def tile_buffers(tiles: TileArrays, width: int, threads: int) -> TileScratch:
+    """Work space of :func:`apply_tiles` for tiles of ``width`` = 2 Pp lanes (a few hundred
+    KiB per thread). The transposed tables' strides are whole vectors plus one cache
+    line, so that consecutive table rows do not fall into the same L1 set."""
+    size, hp = tiles.size, tiles.halo_ptr
+    n = tiles.indptr.size - 1
+    counts = np.minimum(size, n - size * np.arange(hp.size - 1)) + np.diff(hp)
+    L8 = LANES * (-(-int(counts.max() if counts.size else 1) // LANES)) + LANES
+    S8 = LANES * (-(-size // LANES)) + LANES
+    W = int(width)
+    Pp, K = W // 2, tiles.kappa.shape[1]
+    slack = 2 * LANES
+    return TileScratch(np.zeros((threads, L8 * W + slack)), np.zeros((threads, S8 * W + slack)),
+                       np.zeros((threads, Pp * L8)), np.zeros((threads, 2 * K * L8)),
+                       np.zeros((threads, max(Pp * L8, W * S8))), np.zeros((threads, Pp * S8)),
+                       np.zeros((threads, LANES)))

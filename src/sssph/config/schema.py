@@ -1,0 +1,521 @@
+"""The case schema as data: one frozen dataclass per TOML table, every key with its type,
+unit, meaning, default and allowed values.
+
+The annotations give each key's type, the defaults its default, and the field metadata
+(:func:`_meta`) its unit, its meaning and the values that the validation accepts: a
+:class:`Bounds`, a :class:`Registry` of names owned by a lower layer (kernels,
+integrators, covariances, operator backends, KL methods), a tuple of choices or a
+:class:`Text`. :mod:`sssph.config.validate` enforces exactly these, and
+:mod:`sssph.config.reference` renders them as the case reference; a key's ``rule``
+metadata is the documentation of a further condition, enforced by a named function of
+:mod:`sssph.config.validate` (the comment above the field says which).
+
+Examples
+--------
+>>> DomainSpec().resolution
+50
+>>> dataclasses.fields(DomainSpec)[1].metadata["allowed"]
+Bounds(lo=2, hi=20000, lo_open=False)
+>>> registry("kl_method")
+['analytic', 'numerical']
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import tomli_w
+
+from sssph.sph.domain import SIDES, Wall
+
+__all__ = [
+    "Case",
+    "DomainSpec",
+    "MaterialSpec",
+    "ConductivitySpec",
+    "ChaosSpec",
+    "InitialSpec",
+    "BoundarySpec",
+    "BoundarySet",
+    "TimeSpec",
+    "SphSpec",
+    "OutputSpec",
+    "MethodSpec",
+    "Bounds",
+    "Registry",
+    "Text",
+    "registry",
+    "EXCLUSIVE_KEYS",
+    "INSULATED",
+    "SIDES",
+    "OUTPUT_FORMATS",
+    "CONDUCTIVITY_MEANS",
+    "METHODS",
+    "SAMPLINGS",
+    "GRIDS",
+    "DISTRIBUTIONS",
+    "BOUNDARY_TYPES",
+    "MAX_TEMPERATURE",
+]
+
+OUTPUT_FORMATS = ("netcdf", "vtk", "png")
+CONDUCTIVITY_MEANS = ("arithmetic", "neighbour")
+METHODS = ("galerkin", "monte-carlo", "collocation")
+SAMPLINGS = ("random", "latin-hypercube", "sobol")
+GRIDS = ("tensor", "smolyak")
+DISTRIBUTIONS = ("gaussian",)
+BOUNDARY_TYPES = ("dirichlet", "neumann")
+
+#: Highest temperature [°C] accepted (its square, in the moments, stays finite).
+MAX_TEMPERATURE = 1e12
+
+#: Keys that exclude each other, as (table, key): a table may set one of a group, and an
+#: override of one removes the others (:func:`sssph.config.load.apply_overrides`).
+EXCLUSIVE_KEYS = ({("conductivity", "kl_terms"), ("conductivity", "kl_energy")},)
+
+
+# --------------------------------------------------------------------------- key metadata
+# Every field below carries metadata: "unit" ("-" when it has none), "doc" (its meaning),
+# "allowed" (the values its validation accepts: a Bounds, a Registry, a tuple of choices
+# or a Text), "rule" (a further condition, enforced by a named function of
+# sssph.config.validate) and "shown" (how to show a default that is not a plain value).
+# sssph.config.reference renders them as the case reference; tests/test_docs.py checks the
+# bounds and choices against the validation.
+@dataclass(frozen=True)
+class Bounds:
+    """The numeric range that the validation of a key enforces.
+
+    ``lo <= value`` (``lo < value`` when ``lo_open``) and ``value <= hi``; None: no bound
+    (a float key is then any finite number). For a pair such as ``domain.size`` it
+    applies to each value.
+    """
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+
+
+@dataclass(frozen=True)
+class Registry:
+    """The allowed values of a key are those registered under ``kind`` (:func:`registry`)."""
+
+    kind: str
+
+
+@dataclass(frozen=True)
+class Text:
+    """A free string key.
+
+    ``shown``: the allowed values as the case reference writes them; ``expected``: as an
+    error message names them; ``printable``: control characters (a newline, a NUL) are
+    refused, for a string that becomes an address or a path.
+    """
+
+    shown: str = "a string"
+    expected: str = "a string"
+    printable: bool = False
+
+
+def registry(kind: str) -> list[Any]:
+    """The values registered under ``kind``, sorted, read from the layer that owns them.
+
+    ``kernel`` (:data:`sssph.sph.smoothing.KERNELS`), ``integrator``
+    (:data:`sssph.solvers.timestepping.INTEGRATORS`), ``covariance`` and ``matern_nu``
+    (:mod:`sssph.uq.randomfield.covariance`), ``kl_method``
+    (:data:`sssph.uq.randomfield.kl.KL_METHODS`), ``operator``
+    (:data:`sssph.operator.galerkin.OPERATOR_BACKENDS`).
+    """
+    # Imported here: the registries live with the numerics they name, which `import
+    # sssph.config` does not load.
+    names: Any
+    if kind == "kernel":
+        from sssph.sph.smoothing import KERNELS as names
+    elif kind == "integrator":
+        from sssph.solvers.timestepping import INTEGRATORS as names
+    elif kind == "covariance":
+        from sssph.uq.randomfield.covariance import COVARIANCES as names
+    elif kind == "matern_nu":
+        from sssph.uq.randomfield.covariance import MATERN_NU as names
+    elif kind == "kl_method":
+        from sssph.uq.randomfield.kl import KL_METHODS as names
+    elif kind == "operator":
+        from sssph.operator.galerkin import OPERATOR_BACKENDS as names
+    else:
+        raise KeyError(kind)
+    return sorted(names)
+
+
+def _meta(unit: str, doc: str, allowed: Any = None, *, rule: str | None = None,
+          shown: str | None = None) -> dict[str, Any]:
+    """Metadata of one case key (see the comment above)."""
+    return {"unit": unit, "doc": doc, "allowed": allowed, "rule": rule, "shown": shown}
+
+
+_POSITIVE = Bounds(0.0, lo_open=True)
+_NONNEG = Bounds(0.0)
+_TEMPERATURE = Bounds(-273.15, MAX_TEMPERATURE)
+
+
+# --------------------------------------------------------------------------- sections
+@dataclass(frozen=True)
+class DomainSpec:
+    """Rectangle [-Lx/2, Lx/2] x [-Ly/2, Ly/2] filled with a particle lattice.
+
+    size : (Lx, Ly) [m]; resolution : particles along x (dx = Lx / resolution);
+    smoothing_ratio : h / dx; kernel : smoothing kernel name (registry in
+    :mod:`sssph.sph.smoothing`).
+    """
+
+    size: tuple[float, float] = field(default=(0.1, 0.1), metadata=_meta(
+        "m", "rectangle `[Lx, Ly]`, centred at the origin; a single number means both",
+        _POSITIVE))
+    resolution: int = field(default=50, metadata=_meta(
+        "-", "particles along x: dx = Lx / resolution, ny = round(Ly / dx) rows along y, "
+        "dy = Ly / ny", Bounds(2, 20000),
+        # rule: validate._lattice_rows (ny), validate._support_fits_domain (2h)
+        rule="ny must be at least 2, and the kernel support 2h at most half the shorter "
+        "side"))
+    # rule: the bound's reason in validate.BELOW_LOWER_BOUND; validate._uncorrected_laplacian
+    smoothing_ratio: float = field(default=1.3, metadata=_meta(
+        "-", "smoothing length in particle spacings, h / dx", Bounds(0.5, 4.0, lo_open=True),
+        rule="> 0.5 so that the kernel support 2h reaches the nearest neighbours "
+             "(r < 2h is strict); with `sph.laplacian_correction = false` also where the "
+             "uncorrected lattice Laplacian conducts within 5 % of the right rate "
+             "(h/dx ≳ 0.88 for the cubic spline)"))
+    kernel: str = field(default="cubic_spline", metadata=_meta(
+        "-", "smoothing kernel (`cubic_spline`: the paper's eq. 4)", Registry("kernel")))
+
+
+@dataclass(frozen=True)
+class MaterialSpec:
+    """Density rho [kg/m^3], specific heat c [J/(kg K)], mean conductivity k [W/(m K)]."""
+
+    density: float = field(default=7850.0, metadata=_meta("kg/m³", "density ρ", _POSITIVE))
+    specific_heat: float = field(default=490.0, metadata=_meta(
+        "J/(kg K)", "specific heat c", _POSITIVE))
+    conductivity: float = field(default=50.0, metadata=_meta(
+        "W/(m K)", "mean thermal conductivity k̄", _POSITIVE))
+
+
+@dataclass(frozen=True)
+class ConductivitySpec:
+    """Random part of the conductivity: a Gaussian field written as a KL expansion.
+
+    std [W/(m K)] (0 = deterministic), correlation_length (bx, by) [m], covariance name,
+    nu (Matérn smoothness), kl_terms (M) or kl_energy (smallest M whose captured
+    variance fraction reaches it), kl_method, kl_quadrature (largest Nyström set),
+    kl_cluster_tolerance (relative eigenvalue gap below which two KL terms are tied: a
+    truncation never splits such a cluster).
+    """
+
+    # rule: validate._std_below_mean
+    std: float = field(default=0.0, metadata=_meta(
+        "W/(m K)", "standard deviation σ of the conductivity field; 0 = deterministic",
+        _NONNEG, rule="smaller than `material.conductivity`"))
+    correlation_length: tuple[float, float] = field(default=(0.1, 0.1), metadata=_meta(
+        "m", "correlation lengths `[bx, by]` of the covariance; a single number means both",
+        _POSITIVE))
+    covariance: str = field(default="exponential", metadata=_meta(
+        "-", "covariance family: `exponential` (the paper's separable eq. 8), "
+        "`squared_exponential`, `matern`", Registry("covariance")))
+    nu: float = field(default=1.5, metadata=_meta(
+        "-", "Matérn smoothness ν (used by `matern` only)", Registry("matern_nu")))
+    # rule: EXCLUSIVE_KEYS; validate._kl_truncation (>= 1); load.apply_overrides (--set);
+    # validate._analytic_kl_clusters (the numerical KL checks its clusters when it is built)
+    kl_terms: int | None = field(default=5, metadata=_meta(
+        "-", "number M of Karhunen–Loève terms", Bounds(0, 500),
+        rule="≥ 1 when `std` > 0 (0 only for a deterministic run); not together with "
+             "`kl_energy`; setting `kl_energy` with `--set` removes it; must not split a "
+             "cluster of tied eigenvalues (`kl_cluster_tolerance`): on a square with "
+             "bx = by the admissible values are 1, 3, 5, 6, 8, 10, 12, …, checked before "
+             "the run"))
+    # rule: EXCLUSIVE_KEYS; validate._analytic_kl_method (1 only numerically)
+    kl_energy: float | None = field(default=None, metadata=_meta(
+        "-", "instead of `kl_terms`: the smallest M whose captured variance fraction "
+        "reaches this value, extended to the end of its cluster of tied eigenvalues "
+        "(the run says so)", Bounds(0.0, 1.0, lo_open=True),
+        rule="not together with `kl_terms`; 1 only with `kl_method = \"numerical\"`",
+        shown="– (`kl_terms` is used)"))
+    # rule: validate._analytic_kl_method
+    kl_method: str = field(default="analytic", metadata=_meta(
+        "-", "`analytic`: exact eigenpairs of the exponential covariance on the rectangle; "
+        "`numerical`: Nyström on the particles, any covariance", Registry("kl_method"),
+        rule="`analytic` needs `covariance = \"exponential\"`"))
+    kl_quadrature: int = field(default=2500, metadata=_meta(
+        "-", "largest quadrature set of the numerical KL: with more particles than this, "
+        "the eigenproblem is solved on that many well-spread nodes and interpolated to "
+        "every particle", Bounds(16, 20000)))
+    kl_cluster_tolerance: float = field(default=1e-8, metadata=_meta(
+        "-", "relative gap (λ_m − λ_{m+1}) / λ_m below which consecutive KL eigenvalues "
+        "are tied (one cluster, e.g. λ(i, j) = λ(j, i) on a square with bx = by); the "
+        "truncation never splits a cluster, since only the whole eigenspace is defined; "
+        "0 turns the rule off", Bounds(0.0, 0.1)))
+    distribution: str = field(default="gaussian", metadata=_meta(
+        "-", "marginal distribution of the field", DISTRIBUTIONS))
+
+
+@dataclass(frozen=True)
+class ChaosSpec:
+    """Total degree p of the Hermite chaos (0 = deterministic run with the mean field)."""
+
+    order: int = field(default=2, metadata=_meta(
+        "-", "total degree p of the Hermite chaos, P = (M + p)! / (M! p!) terms; "
+        "0 = deterministic run with the mean conductivity", Bounds(0, 12)))
+
+
+@dataclass(frozen=True)
+class InitialSpec:
+    """Uniform initial temperature [°C]."""
+
+    temperature: float = field(default=20.0, metadata=_meta(
+        "°C", "uniform initial temperature", _TEMPERATURE))
+
+
+@dataclass(frozen=True)
+class BoundarySpec:
+    """One edge: ``dirichlet`` with a temperature [°C] or ``neumann`` with a heat flux
+    [W/m^2], positive into the plate (0 = insulated)."""
+
+    # rule (type, temperature, heat_flux): validate._boundary_kind
+    type: str = field(default="neumann", metadata=_meta(
+        "-", "`dirichlet` (a fixed wall temperature) or `neumann` (a given heat flux)",
+        BOUNDARY_TYPES,
+        rule="required in every `[boundary.<side>]` table; a side without a table is "
+        "insulated (`neumann` with `heat_flux = 0`)"))
+    temperature: float | None = field(default=None, metadata=_meta(
+        "°C", "wall temperature of a `dirichlet` edge", _TEMPERATURE,
+        rule="required on `dirichlet`, refused on `neumann`", shown="– (required on dirichlet)"))
+    heat_flux: float | None = field(default=None, metadata=_meta(
+        "W/m²", "heat flux into the plate through a `neumann` edge; 0 = insulated",
+        Bounds(), rule="refused on `dirichlet`", shown="`0.0` on neumann"))
+
+
+#: An edge without a table: no heat flux through it.
+INSULATED = BoundarySpec("neumann", None, 0.0)
+
+
+@dataclass(frozen=True)
+class BoundarySet:
+    """The four edges of the rectangle (:data:`SIDES`); an edge without a table is
+    insulated."""
+
+    left: BoundarySpec = field(default=INSULATED, metadata=_meta(
+        "-", "the edge x = −Lx/2"))
+    right: BoundarySpec = field(default=INSULATED, metadata=_meta(
+        "-", "the edge x = +Lx/2"))
+    bottom: BoundarySpec = field(default=INSULATED, metadata=_meta(
+        "-", "the edge y = −Ly/2"))
+    top: BoundarySpec = field(default=INSULATED, metadata=_meta(
+        "-", "the edge y = +Ly/2"))
+
+    def side(self, name: str) -> BoundarySpec:
+        """The boundary on side ``name`` (one of :data:`SIDES`)."""
+        return getattr(self, name)  # type: ignore[no-any-return]
+
+    def walls(self) -> dict[str, Wall]:
+        """The four edges as the numerics' plain :class:`~sssph.sph.domain.Wall` data."""
+        out = {}
+        for name in SIDES:
+            b = self.side(name)
+            out[name] = (Wall.dirichlet(b.temperature) if b.type == "dirichlet"
+                         and b.temperature is not None else Wall.neumann(b.heat_flux or 0.0))
+        return out
+
+
+@dataclass(frozen=True)
+class TimeSpec:
+    """Time stepping: end time and output interval [s], integrator name, optional dt [s].
+
+    courant : C in dt = C rho c h^2 / k_max for explicit steps; tolerance : relative
+    residual of the implicit solves; startup_steps : implicit-Euler half steps that
+    start Crank-Nicolson.
+    """
+
+    end: float = field(default=60.0, metadata=_meta("s", "end time", _POSITIVE))
+    # rule: validate._output_times
+    output_interval: float = field(default=15.0, metadata=_meta(
+        "s", "time between outputs; the outputs are at 0, interval, 2 interval, …, end",
+        _POSITIVE, rule="at most `time.end`, and divides it; at most 10⁶ output times"))
+    integrator: str = field(default="predictor-corrector", metadata=_meta(
+        "-", "`predictor-corrector` (explicit midpoint, the paper's), `crank-nicolson` "
+        "(A-stable; conjugate gradients with the mean-block preconditioner), "
+        "`backward-euler` (first order, L-stable)", Registry("integrator")))
+    # rule: validate._step_size (the stability limit: checked when the run starts)
+    dt: float | None = field(default=None, metadata=_meta(
+        "s", "time step", _POSITIVE,
+        rule="at most `time.output_interval`; an explicit dt above the stability limit "
+        "is refused; at most 10⁹ steps",
+        shown="explicit: C ρc h² / k_max with k_max = k̄ + r_{p+1} σ_M (the Galerkin "
+        "bound); implicit: output_interval / 30"))
+    # rule: checked against the scheme's limit when the run starts
+    courant: float = field(default=0.1, metadata=_meta(
+        "-", "C in the explicit default dt = C ρc h² / k_max", Bounds(0.0, 1.0, lo_open=True),
+        rule="above 0.25 it is checked against the scheme's stability limit (0.347 for "
+             "the cubic spline at h/dx = 1.3)"))
+    tolerance: float = field(default=1e-10, metadata=_meta(
+        "-", "relative residual at which the implicit solves stop",
+        Bounds(0.0, 1e-2, lo_open=True)))
+    # rule: validate._startup_pairs (even); the solver uses at most the first interval's
+    startup_steps: int = field(default=4, metadata=_meta(
+        "-", "implicit-Euler half steps that start Crank–Nicolson (Rannacher start-up): "
+        "the first startup_steps / 2 steps are each taken as two implicit-Euler half steps",
+        Bounds(0, 100), rule="even (half steps come in pairs, one pair per step); at most "
+        "twice the steps of the first output interval are used"))
+
+
+@dataclass(frozen=True)
+class SphSpec:
+    """SPH options: pair conductivity ``arithmetic`` ((k_i+k_j)/2, conservative) or
+    ``neighbour`` (the paper's k_j), the Laplacian correction, and the artificial
+    diffusion coefficient alpha_u of the paper's eq. (18) (0 = off) with its signal
+    velocity [m/s] (default: thermal diffusivity / shorter side)."""
+
+    conductivity_mean: str = field(default="arithmetic", metadata=_meta(
+        "-", "pair conductivity: `arithmetic` (k_i + k_j)/2 (symmetric, conserves energy) "
+        "or `neighbour` (the paper's k_j, eq. 17; not conservative for a varying k)",
+        CONDUCTIVITY_MEANS))
+    laplacian_correction: bool = field(default=True, metadata=_meta(
+        "-", "renormalise the SPH Laplacian so that it is exact for quadratics "
+        "(second order)"))
+    artificial_diffusion: float = field(default=0.0, metadata=_meta(
+        "-", "α_u of the paper's eq. (18); 0 = off. With fixed particles it adds a "
+        "diffusion of about α_u v_sig h to every chaos mode, a first-order (O(h)) error; "
+        "it is not needed for stability", _NONNEG))
+    signal_velocity: float | None = field(default=None, metadata=_meta(
+        "m/s", "signal velocity v_sig of eq. (18)", _POSITIVE,
+        shown="a / min(Lx, Ly) with a = k̄ / (ρc), independent of h"))
+    operator: str = field(default="compiled", metadata=_meta(
+        "-", "implementation of the Galerkin operator: `compiled` (numba; on the lattice, "
+        "a stencil kernel for the interior rows), `tiled` (numba, CSR pairs for every "
+        "row) or `scipy` (sparse reference)", Registry("operator")))
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    """Output: formats (netcdf, vtk, png), optional exceedance threshold [°C] and the
+    number of surrogate samples that estimate P(T > threshold), and its seed;
+    checkpoint_interval [s of simulated time] between restart checkpoints written to
+    the output directory (None: only when the run is interrupted)."""
+
+    formats: tuple[str, ...] = field(default=OUTPUT_FORMATS, metadata=_meta(
+        "-", "what to write: `netcdf` (results.nc), `vtk` (vtk/results.pvd and one .vtu "
+        "per output time), `png` (figures/)", OUTPUT_FORMATS,
+        rule="a list drawn from these (a single string is accepted)"))
+    threshold: float | None = field(default=None, metadata=_meta(
+        "°C", "if set, P(T > threshold) per particle and output time is estimated by "
+        "sampling the chaos surrogate (variable `exceedance`)", Bounds(),
+        shown="– (off)"))
+    exceedance_samples: int = field(default=20000, metadata=_meta(
+        "-", "surrogate samples that estimate `exceedance`", Bounds(100, 10**8)))
+    seed: int = field(default=12345, metadata=_meta(
+        "-", "seed of the `exceedance` samples", _NONNEG))
+    checkpoint_interval: float | None = field(default=None, metadata=_meta(
+        "s", "simulated time between restart checkpoints written to the output directory "
+        "(continue with `sssph run --resume DIR`)", _POSITIVE,
+        shown="– (a checkpoint only when the run is interrupted)"))
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """How the stochastic problem is solved: intrusive ``galerkin`` (default),
+    ``monte-carlo`` or ``collocation`` over the same particles and operators."""
+
+    name: str = field(default="galerkin", metadata=_meta(
+        "-", "`galerkin` (intrusive), `monte-carlo` or `collocation`, over the same "
+        "particles and operators (also `sssph run --method NAME`)", METHODS))
+    samples: int = field(default=1000, metadata=_meta(
+        "-", "Monte Carlo samples", Bounds(2, 10**8)))
+    seed: int = field(default=2024, metadata=_meta("-", "Monte Carlo seed", _NONNEG))
+    sampling: str = field(default="random", metadata=_meta(
+        "-", "Monte Carlo points: `random`, `latin-hypercube` or scrambled `sobol` "
+        "(scipy.stats.qmc)", SAMPLINGS))
+    level: int = field(default=3, metadata=_meta(
+        "-", "collocation level L: L Gauss–Hermite points in the finest 1-D rule, for both "
+        "grids (`tensor`: L^M nodes; `smolyak`: the sparse combination of those rules); "
+        "level p + 1 projects order-p chaos exactly for polynomial responses",
+        Bounds(1, 12)))
+    grid: str = field(default="tensor", metadata=_meta(
+        "-", "collocation grid: `tensor` Gauss–Hermite or `smolyak` sparse grid", GRIDS))
+    scheduler: str | None = field(default=None, metadata=_meta(
+        "-", "address of an existing Dask scheduler, e.g. `tcp://127.0.0.1:8786` "
+        "(also `sssph run --scheduler`)",
+        Text(expected="an address string such as 'tcp://127.0.0.1:8786'", printable=True),
+        shown="– (a local cluster)"))
+    batch_size: int | None = field(default=None, metadata=_meta(
+        "-", "samples per task; a batch is solved as one (N, S) state", Bounds(1, 10**8),
+        shown="automatic (about 3 batches per worker, at most 64 samples)"))
+    workers: int | None = field(default=None, metadata=_meta(
+        "-", "local Dask workers; 1 without a scheduler runs in-process, serially "
+        "(same numbers)", Bounds(1, 1024), shown="the machine's cores"))
+    cache_dir: str | None = field(default=None, metadata=_meta(
+        "-", "where finished batches are checkpointed (one `.npz` each, keyed by a hash of "
+        "the case), so that an interrupted sampling run resumes without recomputing them; "
+        "removed after a complete run",
+        Text("a directory path, or `\"off\"` (no checkpoints)", 'a directory path or "off"',
+             printable=True),
+        shown="`$SSSPH_CACHE_DIR`, else `~/.cache/sssph`"))
+
+
+@dataclass(frozen=True)
+class Case:
+    """A fully resolved, validated case."""
+
+    name: str = field(default="case", metadata=_meta(
+        "-", "case name; the default output directory is `results/<name>/`",
+        Text("a non-empty string without slashes", "a non-empty printable string without "
+             "slashes (it names the output directory)", printable=True),
+        # rule: validate._directory_name
+        shown="the file stem (a built-in case: its name)"))
+    description: str = field(default="", metadata=_meta(
+        "-", "one line shown by `sssph cases`", Text()))
+    domain: DomainSpec = field(default=DomainSpec(), metadata=_meta(
+        "-", "The plate and its particles."))
+    material: MaterialSpec = field(default=MaterialSpec(), metadata=_meta(
+        "-", "Material data."))
+    conductivity: ConductivitySpec = field(default=ConductivitySpec(), metadata=_meta(
+        "-", "The random part of the conductivity: a Gaussian field k(x, ξ) = k̄ + "
+        "Σ √λ_m φ_m(x) ξ_m written as a Karhunen–Loève expansion."))
+    chaos: ChaosSpec = field(default=ChaosSpec(), metadata=_meta(
+        "-", "The Hermite polynomial chaos of the temperature."))
+    initial: InitialSpec = field(default=InitialSpec(), metadata=_meta(
+        "-", "The initial condition."))
+    boundary: BoundarySet = field(default=BoundarySet(), metadata=_meta(
+        "-", "One table per edge: `[boundary.left]` (x = −Lx/2), `[boundary.right]`, "
+        "`[boundary.bottom]` (y = −Ly/2), `[boundary.top]`; an edge without a table is "
+        "insulated."))
+    time: TimeSpec = field(default=TimeSpec(), metadata=_meta(
+        "-", "Time stepping."))
+    sph: SphSpec = field(default=SphSpec(), metadata=_meta(
+        "-", "SPH discretisation options."))
+    output: OutputSpec = field(default=OutputSpec(), metadata=_meta(
+        "-", "What is written, and restart checkpoints."))
+    method: MethodSpec = field(default=MethodSpec(), metadata=_meta(
+        "-", "How the stochastic problem is solved, and where the sampling methods run."))
+
+    # ------------------------------------------------------------------ conversions
+    def to_dict(self) -> dict[str, Any]:
+        """Nested plain dict of every key (None values left out, as TOML has no null)."""
+        return _strip_none(dataclasses.asdict(self))
+
+    def to_toml(self) -> str:
+        """The resolved case as TOML text; :func:`load_case` reads it back unchanged."""
+        return tomli_w.dumps(self.to_dict())
+
+    @property
+    def stochastic(self) -> bool:
+        """True when the conductivity is random and the chaos order is positive."""
+        return self.conductivity.std > 0.0 and self.chaos.order > 0
+
+    def replace(self, **sections: Any) -> "Case":
+        """A copy with whole sections replaced (``case.replace(chaos=ChaosSpec(3))``)."""
+        return dataclasses.replace(self, **sections)
+
+
+def _strip_none(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _strip_none(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, tuple):
+        return [_strip_none(v) for v in obj]
+    return obj

@@ -1,0 +1,677 @@
+"""Validation of a case: one table validator driven by the schema, and the rules between keys.
+
+:func:`validate_table` checks a TOML table against its dataclass of
+:mod:`sssph.config.schema`. Every key must be a field of it (an unknown key is refused
+with the closest known one); a missing key takes the field's default; a given value is
+checked by the field's type (float, int, bool, str, a pair of floats, a list of choices,
+an optional value, a nested table) and its allowed values (a
+:class:`~sssph.config.schema.Bounds`, a :class:`~sssph.config.schema.Registry` of a lower
+layer, a tuple of choices, a :class:`~sssph.config.schema.Text`), and a group of
+:data:`~sssph.config.schema.EXCLUSIVE_KEYS` may have one member only. Nothing of this is
+written per key: it is read from the field metadata, the same data that the case
+reference shows.
+
+What one key's metadata cannot say is a named rule. The rules within a table
+(:data:`TABLE_RULES`) run as soon as the last key they read has been checked, so that a
+table reports its errors in field order; the rules between tables (:data:`CASE_RULES`)
+run on the assembled :class:`~sssph.config.schema.Case`. They compute with the lower
+layers' functions (:func:`~sssph.sph.domain.lattice_shape`,
+:func:`~sssph.sph.conduction.artificial_diffusion`,
+:func:`~sssph.sph.conduction.lattice_conduction_rates`, the integrator's ``explicit``
+flag, the KL cluster helpers of :mod:`sssph.uq.randomfield.kl`) instead of restating them.
+
+Every failure is a :class:`~sssph.errors.CaseError` whose one-line message names the key.
+
+Examples
+--------
+>>> from sssph.config.schema import TimeSpec
+>>> validate_table(TimeSpec, {"end": 30, "integrator": "crank-nicolson"}, "time").end
+30.0
+>>> validate_table(TimeSpec, {"end": 30, "output_interval": 7}, "time")
+Traceback (most recent call last):
+...
+sssph.errors.CaseError: case key 'time.output_interval': must divide time.end: 30 / 7 = 4.28571 is not an integer
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import functools
+import math
+import types
+import typing
+from typing import Any, Callable, Iterable, Mapping, TypeVar
+
+from sssph.config.schema import (
+    EXCLUSIVE_KEYS,
+    INSULATED,
+    BoundarySpec,
+    Bounds,
+    Case,
+    ConductivitySpec,
+    DomainSpec,
+    Registry,
+    Text,
+    TimeSpec,
+    registry,
+)
+from sssph.errors import CaseError
+from sssph.sph.domain import lattice_shape
+
+__all__ = [
+    "validate_case",
+    "validate_table",
+    "check_case",
+    "format_value",
+    "format_key",
+    "TABLE_RULES",
+    "CASE_RULES",
+    "BELOW_LOWER_BOUND",
+    "INT_MAX",
+    "MAX_ROWS",
+    "MAX_OUTPUTS",
+    "MAX_STEPS",
+    "UNCORRECTED_RATE_TOLERANCE",
+]
+
+T = TypeVar("T")
+
+#: Largest integer a case key accepts (TOML integers are 64-bit).
+INT_MAX = 2**63 - 1
+#: At most this many particle rows along y (as ``domain.resolution`` along x).
+MAX_ROWS = 20000
+#: At most this many output times (``time.end / time.output_interval + 1``).
+MAX_OUTPUTS = 10**6
+#: At most this many time steps (a given ``time.dt``, or the explicit stability bound).
+MAX_STEPS = 10**9
+#: Largest relative error of the uncorrected lattice Laplacian's conduction rate that
+#: ``sph.laplacian_correction = false`` accepts (:func:`sssph.sph.conduction.lattice_conduction_rates`).
+UNCORRECTED_RATE_TOLERANCE = 0.05
+
+
+# --------------------------------------------------------------------------- messages
+def format_value(v: Any, width: int = 60) -> str:
+    """The bad value as the user wrote it, on one line and at most ``width`` characters
+    (``repr`` escapes newlines and control characters).
+
+    >>> format_value(10**400)
+    'an integer of about 401 digits'
+    """
+    if isinstance(v, int) and not isinstance(v, bool) and v.bit_length() > 4 * width:
+        return f"an integer of about {int(v.bit_length() * math.log10(2)) + 1} digits"
+    try:
+        text = repr(v)
+    except Exception:  # pragma: no cover - a user object with a broken repr
+        text = f"<{type(v).__name__}>"
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def format_key(k: Any) -> str:
+    """A key as it appears in a message: as written when it is plain printable text,
+    else quoted as a TOML key with escapes (``"a\\nb"``, ``""``), on one line."""
+    if not isinstance(k, str):
+        return format_value(k, 40)
+    if 0 < len(k) <= 40 and k.isprintable() and k.strip() == k \
+            and not any(c in k for c in "'\"\\"):
+        return k
+    inner = "".join(c if c.isprintable() and c not in "\"\\" else
+                    ("\\" + c if c in "\"\\" else repr(c)[1:-1]) for c in k)
+    return f'"{inner}"' if len(inner) <= 40 else f'"{inner[:37]}..."'
+
+
+def _no_neighbour(ratio: float) -> str | None:
+    if ratio < 0:
+        return None
+    return f"the kernel support 2h = {2 * ratio:g} dx reaches no neighbour (r < 2h)"
+
+
+#: Why a value below a key's lower bound is refused, where the bound alone does not
+#: say it: appended to the bound's message.
+BELOW_LOWER_BOUND: dict[str, Callable[[float], str | None]] = {
+    "domain.smoothing_ratio": _no_neighbour,
+}
+
+
+# --------------------------------------------------------------------------- one value
+def _float(v: Any) -> float | None:
+    """``v`` as a float, or None if it is not a number (bools are not numbers)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    try:
+        return float(v)
+    except OverflowError:                      # an int beyond the float range
+        return math.inf if v > 0 else -math.inf
+
+
+def _number(v: Any, key: str) -> float:
+    f = _float(v)
+    if f is None:
+        raise CaseError(key, f"expected a number, got {format_value(v)}")
+    if not math.isfinite(f):
+        raise CaseError(key, f"expected a finite number, got {format_value(v)}")
+    return f
+
+
+def _below(b: Bounds, x: float) -> bool:
+    return b.lo is not None and (x <= b.lo if b.lo_open else x < b.lo)
+
+
+def _above(b: Bounds, x: float) -> bool:
+    return b.hi is not None and x > b.hi
+
+
+def _in_bounds(b: Bounds | None, f: float, key: str) -> float:
+    if b is None:
+        return f
+    if _below(b, f):
+        why = BELOW_LOWER_BOUND.get(key, lambda x: None)(f)
+        raise CaseError(key, f"must be {'>' if b.lo_open else '>='} {b.lo:g}, got {f:g}"
+                        + (f": {why}" if why else ""))
+    if _above(b, f):
+        raise CaseError(key, f"must be <= {b.hi:g}, got {f:g}")
+    return f
+
+
+def _as_int(x: float) -> int | float:
+    return int(x) if float(x).is_integer() else x
+
+
+def _integer(v: Any, b: Bounds | None, key: str) -> int:
+    if isinstance(v, float) and v.is_integer():
+        v = int(v)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise CaseError(key, f"expected an integer, got {format_value(v)}")
+    if b is not None and _below(b, v):
+        raise CaseError(key, f"must be {'>' if b.lo_open else '>='} {_as_int(b.lo or 0)}, "
+                        f"got {format_value(v)}")
+    hi = INT_MAX if b is None or b.hi is None else _as_int(b.hi)
+    if v > hi:
+        raise CaseError(key, f"must be <= {hi}, got {format_value(v)}")
+    return v
+
+
+def _pair(v: Any, b: Bounds | None, key: str) -> tuple[float, float]:
+    """Two numbers ``[x, y]``; a single number means both."""
+    pair = [v, v] if _float(v) is not None else v
+    if not isinstance(pair, list) or len(pair) != 2 or any(_float(x) is None for x in pair):
+        raise CaseError(key, f"expected two numbers [x, y], got {format_value(v)}")
+    a, c = (_float(x) for x in pair)
+    assert a is not None and c is not None
+    bounds = b or Bounds()
+    if not all(math.isfinite(x) and not _below(bounds, x) and not _above(bounds, x)
+               for x in (a, c)):
+        words = ["finite"]
+        if bounds.lo is not None:
+            words.append(f"{'>' if bounds.lo_open else '>='} {bounds.lo:g}")
+        if bounds.hi is not None:
+            words.append(f"<= {bounds.hi:g}")
+        raise CaseError(key, f"both values must be {' and '.join(words)}, got {format_value(v)}")
+    return (a, c)
+
+
+def _choice(v: Any, choices: Iterable[str], key: str) -> str:
+    names = sorted(choices)
+    if not isinstance(v, str) or v not in names:
+        hint = ""
+        if isinstance(v, str):
+            close = difflib.get_close_matches(v, names, n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise CaseError(key, f"unknown value {format_value(v)}{hint}; allowed: {', '.join(names)}")
+    return v
+
+
+def _choices_of(v: Any, choices: tuple[str, ...], key: str) -> tuple[str, ...]:
+    """A list drawn from ``choices`` (a single string is a list of one), without repeats."""
+    items = [v] if isinstance(v, str) else v
+    if not isinstance(items, list) or any(not isinstance(x, str) or x not in choices
+                                          for x in items):
+        raise CaseError(key, f"expected a list drawn from {', '.join(choices)}, got "
+                        f"{format_value(v)}")
+    return tuple(dict.fromkeys(items))
+
+
+def _text(v: Any, text: Text, key: str) -> str:
+    if not isinstance(v, str) or (text.printable and not v.isprintable()):
+        raise CaseError(key, f"expected {text.expected}, got {format_value(v)}")
+    return v
+
+
+def _alternatives(values: list[Any]) -> str:
+    shown = [f"{x:g}" for x in values]
+    return " or ".join(shown) if len(shown) <= 2 else f"{', '.join(shown[:-1])} or {shown[-1]}"
+
+
+def _check_value(tp: Any, f: dataclasses.Field, v: Any, key: str) -> Any:  # type: ignore[type-arg]
+    """``v`` checked against the type and the allowed values of field ``f``."""
+    if typing.get_origin(tp) in (typing.Union, types.UnionType):       # X | None
+        (tp,) = [a for a in typing.get_args(tp) if a is not type(None)]
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        return validate_table(tp, v, key)
+    allowed = f.metadata.get("allowed")
+    bounds = allowed if isinstance(allowed, Bounds) else None
+    choices = (registry(allowed.kind) if isinstance(allowed, Registry)
+               else list(allowed) if isinstance(allowed, tuple) else None)
+    if tp is bool:
+        if not isinstance(v, bool):
+            raise CaseError(key, f"expected true or false, got {format_value(v)}")
+        return v
+    if tp is float:
+        x = _number(v, key)
+        if choices is not None and x not in choices:
+            raise CaseError(key, f"must be {_alternatives(choices)}, got {x:g}")
+        return _in_bounds(bounds, x, key)
+    if tp is int:
+        return _integer(v, bounds, key)
+    if tp is str:
+        if choices is not None:
+            return _choice(v, choices, key)
+        return _text(v, allowed if isinstance(allowed, Text) else Text(), key)
+    args = typing.get_args(tp)
+    if typing.get_origin(tp) is tuple and args == (float, float):
+        return _pair(v, bounds, key)
+    if typing.get_origin(tp) is tuple and args == (str, Ellipsis) and choices is not None:
+        return _choices_of(v, tuple(choices), key)
+    raise TypeError(f"{key}: the schema has no validation for the type {tp!r}")  # pragma: no cover
+
+
+# --------------------------------------------------------------------------- one table
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _check_keys(raw: Any, prefix: str, allowed: list[str]) -> Mapping[str, Any]:
+    if not isinstance(raw, Mapping):
+        raise CaseError(prefix or "CASE", f"expected a table, got {format_value(raw)}")
+    for k in raw:
+        if k not in allowed:
+            close = difflib.get_close_matches(str(k), allowed, n=1)
+            hint = ""
+            if close:
+                hint = f" (did you mean '{prefix}.{close[0]}'?)" if prefix else \
+                    f" (did you mean '{close[0]}'?)"
+            name = f"{prefix}.{format_key(k)}" if prefix else format_key(k)
+            raise CaseError(name, f"unknown key{hint}; allowed in [{prefix or 'top level'}]: "
+                            f"{', '.join(allowed)}")
+    return raw
+
+
+def _exclusive(prefix: str, names: list[str]) -> list[list[str]]:
+    """The groups of :data:`EXCLUSIVE_KEYS` in table ``prefix``, in field order."""
+    return [[n for n in names if (prefix, n) in group] for group in EXCLUSIVE_KEYS
+            if any(table == prefix for table, _ in group)]
+
+
+def validate_table(cls: type[T], raw: Any, prefix: str) -> T:
+    """Check the TOML table ``raw`` against the dataclass ``cls`` and build it.
+
+    Parameters
+    ----------
+    cls : type
+        A dataclass of :mod:`sssph.config.schema` (:class:`~sssph.config.schema.Case`
+        for a whole case: its tables are checked in turn).
+    raw : object
+        The table as read from TOML (anything: a non-table is refused).
+    prefix : str
+        The table's dotted key (``"time"``, ``"boundary.left"``; ``""`` for the top level).
+
+    Raises
+    ------
+    CaseError
+        The first bad key in field order: an unknown key, a value of the wrong type or
+        outside its allowed values, two exclusive keys, or a broken rule of the table
+        (:data:`TABLE_RULES`).
+    """
+    fields = dataclasses.fields(cls)  # type: ignore[arg-type]
+    names = [f.name for f in fields]
+    table = _check_keys(raw, prefix, names)
+    hints = _hints(typing.cast(type, cls))
+    rules = TABLE_RULES.get(cls, {})
+    groups = _exclusive(prefix, names)
+    values: dict[str, Any] = {}
+    for f in fields:
+        key = f"{prefix}.{f.name}" if prefix else f.name
+        # None is "not set" (TOML has no null) for a key whose default is unset
+        if f.name in table and not (table[f.name] is None and f.default is None):
+            values[f.name] = _check_value(hints[f.name], f, table[f.name], key)
+        else:
+            values.setdefault(f.name, f.default)    # a rule may have set the default
+        for group in groups:
+            given = [n for n in group if table.get(n) is not None]
+            if f.name == group[-1] and len(given) > 1:
+                raise CaseError(f"{prefix}.{given[-1]}",
+                                f"give either {' or '.join(given)}, not both")
+        for rule in rules.get(f.name, ()):
+            rule(values, table, prefix)
+    return cls(**values)
+
+
+# --------------------------------------------------------------------------- table rules
+# Each takes the values checked so far, the raw table and its dotted key; it raises a
+# CaseError or completes the values.
+def _directory_name(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
+    """``name`` names the output directory: one path component of at most 200 characters."""
+    nm = v["name"]
+    if not nm or nm in (".", "..") or len(nm) > 200 or any(c in nm for c in "/\\"):
+        text = next(f for f in dataclasses.fields(Case) if f.name == "name").metadata["allowed"]
+        raise CaseError("name", f"expected {text.expected}, got {format_value(nm)}")
+
+
+def _lattice_rows(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
+    """``domain.size`` and ``domain.resolution`` give 2 to :data:`MAX_ROWS` rows along y
+    (:func:`~sssph.sph.domain.lattice_shape`)."""
+    size, res = v["size"], v["resolution"]
+    try:
+        ny: float = lattice_shape(size, res)[1]
+    except (ZeroDivisionError, OverflowError):      # Ly / dx is not finite
+        ny = math.inf
+    if not ny <= MAX_ROWS:
+        raise CaseError("domain.size", f"{format_value(list(size))} at domain.resolution = "
+                        f"{res} gives {ny:.3g} particle rows along y; at most {MAX_ROWS} "
+                        f"(Ly / Lx * resolution)")
+    if ny < 2:
+        raise CaseError("domain.resolution", f"({res}) gives {ny} particle row(s) along y "
+                        f"for size {list(size)}; need at least 2 (raise domain.resolution)")
+
+
+def _kl_truncation(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
+    """``kl_energy`` replaces ``kl_terms``; a random field needs at least one KL term."""
+    if v["kl_energy"] is not None:
+        v["kl_terms"] = None
+    elif v["kl_terms"] == 0 and v["std"] > 0:
+        raise CaseError("conductivity.kl_terms", f"must be >= 1 when conductivity.std > 0 "
+                        f"(std = {v['std']:g}), got 0; give the number of KL terms, or "
+                        f"conductivity.std = 0 for a deterministic conductivity")
+
+
+def _analytic_kl_method(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
+    """The analytic KL exists for the separable exponential covariance, with finitely
+    many terms (:func:`~sssph.uq.randomfield.kl.analytic_kl`)."""
+    if v["kl_method"] != "analytic":
+        return
+    if v["covariance"] != "exponential":
+        raise CaseError("conductivity.kl_method", f"'analytic' exists only for the separable "
+                        f"'exponential' covariance, not {v['covariance']!r}; use kl_method = "
+                        f"\"numerical\"")
+    if v["kl_energy"] is not None and v["kl_energy"] >= 1.0:
+        raise CaseError("conductivity.kl_energy", "1 needs infinitely many analytic KL terms; "
+                        "give kl_energy < 1, kl_terms, or kl_method = \"numerical\"")
+
+
+def _boundary_kind(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
+    """A side table names its type; a dirichlet edge takes a temperature, a neumann edge
+    a heat flux (default :data:`~sssph.config.schema.INSULATED`)."""
+    if "type" not in table:
+        raise CaseError(f"{prefix}.type", "missing; allowed: dirichlet (with temperature), "
+                        "neumann (with heat_flux)")
+    given = {k for k in ("temperature", "heat_flux") if table.get(k) is not None}
+    if v["type"] == "dirichlet":
+        if "heat_flux" in given:
+            raise CaseError(f"{prefix}.heat_flux", "not allowed on a dirichlet boundary; "
+                            "set type = \"neumann\" or give only temperature")
+        if "temperature" not in given:
+            raise CaseError(f"{prefix}.temperature", "missing; a dirichlet boundary needs a "
+                            "temperature [°C]")
+        return
+    if "temperature" in given:
+        raise CaseError(f"{prefix}.temperature", "not allowed on a neumann boundary; "
+                        "set type = \"dirichlet\" or give only heat_flux")
+    v["heat_flux"] = INSULATED.heat_flux
+
+
+def _output_times(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
+    """``time.output_interval`` divides ``time.end`` into at most :data:`MAX_OUTPUTS`."""
+    end, interval = v["end"], v["output_interval"]
+    if interval > end * (1 + 1e-12):
+        raise CaseError("time.output_interval", f"({interval:g} s) is longer than time.end "
+                        f"({end:g} s)")
+    n_out = end / interval
+    if not n_out <= MAX_OUTPUTS:
+        raise CaseError("time.output_interval", f"({interval:g} s) gives {n_out:.3g} outputs "
+                        f"up to time.end ({end:g} s); at most {MAX_OUTPUTS}")
+    if abs(n_out - round(n_out)) > 1e-9 * max(1.0, n_out):
+        raise CaseError("time.output_interval", f"must divide time.end: {end:g} / "
+                        f"{interval:g} = {n_out:g} is not an integer")
+
+
+def _step_size(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
+    """A given ``time.dt`` is at most the output interval, and at most :data:`MAX_STEPS`."""
+    dt, end, interval = v["dt"], v["end"], v["output_interval"]
+    if dt is None:
+        return
+    if dt > interval * (1 + 1e-12):
+        raise CaseError("time.dt", f"({dt:g} s) is longer than time.output_interval "
+                        f"({interval:g} s)")
+    if not end / dt <= MAX_STEPS:
+        raise CaseError("time.dt", f"({dt:g} s) gives {end / dt:.3g} steps up to time.end "
+                        f"({end:g} s); at most {MAX_STEPS:.0e}")
+
+
+def _startup_pairs(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
+    """``time.startup_steps`` is even: the half steps come in pairs."""
+    startup = v["startup_steps"]
+    if startup % 2:
+        raise CaseError("time.startup_steps", f"must be even, got {startup}: the start-up "
+                        f"takes each of the first steps as two implicit-Euler half steps; "
+                        f"use {startup - 1} or {startup + 1}")
+
+
+_Rule = Callable[[dict[str, Any], Mapping[str, Any], str], None]
+
+#: The rules within a table, by the key after whose check each runs (after the keys it
+#: reads, where the hand-written parsers checked it).
+TABLE_RULES: dict[type, dict[str, tuple[_Rule, ...]]] = {
+    Case: {"name": (_directory_name,)},
+    DomainSpec: {"smoothing_ratio": (_lattice_rows,)},
+    ConductivitySpec: {"kl_energy": (_kl_truncation,), "kl_method": (_analytic_kl_method,)},
+    BoundarySpec: {"type": (_boundary_kind,)},
+    TimeSpec: {"output_interval": (_output_times,), "dt": (_step_size,),
+               "startup_steps": (_startup_pairs,)},
+}
+
+
+# --------------------------------------------------------------------------- case rules
+def _lattice(case: Case) -> tuple[int, float, float, float]:
+    """(particles, dx, dy, h) of the case's lattice (:func:`~sssph.sph.domain.lattice_shape`;
+    h = smoothing_ratio * max(dx, dy), as :func:`sssph.sph.particles.lattice` builds it)."""
+    d = case.domain
+    nx, ny, dx, dy = lattice_shape(d.size, d.resolution)
+    return nx * ny, dx, dy, d.smoothing_ratio * max(dx, dy)
+
+
+def _std_below_mean(case: Case) -> None:
+    c, mat = case.conductivity, case.material
+    if c.std >= mat.conductivity:
+        raise CaseError("conductivity.std", f"({c.std:g}) must be smaller than the mean "
+                        f"material.conductivity ({mat.conductivity:g})")
+
+
+def _support_fits_domain(case: Case) -> None:
+    """The kernel support 2h along x is at most half the shorter side."""
+    d = case.domain
+    _, dx, _, _ = _lattice(case)
+    support, half = 2 * d.smoothing_ratio * dx, min(d.size) / 2
+    if support > half:
+        raise CaseError("domain.resolution", f"({d.resolution}) is too coarse: the kernel "
+                        f"support 2h = {support:.3g} m is larger than half the domain "
+                        f"({half:g} m); raise domain.resolution")
+
+
+def _numerical_kl_quadrature(case: Case) -> None:
+    """The numerical KL has at most as many terms as quadrature points."""
+    c = case.conductivity
+    if c.std > 0 and c.kl_method == "numerical" and c.kl_terms is not None:
+        n_particles = _lattice(case)[0]
+        q = min(c.kl_quadrature, n_particles)
+        if c.kl_terms > q:
+            raise CaseError("conductivity.kl_terms", f"({c.kl_terms}) exceeds the {q} "
+                            f"quadrature points of the numerical KL (the smaller of "
+                            f"conductivity.kl_quadrature and the {n_particles} particles); "
+                            f"lower kl_terms")
+
+
+def _kl_scales(case: Case) -> None:
+    """Correlation lengths and variance within the range of the KL expansion."""
+    c, d = case.conductivity, case.domain
+    if c.std <= 0:
+        return
+    ratios = [b / s for b, s in zip(c.correlation_length, d.size)]
+    if not all(1e-6 <= r <= 1e6 for r in ratios):
+        raise CaseError("conductivity.correlation_length", f"{list(c.correlation_length)} "
+                        f"must be between 1e-6 and 1e6 times domain.size {list(d.size)}")
+    var_area = c.std * c.std * d.size[0] * d.size[1]
+    if not 1e-250 < var_area < 1e250:
+        raise CaseError("conductivity.std", f"({c.std:g}) is out of the range of the KL "
+                        f"expansion: std^2 × Lx × Ly = {var_area:g} (between 1e-250 and "
+                        f"1e250); use conductivity.std = 0 for a deterministic conductivity")
+
+
+def _analytic_kl_clusters(case: Case) -> None:
+    """Refuse an analytic ``kl_terms`` inside a cluster of tied eigenvalues.
+
+    The analytic eigenvalues are products of 1-D ones (two sets of roots, no
+    eigenfunctions), so this runs at validation, before any particle is built; the
+    numerical KL checks the same rule in :func:`sssph.uq.randomfield.kl.numerical_kl`.
+    """
+    c = case.conductivity
+    if not (c.std > 0 and c.kl_method == "analytic" and c.kl_terms is not None):
+        return
+    from sssph.uq.randomfield.kl import (
+        CLUSTER_LOOKAHEAD,
+        KLTruncationError,
+        analytic_product_eigenvalues,
+        check_cluster_split,
+    )
+
+    lam = analytic_product_eigenvalues(case.domain.size, c.std, c.correlation_length,
+                                       c.kl_terms + CLUSTER_LOOKAHEAD)
+    try:
+        check_cluster_split(lam, c.kl_terms, c.kl_cluster_tolerance)
+    except KLTruncationError as err:
+        raise CaseError(err.key, str(err)) from None
+
+
+def _sampling_needs_random(case: Case) -> None:
+    c = case.conductivity
+    if case.method.name != "galerkin" and c.std <= 0:
+        raise CaseError("conductivity.std", f"method '{case.method.name}' needs a random "
+                        f"conductivity (conductivity.std > 0), got {c.std:g}")
+
+
+def _material_scales(case: Case) -> None:
+    """Physical scales: rho c and the diffusion rate k / (rho c h^2), what the operator
+    and the time step are made of, are finite and positive (units that overflow or
+    underflow them are refused)."""
+    mat = case.material
+    rho_c = mat.density * mat.specific_heat
+    if not (math.isfinite(rho_c) and rho_c > 0):
+        raise CaseError("material.density", f"({mat.density:g}) × material.specific_heat "
+                        f"({mat.specific_heat:g}) = {rho_c:g} J/(m^3 K) is not a finite "
+                        f"positive number; check the units (SI: kg/m^3 and J/(kg K))")
+    h = _lattice(case)[3]
+    rate = mat.conductivity / rho_c / h / h if h > 0 else math.inf
+    if not (math.isfinite(rate) and rate > 0):
+        raise CaseError("material.conductivity", f"the diffusion rate k / (rho c h^2) = "
+                        f"{mat.conductivity:g} / ({rho_c:g} × {h:g}^2) is not a finite "
+                        f"positive number; check the units of [material] (SI) and "
+                        f"domain.size (m)")
+
+
+def _uncorrected_laplacian(case: Case) -> None:
+    """Without the Laplacian correction, the lattice Laplacian conducts within
+    :data:`UNCORRECTED_RATE_TOLERANCE` of the right rate."""
+    if case.sph.laplacian_correction:
+        return
+    from sssph.sph.conduction import lattice_conduction_rates
+    from sssph.sph.smoothing import get_kernel
+
+    d = case.domain
+    _, dx, dy, h = _lattice(case)
+    rates = lattice_conduction_rates(get_kernel(d.kernel), h, (dx, dy))
+    worst = max((float(r) for r in rates), key=lambda r: abs(r - 1.0))
+    if abs(worst - 1.0) > UNCORRECTED_RATE_TOLERANCE:
+        raise CaseError("domain.smoothing_ratio", f"({d.smoothing_ratio:g}) with "
+                        f"sph.laplacian_correction = false: the uncorrected SPH Laplacian "
+                        f"conducts {worst:.3g} times the right rate on this lattice (more "
+                        f"than {UNCORRECTED_RATE_TOLERANCE:.0%} off); raise "
+                        f"domain.smoothing_ratio (1.3 is the default) or set "
+                        f"sph.laplacian_correction = true")
+
+
+def _artificial_conductivity(case: Case) -> tuple[float, str]:
+    """The conductivity equivalent of the artificial diffusion in the explicit step bound
+    [W/(m K)], about h times rho c alpha v_sig (at least h/2 of it,
+    :func:`~sssph.sph.conduction.artificial_diffusion`), and the key that sets it."""
+    sph, mat = case.sph, case.material
+    if not sph.artificial_diffusion > 0:
+        return 0.0, ""
+    from sssph.sph.conduction import artificial_diffusion
+
+    rho_c = mat.density * mat.specific_heat
+    k_art = 0.5 * artificial_diffusion(sph.artificial_diffusion, rho_c, mat.conductivity,
+                                       case.domain.size, sph.signal_velocity) * _lattice(case)[3]
+    return k_art, "sph.signal_velocity" if sph.signal_velocity else "sph.artificial_diffusion"
+
+
+def _artificial_diffusion_bound(case: Case) -> None:
+    """The artificial diffusion is at most 1e6 times the conduction."""
+    k_art, key = _artificial_conductivity(case)
+    k = case.material.conductivity
+    if key and not k_art <= 1e6 * k:
+        raise CaseError(key, f"({getattr(case.sph, key.split('.')[1]):g}) gives an artificial "
+                        f"diffusion equivalent to a conductivity of {k_art:.3g} W/(m K), "
+                        f"more than 1e6 times material.conductivity ({k:g}); lower it")
+
+
+def _explicit_steps(case: Case) -> None:
+    """An explicit scheme (``get_integrator(name).explicit``) with the default dt reaches
+    ``time.end`` in at most :data:`MAX_STEPS` steps of dt = C rho c h^2 / k_max."""
+    from sssph.solvers.timestepping import get_integrator
+
+    t, mat = case.time, case.material
+    if t.dt is not None or not get_integrator(t.integrator).explicit:
+        return
+    rho_c = mat.density * mat.specific_heat
+    h = _lattice(case)[3]
+    k_art, key = _artificial_conductivity(case)
+    rate = mat.conductivity / rho_c / h / h
+    rate += k_art / rho_c / h / h
+    # dt = C rho c h^2 / k_max with k_max >= k: at least end * rate / C steps
+    steps = t.end * rate / t.courant
+    if not steps <= MAX_STEPS:
+        dt_max = t.courant / rate
+        fix = (f"lower {key}, use " if k_art > mat.conductivity else "use ")
+        raise CaseError(key if k_art > mat.conductivity else "time.integrator",
+                        f"the explicit {t.integrator!r} scheme needs at least {steps:.3g} "
+                        f"steps (dt <= {dt_max:.3g} s) to reach time.end ({t.end:g} s); at "
+                        f"most {MAX_STEPS:.0e}: {fix}time.integrator = \"crank-nicolson\", "
+                        f"a shorter time.end or a coarser domain.resolution")
+
+
+#: The rules between tables, in the order they are checked (each table is valid).
+CASE_RULES: tuple[Callable[[Case], None], ...] = (
+    _std_below_mean,
+    _support_fits_domain,
+    _numerical_kl_quadrature,
+    _kl_scales,
+    _analytic_kl_clusters,
+    _sampling_needs_random,
+    _material_scales,
+    _uncorrected_laplacian,
+    _artificial_diffusion_bound,
+    _explicit_steps,
+)
+
+
+def check_case(case: Case) -> None:
+    """Run the rules between tables (:data:`CASE_RULES`) on a case whose tables are valid."""
+    for rule in CASE_RULES:
+        rule(case)
+
+
+def validate_case(raw: Any) -> Case:
+    """A whole case: every table (:func:`validate_table`), then the rules between them."""
+    case = validate_table(Case, raw, "")
+    check_case(case)
+    return case

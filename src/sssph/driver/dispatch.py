@@ -1,0 +1,69 @@
+"""The entry point of a run: validate the case and its memory, then run the method it
+names (the dispatch on ``method.name`` sits above the Galerkin and sampling drivers).
+
+Examples
+--------
+>>> res = run("paper-dirichlet", overrides=["domain.resolution=12", "chaos.order=0",
+...                                          "time.end=15"], progress=False)
+>>> res.dataset["mean"].sizes["time"], bool(res.dataset["mean"].max() <= 100.0)
+(2, True)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from sssph.config.case import Case, load_case
+from sssph.driver.galerkin import run_galerkin
+from sssph.driver.memory import check_memory
+from sssph.driver.sampling import run_sampling
+from sssph.output.dataset import Result
+
+__all__ = ["run"]
+
+
+def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
+        overrides: Sequence[str] = (), *,
+        progress: bool | str | Callable[[int, int], None] = True,
+        checkpoint: str | Path | None = None, resume: bool = False,
+        catch_signals: bool | None = None) -> Result:
+    """Run a case and return its :class:`~sssph.output.dataset.Result` (nothing is written
+    except checkpoints, when asked for).
+
+    Parameters
+    ----------
+    case : Case, str, Path or mapping
+        A case, the name of a built-in case, a TOML file or a nested dict.
+    overrides : sequence of str
+        ``KEY=VALUE`` overrides.
+    progress : bool, str or callable
+        True or ``"auto"``: a progress bar on a terminal, else log lines on stderr;
+        ``"bar"``, ``"log"``, False; or a callable ``progress(done, total)``.
+    checkpoint : path, optional
+        Checkpoint file (:mod:`sssph.driver.checkpoint`), written every
+        ``output.checkpoint_interval`` of simulated time and when the run is
+        interrupted (SIGINT/SIGTERM; then :class:`~sssph.errors.RunInterrupted` is
+        raised after writing it). Galerkin runs only.
+    resume : bool
+        Continue from ``checkpoint`` (which must exist and belong to this case).
+    catch_signals : bool, optional
+        Turn SIGINT/SIGTERM into a clean stop after the current step (default: when
+        ``checkpoint`` is given).
+
+    Raises
+    ------
+    CaseError, IllPosedError
+        Bad input (before any work).
+    RunError
+        The temperatures became non-finite or left the range of the maximum principle
+        (with the step, time and particle).
+    RunInterrupted
+        After a signal (with the checkpoint written, if any).
+    """
+    case = load_case(case, overrides)  # type: ignore[arg-type]
+    check_memory(case)
+    if case.method.name != "galerkin":
+        return run_sampling(case, progress=progress)  # type: ignore[arg-type]
+    return run_galerkin(case, progress, checkpoint=checkpoint, resume=resume,
+                        catch_signals=catch_signals)

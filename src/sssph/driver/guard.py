@@ -1,0 +1,149 @@
+"""The health check of a run: the maximum principle's bounds on the temperature."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sssph.config.case import SIDES, Case
+from sssph.driver.problem import Problem
+from sssph.errors import RunError
+from sssph.solvers.timestepping import get_integrator
+
+__all__ = ["TemperatureGuard"]
+
+FloatArray = NDArray[np.float64]
+
+
+class TemperatureGuard:
+    r"""Stops a run whose mean temperature becomes non-finite or leaves the range that
+    the maximum principle allows.
+
+    Without heat sources the temperature stays within
+    :math:`[\min(T_0, T_D), \max(T_0, T_D)]` (initial and Dirichlet temperatures). Edge
+    fluxes add at most (i) the heat they bring in, spread over the plate,
+    :math:`t \sum_s q_s^+ l_s / (\rho c\, L_x L_y)` (what an insulated plate keeps), plus
+    (ii) the surface rise of a half-space, :math:`2 q \sqrt{t / (\pi k \rho c)}`, for the
+    (at most two) heated edges that meet at a point, with a factor 1.5 on (ii); k is the
+    smallest Galerkin conductivity; likewise for cooling fluxes on the lower bound. The
+    check allows a slack of 5 % of the range (SPH is not exactly monotone) and one
+    step's worth of flux into a row of particles, so it fires on an instability, a
+    diverged solve or a ringing start, not on a physical solution.
+
+    Parameters
+    ----------
+    case : Case
+    problem : Problem
+    dt : float
+        Time step [s].
+    """
+
+    def __init__(self, case: Case, problem: Problem, dt: float) -> None:
+        self._setup(case, problem.particles.positions, problem.particles.h,
+                    problem.operator.well_posedness().minimum, dt)
+
+    @classmethod
+    def from_parts(cls, case: Case, positions: FloatArray, h: float, k_min: float,
+                   dt: float) -> "TemperatureGuard":
+        """The guard for particles at ``positions`` with smoothing length h and
+        smallest conductivity k_min [W/(m K)] (e.g. a batch of samples)."""
+        guard = cls.__new__(cls)
+        guard._setup(case, positions, h, k_min, dt)
+        return guard
+
+    def with_conductivity(self, k_min: float) -> "TemperatureGuard":
+        """A copy whose flux bound uses the smallest conductivity k_min."""
+        guard = copy.copy(self)
+        guard._rise = self._half_space_rise(k_min)
+        return guard
+
+    def _half_space_rise(self, k_min: float) -> float:
+        return 2.0 / math.sqrt(math.pi * max(k_min, 1e-12) * self._rho_c)
+
+    def _setup(self, case: Case, positions: FloatArray, h: float, k_min: float,
+               dt: float) -> None:
+        self.positions = positions
+        self.explicit = get_integrator(case.time.integrator).explicit
+        self._rho_c = rho_c = case.material.density * case.material.specific_heat
+        lx, ly = case.domain.size
+        length = {"left": ly, "right": ly, "bottom": lx, "top": lx}
+        temps = [case.initial.temperature]
+        heating: list[float] = []     # edge fluxes into the plate [W/m^2]
+        cooling: list[float] = []     # edge fluxes out of it
+        power_in = power_out = 0.0    # [W/m]
+        for side in SIDES:
+            b = case.boundary.side(side)
+            if b.type == "dirichlet":
+                temps.append(float(b.temperature))  # type: ignore[arg-type]
+            elif b.heat_flux and b.heat_flux > 0:
+                heating.append(b.heat_flux)
+                power_in += b.heat_flux * length[side]
+            elif b.heat_flux:
+                cooling.append(-b.heat_flux)
+                power_out -= b.heat_flux * length[side]
+        # at most two edges meet at a point
+        self.q_in = sum(sorted(heating, reverse=True)[:2])
+        self.q_out = sum(sorted(cooling, reverse=True)[:2])
+        # mean rise of an insulated plate per second [K/s]
+        self._gain_in = power_in / (rho_c * lx * ly)
+        self._gain_out = power_out / (rho_c * lx * ly)
+        self._rise = self._half_space_rise(k_min)
+        self.lo0, self.hi0 = float(min(temps)), float(max(temps))
+        slack = 0.05 * (self.hi0 - self.lo0) + 1e-6 * max(1.0, abs(self.hi0), abs(self.lo0))
+        jump = dt / (rho_c * h)
+        self._lo_base = self.lo0 - slack - 2.0 * self.q_out * jump
+        self._hi_base = self.hi0 + slack + 2.0 * self.q_in * jump
+
+    def bounds(self, t: float) -> tuple[float, float]:
+        """Allowed range of the mean temperature at time t [°C]."""
+        t = max(t, 0.0)
+        r = self._rise * math.sqrt(t)
+        return (self._lo_base - 1.5 * self.q_out * r - self._gain_out * t,
+                self._hi_base + 1.5 * self.q_in * r + self._gain_in * t)
+
+    def check(self, step: int, t: float, T: FloatArray, full: bool = False) -> None:
+        """Raise :class:`~sssph.errors.RunError` if the mean (column 0 of T, or every
+        column with ``full``) is not finite or is out of bounds."""
+        mean = T[:, 0]
+        lo, hi = self.bounds(t)
+        if not (float(mean.min()) >= lo and float(mean.max()) <= hi):
+            i = self._worst(mean, lo, hi)
+            self._fail(f"the mean temperature left the physical range at step {step}",
+                       t, i, float(mean[i]), lo, hi)
+        if full:
+            bad = ~np.isfinite(T).all(axis=1)
+            if bad.any():
+                self._fail(f"a chaos coefficient left the physical range at step {step}",
+                           t, int(np.argmax(bad)), float("nan"), lo, hi)
+
+    def check_samples(self, t: float, values: FloatArray) -> None:
+        """Raise :class:`~sssph.errors.RunError` if any sample (column of the (N, S)
+        temperatures at time t) is non-finite or out of bounds."""
+        lo, hi = self.bounds(t)
+        if float(values.min()) >= lo and float(values.max()) <= hi:
+            return
+        i, j = np.unravel_index(self._worst(values, lo, hi), values.shape)
+        self._fail(f"sample {j} of the batch left the physical range", t, int(i),
+                   float(values[i, j]), lo, hi)
+
+    @staticmethod
+    def _worst(values: FloatArray, lo: float, hi: float) -> int:
+        """Flat index of the value furthest outside [lo, hi] (a non-finite one first)."""
+        off = np.where(np.isfinite(values), np.maximum(values - hi, lo - values), np.inf)
+        return int(np.argmax(off))
+
+    def _fail(self, what: str, t: float, i: int, value: float, lo: float, hi: float) -> None:
+        x, y = self.positions[i]
+        if self.explicit:
+            hint = ("most likely the explicit step is unstable: lower time.courant or "
+                    "time.dt, or use time.integrator = \"crank-nicolson\"")
+        else:
+            hint = ("most likely the implicit solution rings after a jump (raise "
+                    "time.startup_steps or lower time.dt) or the solve diverged; "
+                    "time.integrator = \"backward-euler\" does not ring")
+        raise RunError(f"{what} (t = {t:.6g} s): particle {i} (x = {x:.4g} m, "
+                       f"y = {y:.4g} m) has {value:.6g} °C, outside [{lo:.6g}, {hi:.6g}] °C "
+                       f"(maximum principle); {hint}")

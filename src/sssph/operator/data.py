@@ -1,0 +1,292 @@
+r"""The data of the Galerkin operator: what depends on the particles and conductivity
+only (:class:`OperatorData`, shared by every coupling), and what depends on the chaos
+coupling too (:class:`CouplingData`).
+
+Both are frozen; derived arrays that not every backend needs (tiles, the lattice plan,
+the sparse matrices) are built on first use and kept with the data, so operators that
+share the data (:meth:`sssph.operator.galerkin.GalerkinOperator.with_coupling`) build
+them once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from sssph._kernels.simd import LANES
+from sssph.operator.backends.arguments import KernelCoupling
+from sssph.operator.backends.csr import TileArrays, build_tiles, pair_sums
+from sssph.operator.backends.lattice import LatticePlan, LatticeTiles, build_lattice_tiles, \
+    plan_lattice
+from sssph.operator.coupling import CouplingEntries, ModeCoupling, coupling_entries
+from sssph.sph.conduction import ConductionPattern, laplacian_matrix
+
+__all__ = ["OperatorData", "CouplingData", "ArtificialDiffusion", "CONDUCTIVITY_FORMS"]
+
+FloatArray = NDArray[np.float64]
+
+#: Pair conductivity forms: (k_i + k_j)/2 (symmetric, conservative) or the paper's k_j.
+CONDUCTIVITY_FORMS = ("arithmetic", "neighbour")
+
+
+@dataclass(frozen=True, eq=False)
+class ArtificialDiffusion:
+    r"""The artificial diffusion of the paper's eq. (18) as a matrix acting on every mode:
+    :math:`\sum_j V_j |W'_{ij}|\, \rho c\,\alpha_u v_{sig} (T_j - T_i)`.
+
+    indptr, indices, data : its off-diagonal part in CSR; diagonal : (N,); matrix : the
+    whole (N, N) csr_matrix [W/(m^3 K)]; source : (N,) its boundary source [W/m^3].
+    """
+
+    indptr: NDArray[np.int64]
+    indices: NDArray[np.int64]
+    data: FloatArray
+    diagonal: FloatArray
+    matrix: sp.csr_matrix
+    source: FloatArray
+
+
+@dataclass(frozen=True, eq=False)
+class OperatorData:
+    r"""Everything of the operator that does not depend on the chaos coupling.
+
+    Attributes
+    ----------
+    pattern : ConductionPattern
+        Pair pattern with geometric weights w_p, signs s_p, offsets a_p, flux levers.
+    kappa : (N, K) float64
+        Conductivity terms κ_{k,i} [W/(m K)] (k = 0 the mean).
+    form : {"arithmetic", "neighbour"}
+        Pair conductivity.
+    rho_c, volumes : (N,) float64
+        ρc [J/(m^3 K)] and V [m^d].
+    flux_source : (N,) float64 or None
+        Deterministic flux source [W/m^3] (mean mode only).
+    diffusion : float
+        ρc α_u v_sig [W/(m^2 K)] of the artificial diffusion (0: off).
+    positions : (N, d) float64 or None; spacing : tuple or None
+        Where the particles sit, to recognise a lattice.
+    signed_weights : (nnz,) float64
+        w_p s_p.
+    pair_sums : (N, K) float64
+        :math:`d_{k,i} = \sum_p w_p \kappa_{k,p}` (the diagonal coefficients).
+    boundary_sums : (N, K) float64
+        :math:`b_{k,i} = \sum_p w_p \kappa_{k,p} a_p` (the ghost offsets' sources).
+    kdt : (2K, N) float64
+        κᵀ over dᵀ (the kernels' column tables).
+    half : (float, float)
+        (½, ½) for the arithmetic form, (0, 1) for the neighbour form.
+    artificial : ArtificialDiffusion or None
+    """
+
+    pattern: ConductionPattern
+    kappa: FloatArray
+    form: str
+    rho_c: FloatArray
+    volumes: FloatArray
+    flux_source: FloatArray | None
+    diffusion: float
+    positions: FloatArray | None
+    spacing: tuple[float, ...] | None
+    signed_weights: FloatArray
+    pair_sums: FloatArray
+    boundary_sums: FloatArray
+    kdt: FloatArray
+    half: tuple[float, float]
+    artificial: ArtificialDiffusion | None
+    _tiles: dict[int, TileArrays] = field(default_factory=dict, repr=False)
+    _lattice_tiles: dict[tuple[int, int], LatticeTiles] = field(default_factory=dict,
+                                                                 repr=False)
+
+    @classmethod
+    def build(cls, pattern: ConductionPattern, kappa: FloatArray, rho_c: float | FloatArray,
+              volumes: FloatArray, flux_source: FloatArray | None = None,
+              form: str = "arithmetic", diffusion: float = 0.0,
+              positions: FloatArray | None = None,
+              spacing: tuple[float, ...] | None = None) -> "OperatorData":
+        """The pair sums d, b (without storing the (nnz, K) pair conductivities), the
+        signed weights and the artificial-diffusion matrix of a pattern and κ."""
+        if form not in CONDUCTIVITY_FORMS:
+            raise ValueError(f"unknown conductivity form {form!r}; allowed: "
+                             f"{', '.join(CONDUCTIVITY_FORMS)}")
+        n, K = kappa.shape
+        dcoef = np.empty((n, K))
+        bk = np.empty((n, K))
+        pair_sums(pattern.indptr, pattern.col, pattern.weight, pattern.offset, kappa,
+                  form == "arithmetic", dcoef, bk)
+        art = None
+        if diffusion > 0.0:
+            La, ba = laplacian_matrix(pattern, np.full(pattern.nnz, diffusion),
+                                      weight=pattern.diffusion_weight)
+            off = La.copy()
+            off.setdiag(0.0)
+            off.eliminate_zeros()
+            art = ArtificialDiffusion(off.indptr.astype(np.int64), off.indices.astype(np.int64),
+                                      off.data.copy(), La.diagonal().copy(), La.tocsr(), ba)
+        n_ = pattern.n
+        return cls(pattern, kappa, form,
+                   np.broadcast_to(np.asarray(rho_c, np.float64), (n_,)).copy(),
+                   np.asarray(volumes, np.float64),
+                   None if flux_source is None else np.asarray(flux_source, np.float64),
+                   float(diffusion), positions, spacing,
+                   np.ascontiguousarray(pattern.weight * pattern.sign), dcoef, bk,
+                   np.ascontiguousarray(np.vstack([kappa.T, dcoef.T])),
+                   (0.5, 0.5) if form == "arithmetic" else (0.0, 1.0), art)
+
+    @property
+    def n(self) -> int:
+        """Number of particles N."""
+        return self.pattern.n
+
+    @property
+    def n_terms(self) -> int:
+        """Conductivity terms K = M + 1."""
+        return int(self.kappa.shape[1])
+
+    def tiles(self, size: int) -> TileArrays:
+        """The pattern cut into tiles of ``size`` consecutive particles with their halos
+        (:func:`sssph.operator.backends.csr.build_tiles`), built once per size."""
+        if size not in self._tiles:
+            hp, halo, lcol = build_tiles(self.pattern.indptr, self.pattern.col, size)
+            self._tiles[size] = TileArrays(int(size), self.pattern.indptr, lcol,
+                                           self.signed_weights, hp, halo, self.kappa, self.kdt)
+        return self._tiles[size]
+
+    @cached_property
+    def lattice(self) -> LatticePlan | None:
+        """The :class:`~sssph.operator.backends.lattice.LatticePlan` of the particles, or None
+        when they are not a lattice with an interior stencil (or no positions were given)."""
+        if self.positions is None or self.spacing is None:
+            return None
+        return plan_lattice(self.pattern, self.signed_weights, self.positions, self.spacing)
+
+    def lattice_tiles(self, shape: tuple[int, int]) -> LatticeTiles | None:
+        """The lattice cut into tiles of ``shape`` sites (None without a lattice), built
+        once per shape."""
+        plan = self.lattice
+        if plan is None:
+            return None
+        key = (int(shape[0]), int(shape[1]))
+        if key not in self._lattice_tiles:
+            self._lattice_tiles[key] = build_lattice_tiles(plan, self.pattern,
+                                                           self.signed_weights, self.kdt, *key)
+        return self._lattice_tiles[key]
+
+    @cached_property
+    def pair_conductivities(self) -> FloatArray:
+        """(nnz, K) pair conductivities κ_{k,p} (40 bytes per pair at K = 5; the compiled
+        backends never form them)."""
+        return self.pattern.pair_conductivity(self.kappa, self.form)
+
+    @cached_property
+    def matrices(self) -> list[sp.csr_matrix]:
+        """The N x N SPH conduction matrices L_k, k = 0..M."""
+        pk = self.pair_conductivities
+        return [laplacian_matrix(self.pattern, pk[:, k])[0] for k in range(self.n_terms)]
+
+    @cached_property
+    def mean_matrix(self) -> sp.csr_matrix:
+        """L_0 plus the artificial diffusion, (N, N) [W/(m^3 K)] (without building the
+        other L_k unless they are built already)."""
+        if "matrices" in self.__dict__:
+            L0 = self.matrices[0]
+        else:
+            L0 = laplacian_matrix(self.pattern, self.pattern.pair_conductivity(
+                self.kappa[:, 0], self.form))[0]
+        if self.artificial is not None:
+            L0 = (L0 + self.artificial.matrix).tocsr()
+        return L0
+
+    @cached_property
+    def columns32(self) -> NDArray[np.uint32]:
+        """The pattern's columns as uint32 (the P = 1 kernel's)."""
+        return self.pattern.col.astype(np.uint32)
+
+
+@dataclass(frozen=True, eq=False)
+class CouplingData:
+    """What the operator needs of one chaos coupling.
+
+    Attributes
+    ----------
+    coupling : ModeCoupling
+    entries : CouplingEntries
+        The kernels' form of the coupling.
+    kernel : KernelCoupling
+        The entries with the pair form's halves, P and Pp.
+    source_rows : (R,) int64
+        Particles with a non-zero source.
+    srow : (N,) int64
+        Row of each particle in ``sval`` (R for those without a source: a zero row).
+    sval : (R+1, P) float64
+        The source rows and a zero row [W/m^3].
+    svf : ((R+1) Pp,) float64
+        ``sval`` padded to Pp lanes, flat.
+    """
+
+    coupling: ModeCoupling
+    entries: CouplingEntries
+    kernel: KernelCoupling
+    source_rows: NDArray[np.int64]
+    srow: NDArray[np.int64]
+    sval: FloatArray
+    svf: FloatArray
+
+    @property
+    def P(self) -> int:
+        """Number of chaos terms."""
+        return self.coupling.size
+
+    @property
+    def Pp(self) -> int:
+        """P rounded up to whole 8-lane vectors."""
+        return self.kernel.Pp
+
+    @classmethod
+    def build(cls, data: OperatorData, coupling: ModeCoupling) -> "CouplingData":
+        r"""The sources of every mode and the kernels' coupling.
+
+        Ghost offsets enter as :math:`s_{i\beta} = \sum_k c_{k0\beta} b_{k,i}` (through
+        the coefficients of the constant 1, which may be a sample batch's ones), the flux
+        and the artificial diffusion's boundary source in the constant's modes; only the
+        rows with a source are kept.
+        """
+        P = coupling.size
+        bk = data.boundary_sums
+        u = coupling.constant
+        source = np.zeros((data.n, P))
+        m = u[coupling.alpha] != 0.0
+        np.add.at(source.T, coupling.beta[m],
+                  (coupling.value[m] * u[coupling.alpha[m]])[:, None] * bk[:, coupling.k[m]].T)
+        un = u * coupling.norms
+        if data.flux_source is not None:
+            source += data.flux_source[:, None] * un[None, :]
+        if data.artificial is not None:
+            source += data.artificial.source[:, None] * un[None, :]
+        rows = np.flatnonzero(np.any(source != 0.0, axis=1))
+        srow = np.full(data.n, rows.size, np.int64)
+        srow[rows] = np.arange(rows.size)
+        sval = np.ascontiguousarray(np.vstack([source[rows], np.zeros((1, P))]))
+        Pp = LANES * (-(-P // LANES))
+        svf = np.zeros((rows.size + 1) * Pp)
+        svf.reshape(-1, Pp)[:, :P] = sval
+        entries = coupling_entries(coupling)
+        a_half, b_half = data.half
+        kern = KernelCoupling(entries.k, entries.alpha, entries.beta, entries.value,
+                              float(a_half), float(b_half), int(P), int(Pp))
+        return cls(coupling, entries, kern, rows, srow, sval, svf)
+
+    @cached_property
+    def source(self) -> FloatArray:
+        """(N, P) dense sources [W/m^3]."""
+        src = np.zeros((self.srow.size, self.P))
+        src[self.source_rows] = self.sval[:-1]
+        return src
+
+    @cached_property
+    def dense(self) -> FloatArray:
+        """(K, P, P) dense coupling tensor."""
+        return self.coupling.dense()
