@@ -177,7 +177,8 @@ def main() -> None:
             sc = None
             if op.n <= a.scipy_max:
                 op.matrices()
-                sc = C.stats(C.repeat(lambda: op._apply_reference(T), 3))["median"]
+                scipy_op = GalerkinOperator.from_data(op.data, op.coupling, "scipy")
+                sc = C.stats(C.repeat(lambda: scipy_op.apply(T), 3))["median"]
             for t in a.threads:
                 numba.set_num_threads(t)
                 fns = {"c": lambda: op.apply(T, out), "t": lambda: tw.apply(T, out)}

@@ -56,12 +56,7 @@ def main() -> None:
             t0 = time.perf_counter()
             pcg.solve(b, x)
             solve = time.perf_counter() - t0
-            if method == "lu":
-                nbytes = 12 * (pre._lu.L.nnz + pre._lu.U.nnz)
-                levels = 1
-            else:
-                nbytes = pre._amg.nbytes
-                levels = len(pre._amg.levels)
+            nbytes, levels = pre.nbytes, pre.levels
             rows.append({"res": res, "N": op.n, "method": method, "setup_s": setup,
                          "apply_ms": 1e3 * ap_t, "iterations": pcg.iterations[-1],
                          "solve_s": solve, "memory_MB": nbytes / 1e6, "levels": levels,

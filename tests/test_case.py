@@ -359,11 +359,11 @@ def test_run_is_refused_before_building_anything(monkeypatch):
 def test_memory_refusal_offers_only_admissible_kl_terms():
     """The largest kl_terms that fits is lowered to one that splits no tied pair of the
     analytic spectrum (paper square: 1, 3, 5, 6, 8, ...)."""
-    from sssph.driver.memory import _admissible
+    from sssph.driver.memory import admissible_kl_terms
 
     case = load_case("paper-dirichlet", ["conductivity.kl_terms=12"])
-    assert [_admissible(case, "conductivity.kl_terms", f) for f in range(1, 10)] == \
+    assert [admissible_kl_terms(case, "conductivity.kl_terms", f) for f in range(1, 10)] == \
         [1, 1, 3, 3, 5, 6, 6, 8, 8]
     free = load_case("paper-dirichlet", ["conductivity.kl_terms=12",
                                          "conductivity.kl_cluster_tolerance=0"])
-    assert [_admissible(free, "conductivity.kl_terms", f) for f in (2, 4, 7)] == [2, 4, 7]
+    assert [admissible_kl_terms(free, "conductivity.kl_terms", f) for f in (2, 4, 7)] == [2, 4, 7]

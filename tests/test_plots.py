@@ -239,7 +239,7 @@ def test_write_figures_deterministic_disk(tmp_path: Path) -> None:
 
 
 def test_temperature_file_names_stay_distinct() -> None:
-    names = plots._temperature_names(np.array([0.0, 0.01, 0.02, 1.0]))
+    names = plots.temperature_figure_names(np.array([0.0, 0.01, 0.02, 1.0]))
     assert names == ["temperature_t0000.00s.png", "temperature_t0000.01s.png",
                      "temperature_t0000.02s.png", "temperature_t0001.00s.png"]
 

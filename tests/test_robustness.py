@@ -384,7 +384,7 @@ def test_progress_bar_shows_simulated_time_rate_and_eta():
 
     buf = io.StringIO()
     rep = ProgressReporter(40, "case", mode="bar", stream=buf, step_time=0.5, end_time=20.0)
-    rep._bar.mininterval = 0  # type: ignore[union-attr]   # draw every update
+    rep.bar.mininterval = 0  # type: ignore[union-attr]   # draw every update
     for _ in range(20):
         rep.update(1)
     text = buf.getvalue()

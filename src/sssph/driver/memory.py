@@ -328,7 +328,7 @@ def _levers(case: Case) -> list[tuple[str, object, Callable[[int], Case], int, i
     return out
 
 
-def _admissible(case: Case, key: str, fit: int | None) -> int | None:
+def admissible_kl_terms(case: Case, key: str, fit: int | None) -> int | None:
     """``fit`` lowered to the largest ``kl_terms`` that splits no cluster of tied analytic
     KL eigenvalues (the numerical KL's clusters are known only after its eigensolve)."""
     c = case.conductivity
@@ -398,7 +398,7 @@ def check_memory(case: Case, available: int | None = None) -> MemoryEstimate:
         return est
     levers = _levers(case)
     fits = [_largest_fitting(make, lo, cur, budget) for _, _, make, lo, cur in levers]
-    fits = [_admissible(case, key, fit) for (key, *_), fit in zip(levers, fits)]
+    fits = [admissible_kl_terms(case, key, fit) for (key, *_), fit in zip(levers, fits)]
     # the gentlest fix: the key that needs the smallest relative change to fit (ties:
     # the first listed, domain.resolution first); then the keys that cannot make the
     # run fit alone, by how much their step down (one less, or half) saves

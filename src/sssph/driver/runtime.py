@@ -90,11 +90,11 @@ class ProgressReporter:
         self._last_log = self._t0
         self._next_fraction = 0.1 * (int(10 * self.done / self.total) + 1) if self.total else 1.0
         self.log_seconds = log_seconds
-        self._bar = None
+        self.bar = None
         if mode == "bar":
             from tqdm.auto import tqdm
 
-            self._bar = tqdm(total=self.total, initial=self.done, desc=label, unit=unit,
+            self.bar = tqdm(total=self.total, initial=self.done, desc=label, unit=unit,
                              leave=False, dynamic_ncols=True, mininterval=0.5,
                              file=self.stream)
 
@@ -106,10 +106,10 @@ class ProgressReporter:
     def update(self, n: int = 1) -> None:
         """Record ``n`` more units done."""
         self.done += n
-        if self._bar is not None:
+        if self.bar is not None:
             if self.step_time is not None:
-                self._bar.set_postfix_str(self._sim_time(), refresh=False)
-            self._bar.update(n)
+                self.bar.set_postfix_str(self._sim_time(), refresh=False)
+            self.bar.update(n)
             return
         now = _time.perf_counter()
         frac = self.done / self.total if self.total else 1.0
@@ -134,9 +134,9 @@ class ProgressReporter:
 
     def close(self) -> None:
         """Close the bar (log mode: nothing more is printed)."""
-        if self._bar is not None:
-            self._bar.close()
-            self._bar = None
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 def progress_reporter(progress: bool | str | Callable[[int, int], None] | None, total: int,

@@ -705,7 +705,7 @@ def _save(fig: Figure, path: Path, dpi: int) -> Path:
     return path
 
 
-def _temperature_names(times: np.ndarray) -> list[str]:
+def temperature_figure_names(times: np.ndarray) -> list[str]:
     """``temperature_t{time:06.1f}s.png``, with more decimals if times would collide."""
     for decimals in range(1, 7):
         names = [f"temperature_t{t:0{5 + decimals}.{decimals}f}s.png" for t in times]
@@ -771,7 +771,7 @@ def write_figures(
     if _is_stochastic(ds) and "std" in ds:
         limits["std"] = _limits(np.asarray(ds["std"].values, dtype=np.float64).ravel(), "zero")
     written = []
-    for index, name in enumerate(_temperature_names(_times(ds))):
+    for index, name in enumerate(temperature_figure_names(_times(ds))):
         written.append(_save(_temperature_figure(ds, index, tri, limits), out_dir / name, dpi))
     written.append(_save(plot_frames(ds, triangulation=tri), out_dir / "frames.png", dpi))
     sobol = plot_std_sobol(ds, triangulation=tri)

@@ -303,6 +303,19 @@ class MeanBlockPreconditioner:
         else:
             self._lu = spla.splu(K0.tocsc(), permc_spec="MMD_AT_PLUS_A")
 
+    @property
+    def nbytes(self) -> int:
+        """Memory of the factorisation: the LU factors (12 bytes per entry) or the AMG
+        hierarchy and its work arrays."""
+        if self.method == "amg":
+            return int(self._amg.nbytes)
+        return int(12 * (self._lu.L.nnz + self._lu.U.nnz))
+
+    @property
+    def levels(self) -> int:
+        """Levels of the hierarchy (1 for LU)."""
+        return len(self._amg.levels) if self.method == "amg" else 1
+
     def apply(self, r: FloatArray, z: FloatArray) -> float:
         """z = block solve of r for (N, Pp) padded arrays (lanes ≥ P zero); returns r·z."""
         if self.method == "amg":
