@@ -316,7 +316,7 @@ class GalerkinOperator:
         self._ones_p = np.ones(self.P)
         self._specialize = (coupling.samples is None      # sample batches change values
                             and default_specialize(self.n, self.P, self.cdata.entries.value.size))
-        self._parts = PARTS
+        self._parts: tuple[str, ...] = PARTS
         self._choose()
 
     # ------------------------------------------------------------------ attributes

@@ -334,7 +334,9 @@ def lattice_arrays(tiles: LatticeTiles, plan: LatticePlan) -> LatticeArrays:
 def lattice_buffers(tiles: LatticeTiles, Pp: int, threads: int) -> LatticeScratch:
     """Work space of the lattice kernel for ``threads`` threads."""
     plane = Pp * tiles.stride + 2 * LANES
-    return LatticeScratch(*(np.zeros((threads, plane)) for _ in range(6)),
+    def planes() -> FloatArray:
+        return np.zeros((threads, plane))
+    return LatticeScratch(planes(), planes(), planes(), planes(), planes(), planes(),
                           np.zeros((threads, LANES)))
 
 
