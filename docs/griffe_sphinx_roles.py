@@ -2,8 +2,9 @@
 
 The docstrings use reStructuredText roles (``:func:`run```, ``:class:`~sssph.Result```,
 ``:math:`\\lambda_m```) and ``.. math::`` blocks, which Markdown would show verbatim.
-They become code spans (the object's short name for a ``~`` target); a ``.. math::``
-block becomes one code span on its own line.
+Cross-references become code spans (the object's short name for a ``~`` target);
+``:math:`...``` becomes inline math ``\\(...\\)`` and a ``.. math::`` block display math
+``\\[...\\]``, which pymdownx.arithmatex passes to MathJax (mkdocs.yml).
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ from typing import Any
 
 import griffe
 
-_ROLE = re.compile(r":(?:py:)?(?:func|class|meth|mod|data|attr|exc|obj|const|math):`([^`]+)`")
+_ROLE = re.compile(r":(?:py:)?(?:func|class|meth|mod|data|attr|exc|obj|const):`([^`]+)`")
+_MATH = re.compile(r":math:`([^`]+)`")
 _MATH_BLOCK = re.compile(r"\.\. math::[ \t]*(.*?)(?=\n[ \t]*\n|\Z)", re.DOTALL)
 _LITERAL = re.compile(r"``([^`]+)``")
 
@@ -26,12 +28,17 @@ def _role(match: re.Match[str]) -> str:
 
 
 def _math_block(match: re.Match[str]) -> str:
-    return "`" + " ".join(match.group(1).split()) + "`"
+    return "\n\\[" + " ".join(match.group(1).split()) + "\\]\n"
+
+
+def _math(match: re.Match[str]) -> str:
+    return "\\(" + match.group(1) + "\\)"
 
 
 def markdown(text: str) -> str:
-    """``text`` with the Sphinx roles and math blocks as Markdown code spans."""
+    """``text`` with the Sphinx roles as code spans and the math as arithmatex math."""
     text = _MATH_BLOCK.sub(_math_block, text)
+    text = _MATH.sub(_math, text)
     text = _ROLE.sub(_role, text)
     return _LITERAL.sub(r"`\1`", text)
 

@@ -239,3 +239,20 @@ def test_results_page_lists_every_variable_attribute_and_vtk_array(overrides, tm
     shown = {re.sub(r"_\d+$", "_<m>", name) for name in arrays}
     missing = [n for n in sorted(shown) if f"`{n}`" not in text]
     assert not missing, f"docs/results.md does not list the VTK arrays {missing}"
+
+
+def test_docstring_math_becomes_arithmatex_math():
+    """The API pages' griffe extension turns Sphinx math into MathJax-ready \\( \\) and
+    \\[ \\] spans (pymdownx.arithmatex) and cross-references into code spans."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "griffe_sphinx_roles", Path(__file__).resolve().parents[1] / "docs" /
+        "griffe_sphinx_roles.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    text = ("The :math:`\\lambda_m` of :func:`~sssph.run`.\n\n"
+            ".. math:: a = b\n    + c\n\nend")
+    out = mod.markdown(text)
+    assert "\\(\\lambda_m\\)" in out and "`run`" in out and "\\[a = b + c\\]" in out

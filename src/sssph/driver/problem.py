@@ -167,7 +167,8 @@ def build_problem(case: Case | str, overrides: Sequence[str] = ()) -> Problem:
 
 
 def check_well_posed(problem: Problem) -> WellPosedness:
-    """Refuse a Galerkin system whose conductivity is not definite (ERRATA.md).
+    """Refuse a Galerkin system whose conductivity is not definite (docs/theory.md,
+    section 2, "Well-posedness").
 
     Raises
     ------
@@ -210,7 +211,7 @@ _SAFE_COURANT = 0.25
 def time_step(problem: Problem) -> float:
     r"""The time step [s]: ``time.dt`` if given, else for explicit schemes
     :math:`C \rho c h^2 / k_{max}` with k_max the largest Galerkin pair conductivity
-    (k̄ + r_{p+1} σ_M, ERRATA.md) and C = ``time.courant``; for implicit schemes
+    (k̄ + r_{p+1} σ_M, docs/theory.md section 2) and C = ``time.courant``; for implicit schemes
     output_interval / 30. An explicit dt beyond the stability limit 2/ρ(M⁻¹G) is refused.
     """
     case = problem.case

@@ -3,7 +3,7 @@ r"""The stochastic Galerkin conduction operator on fixed particles.
 With the conductivity :math:`k(x,\xi) = \sum_{k=0}^{M} \kappa_k(x)\,\xi_k` (ξ_0 = 1,
 κ_0 the mean, κ_m = √λ_m φ_m the KL terms) and the temperature
 :math:`T = \sum_\alpha T_\alpha \Psi_\alpha(\xi)`, projecting the SPH conduction
-equation onto Ψ_β gives (DESIGN.md, "The problem in one line")
+equation onto Ψ_β gives (docs/theory.md, section 2)
 
 .. math::
 
@@ -13,8 +13,8 @@ equation onto Ψ_β gives (DESIGN.md, "The problem in one line")
 
 with :math:`(L_k T)_i = \sum_p w_p \kappa_{k,p} (s_p T_{j_p} - T_i)` over the pairs of
 a :class:`~sssph.sph.conduction.ConductionPattern`. The operator is applied to an (N, P)
-state in one pass over the pairs, for all modes at once (DESIGN.md, "Performance
-shape"): with the per-particle Galerkin conductivity :math:`K_i = \sum_k \kappa_{k,i} C_k`,
+state in one pass over the pairs, for all modes at once (docs/theory.md, section 3,
+"How the operator is applied"): with the per-particle Galerkin conductivity :math:`K_i = \sum_k \kappa_{k,i} C_k`,
 :math:`Y_j = K_j T_j`, and, for the arithmetic pair mean
 :math:`\kappa_{k,p} = (\kappa_{k,i} + \kappa_{k,j})/2`,
 

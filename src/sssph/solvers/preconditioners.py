@@ -31,11 +31,11 @@ FloatArray = NDArray[np.float64]
 
 #: Mean-block preconditioner methods (``MeanBlockPreconditioner(method=...)``).
 PRECONDITIONERS = ("auto", "lu", "amg")
-#: Above this many particles ``auto`` uses the AMG cycle instead of sparse LU. Measured
-#: (``benchmarks/bench_preconditioner.py``): the V-cycle (a dense inverse below 400
-#: particles) is faster per PCG solve at every N from 400 up, as SuperLU's triangular
-#: solves for P right-hand sides cost 3-15 times more than the cycle; so LU is only a
-#: fallback (pyamg missing) or an explicit choice.
+#: Above this many particles ``auto`` uses the AMG cycle instead of sparse LU: the
+#: V-cycle (a dense inverse below 400 particles) is faster per PCG solve at every N
+#: measured, as SuperLU's triangular solves for P right-hand sides cost more than the
+#: cycle (benchmarks/README.md, "Preconditioner: LU vs AMG"); so LU is only a fallback
+#: (pyamg missing) or an explicit choice.
 AMG_THRESHOLD = 0
 
 

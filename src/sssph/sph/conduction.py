@@ -1,7 +1,7 @@
 r"""SPH heat conduction: geometric pair weights, Laplacian correction, boundary terms.
 
 The conduction operator on fixed particles is (Cleary & Monaghan 1999, with the
-arithmetic mean of the conductivities, see ``ERRATA.md``)
+arithmetic mean of the conductivities, docs/theory.md section 3)
 
 .. math::
 

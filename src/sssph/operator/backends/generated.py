@@ -12,7 +12,7 @@ committed and compiled like any other (a test checks that it equals the renderin
 Specialised renderings are written by :func:`load_lattice_kernel` into a cache directory
 (:func:`kernel_dir`) under a file lock, named by the hash of their source and the numba
 version, imported, and compiled by numba with ``cache=True``: once per coupling
-structure and installation (about 20 s; ``benchmarks/README.md``). Nothing is
+structure and installation (benchmarks/README.md, "Cold cache"). Nothing is
 evaluated from a string: a rendered module is a file that Python imports.
 
 Examples
@@ -390,8 +390,8 @@ def render_lattice_kernel(entries: CouplingEntries | None = None, K: int = 0, P:
 def default_specialize(n: int, P: int, entries: int) -> bool:
     """Whether the lattice kernel gets the coupling compiled in: ``SSSPH_SPECIALIZE`` =
     off / on, else large runs (N >= 20 000) with 2 <= P <= 20 and at most 128 coupling
-    entries (measured, ``benchmarks/README.md``: -20 % per application at P = 15; none at
-    P = 35, whose 2P vectors do not fit in the 32 registers)."""
+    entries: there it pays (benchmarks/README.md, "Operator vs the memory floor"); at
+    P = 35 its 2P vectors do not fit in the 32 registers."""
     env = os.environ.get("SSSPH_SPECIALIZE", "").strip().lower()
     if env in ("off", "0", "no", "false"):
         return False

@@ -343,8 +343,7 @@ def lattice_buffers(tiles: LatticeTiles, Pp: int, threads: int) -> LatticeScratc
 def lattice_tile_shape(Pp: int) -> tuple[int, int]:
     """Default tile: 32 x 32 sites (the contractions work on four vectors of a row);
     shorter for more than 40 modes (sample batches), so that a tile's six plane sets
-    (6 Pp x 1480 values at 32 x 32) stay near the 1 MiB L2 of a core. Measured at
-    10^5 particles (``benchmarks/bench_operator.py --lattice-tiles``): 32 x 32 is within
-    5 % of the best of 32/64 x 8...64 for P = 5, 15 and 35."""
+    (6 Pp x 1480 values at 32 x 32) stay near the 1 MiB L2 of a core; the measurement
+    behind the default is in benchmarks/README.md, "Stencil tile shape"."""
     ty = 32 if Pp <= 40 else max(LANES, LANES * ((32 * 40 // Pp) // LANES))
     return 4 * LANES, ty

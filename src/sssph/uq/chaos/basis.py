@@ -6,7 +6,7 @@ r"""Total-degree Hermite polynomial chaos basis in M standard normal variables.
 
 with the probabilists' Hermite polynomials He (unnormalised: :math:`E[He_n^2] = n!`),
 :math:`He_0 = 1, He_1 = x, He_{n+1} = x He_n - n He_{n-1}`. There are
-:math:`P = (M+p)!/(M!\,p!)` basis functions (ERRATA.md, "Polynomial chaos").
+:math:`P = (M+p)!/(M!\,p!)` basis functions (docs/theory.md, section 2).
 
 Examples
 --------

@@ -1,4 +1,5 @@
-r"""Definiteness bound of the stochastic Galerkin conductivity (ERRATA.md).
+r"""Definiteness bound of the stochastic Galerkin conductivity (docs/theory.md,
+section 2, "Well-posedness").
 
 For a conductivity linear in ξ, :math:`k(x, \xi) = \bar k(x) + \sum_m a_m(x)\, \xi_m`
 with :math:`a_m = \sqrt{\lambda_m}\phi_m(x)`, the Galerkin projection onto the

@@ -2,7 +2,7 @@ r"""Galerkin tensors of the Hermite chaos, from closed forms (no quadrature).
 
 ``linear_tensor``
     :math:`c_{k\alpha\beta} = E[\xi_k \Psi_\alpha \Psi_\beta]`, k = 0..M with
-    :math:`\xi_0 = 1`: the tensor of a conductivity that is linear in ξ (ERRATA.md,
+    :math:`\xi_0 = 1`: the tensor of a conductivity that is linear in ξ (docs/theory.md section 2,
     "Polynomial chaos and Galerkin projection").
 ``triple_tensor``
     :math:`E[\Psi_a \Psi_\alpha \Psi_\beta] = \prod_m E[He_{a_m} He_{\alpha_m} He_{\beta_m}]`,
@@ -44,7 +44,7 @@ __all__ = [
 
 
 def hermite_triple(a: int, b: int, c: int) -> float:
-    r""":math:`E[He_a He_b He_c]` for a standard normal variable (ERRATA's eq. 14).
+    r""":math:`E[He_a He_b He_c]` for a standard normal variable (the corrected eq. 14, docs/theory.md section 2).
 
     .. math:: E[He_a He_b He_c] = \frac{a!\, b!\, c!}{(s-a)!\,(s-b)!\,(s-c)!},
               \qquad s = \frac{a+b+c}{2},

@@ -11,7 +11,7 @@ standard normal. Two ways to get the eigenpairs (:data:`KL_METHODS`):
 ``analytic``
     exact eigenpairs of the separable exponential covariance (eq. 8) on the rectangle
     :math:`[-L_x/2, L_x/2] \times [-L_y/2, L_y/2]`, from the 1-D transcendental
-    equations as corrected in ERRATA.md (the paper's eq. 10 is misprinted).
+    equations as corrected in docs/theory.md section 1 (the paper's eq. 10 is misprinted).
 ``numerical``
     Nyström on the particles themselves with the particle volumes as quadrature weights
     (any registered covariance, any particle cloud), with a bounded quadrature subset and
@@ -414,7 +414,7 @@ def _sin_residual(theta: FloatArray, ca: FloatArray) -> FloatArray:
 def exponential_kl_roots(half_length: float, correlation_length: float, n_roots: int,
                          family: str) -> FloatArray:
     r"""First ``n_roots`` frequencies :math:`\omega_k` of one family for
-    :math:`\exp(-|x_1 - x_2|/b)` on :math:`[-a, a]`, with :math:`c = 1/b` (ERRATA.md).
+    :math:`\exp(-|x_1 - x_2|/b)` on :math:`[-a, a]`, with :math:`c = 1/b` (docs/theory.md, section 1).
 
     ``"cosine"``: :math:`c - \omega \tan(\omega a) = 0`, one root in each
     :math:`(k\pi/a, (k+\tfrac12)\pi/a)`, k = 0, 1, ...;
@@ -464,7 +464,7 @@ class AnalyticKL1D:
               \sin(\omega_k x)/\sqrt{a - \sin(2\omega_k a)/(2\omega_k)} & \text{sine family}
               \end{cases}
 
-    with c = 1/b (ERRATA.md's corrected eq. 10). Sorted by descending eigenvalue, the
+    with c = 1/b (the corrected eq. 10, docs/theory.md section 1). Sorted by descending eigenvalue, the
     families alternate (cosine first).
 
     Attributes
@@ -614,7 +614,7 @@ def analytic_kl(size: tuple[float, float], std: float, correlation_length: tuple
 
     The rectangle is :math:`[-L_x/2, L_x/2]\times[-L_y/2, L_y/2]`; the 2-D eigenpairs are
     products of the 1-D ones (:func:`analytic_eigenpairs`), sorted by the product
-    eigenvalue :math:`C_0 \lambda^x_i \lambda^y_j` and truncated at M (ERRATA.md).
+    eigenvalue :math:`C_0 \lambda^x_i \lambda^y_j` and truncated at M (docs/theory.md, section 1).
     The trace is :math:`C_0 L_x L_y`. A truncation never splits a cluster of tied
     eigenvalues (e.g. :math:`\lambda(i, j) = \lambda(j, i)` on a square with
     :math:`b_x = b_y`): ``n_terms`` inside one is refused, an ``energy`` target is
