@@ -82,7 +82,7 @@ class KeyInfo:
     default: str
     allowed: str
     doc: str
-    field: dataclasses.Field = dataclasses.field(repr=False, compare=False)  # type: ignore[type-arg]
+    field: dataclasses.Field[Any] = dataclasses.field(repr=False, compare=False)
 
 
 # --------------------------------------------------------------------------- formatting
@@ -137,7 +137,7 @@ def _type_text(tp: Any) -> str:
     return getattr(tp, "__name__", str(tp))
 
 
-def _allowed_text(f: dataclasses.Field, tp: Any) -> str:  # type: ignore[type-arg]
+def _allowed_text(f: dataclasses.Field[Any], tp: Any) -> str:
     allowed = f.metadata.get("allowed")
     if isinstance(allowed, Bounds):
         text = _bounds_text(allowed)
@@ -161,7 +161,7 @@ def _allowed_text(f: dataclasses.Field, tp: Any) -> str:  # type: ignore[type-ar
     return text or "–"
 
 
-def _default_text(f: dataclasses.Field) -> str:  # type: ignore[type-arg]
+def _default_text(f: dataclasses.Field[Any]) -> str:
     shown = f.metadata.get("shown")
     if shown:
         return str(shown)

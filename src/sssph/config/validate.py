@@ -165,7 +165,7 @@ def _in_bounds(b: Bounds | None, f: float, key: str) -> float:
     if b is None:
         return f
     if _below(b, f):
-        why = BELOW_LOWER_BOUND.get(key, lambda x: None)(f)
+        why = BELOW_LOWER_BOUND[key](f) if key in BELOW_LOWER_BOUND else None
         raise CaseError(key, f"must be {'>' if b.lo_open else '>='} {b.lo:g}, got {f:g}"
                         + (f": {why}" if why else ""))
     if _above(b, f):
@@ -242,7 +242,7 @@ def _alternatives(values: list[Any]) -> str:
     return " or ".join(shown) if len(shown) <= 2 else f"{', '.join(shown[:-1])} or {shown[-1]}"
 
 
-def _check_value(tp: Any, f: dataclasses.Field, v: Any, key: str) -> Any:  # type: ignore[type-arg]
+def _check_value(tp: Any, f: dataclasses.Field[Any], v: Any, key: str) -> Any:
     """``v`` checked against the type and the allowed values of field ``f``."""
     if typing.get_origin(tp) in (typing.Union, types.UnionType):       # X | None
         (tp,) = [a for a in typing.get_args(tp) if a is not type(None)]
@@ -277,7 +277,7 @@ def _check_value(tp: Any, f: dataclasses.Field, v: Any, key: str) -> Any:  # typ
 
 # --------------------------------------------------------------------------- one table
 @functools.cache
-def _hints(cls: type) -> dict[str, Any]:
+def _hints(cls: Any) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
@@ -323,10 +323,11 @@ def validate_table(cls: type[T], raw: Any, prefix: str) -> T:
         outside its allowed values, two exclusive keys, or a broken rule of the table
         (:data:`TABLE_RULES`).
     """
-    fields = dataclasses.fields(cls)  # type: ignore[arg-type]
+    dc: Any = cls                                 # a dataclass of the schema
+    fields = dataclasses.fields(dc)
     names = [f.name for f in fields]
     table = _check_keys(raw, prefix, names)
-    hints = _hints(typing.cast(type, cls))
+    hints = _hints(dc)
     rules = TABLE_RULES.get(cls, {})
     groups = _exclusive(prefix, names)
     values: dict[str, Any] = {}
