@@ -28,6 +28,8 @@ CPU features, to see what that costs.
 
 The first call of each rendered kernel compiles it (or loads it from the kernel
 directory, ``SSSPH_KERNEL_DIR``); that time is recorded separately (``*_first_s``).
+``--asm`` renders into a fresh temporary kernel directory (so both rendered kernels
+compile in the run, about 20-60 s each).
 
 Usage:  PYTHONPATH=src python benchmarks/bench_intrinsics.py [--res 316 1000]
         [--orders 1 2] [--threads 1 2] [--repeats 9] [--stage] [--asm] [--prefer-512]
@@ -48,6 +50,13 @@ if "--prefer-512" in sys.argv and "NUMBA_CPU_FEATURES" not in os.environ:
 
     os.environ["NUMBA_CPU_FEATURES"] = (_llvm.get_host_cpu_features().flatten()
                                         + ",-prefer-256-bit")
+
+if "--asm" in sys.argv:
+    # machine code is only at hand for kernels compiled in this process: the rendered
+    # kernels go to a fresh directory (the committed generic kernel stays cached: n/a)
+    import tempfile
+
+    os.environ["SSSPH_KERNEL_DIR"] = tempfile.mkdtemp(prefix="sssph_kernels_")
 
 import argparse  # noqa: E402
 import re  # noqa: E402
@@ -103,11 +112,14 @@ def kernel_modules(op: GalerkinOperator) -> dict[str, tuple[str | None, Any]]:
             "generic": (None, lattice_kernel.run_lattice)}
 
 
-def asm_counts(run_lattice: Any) -> dict[str, int]:
+def asm_counts(run_lattice: Any) -> dict[str, Any]:
     """zmm / ymm register mentions in the machine code of the parallel kernel (with its
-    outlined parallel region) of the module whose ``run_lattice`` this is."""
+    outlined parallel region and the functions it calls) of the module whose
+    ``run_lattice`` this is; "n/a" for a kernel loaded from numba's cache."""
     mod = sys.modules[run_lattice.py_func.__module__]
     text = "".join(mod.apply_lattice.inspect_asm().values())
+    if not text:
+        return {"zmm": "n/a", "ymm": "n/a"}
     return {"zmm": len(re.findall(r"\bzmm\d", text)), "ymm": len(re.findall(r"\bymm\d", text))}
 
 
@@ -136,7 +148,7 @@ def main() -> None:
         a.res, a.repeats = [100], 3
     import llvmlite.binding as llvm
 
-    cpu = numba.config.CPU_NAME or llvm.get_host_cpu_name()
+    cpu = getattr(numba.config, "CPU_NAME", None) or llvm.get_host_cpu_name()
     print(f"LLVM CPU {cpu} ({C.machine().get('Model name', '?')}); "
           f"NUMBA_CPU_FEATURES {'set' if os.environ.get('NUMBA_CPU_FEATURES') else 'unset'}; "
           f"load average {os.getloadavg()[0]:.2f}", flush=True)
@@ -228,8 +240,8 @@ def main() -> None:
     if asm:
         print()
         print(C.table([{"kernel": k, **v} for k, v in asm.items()],
-                      [("kernel", "kernel", ""), ("zmm", "zmm mentions", "d"),
-                       ("ymm", "ymm mentions", "d")]))
+                      [("kernel", "kernel", ""), ("zmm", "zmm mentions", ""),
+                       ("ymm", "ymm mentions", "")]))
     path = C.write_json("bench_intrinsics" + a.tag,
                         {"quiet": quiet, "max_load": a.max_load, "peak_load": peak,
                          "quick": a.quick, "stage": a.stage,
