@@ -28,7 +28,10 @@ from typing import Any
 
 import tomli_w
 
+from sssph.operator.data import CONDUCTIVITY_FORMS
 from sssph.sph.domain import SIDES, Wall
+from sssph.uq.quadrature import GRIDS as QUADRATURE_GRIDS
+from sssph.uq.quadrature import SAMPLINGS as QUADRATURE_SAMPLINGS
 
 __all__ = [
     "Case",
@@ -61,10 +64,10 @@ __all__ = [
 ]
 
 OUTPUT_FORMATS = ("netcdf", "vtk", "png")
-CONDUCTIVITY_MEANS = ("arithmetic", "neighbour")
+CONDUCTIVITY_MEANS = CONDUCTIVITY_FORMS
 METHODS = ("galerkin", "monte-carlo", "collocation")
-SAMPLINGS = ("random", "latin-hypercube", "sobol")
-GRIDS = ("tensor", "smolyak")
+SAMPLINGS = QUADRATURE_SAMPLINGS
+GRIDS = QUADRATURE_GRIDS
 DISTRIBUTIONS = ("gaussian",)
 BOUNDARY_TYPES = ("dirichlet", "neumann")
 

@@ -57,7 +57,7 @@ from sssph.config.schema import (
     registry,
 )
 from sssph.errors import CaseError
-from sssph.sph.domain import lattice_shape
+from sssph.sph.domain import lattice_shape, smoothing_length
 
 __all__ = [
     "validate_case",
@@ -478,7 +478,7 @@ def _lattice(case: Case) -> tuple[int, float, float, float]:
     h = smoothing_ratio * max(dx, dy), as :func:`sssph.sph.particles.lattice` builds it)."""
     d = case.domain
     nx, ny, dx, dy = lattice_shape(d.size, d.resolution)
-    return nx * ny, dx, dy, d.smoothing_ratio * max(dx, dy)
+    return nx * ny, dx, dy, smoothing_length(d.smoothing_ratio, dx, dy)
 
 
 def _std_below_mean(case: Case) -> None:

@@ -14,7 +14,7 @@ finished batches are kept in ``method.cache_dir`` and are reused on resume.
 Examples
 --------
 >>> import tempfile, numpy as np
->>> from sssph.config.case import load_case
+>>> from sssph.config import load_case
 >>> from sssph.solvers.timestepping import IntegratorState
 >>> case = load_case("paper-dirichlet", ["domain.resolution=12"])
 >>> T = np.arange(6.0).reshape(3, 2)
@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from sssph._version import __version__
-from sssph.config.case import Case, load_case
+from sssph.config import Case, load_case
 from sssph.errors import SssphError
 from sssph.solvers.timestepping import IntegratorState
 from sssph.output.files import atomic_path

@@ -185,7 +185,7 @@ def _errors(mean: FloatArray, std: FloatArray, ref_mean: FloatArray, ref_std: Fl
 
 
 def _base_case(case: Any, dt: float) -> Any:
-    from sssph.config.case import load_case
+    from sssph.config import load_case
 
     return load_case(case, ["time.integrator=crank-nicolson", f"time.dt={dt!r}",
                             'output.formats=["netcdf"]', "method.name=galerkin"])
@@ -250,7 +250,7 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
                 rec = {k: d[k] for k in d.files}
             rec["meta"] = json.loads(str(rec["meta"]))
             return rec
-        from sssph.config.case import load_case
+        from sssph.config import load_case
 
         c = load_case(base, overrides + (sampling_keys if sampling else []))
         t0 = _time.perf_counter()

@@ -14,7 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from sssph.config.case import Case, load_case
+from sssph.config import Case, load_case
 from sssph.driver.galerkin import run_galerkin
 from sssph.driver.memory import check_memory
 from sssph.driver.sampling import run_sampling

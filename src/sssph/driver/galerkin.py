@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sssph._version import __version__
-from sssph.config.case import Case
+from sssph.config import Case
 from sssph.driver.guard import TemperatureGuard
 from sssph.driver.problem import Problem, build_problem, check_well_posed, output_times, \
     time_step

@@ -8,7 +8,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from sssph.config.case import SIDES, Case
+from sssph.config import SIDES, Case
 from sssph.driver.problem import Problem
 from sssph.errors import RunError
 from sssph.solvers.timestepping import get_integrator

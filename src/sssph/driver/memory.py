@@ -15,7 +15,7 @@ fits; ``SSSPH_MEMORY_CHECK=off`` turns it off.
 
 Examples
 --------
->>> from sssph.config.case import load_case
+>>> from sssph.config import load_case
 >>> est = estimate_memory(load_case("paper-dirichlet"))
 >>> est.n_particles, est.n_modes, 0.3 < est.total / 2**30 < 1.0
 (2500, 21, True)
@@ -30,7 +30,8 @@ import sys
 from dataclasses import dataclass, field
 from typing import Callable
 
-from sssph.config.case import Case
+from sssph.config import Case
+from sssph.sph.domain import lattice_shape, smoothing_length
 from sssph.solvers.timestepping import get_integrator
 
 __all__ = ["MemoryEstimate", "estimate_memory", "check_memory", "available_memory", "peak_rss",
@@ -111,13 +112,9 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     any resolution and order (the sizes are exact integers, a tensor collocation grid
     of L**M nodes included).
     """
-    lx, ly = case.domain.size
-    nx = case.domain.resolution
-    dx = lx / nx
-    ny = max(1, round(ly / dx))
-    dy = ly / ny
+    nx, ny, dx, dy = lattice_shape(case.domain.size, case.domain.resolution)
     n = nx * ny
-    h = case.domain.smoothing_ratio * max(dx, dy)
+    h = smoothing_length(case.domain.smoothing_ratio, dx, dy)
     support = 2.0 * h                                   # cubic spline
     per = max(1.0, math.pi * support * support / (dx * dy) - 1.0)
     ghosts = 2 * (nx + ny) * math.ceil(support / min(dx, dy)) + 4 * math.ceil(support / dx) ** 2

@@ -22,7 +22,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from sssph.config.case import Case, load_case
+from sssph.config import Case, load_case
 from sssph.errors import CaseError, IllPosedError
 from sssph.operator.coupling import ModeCoupling, deterministic_coupling
 from sssph.operator.galerkin import GalerkinOperator, WellPosedness

@@ -86,7 +86,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     """
     from sssph.driver import distributed as dist
     from sssph._version import __version__
-    from sssph.config.case import ChaosSpec, load_case
+    from sssph.config import ChaosSpec, load_case
     from sssph.uq.chaos.basis import ChaosBasis
     from sssph.errors import CaseError, IllPosedError
     from sssph.operator.coupling import deterministic_coupling

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["SIDES", "Wall", "lattice_shape"]
+__all__ = ["SIDES", "Wall", "lattice_shape", "smoothing_length"]
 
 #: The edges of the rectangle: x = −Lx/2, x = +Lx/2, y = −Ly/2, y = +Ly/2.
 SIDES = ("left", "right", "bottom", "top")
@@ -70,3 +70,8 @@ def lattice_shape(size: tuple[float, float], resolution: int) -> tuple[int, int,
     dx = lx / nx
     ny = max(1, int(round(ly / dx)))
     return nx, ny, dx, ly / ny
+
+
+def smoothing_length(smoothing_ratio: float, dx: float, dy: float) -> float:
+    """h = smoothing_ratio · max(dx, dy) [m] (``domain.smoothing_ratio`` is h / dx)."""
+    return float(smoothing_ratio) * max(float(dx), float(dy))

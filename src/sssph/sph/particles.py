@@ -45,7 +45,7 @@ from typing import Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from sssph.sph.domain import SIDES, Wall, lattice_shape
+from sssph.sph.domain import SIDES, Wall, lattice_shape, smoothing_length
 
 __all__ = ["Particles", "GhostLayer", "lattice", "mirror_ghosts", "morton_order",
            "hilbert_order", "ORDERINGS"]
@@ -160,7 +160,7 @@ def lattice(size: tuple[float, float], resolution: int,
     xx, yy = np.meshgrid(xs, ys, indexing="ij")
     pos = np.column_stack([xx.ravel(), yy.ravel()])
     vol = np.full(pos.shape[0], dx * dy)
-    p = Particles(pos, vol, smoothing_ratio * max(dx, dy), (dx, dy))
+    p = Particles(pos, vol, smoothing_length(smoothing_ratio, dx, dy), (dx, dy))
     return p.reordered(_ordering(pos, order))
 
 
