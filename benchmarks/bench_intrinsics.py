@@ -19,12 +19,12 @@ agree before timing. Each measurement records the 1-minute load average before a
 after (``os.getloadavg()``); the run is reported as *quiet* only when every one of them
 is at most ``--max-load`` (0.5): numbers from a busy machine are printed, flagged, and
 do not decide anything. Printed: medians (best in the JSON), plain ÷ specialised and
-plain ÷ generic, and the issue's criterion (plain within 1.2x of the intrinsic kernel
-everywhere). ``--asm`` also counts the 512-bit (zmm) and 256-bit (ymm) register
+plain ÷ generic, and the issue's criterion (plain within 1.2x of the faster intrinsic
+kernel everywhere). ``--asm`` also counts the 512-bit (zmm) and 256-bit (ymm) register
 mentions in each kernel's machine code: on Intel AVX-512 targets LLVM's tuning prefers
 256-bit vectors for loops it vectorises itself (the intrinsic kernels always use 512
-bits); ``--prefer-512`` compiles everything with ``-prefer-256-bit`` added to numba's
-CPU features, to see what that costs.
+bits); ``--prefer-512`` sets numba's CPU features to the host's with that preference
+switched off (``-prefer-256-bit``; every kernel then compiles afresh, minutes).
 
 The first call of each rendered kernel compiles it (or loads it from the kernel
 directory, ``SSSPH_KERNEL_DIR``); that time is recorded separately (``*_first_s``).
@@ -207,6 +207,8 @@ def main() -> None:
                     r[f"{k}_maxrel"] = diff[k]
                 r["plain_vs_specialised"] = st["plain"]["median"] / st["specialised"]["median"]
                 r["plain_vs_generic"] = st["plain"]["median"] / st["generic"]["median"]
+                r["plain_vs_intrinsic"] = st["plain"]["median"] / min(
+                    st["specialised"]["median"], st["generic"]["median"])
                 rows.append(r)
                 print(f"N {op.n:8d} P {op.P:2d} threads {t}: plain {r['plain_ms']:8.2f} ms, "
                       f"specialised {r['specialised_ms']:8.2f}, generic {r['generic_ms']:8.2f};"
@@ -218,7 +220,7 @@ def main() -> None:
     if not rows:
         raise SystemExit("nothing measured")
     quiet = all(r["quiet"] for r in rows)
-    worst = max(r["plain_vs_specialised"] for r in rows)
+    worst = max(r["plain_vs_intrinsic"] for r in rows)
     cols = [("N", "N", "d"), ("P", "P", "d"), ("threads", "thr", "d"),
             ("plain_ms", "plain ms", ".2f"), ("specialised_ms", "specialised ms", ".2f"),
             ("generic_ms", "generic ms", ".2f"),
@@ -235,8 +237,10 @@ def main() -> None:
         print(f"NOT QUIET: the 1-minute load reached {peak:.2f} (> {a.max_load}); these "
               "numbers do not decide anything — rerun on a quiet machine.")
     verdict = "within" if worst <= 1.2 else "NOT within"
-    print(f"worst plain ÷ specialised intrinsic: {worst:.2f} ({verdict} the 1.2x criterion"
-          f"{'' if quiet and not a.quick else '; not a decision: ' + ('quick run' if a.quick else 'not quiet')})")
+    caveat = "" if quiet and not a.quick else \
+        "; not a decision: " + ("quick run" if a.quick else "not quiet")
+    print(f"worst plain ÷ faster intrinsic kernel: {worst:.2f} ({verdict} the issue's 1.2x "
+          f"criterion{caveat})")
     if asm:
         print()
         print(C.table([{"kernel": k, **v} for k, v in asm.items()],
@@ -247,7 +251,7 @@ def main() -> None:
                          "quick": a.quick, "stage": a.stage,
                          "llvm_cpu": cpu,
                          "cpu_features_env": os.environ.get("NUMBA_CPU_FEATURES"),
-                         "worst_plain_vs_specialised": worst, "rows": rows, "asm": asm})
+                         "worst_plain_vs_intrinsic": worst, "rows": rows, "asm": asm})
     print(f"wrote {path}")
 
 

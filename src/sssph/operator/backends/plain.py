@@ -14,8 +14,9 @@ every entry c_{kαβ}), as in the specialised intrinsic kernel, and the **tile s
 (tx, ty, hence the row length nxl, the plane stride, the sites per tile). With the
 plane stride a literal, every plane of a buffer is at a constant distance from the
 others, so LLVM's loop vectoriser needs one run-time overlap check per pair of buffers
-instead of one per pair of planes (with the stride a run-time value the contractions'
-loops, with P + K streams, exceed its limit of 8 checks and stay scalar); with the tile
+instead of one per pair of planes (with the stride a run-time value, the Y contraction's
+loop at P = 15, with 20 input and 15 output streams, needs more checks than LLVM allows
+and stays scalar; at P = 5 it is vectorised either way); with the tile
 height a literal, the stencil's column sweep is unrolled in the source, so that its
 innermost loop runs along x with the 2H + 1 partial output rows as scalars (registers).
 
@@ -44,8 +45,14 @@ mode, local site LOFF + wy nxl + wx of window row wy and column wx):
 The four large loops (the sweep and the contractions) are separate compiled functions,
 called once per plane or tile, not inlined into the parallel loop: that keeps the
 compile time at about that of the specialised intrinsic kernel (inlining them tripled
-it, for no measurable gain on a busy machine). The kernel checks that it is called with
-the tile shape and the P and K it was rendered for. Timing against the intrinsic kernel: ``benchmarks/bench_intrinsics.py``; numbers in
+it, with no difference in speed beyond the noise of a busy machine). The kernel checks
+that it is called with the tile shape and the P and K it was rendered for, and reads
+the same scratch as the intrinsic kernel (of Z and Zy only the rows of the chunks that
+the wall rows reach; R not at all).
+
+LLVM picks the vector width itself: 256 bits on Intel targets whose tuning prefers them
+(``-prefer-256-bit``), 512 on AMD Zen 4; the intrinsic kernels always use 512. Timing
+against the intrinsic kernels: ``benchmarks/bench_intrinsics.py``; numbers in
 ``benchmarks/README.md``.
 
 Examples
