@@ -68,7 +68,7 @@ import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sssph.config import load_case  # noqa: E402
-from sssph.driver.galerkin import build_problem  # noqa: E402
+from sssph.driver.problem import build_problem  # noqa: E402
 from sssph.operator.backends import lattice_kernel  # noqa: E402
 from sssph.operator.backends.arguments import Epilogue  # noqa: E402
 from sssph.operator.backends.generated import (load_lattice_kernel,  # noqa: E402

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from sssph.config import load_case
-from sssph.driver.galerkin import build_problem
+from sssph.driver.problem import build_problem
 from sssph.operator.backends.arguments import Epilogue
 from sssph.operator.backends.lattice import lattice_arrays, lattice_buffers
 from sssph.operator.backends.plain import (load_plain_lattice_kernel, plain_tile_layout,
