@@ -17,3 +17,13 @@ from sssph.config import load_case  # noqa: E402
 def small_dirichlet():
     """Deterministic paper-dirichlet at resolution 16."""
     return load_case("paper-dirichlet", ["domain.resolution=16", "chaos.order=0"])
+
+
+@pytest.fixture(scope="session")
+def galerkin():
+    """The Galerkin reference of the non-intrusive tests (tests/sampling_cases.py)."""
+    from sampling_cases import BASE
+
+    from sssph.driver.dispatch import run
+
+    return run(load_case("paper-dirichlet", BASE), progress=False).dataset

@@ -44,6 +44,7 @@ def _imports(path: Path, package: str):
             yield node.lineno, mod, [a.name for a in node.names]
 
 
+@pytest.mark.slow
 def test_import_linter_contracts_are_kept():
     exe = shutil.which("lint-imports")
     assert exe is not None, "import-linter is a test dependency (pip install '.[test]')"
@@ -88,6 +89,7 @@ def test_low_level_numba_only_in_kernels(path):
     assert not bad, "\n".join(bad)
 
 
+@pytest.mark.slow
 def test_the_contract_catches_an_upward_import(tmp_path):
     """The contract can fail: a copy of the package where sph imports the driver."""
     exe = shutil.which("lint-imports")

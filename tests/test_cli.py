@@ -6,6 +6,8 @@ import sys
 import pytest
 import xarray as xr
 
+pytestmark = pytest.mark.slow          # every test runs the tool in a subprocess
+
 
 def sssph(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "sssph", *args], capture_output=True,

@@ -207,6 +207,7 @@ def test_run_too_big_for_memory_is_refused_before_any_allocation(capsys, tmp_pat
 
 
 # ------------------------------------------------------------------ real processes
+@pytest.mark.slow
 def test_process_wrong_type_exit_status_and_stderr(tmp_path):
     r = run_process("run", "--set", "domain.resolution=[12]", "--out", str(tmp_path / "never"))
     assert r.returncode == 2
@@ -216,6 +217,7 @@ def test_process_wrong_type_exit_status_and_stderr(tmp_path):
     assert not (tmp_path / "never").exists()
 
 
+@pytest.mark.slow
 def test_process_broken_toml_and_missing_file(tmp_path):
     case = tmp_path / "broken.toml"
     case.write_text("[domain]\nresolution = \n")
@@ -228,6 +230,7 @@ def test_process_broken_toml_and_missing_file(tmp_path):
     assert not (tmp_path / "never").exists()
 
 
+@pytest.mark.slow
 def test_process_memory_refusal_is_instant(tmp_path):
     import time
 
@@ -241,6 +244,7 @@ def test_process_memory_refusal_is_instant(tmp_path):
     assert not (tmp_path / "never").exists()
 
 
+@pytest.mark.slow
 def test_process_debug_shows_the_traceback(tmp_path):
     r = run_process("--debug", "run", "--set", "chaos.order=13", "--out", str(tmp_path / "x"))
     assert r.returncode != 0

@@ -1,5 +1,6 @@
 """The public API is typed (py.typed) and the type checker passes on the package."""
 
+import pytest
 import subprocess
 import sys
 from pathlib import Path
@@ -13,6 +14,7 @@ def test_package_is_marked_typed():
     assert (SRC / "py.typed").exists()
 
 
+@pytest.mark.slow
 def test_mypy_passes():
     root = Path(__file__).resolve().parents[1]
     r = subprocess.run([sys.executable, "-m", "mypy", "-p", "sssph"],

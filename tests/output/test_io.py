@@ -281,6 +281,7 @@ def test_write_outputs_single_format_and_unknown_format(tmp_path: Path, determin
     assert not (tmp_path / "never").exists()
 
 
+@pytest.mark.slow
 def test_writers_do_not_import_matplotlib() -> None:
     code = ("import sys, sssph.output.files, sssph.output.netcdf, sssph.output.vtk, "
             "sssph.output.write, sssph.output.modes, sssph.output.dataset; print('matplotlib' in sys.modules)")

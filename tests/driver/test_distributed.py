@@ -1,8 +1,6 @@
-"""Non-intrusive methods against the Galerkin solver, and their execution on Dask.
-
-All runs use the same particles, KL terms, operators and time step (``time.dt``), so
-what differs is only how the random dimension is treated.
-"""
+"""Execution of the sampling methods: a local Dask cluster gives the serial numbers,
+failed tasks and lost workers are retried, interrupted runs resume from their batch
+checkpoints, and the command line runs them (subprocesses and worker processes: slow)."""
 
 import os
 import subprocess
@@ -11,72 +9,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sampling_cases import BASE
+from sampling_cases import sampling as _sampling
 
 from sssph.config import load_case
 from sssph.driver.sampling import run_sampling
-from sssph.driver.dispatch import run
 
-# M = 2 keeps one half of the tied pair λ2 = λ3 of the square (refused by default); every
-# method here sees the same truncated field, so the cluster rule is turned off.
-BASE = ["domain.resolution=16", "conductivity.kl_terms=2", "time.end=30",
-        "time.output_interval=15", "chaos.order=3", "time.dt=0.3",
-        "conductivity.kl_cluster_tolerance=0"]
+pytestmark = pytest.mark.slow
 
 
-@pytest.fixture(scope="module")
-def galerkin():
-    return run(load_case("paper-dirichlet", BASE), progress=False).dataset
-
-
-def _sampling(*extra, **kw):
-    kw.setdefault("cache_dir", False)
-    kw.setdefault("progress", False)
-    return run_sampling(load_case("paper-dirichlet", BASE + list(extra)), **kw).dataset
-
-
-def test_monte_carlo_mean_and_std_agree_with_galerkin_within_4_standard_errors(galerkin):
-    mc = _sampling("method.name=monte-carlo", "method.samples=800", "method.workers=1")
-    later = dict(time=slice(1, None))                       # t = 0 has no spread
-    z_mean = np.abs(mc["mean"] - galerkin["mean"]) / mc["mean_stderr"]
-    z_std = np.abs(mc["std"] - galerkin["std"]) / mc["std_stderr"]
-    assert float(z_mean.isel(later).max()) < 4.0
-    assert float(z_std.isel(later).max()) < 4.0
-    # and the standard errors are those of 800 samples, not vanishingly small
-    rel = float((mc["std_stderr"] / mc["std"]).isel(later).median())
-    assert 0.5 / np.sqrt(2 * 800) < rel < 2.0 / np.sqrt(2 * 800)
-
-
-@pytest.mark.parametrize("grid", ["tensor", "smolyak"])
-def test_collocation_coefficients_agree_with_galerkin(galerkin, grid):
-    """Order 3, CoV 0.1. Level L has L Gauss–Hermite points per variable (exact to degree
-    2L − 1): level 4 = p + 1 is the first rule exact for the degree-2p integrands of the
-    projection, and agrees to 1e-5 relative (max coefficient gap / max coefficient);
-    level 3 = p aliases the degree-3 modes at the 1e-4 level."""
-    g = galerkin["coefficients"].values
-    gaps = {}
-    for level in (3, 4):
-        c = _sampling("method.name=collocation", f"method.grid={grid}", f"method.level={level}",
-                      "method.workers=1")
-        assert c["coefficients"].dims == galerkin["coefficients"].dims
-        np.testing.assert_array_equal(c["multi_index"], galerkin["multi_index"])
-        gaps[level] = np.abs(c["coefficients"].values - g).max() / np.abs(g).max()
-        for v in ("mean", "std", "sobol_first", "sobol_total"):
-            assert v in c
-    assert gaps[4] < 1e-5, gaps
-    assert gaps[3] < 1e-4, gaps
-    assert gaps[4] < gaps[3] / 10
-
-
-def test_sampling_results_plot_like_galerkin_results(tmp_path):
-    from sssph.output.figures import write_figures
-
-    ds = _sampling("method.name=collocation", "method.level=2", "method.workers=1",
-                   "domain.resolution=12")
-    paths = write_figures(ds, tmp_path)
-    assert paths and all(Path(p).stat().st_size > 1000 for p in paths)
-
-
-# ----------------------------------------------------------------------------- Dask
 MC = ["method.name=monte-carlo", "method.samples=48", "method.batch_size=8"]
 
 

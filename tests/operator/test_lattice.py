@@ -181,7 +181,7 @@ def test_fused_without_x_never_reads_x(backend):
 @pytest.mark.parametrize("form", ["arithmetic", "neighbour"])
 def test_stencil_backend_agrees_with_scipy_backend_for_random_couplings(M, P, form):
     """Random conductivity terms and random sparse couplings (any M, P), on the lattice."""
-    from test_galerkin import random_coupling
+    from test_backend_agreement import random_coupling
 
     rng = np.random.default_rng(10 * M + P)
     prob = _problem("paper-neumann", 35, "chaos.order=0")

@@ -43,6 +43,7 @@ def _interrupt_at(step: int, sig: int = signal.SIGINT):
     return cb
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integrator", ["predictor-corrector", "crank-nicolson"])
 def test_sigint_checkpoint_then_resume_matches_uninterrupted(tmp_path, integrator):
     ov = SMALL + [f"time.integrator={integrator}"]
@@ -82,6 +83,7 @@ def test_periodic_checkpoints_do_not_change_the_result(tmp_path):
     assert st is not None and st.step == (n // every) * every
 
 
+@pytest.mark.slow
 def test_sigterm_stops_cleanly_too(tmp_path):
     """A batch scheduler's SIGTERM is handled like Ctrl-C; the handlers are restored."""
     before = signal.getsignal(signal.SIGTERM)
@@ -91,6 +93,7 @@ def test_sigterm_stops_cleanly_too(tmp_path):
     assert ck.exists() and signal.getsignal(signal.SIGTERM) is before
 
 
+@pytest.mark.slow
 def test_resume_refuses_a_checkpoint_of_another_case(tmp_path):
     ck = tmp_path / CHECKPOINT_FILENAME
     with pytest.raises(RunInterrupted):
@@ -106,6 +109,7 @@ def _sssph(*args: str, **kw) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True, env=env, **kw)
 
 
+@pytest.mark.slow
 def test_cli_sigint_then_resume(tmp_path):
     """A user presses Ctrl-C during `sssph run`, then runs `sssph run --resume DIR`."""
     out = tmp_path / "run"
@@ -193,6 +197,7 @@ def _check_complete_or_none(directory: Path, sets: dict[str, dict[str, bytes]]) 
     raise AssertionError("results.nc is neither the previous nor the new one")
 
 
+@pytest.mark.slow
 def test_sigkill_while_writing_leaves_previous_results_or_none(tmp_path):
     old_src, new_src = tmp_path / "old", tmp_path / "new"
     # two different complete result sets: 3 and 2 output times
@@ -243,6 +248,7 @@ def test_sigkill_while_writing_leaves_previous_results_or_none(tmp_path):
     assert seen == {"old", "none", "new"}
 
 
+@pytest.mark.slow
 def test_sigkill_during_the_run_keeps_previous_results(tmp_path):
     out = tmp_path / "out"
     ov = ["--set", "domain.resolution=12", "--set", "chaos.order=1", "--set", "time.end=20",
@@ -324,6 +330,7 @@ def test_quiet_run_prints_nothing(tmp_path, capsys):
     assert cap.out == "" and cap.err == ""
 
 
+@pytest.mark.slow
 def test_non_terminal_progress_is_plain_lines(tmp_path):
     p = _sssph("run", "--set", "domain.resolution=12", "--set", "time.end=15",
                "--set", "output.formats=['netcdf']", "--out", str(tmp_path / "o"))
@@ -461,6 +468,7 @@ def test_the_lock_does_not_depend_on_tmpdir(tmp_path, monkeypatch):
                 pass
 
 
+@pytest.mark.slow
 def test_resume_accepts_the_checkpoint_file_itself(tmp_path):
     out = tmp_path / "o"
     ck = out / CHECKPOINT_FILENAME
@@ -471,6 +479,7 @@ def test_resume_accepts_the_checkpoint_file_itself(tmp_path):
     assert (out / "results.nc").exists() and not ck.exists()
 
 
+@pytest.mark.slow
 def test_ctrl_c_while_writing_completes_the_results_first(tmp_path, monkeypatch, capsys):
     import sssph.output.write as writer
 
