@@ -176,3 +176,49 @@ def write_json(name: str, payload: dict[str, Any]) -> Path:
                "argv": sys.argv[1:], "date": time.strftime("%Y-%m-%d %H:%M:%S"), **payload}
     path.write_text(json.dumps(payload, indent=1, default=float))
     return path
+
+
+def _busy_seconds() -> float:
+    """CPU seconds all cores spent busy since boot (/proc/stat; 0 where unavailable)."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [float(x) for x in f.readline().split()[1:]]
+    except OSError:
+        return 0.0
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0.0)        # idle + iowait
+    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+
+
+class ExternalLoad:
+    """The CPU load of everything but this process over a window, in cores: busy CPU time
+    of the machine (/proc/stat) minus this process's own CPU time, per wall second. A
+    benchmark's own threads count in the load average; they do not count here, so this
+    tells whether the machine was quiet *around* the benchmark.
+
+    >>> with ExternalLoad() as w:
+    ...     pass
+    >>> w.cores >= -1.0
+    True
+    """
+
+    def __enter__(self) -> "ExternalLoad":
+        self._t = time.perf_counter()
+        self._busy = _busy_seconds()
+        t = os.times()
+        self._own = t.user + t.system
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        wall = max(time.perf_counter() - self._t, 1e-9)
+        t = os.times()
+        own = t.user + t.system - self._own
+        self.cores = max(0.0, (_busy_seconds() - self._busy - own) / wall)
+
+
+def wait_for_quiet(max_load: float, timeout_s: float = 900.0) -> float:
+    """Wait until the 1-minute load average is at most ``max_load`` (or ``timeout_s``
+    passed); returns the load average then."""
+    t0 = time.perf_counter()
+    while os.getloadavg()[0] > max_load and time.perf_counter() - t0 < timeout_s:
+        time.sleep(10.0)
+    return float(os.getloadavg()[0])

@@ -15,10 +15,13 @@ stage, cx = 1) timed **interleaved in one run** (one call of each per round) for
   (``sssph.operator.backends.lattice_kernel``),
 
 all three on the same plan (``op.plan()``: LatticeArrays, LatticeScratch) and checked to
-agree before timing. Each measurement records the 1-minute load average before and
-after (``os.getloadavg()``); the run is reported as *quiet* only when every one of them
-is at most ``--max-load`` (0.5): numbers from a busy machine are printed, flagged, and
-do not decide anything. Printed: medians (best in the JSON), plain ÷ specialised and
+agree before timing. The run first waits (up to 15 min) for the 1-minute load average
+to fall to ``--max-load`` (0.5) and records it; each measurement then records the load
+of everything but the benchmark itself (``_common.ExternalLoad``: the machine's busy CPU
+time minus the benchmark's own, per second; the load average would count the
+benchmark's own threads). The run is reported as *quiet* only when the starting load
+and every measurement's external load are at most ``--max-load``: numbers from a busy
+machine are printed, flagged, and do not decide anything. Printed: medians (best in the JSON), plain ÷ specialised and
 plain ÷ generic, and the issue's criterion (plain within 1.2x of the faster intrinsic
 kernel everywhere). ``--asm`` also counts the 512-bit (zmm) and 256-bit (ymm) register
 mentions in each kernel's machine code: on Intel AVX-512 targets LLVM's tuning prefers
@@ -149,9 +152,10 @@ def main() -> None:
     import llvmlite.binding as llvm
 
     cpu = getattr(numba.config, "CPU_NAME", None) or llvm.get_host_cpu_name()
+    start_load = C.wait_for_quiet(a.max_load) if not a.quick else loads()
     print(f"LLVM CPU {cpu} ({C.machine().get('Model name', '?')}); "
           f"NUMBA_CPU_FEATURES {'set' if os.environ.get('NUMBA_CPU_FEATURES') else 'unset'}; "
-          f"load average {os.getloadavg()[0]:.2f}", flush=True)
+          f"load average at the start {start_load:.2f}", flush=True)
     rows: list[dict[str, Any]] = []
     asm: dict[str, dict[str, int]] = {}
     rng = np.random.default_rng(0)
@@ -192,14 +196,17 @@ def main() -> None:
             for t in a.threads:
                 numba.set_num_threads(t)
                 before = loads()
-                st = C.interleaved({k: call(k) for k in KERNELS}, a.repeats)
+                with C.ExternalLoad() as ext:
+                    st = C.interleaved({k: call(k) for k in KERNELS}, a.repeats)
                 after = loads()
                 r: dict[str, Any] = {"res": res, "N": op.n, "P": op.P, "threads": t,
                                      "tile": list(op.lattice_tile),
                                      "stencil_rows": op.lattice.stencil_fraction
                                      if op.lattice else 0.0,
                                      "load_before": before, "load_after": after,
-                                     "quiet": max(before, after) <= a.max_load}
+                                     "external_load": ext.cores,
+                                     "quiet": ext.cores <= a.max_load
+                                     and start_load <= a.max_load}
                 for k in KERNELS:
                     r[f"{k}_ms"] = 1e3 * st[k]["median"]
                     r[f"{k}_min_ms"] = 1e3 * st[k]["min"]
@@ -212,8 +219,8 @@ def main() -> None:
                 rows.append(r)
                 print(f"N {op.n:8d} P {op.P:2d} threads {t}: plain {r['plain_ms']:8.2f} ms, "
                       f"specialised {r['specialised_ms']:8.2f}, generic {r['generic_ms']:8.2f};"
-                      f" plain / specialised {r['plain_vs_specialised']:.2f}; load "
-                      f"{before:.2f} -> {after:.2f}{'' if r['quiet'] else ' (NOT QUIET)'}",
+                      f" plain / specialised {r['plain_vs_specialised']:.2f}; external load "
+                      f"{ext.cores:.2f}{'' if r['quiet'] else ' (NOT QUIET)'}",
                       flush=True)
             numba.set_num_threads(max(a.threads))
             del op, plan
@@ -226,16 +233,17 @@ def main() -> None:
             ("generic_ms", "generic ms", ".2f"),
             ("plain_vs_specialised", "plain ÷ specialised", ".2f"),
             ("plain_vs_generic", "plain ÷ generic", ".2f"),
-            ("load_before", "load before", ".2f"), ("load_after", "load after", ".2f")]
+            ("external_load", "external load", ".2f")]
     print()
     print(C.table(rows, cols))
-    peak = max(max(r["load_before"], r["load_after"]) for r in rows)
+    peak = max(max(r["external_load"] for r in rows), start_load)
     print()
     if quiet:
-        print(f"quiet run (1-minute load <= {a.max_load} throughout).")
+        print(f"quiet run (load average {start_load:.2f} at the start, external load <= "
+              f"{a.max_load} cores throughout).")
     else:
-        print(f"NOT QUIET: the 1-minute load reached {peak:.2f} (> {a.max_load}); these "
-              "numbers do not decide anything — rerun on a quiet machine.")
+        print(f"NOT QUIET: the load reached {peak:.2f} (> {a.max_load}); these numbers do "
+              "not decide anything — rerun on a quiet machine.")
     verdict = "within" if worst <= 1.2 else "NOT within"
     caveat = "" if quiet and not a.quick else \
         "; not a decision: " + ("quick run" if a.quick else "not quiet")
@@ -248,6 +256,7 @@ def main() -> None:
                        ("ymm", "ymm mentions", "")]))
     path = C.write_json("bench_intrinsics" + a.tag,
                         {"quiet": quiet, "max_load": a.max_load, "peak_load": peak,
+                         "start_load": start_load,
                          "quick": a.quick, "stage": a.stage,
                          "llvm_cpu": cpu,
                          "cpu_features_env": os.environ.get("NUMBA_CPU_FEATURES"),
