@@ -1,6 +1,8 @@
 """Benchmark: where the time of one operator application goes (profile evidence).
 
-The lattice stencil kernel a run uses is rendered from a template
+The intrinsic lattice stencil kernel (the generic kernel a run uses, and the
+specialised one that production replaced by plain loops: benchmarks/README.md,
+"Intrinsics or plain loops") is rendered from a template
 (``sssph.operator.backends.generated``), which can leave parts out
 (``GalerkinOperator.profiling_variant``; results are then wrong, only the time is of
 interest). For the Dirichlet plate, P = 15, each part's cost is the time saved by
@@ -65,7 +67,7 @@ def main() -> None:
         def variant(parts: tuple[str, ...]):  # type: ignore[no-untyped-def]
             key = tuple(p for p in ALL if p in parts)
             if key not in variants:
-                variants[key] = op if key == ALL else op.profiling_variant(key)
+                variants[key] = op.profiling_variant(key)
             return variants[key]
         for t in a.threads:
             numba.set_num_threads(t)

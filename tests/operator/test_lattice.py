@@ -200,9 +200,11 @@ def test_stencil_backend_agrees_with_scipy_backend_for_random_couplings(M, P, fo
 
 
 def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
-    """The lattice kernel with the coupling compiled in (generated module, cached in
-    SSSPH_KERNEL_DIR) gives the generic kernel's result; a second request reuses it."""
+    """The lattice kernel with the coupling compiled in (the plain-loop module rendered by
+    sssph.operator.backends.plain, cached in SSSPH_KERNEL_DIR) gives the generic
+    intrinsic kernel's result; a second request reuses it."""
     import sssph.operator.backends.generated as gen
+    from sssph.operator.backends.plain import render_plain_lattice_kernel
 
     monkeypatch.setenv("SSSPH_KERNEL_DIR", str(tmp_path))
     rng = np.random.default_rng(12)
@@ -219,7 +221,8 @@ def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
     np.testing.assert_allclose(op.rhs(T), generic, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
     files = sorted(p.name for p in tmp_path.glob("sssph_lattice_*.py"))
     assert len(files) == 1
-    k = gen.load_lattice_kernel(gen.render_lattice_kernel(op.entries, op.kappa.shape[1], op.P))
+    k = gen.load_lattice_kernel(render_plain_lattice_kernel(op.entries, op.kappa.shape[1], op.P,
+                                                            op.lattice_tile))
     assert k is op.lattice_kernel
     # the same through the fused epilogue of an explicit stage
     X = rng.standard_normal((op.n, op.P))
@@ -235,12 +238,13 @@ def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
 
 def test_specialized_kernel_falls_back_without_a_writable_directory(tmp_path, monkeypatch):
     import sssph.operator.backends.generated as gen
+    from sssph.operator.backends.plain import render_plain_lattice_kernel
 
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
     monkeypatch.setenv("SSSPH_KERNEL_DIR", str(blocker / "kernels"))
     op = _problem("paper-dirichlet", 20, "chaos.order=1").operator
-    src = gen.render_lattice_kernel(op.entries, op.kappa.shape[1], op.P)
+    src = render_plain_lattice_kernel(op.entries, op.kappa.shape[1], op.P, op.lattice_tile)
     assert gen.load_lattice_kernel(src) is None
     op.specialize = True                              # falls back to the generic kernel
     T = np.random.default_rng(3).standard_normal((op.n, op.P))

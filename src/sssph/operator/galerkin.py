@@ -61,13 +61,14 @@ from sssph.operator.backends.arguments import Epilogue
 from sssph.operator.backends.csr import (ScalarPairs, TileArrays, TileScratch, pair_range,
                                          pair_range_samples, run_scalar, run_tiles, spmm_add,
                                          tile_buffers, tile_size)
-from sssph.operator.backends.generated import (PARTS, default_specialize,
+from sssph.operator.backends.generated import (default_specialize,
                                                lattice_kernel_compiled, load_lattice_kernel,
                                                render_lattice_kernel)
 from sssph.operator.backends.reference import ReferencePlan, apply_reference, epilogue_numpy
 from sssph.operator.backends.lattice import (LatticeArrays, LatticePlan, LatticeScratch,
                                              LatticeTiles, lattice_arrays, lattice_buffers,
                                              lattice_tile_shape)
+from sssph.operator.backends.plain import render_plain_lattice_kernel
 from sssph.operator.coupling import CouplingEntries, ModeCoupling
 from sssph.operator.data import CouplingData, OperatorData
 from sssph.sph.conduction import ConductionPattern
@@ -175,31 +176,42 @@ class _LatticePlan:
 
 
 class LatticeBackend:
-    """The lattice stencil kernel (:mod:`sssph.operator.backends.lattice`): generic, or
-    with the coupling compiled in (``specialize``; falls back to the generic kernel when
-    no kernel directory can be written)."""
+    """The lattice stencil kernel (:mod:`sssph.operator.backends.lattice`): the generic
+    intrinsic kernel (:mod:`~sssph.operator.backends.lattice_kernel`), or the plain-loop
+    kernel with the coupling and the tile shape compiled in (``specialize``:
+    :mod:`sssph.operator.backends.plain`; falls back to the generic kernel when no
+    kernel directory can be written). Why these two: benchmarks/README.md, "Intrinsics
+    or plain loops". Given ``parts`` (a subset of
+    :data:`~sssph.operator.backends.generated.PARTS`: profiling), the kernel is the
+    intrinsic template's rendering with those parts, generic or specialised."""
 
     name = "lattice"
 
     def __init__(self, specialize: bool, shape: tuple[int, int] | None = None,
-                 parts: tuple[str, ...] = PARTS) -> None:
+                 parts: tuple[str, ...] | None = None) -> None:
         self.specialize = specialize
         self.shape = shape
-        self.parts = tuple(parts)
+        self.parts = None if parts is None else tuple(parts)
 
     def source(self, data: OperatorData, coupling: CouplingData) -> str | None:
         """The rendered kernel module of this plan (None: the committed generic kernel)."""
-        if not self.specialize and self.parts == PARTS:
-            return None
+        if self.parts is None:
+            if not self.specialize:
+                return None
+            return render_plain_lattice_kernel(coupling.entries, data.n_terms, coupling.P,
+                                               self.tile_shape(coupling))
         if not self.specialize:
             return render_lattice_kernel(parts=self.parts)
         return render_lattice_kernel(coupling.entries, data.n_terms, coupling.P, self.parts)
 
+    def tile_shape(self, coupling: CouplingData) -> tuple[int, int]:
+        """The lattice tile shape (tx, ty) of the plan."""
+        return self.shape or lattice_tile_shape(coupling.Pp)
+
     def plan(self, data: OperatorData, coupling: CouplingData) -> _LatticePlan:
         plan = data.lattice
         assert plan is not None
-        shape = self.shape or lattice_tile_shape(coupling.Pp)
-        tiles = data.lattice_tiles(shape)
+        tiles = data.lattice_tiles(self.tile_shape(coupling))
         assert tiles is not None
         src = self.source(data, coupling)
         kernel = (load_lattice_kernel(src) if src is not None else None) \
@@ -316,7 +328,7 @@ class GalerkinOperator:
         self._ones_p = np.ones(self.P)
         self._specialize = (coupling.samples is None      # sample batches change values
                             and default_specialize(self.n, self.P, self.cdata.entries.value.size))
-        self._parts: tuple[str, ...] = PARTS
+        self._parts: tuple[str, ...] | None = None
         self._choose()
 
     # ------------------------------------------------------------------ attributes
@@ -470,9 +482,10 @@ class GalerkinOperator:
         return self.plan().kernel if self.uses_stencil else None
 
     def profiling_variant(self, parts: tuple[str, ...]) -> "GalerkinOperator":
-        """The same operator whose lattice kernel is rendered with only ``parts`` of
-        :data:`~sssph.operator.backends.generated.PARTS` (its results are wrong: for timing
-        the parts, ``benchmarks/bench_profile.py``)."""
+        """The same operator whose lattice kernel is the intrinsic template rendered with
+        only ``parts`` of :data:`~sssph.operator.backends.generated.PARTS` (with fewer than
+        all of them its results are wrong: for timing the parts,
+        ``benchmarks/bench_profile.py``)."""
         op = GalerkinOperator.from_data(self.data, self.coupling, self.backend)
         op._specialize = self._specialize
         op._parts = tuple(parts)

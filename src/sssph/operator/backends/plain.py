@@ -73,10 +73,11 @@ from typing import Any
 from sssph.operator.backends.generated import HALO, LOFF, load_lattice_kernel
 from sssph.operator.coupling import CouplingEntries
 
-__all__ = ["render_plain_lattice_kernel", "load_plain_lattice_kernel", "plain_tile_layout"]
+__all__ = ["render_plain_lattice_kernel", "load_plain_lattice_kernel", "plain_tile_layout",
+           "sweep_source", "offset_source", "CHUNK"]
 
 #: Sites per chunk of the rows near walls (the tiles' ``ych`` chunks).
-_CHUNK = 8
+CHUNK = 8
 
 
 def plain_tile_layout(shape: tuple[int, int]) -> dict[str, int]:
@@ -295,7 +296,7 @@ def _u(n: int) -> str:
     return f"U({n})"
 
 
-def _off(base: str, n: int) -> str:
+def offset_source(base: str, n: int) -> str:
     """``base + U(n)`` (``base`` alone for n = 0); n may be negative only with a base
     that stays non-negative."""
     if n == 0:
@@ -316,7 +317,7 @@ def _scaled(v: float, x: str) -> str:
     return f"{v!r} * {x}"
 
 
-def _sweep(lay: dict[str, int], pad: str) -> str:
+def sweep_source(lay: dict[str, int], pad: str) -> str:
     """The unrolled column sweep: for input row r, h0/h1/h2 and u0/u1/u2_r; output row
     r - 2 H once the rows up to r are in."""
     nxl, nyl = lay["nxl"], lay["nyl"]
@@ -324,15 +325,15 @@ def _sweep(lay: dict[str, int], pad: str) -> str:
     L = []
     for r in range(nyl):
         o = r * nxl
-        L.append(f"h0 = X[{_off('c', o)}]")
-        L.append(f"h1 = X[{_off('c', o - 1)}] + X[{_off('c', o + 1)}]")
-        L.append(f"h2 = X[{_off('c', o - 2)}] + X[{_off('c', o + 2)}]")
+        L.append(f"h0 = X[{offset_source('c', o)}]")
+        L.append(f"h1 = X[{offset_source('c', o - 1)}] + X[{offset_source('c', o + 1)}]")
+        L.append(f"h2 = X[{offset_source('c', o - 2)}] + X[{offset_source('c', o + 2)}]")
         L.append(f"u0_{r} = w10 * h1 + w20 * h2")
         L.append(f"u1_{r} = w01 * h0 + w11 * h1 + w21 * h2")
         L.append(f"u2_{r} = w02 * h0 + w12 * h1 + w22 * h2")
         y = r - H                       # the output row this input row completes
         if y >= H:
-            L.append(f"Y[{_off('c', y * nxl)}] = (u2_{y - 2} + u1_{y - 1} + u0_{y} + u1_{y + 1}"
+            L.append(f"Y[{offset_source('c', y * nxl)}] = (u2_{y - 2} + u1_{y - 1} + u0_{y} + u1_{y + 1}"
                      f" + u2_{y + 2})")
     return "\n".join(pad + s for s in L) + "\n"
 
@@ -363,25 +364,25 @@ def _contraction(entries: CouplingEntries, K: int, P: int, stride: int, pad: str
     As = sorted({a for _, a in pairs})
     L = []
     if kind == "y":
-        L += [f"k{k} = kt[{_off('l', k * stride)}]" for k in ks]
-        L += [f"t{a} = Tt[{_off('l', a * stride)}]" for a in As]
+        L += [f"k{k} = kt[{offset_source('l', k * stride)}]" for k in ks]
+        L += [f"t{a} = Tt[{offset_source('l', a * stride)}]" for a in As]
         L += [f"p{k}_{a} = k{k} * t{a}" for k, a in pairs]
         for b in range(P):
             terms = [_scaled(v, f"p{k}_{a}") for k, a, v in per_b.get(b, [])]
-            L.append(f"Yt[{_off('l', b * stride)}] = {_sum(terms)}")
+            L.append(f"Yt[{offset_source('l', b * stride)}] = {_sum(terms)}")
     else:
-        L += [f"d{k} = kt[{_off('l', (K + k) * stride)}]" for k in ks]
-        L += [f"t{a} = Tt[{_off('l', a * stride)}]" for a in As]
+        L += [f"d{k} = kt[{offset_source('l', (K + k) * stride)}]" for k in ks]
+        L += [f"t{a} = Tt[{offset_source('l', a * stride)}]" for a in As]
         if kind == "o":
-            L += [f"k{k} = kt[{_off('l', k * stride)}]" for k in ks]
-            L += [f"a{a} = At[{_off('l', a * stride)}]" for a in As]
+            L += [f"k{k} = kt[{offset_source('l', k * stride)}]" for k in ks]
+            L += [f"a{a} = At[{offset_source('l', a * stride)}]" for a in As]
             L += [f"u{k}_{a} = k{k} * a{a} + d{k} * t{a}" for k, a in pairs]
         else:
             L += [f"u{k}_{a} = d{k} * t{a}" for k, a in pairs]
         for b in range(P):
             terms = [_scaled(v, f"u{k}_{a}") for k, a, v in per_b.get(b, [])]
             if terms:
-                o = _off("l", b * stride)
+                o = offset_source("l", b * stride)
                 L.append(f"Ot[{o}] = Ot[{o}] + {_sum(terms)}")
     return "\n".join(pad + s for s in L) + "\n"
 
@@ -414,29 +415,29 @@ def render_plain_lattice_kernel(entries: CouplingEntries, K: int, P: int,
     lay = plain_tile_layout(shape)
     S = lay["stride"]
     p4, p8, p12 = " " * 4, " " * 8, " " * 12
-    scatter = "".join(f"{p8}Tt[{_off('l', a * S)}] = Tf[{_off('src', a)}]\n" for a in range(P))
-    zero = "".join(f"{p8}Tt[{_off('l', a * S)}] = 0.0\n" for a in range(P))
-    gather = "".join(f"{p8}Z[{_off('zo', a)}] = Tt[{_off('s', a * S)}]\n"
-                     f"{p8}Zy[{_off('zo', a)}] = Yt[{_off('s', a * S)}]\n" for a in range(P))
+    scatter = "".join(f"{p8}Tt[{offset_source('l', a * S)}] = Tf[{offset_source('src', a)}]\n" for a in range(P))
+    zero = "".join(f"{p8}Tt[{offset_source('l', a * S)}] = 0.0\n" for a in range(P))
+    gather = "".join(f"{p8}Z[{offset_source('zo', a)}] = Tt[{offset_source('s', a * S)}]\n"
+                     f"{p8}Zy[{offset_source('zo', a)}] = Yt[{offset_source('s', a * S)}]\n" for a in range(P))
     wall_init = "".join(f"    a{a} = 0.0\n    b{a} = 0.0\n" for a in range(P))
-    wall_acc = "".join(f"{p8}a{a} += w * Z[{_off('zo', a)}]\n"
-                       f"{p8}b{a} += w * Zy[{_off('zo', a)}]\n" for a in range(P))
-    wall_store = "".join(f"    At[{_off('lb', a * S)}] = a_half * a{a}\n"
-                         f"    Ot[{_off('lb', a * S)}] = b_half * b{a}\n" for a in range(P))
-    epi_x = "".join(f"{p4}x = Xf[{_off('xo', b)}]\n"
-                    f"{p4}res = ax * xp[{b}] * x + ag * gp[{b}] * (Ot[{_off('l', b * S)}]"
-                    f" + cs * svf[{_off('so', b)}])\n"
-                    f"{p4}outf[{_off('oo', b)}] = res\n"
+    wall_acc = "".join(f"{p8}a{a} += w * Z[{offset_source('zo', a)}]\n"
+                       f"{p8}b{a} += w * Zy[{offset_source('zo', a)}]\n" for a in range(P))
+    wall_store = "".join(f"    At[{offset_source('lb', a * S)}] = a_half * a{a}\n"
+                         f"    Ot[{offset_source('lb', a * S)}] = b_half * b{a}\n" for a in range(P))
+    epi_x = "".join(f"{p4}x = Xf[{offset_source('xo', b)}]\n"
+                    f"{p4}res = ax * xp[{b}] * x + ag * gp[{b}] * (Ot[{offset_source('l', b * S)}]"
+                    f" + cs * svf[{offset_source('so', b)}])\n"
+                    f"{p4}outf[{offset_source('oo', b)}] = res\n"
                     f"{p4}xdot += x * res\n" for b in range(P))
-    epi_0 = "".join(f"{p8}outf[{_off('oo', b)}] = ag * gp[{b}] * (Ot[{_off('l', b * S)}]"
-                    f" + cs * svf[{_off('so', b)}])\n" for b in range(P))
-    epi_pad = "".join(f"{p8}outf[{_off('oo', b)}] = 0.0\n" for b in range(P, Pp)) \
+    epi_0 = "".join(f"{p8}outf[{offset_source('oo', b)}] = ag * gp[{b}] * (Ot[{offset_source('l', b * S)}]"
+                    f" + cs * svf[{offset_source('so', b)}])\n" for b in range(P))
+    epi_pad = "".join(f"{p8}outf[{offset_source('oo', b)}] = 0.0\n" for b in range(P, Pp)) \
         or f"{p8}pass\n"
     what = (f"coupling compiled in: K = {K}, P = {P}, {entries.value.size} entries; "
             f"tile {lay['tx']} x {lay['ty']}")
     return _MODULE.substitute(
-        what=what, halo=HALO, loff=LOFF, P=P, Pp=Pp, K=K, chunk=_CHUNK, **lay,
-        sweep=_sweep(lay, p8),
+        what=what, halo=HALO, loff=LOFF, P=P, Pp=Pp, K=K, chunk=CHUNK, **lay,
+        sweep=sweep_source(lay, p8),
         contract_y=_contraction(entries, K, P, S, p8, "y"),
         contract_o=_contraction(entries, K, P, S, p12, "o"),
         contract_o_neighbour=_contraction(entries, K, P, S, p12, "o_neighbour"),
