@@ -191,9 +191,10 @@ def _busy_seconds() -> float:
 
 class ExternalLoad:
     """The CPU load of everything but this process over a window, in cores: busy CPU time
-    of the machine (/proc/stat) minus this process's own CPU time, per wall second. A
-    benchmark's own threads count in the load average; they do not count here, so this
-    tells whether the machine was quiet *around* the benchmark.
+    of the machine (/proc/stat) minus this process's own CPU time and that of its
+    children waited for in the window (a benchmark run as a subprocess), per wall
+    second. A benchmark's own threads count in the load average; they do not count here,
+    so this tells whether the machine was quiet *around* the benchmark.
 
     >>> with ExternalLoad() as w:
     ...     pass
@@ -205,13 +206,13 @@ class ExternalLoad:
         self._t = time.perf_counter()
         self._busy = _busy_seconds()
         t = os.times()
-        self._own = t.user + t.system
+        self._own = t.user + t.system + t.children_user + t.children_system
         return self
 
     def __exit__(self, *exc: Any) -> None:
         wall = max(time.perf_counter() - self._t, 1e-9)
         t = os.times()
-        own = t.user + t.system - self._own
+        own = t.user + t.system + t.children_user + t.children_system - self._own
         self.cores = max(0.0, (_busy_seconds() - self._busy - own) / wall)
 
 

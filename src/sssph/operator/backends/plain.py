@@ -1,4 +1,4 @@
-r"""The lattice kernel as plain loops: the measurement's other side (issue 13, item 6).
+r"""The lattice kernel with the coupling compiled in, as plain loops: what a large run uses.
 
 :func:`render_plain_lattice_kernel` writes a kernel module for the same computation as
 the intrinsic lattice kernel (:mod:`sssph.operator.backends.lattice` for the method,
@@ -51,9 +51,13 @@ the same scratch as the intrinsic kernel (of Z and Zy only the rows of the chunk
 the wall rows reach; R not at all).
 
 LLVM picks the vector width itself: 256 bits on Intel targets whose tuning prefers them
-(``-prefer-256-bit``), 512 on AMD Zen 4; the intrinsic kernels always use 512. Timing
-against the intrinsic kernels: ``benchmarks/bench_intrinsics.py``; numbers in
-``benchmarks/README.md``.
+(``-prefer-256-bit``), 512 on AMD Zen 4; the intrinsic kernels always use 512. It
+replaced the intrinsic template's specialised rendering
+(:func:`~sssph.operator.backends.generated.render_lattice_kernel` with the coupling
+given, still used for profiling) after timing both interleaved:
+``benchmarks/bench_intrinsics.py``, numbers and the decision in benchmarks/README.md,
+"Intrinsics or plain loops". :class:`~sssph.operator.galerkin.LatticeBackend` loads it
+(:func:`load_plain_lattice_kernel`) for every specialised plan.
 
 Examples
 --------
