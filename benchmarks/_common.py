@@ -223,3 +223,23 @@ def wait_for_quiet(max_load: float, timeout_s: float = 900.0) -> float:
     while os.getloadavg()[0] > max_load and time.perf_counter() - t0 < timeout_s:
         time.sleep(10.0)
     return float(os.getloadavg()[0])
+
+
+def kernel_epilogue(op: Any, T: np.ndarray, out: np.ndarray, stage: bool) -> Any:
+    """The :class:`~sssph.operator.backends.arguments.Epilogue` of ``apply`` (cx = cs = 0,
+    no scalings) or of an explicit stage (cx = 1, X = T, cs = 1, gs = 1/ρc,
+    gp = 1/E[Ψ²]), as ``GalerkinOperator.fused`` builds it, for calling a kernel's
+    ``run_lattice`` / ``run_tiles`` directly."""
+    from sssph.operator.backends.arguments import Epilogue
+
+    n, P, Pp = op.n, op.P, op.cdata.Pp
+    ones = np.ones(n)
+    xp = np.zeros(Pp)
+    xp[:P] = 1.0
+    gp = np.zeros(Pp)
+    gp[:P] = 1.0 / op.norms if stage else 1.0
+    gs = 1.0 / op.rho_c if stage else ones
+    return Epilogue(T.reshape(-1), T.shape[1], out.reshape(-1), out.shape[1],
+                    1.0 if stage else 0.0, T.reshape(-1), T.shape[1], ones, xp,
+                    np.ascontiguousarray(gs), gp, 1.0 if stage else 0.0, op.cdata.srow,
+                    op.cdata.svf)

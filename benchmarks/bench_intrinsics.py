@@ -73,9 +73,8 @@ import numpy as np  # noqa: E402
 from sssph.config import load_case  # noqa: E402
 from sssph.driver.problem import build_problem  # noqa: E402
 from sssph.operator.backends import lattice_kernel  # noqa: E402
-from sssph.operator.backends.arguments import Epilogue  # noqa: E402
-from sssph.operator.backends.generated import (load_lattice_kernel,  # noqa: E402
-                                               render_lattice_kernel)
+from intrinsic_specialised import render_specialised  # noqa: E402
+from sssph.operator.backends.generated import load_lattice_kernel  # noqa: E402
 from sssph.operator.backends.plain import render_plain_lattice_kernel  # noqa: E402
 from sssph.operator.galerkin import GalerkinOperator  # noqa: E402
 
@@ -87,21 +86,7 @@ def problem(res: int, order: int) -> GalerkinOperator:
     return build_problem(load_case("paper-dirichlet", ov)).operator
 
 
-def epilogue(op: GalerkinOperator, T: np.ndarray, out: np.ndarray, stage: bool) -> Epilogue:
-    """The epilogue of ``apply`` (cx = cs = 0, no scalings) or of an explicit stage
-    (cx = 1, X = T, cs = 1, gs = 1/ρc, gp = 1/E[Ψ²]), as GalerkinOperator.fused builds
-    it."""
-    n, P, Pp = op.n, op.P, op.cdata.Pp
-    ones = np.ones(n)
-    xp = np.zeros(Pp)
-    xp[:P] = 1.0
-    gp = np.zeros(Pp)
-    gp[:P] = 1.0 / op.norms if stage else 1.0
-    gs = 1.0 / op.rho_c if stage else ones
-    return Epilogue(T.reshape(-1), T.shape[1], out.reshape(-1), out.shape[1],
-                    1.0 if stage else 0.0, T.reshape(-1), T.shape[1], ones, xp,
-                    np.ascontiguousarray(gs), gp, 1.0 if stage else 0.0, op.cdata.srow,
-                    op.cdata.svf)
+epilogue = C.kernel_epilogue
 
 
 def kernel_modules(op: GalerkinOperator) -> dict[str, tuple[str | None, Any]]:
@@ -109,7 +94,7 @@ def kernel_modules(op: GalerkinOperator) -> dict[str, tuple[str | None, Any]]:
     ``run_lattice``."""
     K, P = op.kappa.shape[1], op.P
     plain_src = render_plain_lattice_kernel(op.entries, K, P, op.lattice_tile)
-    spec_src = render_lattice_kernel(op.entries, K, P)
+    spec_src = render_specialised(op.entries, K, P)
     return {"plain": (plain_src, load_lattice_kernel(plain_src)),
             "specialised": (spec_src, load_lattice_kernel(spec_src)),
             "generic": (None, lattice_kernel.run_lattice)}

@@ -64,7 +64,6 @@ import plain_csr
 import plain_smoothers
 from sssph.operator.backends import csr, lattice_kernel
 from plain_generic import load_plain_generic_kernel
-from sssph.operator.backends.arguments import Epilogue
 from sssph.operator.galerkin import GalerkinOperator
 from sssph.solvers import preconditioners
 from sssph.solvers.preconditioners import AMGCycle
@@ -85,21 +84,7 @@ def problem(res: int, order: int, tiled: bool = False) -> GalerkinOperator:
     return build_problem(load_case("paper-dirichlet", ov)).operator
 
 
-def epilogue(op: GalerkinOperator, T: np.ndarray, out: np.ndarray, stage: bool) -> Epilogue:
-    """The epilogue of ``apply`` (cx = cs = 0, no scalings) or of an explicit stage
-    (cx = 1, X = T, cs = 1, gs = 1/ρc, gp = 1/E[Ψ²]), as GalerkinOperator.fused builds
-    it."""
-    n, P, Pp = op.n, op.P, op.cdata.Pp
-    ones = np.ones(n)
-    xp = np.zeros(Pp)
-    xp[:P] = 1.0
-    gp = np.zeros(Pp)
-    gp[:P] = 1.0 / op.norms if stage else 1.0
-    gs = 1.0 / op.rho_c if stage else ones
-    return Epilogue(T.reshape(-1), T.shape[1], out.reshape(-1), out.shape[1],
-                    1.0 if stage else 0.0, T.reshape(-1), T.shape[1], ones, xp,
-                    np.ascontiguousarray(gs), gp, 1.0 if stage else 0.0, op.cdata.srow,
-                    op.cdata.svf)
+epilogue = C.kernel_epilogue
 
 
 def mean_block_cycle(op: GalerkinOperator, theta: float = THETA) -> AMGCycle:

@@ -1,8 +1,8 @@
 """Benchmark: where the time of one operator application goes (profile evidence).
 
-The intrinsic lattice stencil kernel (the generic kernel a run uses, and the
-specialised one that production replaced by plain loops: benchmarks/README.md,
-"Intrinsics or plain loops") is rendered from a template
+The generic intrinsic lattice stencil kernel (what a run below 20 000 particles or
+above P = 20 uses; the kernel with the coupling compiled in is plain loops without
+parts: benchmarks/README.md, "Intrinsics or plain loops") is rendered from a template
 (``sssph.operator.backends.generated``), which can leave parts out
 (``GalerkinOperator.profiling_variant``; results are then wrong, only the time is of
 interest). For the Dirichlet plate, P = 15, each part's cost is the time saved by

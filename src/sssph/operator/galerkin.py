@@ -183,7 +183,7 @@ class LatticeBackend:
     kernel directory can be written). Why these two: benchmarks/README.md, "Intrinsics
     or plain loops". Given ``parts`` (a subset of
     :data:`~sssph.operator.backends.generated.PARTS`: profiling), the kernel is the
-    intrinsic template's rendering with those parts, generic or specialised."""
+    generic intrinsic template's rendering with those parts."""
 
     name = "lattice"
 
@@ -200,9 +200,7 @@ class LatticeBackend:
                 return None
             return render_plain_lattice_kernel(coupling.entries, data.n_terms, coupling.P,
                                                self.tile_shape(coupling))
-        if not self.specialize:
-            return render_lattice_kernel(parts=self.parts)
-        return render_lattice_kernel(coupling.entries, data.n_terms, coupling.P, self.parts)
+        return render_lattice_kernel(parts=self.parts)
 
     def tile_shape(self, coupling: CouplingData) -> tuple[int, int]:
         """The lattice tile shape (tx, ty) of the plan."""
@@ -329,6 +327,7 @@ class GalerkinOperator:
         self._specialize = (coupling.samples is None      # sample batches change values
                             and default_specialize(self.n, self.P, self.cdata.entries.value.size))
         self._parts: tuple[str, ...] | None = None
+        self._plans: dict[tuple[Any, ...], Any] = {}     # plan of each backend choice
         self._choose()
 
     # ------------------------------------------------------------------ attributes
@@ -405,16 +404,22 @@ class GalerkinOperator:
 
     # ------------------------------------------------------------------ backend
     def _choose(self) -> None:
-        """Choose the backend once (and again when :attr:`specialize` changes)."""
+        """Choose the backend once (and again when :attr:`specialize` or a tile size
+        changes); a plan built before for the same choice is reused, so that switching
+        back and forth costs nothing."""
         backend: Backend
         if self.backend == "scipy":
             backend = ReferenceBackend()
+            key: tuple[Any, ...] = ("scipy",)
         elif self.backend == "compiled" and self.P > 1 and self.data.lattice is not None:
             backend = LatticeBackend(self._specialize, self._lattice_tile, self._parts)
+            key = ("lattice", self._specialize, self._lattice_tile, self._parts)
         else:
             backend = TiledBackend(self._tile_size)
+            key = ("tiled", self._tile_size)
         self._backend = backend
-        self._plan: Any = None
+        self._plan_key = key
+        self._plan: Any = self._plans.get(key)
 
     @property
     def tile_size(self) -> int:
@@ -473,7 +478,8 @@ class GalerkinOperator:
     def plan(self) -> Any:
         """The chosen backend's plan (built on first use)."""
         if self._plan is None:
-            self._plan = self._backend.plan(self.data, self.cdata)
+            self._plan = self._plans[self._plan_key] = self._backend.plan(self.data,
+                                                                          self.cdata)
         return self._plan
 
     @property
@@ -482,9 +488,9 @@ class GalerkinOperator:
         return self.plan().kernel if self.uses_stencil else None
 
     def profiling_variant(self, parts: tuple[str, ...]) -> "GalerkinOperator":
-        """The same operator whose lattice kernel is the intrinsic template rendered with
-        only ``parts`` of :data:`~sssph.operator.backends.generated.PARTS` (with fewer than
-        all of them its results are wrong: for timing the parts,
+        """The same operator whose lattice kernel is the generic intrinsic template
+        rendered with only ``parts`` of :data:`~sssph.operator.backends.generated.PARTS`
+        (with fewer than all of them its results are wrong: for timing the parts,
         ``benchmarks/bench_profile.py``)."""
         op = GalerkinOperator.from_data(self.data, self.coupling, self.backend)
         op._specialize = self._specialize

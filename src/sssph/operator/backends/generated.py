@@ -1,15 +1,18 @@
-r"""The lattice kernel of the Galerkin operator, rendered from a template.
+r"""The intrinsic lattice kernel of the Galerkin operator, rendered from a template; the
+loading of every rendered kernel module.
 
-:func:`render_lattice_kernel` writes the complete kernel module from explicit inputs: the
-chaos coupling (None: the generic contractions, which read the coupling entries at run
-time; or the entries, which are then compiled in, so that a vector of eight sites' P
-inputs and outputs stays in registers), and the parts of the kernel to include (all of
-them in production; a subset only to profile, ``benchmarks/bench_profile.py``). The
-kernel's steps are described in :mod:`sssph.operator.backends.lattice`.
+:func:`render_lattice_kernel` writes the complete kernel module (8-lane vectors of
+:mod:`sssph._kernels.simd`) from explicit inputs: the contractions (by default the
+generic ones, which read the coupling entries at run time) and the parts of the kernel
+to include (all of them in production; a subset only to profile,
+``benchmarks/bench_profile.py``). The kernel's steps are described in
+:mod:`sssph.operator.backends.lattice`. Its generic rendering is the module
+:mod:`sssph.operator.backends.lattice_kernel`, committed and compiled like any other (a
+test checks that it equals the rendering). The kernel with the coupling compiled in is
+the plain-loop rendering of :mod:`sssph.operator.backends.plain` (benchmarks/README.md,
+"Intrinsics or plain loops").
 
-The generic rendering is the module :mod:`sssph.operator.backends.lattice_kernel`,
-committed and compiled like any other (a test checks that it equals the rendering).
-Specialised renderings are written by :func:`load_lattice_kernel` into a cache directory
+Rendered modules are written by :func:`load_lattice_kernel` into a cache directory
 (:func:`kernel_dir`) under a file lock, named by the hash of their source and the numba
 version, imported, and compiled by numba with ``cache=True``: once per coupling
 structure and installation (benchmarks/README.md, "Cold cache"). Nothing is
@@ -36,7 +39,6 @@ from typing import Any, Iterator
 
 import numba
 
-from sssph.operator.coupling import CouplingEntries
 
 __all__ = ["render_lattice_kernel", "load_lattice_kernel", "lattice_kernel_compiled",
            "kernel_dir", "default_specialize", "write_generic_kernel", "PARTS", "HALO",
@@ -305,74 +307,28 @@ def contract_o(kt, At, Tt, Ot, PS, K, nxl, ty, nvx, es, ek, ea, ev, P):  # pragm
 '''
 
 
-def _specialised_contractions(entries: CouplingEntries, K: int, P: int) -> str:
-    """The two contractions with the coupling compiled in: for eight sites, the P inputs
-    and outputs are vectors held in registers (``y8``, ``o8``); same signatures as the
-    generic ones (the entry arrays are then unused)."""
-    ek, ea, eb, ev = (a.tolist() for a in entries)
-    L = ['@numba.njit(inline="always", boundscheck=False, fastmath=FASTMATH)',
-         "def y8(kt, Tt, Yt, PS, ch):  # pragma: no cover - compiled"]
-    L += [f"    k{k} = vload(kt, U({k}) * PS + ch)" for k in range(K)]
-    L += [f"    t{a} = vload(Tt, U({a}) * PS + ch)" for a in range(P)]
-    seen: set[int] = set()
-    for k, a, b, v in zip(ek, ea, eb, ev):
-        if b in seen:
-            L.append(f"    y{b} = vfmav(y{b}, vscale({v!r}, k{k}), t{a})")
-        else:
-            L.append(f"    y{b} = vmul(vscale({v!r}, k{k}), t{a})")
-            seen.add(b)
-    L += [f"    vstore(Yt, U({b}) * PS + ch, y{b})" for b in range(P)]
-    L += ["", "", '@numba.njit(inline="always", boundscheck=False, fastmath=FASTMATH)',
-          "def o8(kt, At, Tt, Ot, PS, K, ch):  # pragma: no cover - compiled"]
-    L += [f"    o{b} = vload(Ot, U({b}) * PS + ch)" for b in range(P)]
-    groups: dict[int, dict[int, list[tuple[int, float]]]] = {}
-    for k, a, b, v in zip(ek, ea, eb, ev):
-        if v != 0.0:
-            groups.setdefault(k, {}).setdefault(a, []).append((b, v))
-    for k in sorted(groups):
-        L.append(f"    kk = vload(kt, U({k}) * PS + ch)")
-        L.append(f"    dd = vload(kt, (K + U({k})) * PS + ch)")
-        for a, outs in groups[k].items():
-            L.append(f"    u = vfmav(vmul(kk, vload(At, U({a}) * PS + ch)), dd, "
-                     f"vload(Tt, U({a}) * PS + ch))")
-            L += [f"    o{b} = vfma(o{b}, {v!r}, u)" for b, v in outs]
-    L += [f"    vstore(Ot, U({b}) * PS + ch, o{b})" for b in range(P)]
-    L += ["", "", '@numba.njit(inline="always", boundscheck=False, fastmath=FASTMATH)',
-          "def contract_y(kt, Tt, Yt, PS, n32, es, ek, ea, ev, P):  # pragma: no cover",
-          "    for ch in range(U(0), n32, U(LANES)):",
-          "        y8(kt, Tt, Yt, PS, ch)", "", "",
-          '@numba.njit(inline="always", boundscheck=False, fastmath=FASTMATH)',
-          "def contract_o(kt, At, Tt, Ot, PS, K, nxl, ty, nvx, es, ek, ea, ev, P):"
-          "  # pragma: no cover",
-          "    for ly in range(U(HALO), U(HALO) + ty):",
-          "        for m in range(U(0), nvx):",
-          "            o8(kt, At, Tt, Ot, PS, K, ly * nxl + U(LANES) + m * U(LANES))", ""]
-    return "\n".join(L) + "\n"
-
-
-def render_lattice_kernel(entries: CouplingEntries | None = None, K: int = 0, P: int = 0,
-                          parts: tuple[str, ...] = PARTS) -> str:
+def render_lattice_kernel(parts: tuple[str, ...] = PARTS, contractions: str | None = None,
+                          what: str = "generic coupling") -> str:
     """Python source of the lattice kernel module.
 
     Parameters
     ----------
-    entries : CouplingEntries, optional
-        The coupling to compile in (with its K conductivity terms and P modes); None for
-        the generic kernel.
-    K, P : int
-        Conductivity terms and chaos modes of ``entries``.
     parts : tuple of str
         The parts of :data:`PARTS` to include (leaving parts out gives wrong results:
         for profiling only).
+    contractions : str, optional
+        Source of the two contraction functions ``contract_y`` and ``contract_o`` (with
+        the signatures of the generic ones); None: the generic contractions, which read
+        the coupling entries at run time. ``benchmarks/intrinsic_specialised.py`` passes
+        contractions with the coupling compiled in.
+    what : str
+        What the module's header says it is.
     """
     unknown = set(parts) - set(PARTS)
     if unknown:
         raise ValueError(f"unknown kernel parts {sorted(unknown)}; allowed: {', '.join(PARTS)}")
-    if entries is None:
-        what, contractions = "generic coupling", _GENERIC_CONTRACTIONS
-    else:
-        what = f"coupling compiled in: K = {K}, P = {P}, {entries.value.size} entries"
-        contractions = _specialised_contractions(entries, K, P)
+    if contractions is None:
+        contractions = _GENERIC_CONTRACTIONS
     if tuple(parts) != PARTS:
         what += ", parts " + "+".join(parts) + " only (profiling)"
     on = set(parts)
@@ -390,8 +346,9 @@ def render_lattice_kernel(entries: CouplingEntries | None = None, K: int = 0, P:
 def default_specialize(n: int, P: int, entries: int) -> bool:
     """Whether the lattice kernel gets the coupling compiled in: ``SSSPH_SPECIALIZE`` =
     off / on, else large runs (N >= 20 000) with 2 <= P <= 20 and at most 128 coupling
-    entries: there it pays (benchmarks/README.md, "Operator vs the memory floor"); at
-    P = 35 its 2P vectors do not fit in the 32 registers."""
+    entries: there it pays (benchmarks/README.md, "Operator vs the memory floor" and
+    "Intrinsics or plain loops"; the bounds were measured with the intrinsic kernel,
+    whose 2P vectors at P = 35 did not fit in the 32 registers)."""
     env = os.environ.get("SSSPH_SPECIALIZE", "").strip().lower()
     if env in ("off", "0", "no", "false"):
         return False
