@@ -24,6 +24,7 @@ nav:
   - Results in ParaView and xarray: results.md
   - Python API: api.md
   - Benchmarks: benchmarks.md
+  - Limits: limits.md
 
 markdown_extensions:
   - toc:

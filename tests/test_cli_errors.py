@@ -147,8 +147,8 @@ def test_broken_toml_file(capsys, tmp_path, kept, text, shown):
     case.write_text(text)
     before = snapshot(kept)
     rc, lines = run_main(capsys, "run", str(case), "--out", str(kept))
-    line = assert_one_line_error(rc, lines, "'CASE'", str(case), "not valid TOML", shown)
-    assert "Traceback" not in line
+    line = assert_one_line_error(rc, lines, str(case), "not valid TOML", shown)
+    assert "Traceback" not in line and "case key" not in line
     assert snapshot(kept) == before
 
 
@@ -156,7 +156,8 @@ def test_case_file_that_is_not_text(capsys, tmp_path):
     case = tmp_path / "binary.toml"
     case.write_bytes(b"\xff\xfe\x00[domain]")
     rc, lines = run_main(capsys, "run", str(case), "--out", str(tmp_path / "never"))
-    assert_one_line_error(rc, lines, "'CASE'", "UTF-8")
+    line = assert_one_line_error(rc, lines, str(case), "UTF-8")
+    assert "case key" not in line
     assert not (tmp_path / "never").exists()
 
 
@@ -170,7 +171,8 @@ def test_missing_case_file(capsys, tmp_path, name, what):
     (tmp_path / "a-directory.toml").mkdir()
     case = name if "/" not in name and not name.endswith(".toml") else str(tmp_path / name)
     rc, lines = run_main(capsys, "run", case, "--out", str(tmp_path / "never"))
-    assert_one_line_error(rc, lines, "'CASE'", what, name.split("/")[-1])
+    line = assert_one_line_error(rc, lines, what, name.split("/")[-1])
+    assert "case key" not in line
     assert not (tmp_path / "never").exists()
 
 
@@ -226,7 +228,8 @@ def test_process_broken_toml_and_missing_file(tmp_path):
         r = run_process("run", arg, "--out", str(tmp_path / "never"))
         assert r.returncode == 2, r.stderr
         assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
-        assert r.stderr.startswith("sssph: error: case key 'CASE': ") and needle in r.stderr
+        assert r.stderr.startswith("sssph: error: ") and needle in r.stderr
+        assert "case key" not in r.stderr and arg in r.stderr
     assert not (tmp_path / "never").exists()
 
 
@@ -250,3 +253,52 @@ def test_process_debug_shows_the_traceback(tmp_path):
     assert r.returncode != 0
     assert "Traceback" in r.stderr and "CaseError" in r.stderr and "chaos.order" in r.stderr
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("where", ["ancestor", "itself"])
+def test_out_that_cannot_be_a_directory_is_refused_before_any_work(capsys, tmp_path, where):
+    """An --out below a file (or that is a file) is refused at once, exit 2, the file
+    untouched; before, the whole run was lost at its end with a NotADirectoryError."""
+    blocker = tmp_path / "notes.txt"
+    blocker.write_text("keep me")
+    out = blocker / "run1" if where == "ancestor" else blocker
+    rc, lines = run_main(capsys, "run", *SMALL, "--out", str(out))
+    line = assert_one_line_error(rc, lines, "--out", str(blocker))
+    assert "memory estimate" not in line
+    assert blocker.read_text() == "keep me"
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "geteuid") or __import__("os").geteuid() == 0,
+                    reason="root may write anywhere")
+def test_out_in_a_read_only_directory_is_refused(capsys, tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        rc, lines = run_main(capsys, "run", *SMALL, "--out", str(ro / "a" / "b"))
+        assert_one_line_error(rc, lines, "--out", "not writable", str(ro))
+    finally:
+        ro.chmod(0o700)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command,delay", [("show", 0.15), ("show", 0.3), ("run", 0.3),
+                                           ("run", 1.5), ("run", 4.0)])
+def test_ctrl_c_during_start_up_exits_130_with_one_line(tmp_path, command, delay):
+    """A SIGINT at any moment of start-up (imports, case loading, assembly, compilation)
+    ends with status 130 and one line, never a traceback."""
+    import signal
+    import time
+
+    args = [command, "paper-dirichlet"] + (["-q", "--out", str(tmp_path / "o"), *SMALL]
+                                           if command == "run" else [])
+    p = subprocess.Popen([sys.executable, "-m", "sssph", *args], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    if p.returncode == 0:          # it finished before the signal: nothing to check
+        pytest.skip(f"{command} finished within {delay} s")
+    assert p.returncode == 130, (p.returncode, err)
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert err.strip().count("\n") == 0 and err.startswith("sssph: "), err

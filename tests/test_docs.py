@@ -198,6 +198,12 @@ def _fenced(text: str, lang: str) -> list[str]:
     return blocks
 
 
+def test_the_complete_case_file_in_the_reference_is_the_built_in_one():
+    """The reference shows paper-dirichlet inline (readable without the docs build)."""
+    built_in = (ROOT / "src/sssph/config/cases/paper-dirichlet.toml").read_text().strip()
+    assert built_in in [b.strip() for b in _fenced(PAGE.read_text(encoding="utf-8"), "toml")]
+
+
 def test_case_files_in_the_docs_are_valid():
     import tomllib
 

@@ -12,7 +12,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn, Sequence
+from typing import TYPE_CHECKING, Any, NoReturn, Sequence
 
 from sssph._version import __version__
 from sssph.errors import SssphError
@@ -20,7 +20,7 @@ from sssph.errors import SssphError
 if TYPE_CHECKING:
     from sssph.config import Case
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "check_output_directory"]
 
 EXIT_USAGE = 2
 EXIT_FAILURE = 1
@@ -88,6 +88,27 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def check_output_directory(out: Path) -> None:
+    """Refuse an output directory that the run could not write at its end, before any
+    work: an existing non-directory, an ancestor that is a file, or a nearest existing
+    ancestor (or the directory itself) without write permission."""
+    if out.exists() and not out.is_dir():
+        raise SssphError(f"--out {out}: exists and is not a directory; choose another "
+                         f"--out or remove that file")
+    probe = out
+    while not probe.exists():
+        parent = probe.parent
+        if parent == probe:
+            break
+        probe = parent
+    if probe.exists() and not probe.is_dir():
+        raise SssphError(f"--out {out}: {probe} is a file, so the directory cannot be "
+                         f"created; choose another --out")
+    if probe.exists() and not os.access(probe, os.W_OK | os.X_OK):
+        raise SssphError(f"--out {out}: {probe} is not writable by this user; choose "
+                         f"another --out")
+
+
 def _cmd_cases() -> int:
     from sssph.config import builtin_cases
 
@@ -133,8 +154,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         case = load_case(args.case or "paper-dirichlet", overrides)
         out = Path(args.out) if args.out else Path("results") / case.name
-    if out.exists() and not out.is_dir():
-        raise SssphError(f"--out {out}: exists and is not a directory")
+    check_output_directory(out)
     ckpt = out / CHECKPOINT_FILENAME
     quiet = args.quiet
     check_memory(case)        # refuse before printing anything
@@ -154,6 +174,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 print(f"{case.name}: note: {ckpt} holds the checkpoint of an interrupted "
                       f"run; this run starts afresh and will replace it (use --resume "
                       f"{out} to continue that run instead)")
+            elif (out / "results.nc").exists() or (out / "figures").is_dir() \
+                    or (out / "vtk").is_dir():
+                print(f"{case.name}: note: {out} holds the results of an earlier run; "
+                      f"this run will replace them when it finishes")
         return _run_locked(args, case, out, ckpt, resume, progress)
 
 
@@ -194,23 +218,38 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
                 signal.signal(signal.SIGTERM, term)
     from sssph.driver.runtime import catch_interrupts
 
+    import time
+
+    if not quiet:
+        print(f"{case.name}: writing {', '.join(case.output.formats)} to {out}{os.sep}",
+              flush=True)
+    t_write = time.perf_counter()
     with catch_interrupts(after="the results are written first") as flag:
         paths = result.write(str(out))
         if ckpt.exists():
             ckpt.unlink()
+    t_write = time.perf_counter() - t_write
     if flag.set:
         from sssph.errors import RunInterrupted
         raise RunInterrupted(f"interrupted by {flag.name} after the run; the results were "
                              f"completed and written to {out}")
     if not quiet:
+        import numpy as np
+
         ds = result.dataset
         t = float(ds["time"][-1])
         mean = ds["mean"].isel(time=-1)
         std = ds["std"].isel(time=-1)
+        run_s = result.timings.get("total", 0.0)
+        steps = ds.attrs.get("n_steps", "?")
+        resumed = int(ds.attrs.get("resumed_at_step", -1))
+        if resumed >= 0 and isinstance(steps, (int, np.integer)):
+            steps = f"{int(steps) - resumed} (steps {resumed + 1}-{int(steps)}, resumed)"
         print(f"{case.name}: {ds.sizes['particle']} particles, {ds.sizes['mode']} chaos "
-              f"term(s), {ds.attrs.get('n_steps', '?')} steps of "
+              f"term(s), {steps} steps of "
               f"{float(ds.attrs.get('dt', float('nan'))):.4g} s "
-              f"({case.time.integrator}), {result.timings.get('total', 0.0):.2f} s wall")
+              f"({case.time.integrator}), {run_s + t_write:.2f} s wall (run {run_s:.2f} s, "
+              f"output {t_write:.2f} s)")
         print(f"  t = {t:g} s: mean T in [{float(mean.min()):.3f}, {float(mean.max()):.3f}] °C, "
               f"max std {float(std.max()):.4f} °C")
         if ds.attrs.get("kl_truncation"):     # how M was chosen (clusters kept whole)
@@ -232,6 +271,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     except (FileNotFoundError, ValueError, OSError) as err:
         raise SssphError(f"RESULTS {src}: {err}") from None
     out = Path(args.out) if args.out else (src if src.is_dir() else src.parent) / "figures"
+    check_output_directory(out)
     paths = write_figures(ds, out)
     print(f"wrote {len(paths)} figure(s) to {out}{os.sep}")
     return 0
@@ -243,14 +283,42 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
     case = load_case(args.case or "paper-dirichlet", args.overrides)
     out = Path(args.out) if args.out else Path("results") / f"compare-{case.name}"
+    check_output_directory(out)
     run_comparison(case, out, quick=args.quick)
     return 0
 
 
+def _one_line_warnings() -> None:
+    """Print sssph's own warnings as ``sssph: warning: ...`` (one line, no source line);
+    other warnings as Python prints them."""
+    import warnings
+
+    from sssph.errors import SssphWarning
+
+    original = warnings.showwarning
+    if getattr(original, "sssph", False):
+        return
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: Any = None, line: str | None = None) -> None:
+        if issubclass(category, SssphWarning):
+            print(f"sssph: warning: {' '.join(str(message).split())}", file=sys.stderr)
+        else:
+            original(message, category, filename, lineno, file, line)
+    show.sssph = True  # type: ignore[attr-defined]
+    warnings.showwarning = show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``sssph`` and ``python -m sssph``; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Entry point of ``sssph`` and ``python -m sssph``; returns the exit status (130, with
+    one line and no traceback, for a Ctrl-C at any moment, start-up included)."""
+    try:
+        _one_line_warnings()
+        parser = build_parser()
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:
+        print("sssph: interrupted", file=sys.stderr)
+        return 130
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE

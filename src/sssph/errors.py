@@ -25,14 +25,17 @@ class CaseError(SssphError, ValueError):
     Parameters
     ----------
     key : str
-        Dotted key, e.g. ``"time.integrator"``.
+        Dotted key, e.g. ``"time.integrator"``; ``"CASE"`` for the case file or name
+        itself (the message then names the file).
     message : str
         What is wrong and what is allowed.
     """
 
     def __init__(self, key: str, message: str) -> None:
         self.key = key
-        super().__init__(f"case key '{key}': {message}")
+        # "CASE" is the command line's case argument (a file or a built-in name): the
+        # message names it itself
+        super().__init__(message if key == "CASE" else f"case key '{key}': {message}")
 
 
 class IllPosedError(SssphError):
@@ -60,3 +63,8 @@ class RunInterrupted(SssphError):
     def __init__(self, message: str, checkpoint: str | None = None) -> None:
         self.checkpoint = checkpoint
         super().__init__(message)
+
+
+class SssphWarning(UserWarning):
+    """Something the user should know about an accepted case (the command line prints it
+    as one line, ``sssph: warning: ...``)."""

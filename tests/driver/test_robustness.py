@@ -129,10 +129,15 @@ def test_cli_sigint_then_resume(tmp_path):
     assert "Traceback" not in err
     assert "checkpoint written" in err and "--resume" in err
     assert sorted(os.listdir(out)) == [CHECKPOINT_FILENAME]   # no results yet
-    r = _sssph("run", "--resume", str(out), "-q")
-    _, err = r.communicate(timeout=120)
+    r = _sssph("run", "--resume", str(out), "--progress", "log")
+    sout, err = r.communicate(timeout=120)
     assert r.returncode == 0, err
     assert not (out / CHECKPOINT_FILENAME).exists()       # removed once results exist
+    # the summary counts the steps this session ran, not the whole run's
+    total = int(read_results(out).attrs["n_steps"])
+    at = int(read_results(out).attrs["resumed_at_step"])
+    assert 0 < at < total
+    assert f" {total - at} (steps {at + 1}-{total}, resumed) steps of " in sout, sout
     a = read_results(ref)["coefficients"].values
     b = read_results(out)["coefficients"].values
     np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * np.abs(a).max())

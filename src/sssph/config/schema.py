@@ -28,7 +28,7 @@ from typing import Any
 
 import tomli_w
 
-from sssph.operator.data import CONDUCTIVITY_FORMS
+from sssph.operator.choices import CONDUCTIVITY_FORMS
 from sssph.sph.domain import SIDES, Wall
 from sssph.uq.quadrature import GRIDS as QUADRATURE_GRIDS
 from sssph.uq.quadrature import SAMPLINGS as QUADRATURE_SAMPLINGS
@@ -128,7 +128,7 @@ def registry(kind: str) -> list[Any]:
     (:data:`sssph.solvers.timestepping.INTEGRATORS`), ``covariance`` and ``matern_nu``
     (:mod:`sssph.uq.randomfield.covariance`), ``kl_method``
     (:data:`sssph.uq.randomfield.kl.KL_METHODS`), ``operator``
-    (:data:`sssph.operator.galerkin.OPERATOR_BACKENDS`).
+    (:data:`sssph.operator.choices.OPERATOR_BACKEND_NAMES`).
     """
     # Imported here: the registries live with the numerics they name, which `import
     # sssph.config` does not load.
@@ -144,7 +144,7 @@ def registry(kind: str) -> list[Any]:
     elif kind == "kl_method":
         from sssph.uq.randomfield.kl import KL_METHODS as names
     elif kind == "operator":
-        from sssph.operator.galerkin import OPERATOR_BACKENDS as names
+        from sssph.operator.choices import OPERATOR_BACKEND_NAMES as names
     else:
         raise KeyError(kind)
     return sorted(names)

@@ -20,8 +20,8 @@ from numpy.typing import NDArray
 from sssph._version import __version__
 from sssph.config import Case
 from sssph.driver.guard import TemperatureGuard
-from sssph.driver.problem import Problem, build_problem, check_well_posed, output_times, \
-    time_step
+from sssph.driver.problem import (Problem, build_problem, check_well_posed, output_times,
+                                  time_step, warn_negative_conductivity)
 from sssph.errors import RunError, RunInterrupted
 from sssph.output.dataset import Result, build_dataset, exceedance_variables
 from sssph.solvers.timestepping import IntegratorState, get_integrator, step_counts
@@ -84,6 +84,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
         del ck                # the integrator copies the state; keep one reference only
     problem = build_problem(case)
     check_well_posed(problem)
+    warn_negative_conductivity(problem)
     dt = time_step(problem)
     times = output_times(case)
     op = problem.operator

@@ -32,7 +32,9 @@ from sssph.sph.conduction import ConductionPattern, artificial_diffusion, build_
 from sssph.sph.particles import GhostLayer, Particles, lattice, mirror_ghosts
 from sssph.sph.smoothing import get_kernel
 
-__all__ = ["Problem", "build_problem", "check_well_posed", "output_times", "time_step"]
+__all__ = ["Problem", "build_problem", "check_well_posed", "output_times", "time_step",
+           "negative_conductivity_probability", "warn_negative_conductivity",
+           "NEGATIVE_PROBABILITY_WARNING"]
 
 FloatArray = NDArray[np.float64]
 
@@ -109,6 +111,48 @@ def _diffusion(case: Case, h: float) -> float:
     m = case.material
     return artificial_diffusion(case.sph.artificial_diffusion, m.density * m.specific_heat,
                                 m.conductivity, case.domain.size, case.sph.signal_velocity)
+
+
+#: A Gaussian conductivity negative with a larger probability than this at some particle
+#: gets a warning.
+NEGATIVE_PROBABILITY_WARNING = 1e-6
+
+
+def negative_conductivity_probability(kbar: FloatArray, terms: FloatArray) -> FloatArray:
+    r"""P(k_i < 0) per particle for the truncated Gaussian field
+    :math:`k_i = \bar k_i + \sum_m \kappa_{m,i} \xi_m`, ξ standard normal:
+    :math:`\Phi(-\bar k_i / s_i)` with :math:`s_i^2 = \sum_m \kappa_{m,i}^2`."""
+    from scipy.special import ndtr
+
+    s = np.sqrt(np.sum(np.asarray(terms) ** 2, axis=1))
+    with np.errstate(divide="ignore"):
+        return np.where(s > 0, ndtr(-np.asarray(kbar) / np.where(s > 0, s, 1.0)), 0.0)
+
+
+def warn_negative_conductivity(problem: Problem) -> float:
+    """Warn (:class:`~sssph.errors.SssphWarning`) when the truncated Gaussian conductivity
+    is negative with a probability above :data:`NEGATIVE_PROBABILITY_WARNING` at some
+    particle; returns the largest probability (0 for a deterministic problem)."""
+    import warnings
+
+    from sssph.errors import SssphWarning
+
+    if problem.kl is None:
+        return 0.0
+    case, positions = problem.case, problem.particles.positions
+    kbar, terms = problem.kappa[:, 0], problem.kappa[:, 1:]
+    p = negative_conductivity_probability(kbar, terms)
+    i = int(np.argmax(p))
+    if p[i] <= NEGATIVE_PROBABILITY_WARNING:
+        return float(p[i])
+    x, y = positions[i]
+    warnings.warn(
+        f"the Gaussian conductivity is negative with probability up to {p[i]:.3g} "
+        f"({100 * p[i]:.2g} %) at a particle (particle {i}, x = {x:.4g} m, y = {y:.4g} m): "
+        f"so many of its realisations are not physical; lower conductivity.std (now "
+        f"{case.conductivity.std:g}) for a physically meaningful spread",
+        SssphWarning, stacklevel=3)
+    return float(p[i])
 
 
 def build_problem(case: Case | str, overrides: Sequence[str] = ()) -> Problem:
@@ -192,8 +236,7 @@ def check_well_posed(problem: Problem) -> WellPosedness:
         f"{wp.minimum:.4g} W/(m K) (k - r_{case.chaos.order + 1}*sigma with r = {wp.radius:.4g}) "
         f"at particle {wp.argmin} (x = {x:.4g} m, y = {y:.4g} m); it must be > 0. "
         f"Reduce conductivity.std (now {case.conductivity.std:g}) below "
-        f"{0.999 * std_max:.4g}{hint_order} (now chaos.order = {case.chaos.order}) "
-        f"(a lognormal conductivity would always be positive)")
+        f"{0.999 * std_max:.4g}{hint_order} (now chaos.order = {case.chaos.order})")
 
 
 def output_times(case: Case) -> FloatArray:

@@ -88,6 +88,8 @@ class ProgressReporter:
         self._start_done = self.done
         self._t0 = _time.perf_counter()
         self._last_log = self._t0
+        self._prev_log = (self._t0, self.done)
+        self._first = True
         self._next_fraction = 0.1 * (int(10 * self.done / self.total) + 1) if self.total else 1.0
         self.log_seconds = log_seconds
         self.bar = None
@@ -112,6 +114,11 @@ class ProgressReporter:
             self.bar.update(n)
             return
         now = _time.perf_counter()
+        if self._first:
+            # the first update's units carry the start-up (compilation): the rate is
+            # measured from here on
+            self._first = False
+            self._prev_log = (now, self.done)
         frac = self.done / self.total if self.total else 1.0
         if frac + 1e-12 >= self._next_fraction or now - self._last_log >= self.log_seconds:
             while self._next_fraction <= frac + 1e-12:
@@ -121,7 +128,12 @@ class ProgressReporter:
 
     def _log(self, now: float) -> None:
         elapsed = now - self._t0
-        rate = (self.done - self._start_done) / elapsed if elapsed > 0 else float("nan")
+        # the rate of the recent units (since the previous line), not the cumulative
+        # average, which the first units' compilation would distort for long
+        t_prev, done_prev = self._prev_log
+        span = now - t_prev
+        rate = (self.done - done_prev) / span if span > 0 else float("nan")
+        self._prev_log = (now, self.done)
         eta = (self.total - self.done) / rate if rate > 0 else float("nan")
         parts = [f"{self.label}: {self.unit} {self.done}/{self.total} "
                  f"({100.0 * self.done / max(self.total, 1):.0f}%)"]

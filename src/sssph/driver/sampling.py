@@ -92,7 +92,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     from sssph.operator.coupling import deterministic_coupling
     from sssph.output.dataset import Result, build_dataset, exceedance_variables
     from sssph.uq.statistics import exceedance_probability
-    from sssph.driver.problem import build_problem, output_times
+    from sssph.driver.problem import build_problem, output_times, warn_negative_conductivity
 
     case = load_case(case)
     kind = case.method.name
@@ -112,11 +112,14 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     xi, weights = _points(case, M)
     lo, hi = sample_conductivity_range(op, xi)
     if lo <= 0.0:
+        other = (f", or lower method.level (now {case.method.level})"
+                 if kind == "collocation" else
+                 f", or change method.seed (now {case.method.seed}) to draw other samples")
         raise IllPosedError(
             f"a {kind} sample has a non-positive conductivity ({lo:.4g} W/(m K)); a Gaussian "
             f"field of std {case.conductivity.std:g} is too wide for these points: reduce "
-            f"conductivity.std, or use fewer collocation levels (a lognormal conductivity "
-            f"would always be positive)")
+            f"conductivity.std{other}")
+    warn_negative_conductivity(problem)
     dt = sampling_dt(problem, op, xi)
     times = output_times(case)
     from sssph.driver.guard import TemperatureGuard

@@ -22,14 +22,13 @@ from sssph.operator.backends.csr import TileArrays, build_tiles, pair_sums
 from sssph.operator.backends.lattice import LatticePlan, LatticeTiles, build_lattice_tiles, \
     plan_lattice
 from sssph.operator.coupling import CouplingEntries, ModeCoupling, coupling_entries
+from sssph.operator.choices import CONDUCTIVITY_FORMS
 from sssph.sph.conduction import ConductionPattern, laplacian_matrix
 
 __all__ = ["OperatorData", "CouplingData", "ArtificialDiffusion", "CONDUCTIVITY_FORMS"]
 
 FloatArray = NDArray[np.float64]
 
-#: Pair conductivity forms: (k_i + k_j)/2 (symmetric, conservative) or the paper's k_j.
-CONDUCTIVITY_FORMS = ("arithmetic", "neighbour")
 
 
 @dataclass(frozen=True, eq=False)

@@ -69,6 +69,7 @@ from sssph.operator.backends.lattice import (LatticeArrays, LatticePlan, Lattice
                                              LatticeTiles, lattice_arrays, lattice_buffers,
                                              lattice_tile_shape)
 from sssph.operator.backends.plain import render_plain_lattice_kernel
+from sssph.operator.choices import OPERATOR_BACKEND_NAMES
 from sssph.operator.coupling import CouplingEntries, ModeCoupling
 from sssph.operator.data import CouplingData, OperatorData
 from sssph.sph.conduction import ConductionPattern
@@ -723,3 +724,4 @@ OPERATOR_BACKENDS: dict[str, Callable[..., GalerkinOperator]] = {
     "tiled": functools.partial(GalerkinOperator, backend="tiled"),
     "scipy": functools.partial(GalerkinOperator, backend="scipy"),
 }
+assert tuple(OPERATOR_BACKENDS) == OPERATOR_BACKEND_NAMES

@@ -22,7 +22,7 @@ from sssph._typing import FloatArray, IntArray
 from sssph.config import Case
 from sssph.uq.statistics import EXCEEDANCE_CONFIDENCE, exceedance_interval, moments, sobol_indices
 
-__all__ = ["Result", "exceedance_variables", "build_dataset"]
+__all__ = ["Result", "exceedance_variables", "build_dataset", "lattice_grid"]
 
 
 def exceedance_variables(p: FloatArray, err: FloatArray, *, threshold: float, samples: int,
@@ -152,7 +152,87 @@ class Result:
         """Standard deviation of temperature (time, particle) [°C]."""
         return self.dataset["std"]
 
+    def grid(self, name: str = "mean", time: float | None = None) -> xr.DataArray:
+        """A particle variable on the lattice as a 2-D array: see :func:`lattice_grid`.
+
+        Examples
+        --------
+        >>> import sssph
+        >>> res = sssph.run("paper-dirichlet", ["domain.resolution=12", "time.end=15"],
+        ...                 progress=False)
+        >>> res.grid("mean", time=15.0).dims
+        ('y', 'x')
+        """
+        return lattice_grid(self.dataset, name, time)
+
     def write(self, directory: str, formats: tuple[str, ...] | None = None) -> list[Any]:
         """Write the requested output formats (default ``case.output.formats``)."""
         from sssph.output.write import write_outputs
         return write_outputs(self.dataset, directory, formats or self.case.output.formats)
+
+
+def lattice_grid(ds: xr.Dataset, name: str = "mean", time: float | None = None) -> xr.DataArray:
+    """Variable ``name`` of a lattice run's dataset on its (y, x) grid.
+
+    Particles are stored in a space-filling-curve order, not row by row, so
+    ``values.reshape(ny, nx)`` scrambles them; this places particle i at the row of its
+    y and the column of its x (``position``), with coordinates ``x`` and ``y`` [m]. The
+    other dimensions of the variable (``time`` unless ``time`` is given, ``mode``,
+    ``kl``, …) come first.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A results dataset (:attr:`Result.dataset`, or ``results.nc`` opened).
+    name : str
+        A variable with a ``particle`` dimension (``mean``, ``std``, ``modes``, …).
+    time : float, optional
+        An output time [s] to select (must be one of ``ds.time``).
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not a particle variable, ``time`` is not an output time, or the
+        particles are not a full rectangular lattice.
+    """
+    if name not in ds or "particle" not in ds[name].dims:
+        choices = ", ".join(str(v) for v in ds.data_vars if "particle" in ds[v].dims)
+        raise ValueError(f"{name!r} is not a particle variable of this dataset; choose one "
+                         f"of {choices}")
+    da = ds[name]
+    if time is not None:
+        if "time" not in da.dims:
+            raise ValueError(f"{name!r} has no time dimension; leave time out")
+        times = ds["time"].values
+        k = int(np.argmin(np.abs(times - time)))
+        if abs(times[k] - time) > 1e-9 * max(1.0, abs(float(times[-1]))):
+            raise ValueError(f"time {time:g} s is not an output time; output times: "
+                             + ", ".join(f"{t:g}" for t in times))
+        da = da.isel(time=k)
+    pos = ds["position"].values
+    xs, ix = _axis(pos[:, 0])
+    ys, iy = _axis(pos[:, 1])
+    if xs.size * ys.size != pos.shape[0] or np.unique(iy * xs.size + ix).size != pos.shape[0]:
+        raise ValueError(f"the {pos.shape[0]} particles are not a full {ys.size} x {xs.size} "
+                         "lattice; use the particle positions instead")
+    other = [d for d in da.dims if d != "particle"]
+    vals = da.transpose(*other, "particle").values
+    out = np.empty(vals.shape[:-1] + (ys.size, xs.size), vals.dtype)
+    out[..., iy, ix] = vals
+    coords = {d: da.coords[d] for d in other if d in da.coords}
+    coords.update({"y": ("y", ys, {"units": "m"}), "x": ("x", xs, {"units": "m"})})
+    return xr.DataArray(out, dims=(*other, "y", "x"), coords=coords, name=name,
+                        attrs=dict(da.attrs))
+
+
+def _axis(c: FloatArray) -> tuple[FloatArray, np.ndarray]:
+    """The distinct values of one coordinate (to 1e-9 of their range) and each
+    particle's index among them."""
+    order = np.argsort(c, kind="stable")
+    sc = c[order]
+    tol = 1e-9 * max(float(sc[-1] - sc[0]), 1e-300)
+    new = np.concatenate(([True], np.diff(sc) > tol))
+    rank = np.cumsum(new) - 1
+    idx = np.empty(c.size, np.int64)
+    idx[order] = rank
+    return sc[new], idx

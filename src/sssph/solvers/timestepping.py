@@ -53,15 +53,17 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import TYPE_CHECKING, Callable, Protocol
 
 import numpy as np
-import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
-from sssph.operator.galerkin import GalerkinOperator
-from sssph.solvers.krylov import BlockPCG, extrapolate
-from sssph.solvers.preconditioners import MeanBlockPreconditioner
+if TYPE_CHECKING:
+    from sssph.operator.galerkin import GalerkinOperator
+
+# The solvers (krylov, preconditioners: numba) and scipy are imported where a scheme
+# first needs them, so that the case validation, which asks a scheme whether it is
+# explicit, does not load them.
 
 __all__ = ["Integration", "Integrator", "IntegratorState", "Scheme", "StepControl",
            "INTEGRATORS", "get_integrator", "integrate", "step_counts"]
@@ -272,6 +274,10 @@ def _gmres_solver(op: GalerkinOperator, theta: float, tolerance: float, method: 
     n, P = op.n, op.P
     V = op.volumes[:, None]
     M = op.rho_c[:, None] * op.norms[None, :]
+    import scipy.sparse.linalg as spla
+
+    from sssph.solvers.preconditioners import MeanBlockPreconditioner
+
     pre = MeanBlockPreconditioner(op, theta, method)
     buf = np.empty((n, P))
 
@@ -318,6 +324,8 @@ class _Theta:
         n, P = op.n, op.P
         self.solve: Solve
         if op.symmetric:
+            from sssph.solvers.krylov import BlockPCG
+
             pcg = BlockPCG(op, theta, tolerance, scheme.preconditioner)
             self.solve, self.iters, Pp = pcg.solve, pcg.iterations, pcg.Pp
         else:
@@ -362,6 +370,8 @@ class _Theta:
 
     def _advance(self, dt: float) -> None:
         new = self.spare.pop()
+        from sssph.solvers.krylov import extrapolate
+
         extrapolate(new, self.T, self.t, self.hist, self.t + dt)
         self.solve(self.b, new)
         self.hist.append((self.t, self.T))

@@ -42,7 +42,6 @@ from typing import Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.distance import cdist
 
 __all__ = [
     "Covariance",
@@ -59,6 +58,8 @@ MATERN_NU: tuple[float, ...] = (1.5, 2.5)
 
 def _exponential(xs1: FloatArray, xs2: FloatArray, nu: float) -> FloatArray:
     """exp(-sum_d |dx_d|) of scaled coordinates, (n, m)."""
+    from scipy.spatial.distance import cdist
+
     out = cdist(xs1, xs2, "cityblock")
     np.negative(out, out=out)
     return np.exp(out, out=out)
@@ -66,6 +67,8 @@ def _exponential(xs1: FloatArray, xs2: FloatArray, nu: float) -> FloatArray:
 
 def _squared_exponential(xs1: FloatArray, xs2: FloatArray, nu: float) -> FloatArray:
     """exp(-sum_d dx_d^2) of scaled coordinates, (n, m)."""
+    from scipy.spatial.distance import cdist
+
     out = cdist(xs1, xs2, "sqeuclidean")
     np.negative(out, out=out)
     return np.exp(out, out=out)
@@ -73,6 +76,8 @@ def _squared_exponential(xs1: FloatArray, xs2: FloatArray, nu: float) -> FloatAr
 
 def _matern(xs1: FloatArray, xs2: FloatArray, nu: float) -> FloatArray:
     """Matérn correlation of scaled Euclidean distance r, nu in {3/2, 5/2}, (n, m)."""
+    from scipy.spatial.distance import cdist
+
     r = cdist(xs1, xs2, "euclidean")
     if nu == 1.5:
         r *= np.sqrt(3.0)

@@ -54,9 +54,9 @@ from typing import Callable, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import eigh
-from scipy.optimize.elementwise import find_root
-from scipy.spatial import cKDTree
+
+# scipy.linalg and scipy.spatial are imported where they are used, so that the case
+# validation (which checks an analytic truncation) loads only numpy
 
 from sssph.uq.randomfield.covariance import Covariance, make_covariance
 
@@ -421,10 +421,9 @@ def exponential_kl_roots(half_length: float, correlation_length: float, n_roots:
     ``"sine"``: :math:`\omega + c \tan(\omega a) = 0`, one root in each
     :math:`((k+\tfrac12)\pi/a, (k+1)\pi/a)`.
 
-    Each root is bracketed by its interval and solved to round-off with
-    :func:`scipy.optimize.elementwise.find_root` (Chandrupatla's bracketing method,
-    vectorised over k) applied to the equation times :math:`\cos(\omega a)`, which has
-    the same roots in the bracket and no poles.
+    Each root is bracketed by its interval and solved to adjacent floats by bisection
+    (vectorised over k) of the equation times :math:`\cos(\omega a)`, which has the
+    same roots in the bracket and no poles.
 
     Returns
     -------
@@ -448,10 +447,31 @@ def exponential_kl_roots(half_length: float, correlation_length: float, n_roots:
     if n_roots == 0:
         return np.zeros(0)
     fun, lo, hi = families[family]
-    res = find_root(fun, (lo, hi), args=(np.float64(c * a),))
-    if not np.all(res.success):  # pragma: no cover - a valid bracket always converges
-        raise RuntimeError(f"root finding failed for {family} roots {np.flatnonzero(~res.success)}")
-    return np.asarray(res.x, dtype=np.float64) / a
+    return _bisect(fun, lo, hi, np.float64(c * a)) / a
+
+
+def _bisect(fun: Callable[[FloatArray, FloatArray], FloatArray], lo: FloatArray,
+            hi: FloatArray, arg: np.float64) -> FloatArray:
+    """Roots of ``fun(theta, arg)`` in the brackets [lo, hi] (a sign change in each),
+    vectorised, by bisection down to adjacent floats (at most about 1100 halvings;
+    about 55 here); of the last bracket, the end with the smaller residual. Bisection
+    rather than :func:`scipy.optimize.elementwise.find_root`, whose import (0.3 s) the
+    case validation would otherwise pay on every ``sssph show``."""
+    lo, hi = np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64)
+    flo = fun(lo, arg)
+    for _ in range(1100):
+        mid = 0.5 * (lo + hi)
+        open_ = (mid > lo) & (mid < hi)
+        if not open_.any():
+            break
+        fm = fun(mid, arg)
+        left = (np.sign(fm) == np.sign(flo)) & open_
+        right = ~left & open_
+        lo = np.where(left, mid, lo)
+        flo = np.where(left, fm, flo)
+        hi = np.where(right, mid, hi)
+    fhi = fun(hi, arg)
+    return np.where(np.abs(flo) <= np.abs(fhi), lo, hi)
 
 
 @dataclass(frozen=True, eq=False)
@@ -790,6 +810,8 @@ def quadrature_subset(positions: ArrayLike, volumes: ArrayLike, size: int,
         cell *= max(1.02, (uniq.size / size) ** (1.0 / d))
     labels = labels.astype(np.int64).ravel()
     pts, w = _centroids(pos, vol, labels, uniq.size)
+    from scipy.spatial import cKDTree
+
     for _ in range(int(iterations)):
         _, near = cKDTree(pts).query(pos, workers=-1)
         labels = np.asarray(near, dtype=np.int64)
@@ -947,6 +969,8 @@ def numerical_kl(covariance: Covariance, positions: ArrayLike, volumes: ArrayLik
     else:
         sub = quadrature_subset(pos, vol, quadrature_size)
         qpts, w = sub.points, sub.weights
+    from scipy.linalg import eigh
+
     q = qpts.shape[0]
     total = covariance.variance * float(vol.sum())
     sw = np.sqrt(w)

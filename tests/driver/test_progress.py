@@ -1,0 +1,48 @@
+"""The progress log's rate and ETA come from the recent steps: a first step that carries
+a minute of compilation does not make the ETA of a 10-minute run read hours."""
+
+import io
+
+import pytest
+
+import sssph.driver.runtime as rt
+
+
+class Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_log_eta_from_recent_steps_not_the_compile(monkeypatch):
+    clock = Clock()
+    monkeypatch.setattr(rt._time, "perf_counter", clock)
+    buf = io.StringIO()
+    rep = rt.ProgressReporter(1000, "demo", mode="log", stream=buf, log_seconds=1e9)
+    clock.t = 80.0                       # the first step: 80 s of compilation
+    rep.update(1)
+    for _ in range(199):                 # then 0.5 s per step
+        clock.t += 0.5
+        rep.update(1)
+    lines = buf.getvalue().splitlines()
+    assert lines, "no log line at 10 % and 20 %"
+    last = lines[-1]
+    assert "step 200/1000 (20%)" in last
+    assert "2 steps/s" in last           # 1 / 0.5 s, not 200 / 179.5 s
+    assert "ETA 6 min 40 s" in last      # 800 steps at 0.5 s
+    rep.close()
+
+
+def test_log_eta_follows_a_change_of_speed(monkeypatch):
+    clock = Clock()
+    monkeypatch.setattr(rt._time, "perf_counter", clock)
+    buf = io.StringIO()
+    rep = rt.ProgressReporter(100, "demo", mode="log", stream=buf, log_seconds=1e9)
+    for k in range(100):
+        clock.t += 1.0 if k < 50 else 0.1
+        rep.update(1)
+    rate_line = [ln for ln in buf.getvalue().splitlines() if "(90%)" in ln][0]
+    assert "10 steps/s" in rate_line and "ETA 1.0 s" in rate_line
+    rep.close()
