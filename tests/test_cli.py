@@ -58,7 +58,7 @@ def test_default_output_directory_is_results_case(tmp_path):
     (["run", "--set", "domain.resolution=-4"], "domain.resolution"),
     (["run", "--set", "time.integrator=euler"], "time.integrator"),
     (["run", "--set", "boundary.left.type=robin"], "boundary.left.type"),
-    (["run", "nonexistent-case"], "CASE"),
+    (["run", "nonexistent-case"], "nonexistent-case"),
     (["run", "--set", "noequals"], "noequals"),
     (["show", "paper-dirichlet", "--set", "chaos.orderr=2"], "chaos.orderr"),
 ])

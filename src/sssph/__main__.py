@@ -1,5 +1,5 @@
 """``python -m sssph`` runs the command-line tool."""
 
-from sssph.cli import main
+from sssph._entry import main
 
 raise SystemExit(main())

@@ -31,7 +31,7 @@ def test_grid_places_every_particle_at_its_position(result):
 
 
 def test_grid_keeps_the_other_dimensions_first(result):
-    g = result.grid("modes")
+    g = result.grid("coefficients")
     assert g.dims == ("time", "mode", "y", "x")
     np.testing.assert_array_equal(g.isel(time=-1, mode=0).values,
                                   result.grid("mean", time=15.0).values)

@@ -325,6 +325,8 @@ class GalerkinOperator:
         self._lattice_tile = lattice_tile_shape(self.cdata.Pp)
         self._ones_n = np.ones(self.n)
         self._ones_p = np.ones(self.P)
+        self._ones_pp = np.zeros(self.cdata.Pp)      # _ones_p padded to the Pp lanes
+        self._ones_pp[:self.P] = 1.0
         self._specialize = (coupling.samples is None      # sample batches change values
                             and default_specialize(self.n, self.P, self.cdata.entries.value.size))
         self._parts: tuple[str, ...] | None = None
@@ -578,14 +580,17 @@ class GalerkinOperator:
     def _epilogue(self, T: FloatArray, out: FloatArray, cx: float, X: FloatArray,
                   xs: FloatArray, xp: FloatArray, gs: FloatArray, gp: FloatArray,
                   cs: float) -> Epilogue:
-        Pp = self.cdata.Pp
-        xpp = np.zeros(Pp)
-        xpp[:self.P] = xp
-        gpp = np.zeros(Pp)
-        gpp[:self.P] = gp
+        xpp = self._ones_pp if xp is self._ones_p else self._padded(xp)
+        gpp = self._ones_pp if gp is self._ones_p else self._padded(gp)
         return Epilogue(T.reshape(-1), T.shape[1], out.reshape(-1), out.shape[1], float(cx),
                         X.reshape(-1), X.shape[1], xs, xpp, gs, gpp, float(cs),
                         self.cdata.srow, self.cdata.svf)
+
+    def _padded(self, v: FloatArray) -> FloatArray:
+        """A mode scaling (P,) padded with zeros to the kernels' Pp lanes."""
+        out = np.zeros(self.cdata.Pp)
+        out[:self.P] = v
+        return out
 
     def _pass(self, T: FloatArray, out: FloatArray, cx: float, X: FloatArray, xs: FloatArray,
               xp: FloatArray, gs: FloatArray, gp: FloatArray, cs: float) -> float:

@@ -450,8 +450,8 @@ def exponential_kl_roots(half_length: float, correlation_length: float, n_roots:
     return _bisect(fun, lo, hi, np.float64(c * a)) / a
 
 
-def _bisect(fun: Callable[[FloatArray, FloatArray], FloatArray], lo: FloatArray,
-            hi: FloatArray, arg: np.float64) -> FloatArray:
+def _bisect(fun: Callable[..., FloatArray], lo: FloatArray, hi: FloatArray,
+            arg: np.float64) -> FloatArray:
     """Roots of ``fun(theta, arg)`` in the brackets [lo, hi] (a sign change in each),
     vectorised, by bisection down to adjacent floats (at most about 1100 halvings;
     about 55 here); of the last bracket, the end with the smaller residual. Bisection
