@@ -58,7 +58,7 @@ def output(repeats: int) -> list[dict[str, Any]]:
 
     res = sssph.run("paper-dirichlet", progress=False)
     rows = []
-    for fmt in ("netcdf", "vtk", "figures"):
+    for fmt in ("netcdf", "vtk", "png"):
         ts = []
         for _ in range(repeats):
             with tempfile.TemporaryDirectory() as d:
