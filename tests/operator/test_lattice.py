@@ -207,6 +207,8 @@ def test_specialized_kernel_equals_the_generic_one(tmp_path, monkeypatch):
     from sssph.operator.backends.plain import render_plain_lattice_kernel
 
     monkeypatch.setenv("SSSPH_KERNEL_DIR", str(tmp_path))
+    # numba's own cache directory, when set, may hold this kernel from an earlier session
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     rng = np.random.default_rng(12)
     op = _problem("paper-neumann", 45).operator
     assert not op.specialize                        # small N: generic by default
