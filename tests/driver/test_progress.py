@@ -46,3 +46,36 @@ def test_log_eta_follows_a_change_of_speed(monkeypatch):
     rate_line = [ln for ln in buf.getvalue().splitlines() if "(90%)" in ln][0]
     assert "10 steps/s" in rate_line and "ETA 1.0 s" in rate_line
     rep.close()
+
+
+def test_say_if_slow_speaks_only_for_a_slow_block():
+    import time
+
+    buf = io.StringIO()
+    with rt.say_if_slow("compiling", after=0.05, stream=buf):
+        time.sleep(0.3)
+    assert buf.getvalue() == "compiling\n"
+    buf = io.StringIO()
+    with rt.say_if_slow("compiling", after=5.0, stream=buf):
+        pass
+    time.sleep(0.05)
+    assert buf.getvalue() == ""
+
+
+def test_a_run_says_so_while_its_kernels_compile(monkeypatch, capsys):
+    """The first step's kernels are compiled before the steps, with one line when that
+    takes long (the first run after installing); a warm run says nothing."""
+    import time
+
+    import sssph
+    from sssph.operator.galerkin import GalerkinOperator as G
+
+    case = ["domain.resolution=12", "time.end=1.0", "time.output_interval=1.0"]
+    monkeypatch.setattr(G, "prime", lambda self: time.sleep(1.3))
+    sssph.run("paper-dirichlet", case, progress="log")
+    err = capsys.readouterr().err
+    assert err.count("compiling the numerical kernels") == 1
+    assert err.index("compiling") < err.index("step ")
+    monkeypatch.undo()
+    sssph.run("paper-dirichlet", case, progress="log")
+    assert "compiling" not in capsys.readouterr().err

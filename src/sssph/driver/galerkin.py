@@ -111,12 +111,19 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     every = 0
     if checkpoint is not None and case.output.checkpoint_interval:
         every = max(1, int(round(case.output.checkpoint_interval / h)))
-    from sssph.driver.runtime import catch_interrupts, progress_reporter
+    from sssph.driver.runtime import catch_interrupts, progress_reporter, say_if_slow
+    talk = progress is not False and progress is not None and not callable(progress)
     if op.needs_compile():
-        if progress is not False and progress is not None and not callable(progress):
+        if talk:
             print(f"{case.name}: compiling the operator kernel for this chaos order "
                   f"(once per installation, about 20 s)", file=sys.stderr, flush=True)
         op.warm_up()
+    else:
+        # the kernels of the first step compile (first run after installing) or load
+        # from numba's cache here, not silently inside step 1
+        with say_if_slow(f"{case.name}: compiling the numerical kernels (the first run "
+                         f"after installing; they are cached afterwards)" if talk else None):
+            op.prime()
     callback, close = progress_reporter(progress, n_total, case.name, step_time=h,
                                         end_time=case.time.end,
                                         initial=start.step if start else 0)

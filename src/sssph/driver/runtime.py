@@ -31,7 +31,7 @@ from typing import Any, Callable, Iterator, TextIO
 from sssph.errors import SssphError
 
 __all__ = ["ProgressReporter", "progress_reporter", "InterruptFlag", "catch_interrupts",
-           "PROGRESS_MODES", "directory_lock", "DirectoryBusy"]
+           "PROGRESS_MODES", "directory_lock", "DirectoryBusy", "say_if_slow"]
 
 #: ``bar`` (tqdm), ``log`` (plain lines), ``auto`` (bar on a terminal, else log lines).
 PROGRESS_MODES = ("auto", "bar", "log")
@@ -314,3 +314,22 @@ def directory_lock(directory: str | Path) -> Iterator[None]:
     finally:
         for fd in reversed(fds):
             os.close(fd)      # closing releases the flock
+
+
+@contextlib.contextmanager
+def say_if_slow(message: str | None, after: float = 1.0,
+                stream: TextIO | None = None) -> Iterator[None]:
+    """Print ``message`` (one line) if the block is still running ``after`` seconds in,
+    from a timer thread (numba's compiler releases the GIL in LLVM, so the line comes
+    while it works); nothing for a fast block or when ``message`` is None."""
+    if message is None:
+        yield
+        return
+    out = stream if stream is not None else sys.stderr
+    timer = threading.Timer(after, lambda: print(message, file=out, flush=True))
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()

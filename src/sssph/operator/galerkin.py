@@ -519,6 +519,12 @@ class GalerkinOperator:
         self.fused(z, np.empty_like(z))
         return True
 
+    def prime(self) -> None:
+        """Compile (or load from numba's cache) the kernel of :meth:`fused`: one
+        application to zeros, whose result is discarded."""
+        z = np.zeros((self.n, self.P))
+        self.fused(z, np.empty_like(z))
+
     def mean_block(self, theta: float) -> MeanBlock | None:
         r"""The mean block :math:`V(\rho c - \theta L_0)` on the tiles (None with
         artificial diffusion, whose extra matrix is not in the pattern)."""
