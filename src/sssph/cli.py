@@ -284,7 +284,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     case = load_case(args.case or "paper-dirichlet", args.overrides)
     out = Path(args.out) if args.out else Path("results") / f"compare-{case.name}"
     check_output_directory(out)
-    run_comparison(case, out, quick=args.quick)
+    comp = run_comparison(case, out, quick=args.quick)
+    names = ", ".join(Path(p).name for p in comp.paths.values())
+    print(f"{case.name}: wrote {names} to {out}{os.sep}")
     return 0
 
 

@@ -113,8 +113,9 @@ class Comparison:
 def comparison_plan(quick: bool = False) -> dict[str, list[int]]:
     """Orders, levels and sample counts of a comparison (``quick``: fewer)."""
     if quick:
-        return {"galerkin": [1, 2], "collocation-tensor": [1, 2, 3],
-                "collocation-smolyak": [1, 2, 3], "monte-carlo": [100, 1000]}
+        # about a minute on 2 cores at the default case (benchmarks/README.md)
+        return {"galerkin": [1, 2], "collocation-tensor": [1, 2],
+                "collocation-smolyak": [1, 2, 3], "monte-carlo": [100, 300]}
     return {"galerkin": [1, 2, 3, 4], "collocation-tensor": [1, 2, 3, 4],
             "collocation-smolyak": [1, 2, 3, 4], "monte-carlo": [100, 1000, 10000]}
 
