@@ -700,7 +700,9 @@ def plot_exceedance(
 # --------------------------------------------------------------------------- files
 def _save(fig: Figure, path: Path, dpi: int) -> Path:
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=dpi)
+        # zlib level 1: a third of the encoding time of the default (6) for files about
+        # 30 % larger (benchmarks/README.md, "Start-up and output")
+        fig.savefig(tmp, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})
     fig.clear()
     return path
 
