@@ -198,6 +198,21 @@ def _fenced(text: str, lang: str) -> list[str]:
     return blocks
 
 
+def test_the_benchmarks_page_is_the_benchmarks_readme():
+    """docs/benchmarks.md is a copy (readable in the repository, no include line)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("gen_benchmarks_page",
+                                                  ROOT / "docs" / "gen_benchmarks_page.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    text = (ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8")
+    assert text == mod.page(), ("docs/benchmarks.md is out of date: run "
+                                "python docs/gen_benchmarks_page.py")
+    assert "--8<--" not in text
+
+
 def test_the_complete_case_file_in_the_reference_is_the_built_in_one():
     """The reference shows paper-dirichlet inline (readable without the docs build)."""
     built_in = (ROOT / "src/sssph/config/cases/paper-dirichlet.toml").read_text().strip()
