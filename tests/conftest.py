@@ -8,9 +8,17 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+import signal  # noqa: E402
+
 import pytest  # noqa: E402
 
 from sssph.config import load_case  # noqa: E402
+
+# A shell's background job (``pytest &``) inherits SIGINT ignored, and Python then keeps
+# it ignored: the tests that interrupt a run (in this process or in a child, which
+# inherits the disposition) would then test nothing. They get Python's usual handler.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture
