@@ -295,7 +295,7 @@ def test_ctrl_c_during_start_up_exits_130_with_one_line(tmp_path, command, delay
                                             "domain.resolution=60", "--set", "time.end=60"]
                                            if command == "run" else [])
     p = subprocess.Popen([sys.executable, "-m", "sssph", *args], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
+                         stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=120)
@@ -313,13 +313,6 @@ def test_ctrl_c_during_start_up_exits_130_with_one_line(tmp_path, command, delay
     else:
         assert len(lines) == (1 if p.returncode == 130 else len(lines[:1])), err
 
-
-def _default_sigint():
-    """In the child: SIGINT as Python expects it (a shell's background job inherits it
-    ignored, and Python then keeps ignoring it)."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def test_a_rerun_into_earlier_results_says_it_replaces_them(capsys, tmp_path):
@@ -345,8 +338,7 @@ def test_ctrl_c_while_writing_completes_the_results_then_exits_130(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     p = subprocess.Popen([sys.executable, "-m", "sssph", "run", *SMALL, "--out", str(out),
                           "--progress", "log"], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, env=env,
-                         preexec_fn=_default_sigint)
+                         stderr=subprocess.PIPE, text=True, env=env)
     assert p.stdout is not None
     for line in p.stdout:
         if ": writing " in line:

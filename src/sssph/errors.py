@@ -25,17 +25,24 @@ class CaseError(SssphError, ValueError):
     Parameters
     ----------
     key : str
-        Dotted key, e.g. ``"time.integrator"``; ``"CASE"`` for the case file or name
-        itself (the message then names the file).
+        Dotted key, e.g. ``"time.integrator"`` (the case file itself:
+        :class:`CaseFileError`).
     message : str
         What is wrong and what is allowed.
     """
 
     def __init__(self, key: str, message: str) -> None:
         self.key = key
-        # "CASE" is the command line's case argument (a file or a built-in name): the
-        # message names it itself
-        super().__init__(message if key == "CASE" else f"case key '{key}': {message}")
+        super().__init__(f"case key '{key}': {message}")
+
+
+class CaseFileError(CaseError):
+    """The case itself (the command line's CASE: a file or a built-in name) cannot be
+    read; the message names the file. ``key`` is ``"CASE"``."""
+
+    def __init__(self, message: str) -> None:
+        self.key = "CASE"
+        ValueError.__init__(self, message)
 
 
 class IllPosedError(SssphError):

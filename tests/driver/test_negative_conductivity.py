@@ -9,8 +9,8 @@ import pytest
 
 from sssph.config import load_case
 from sssph.driver.problem import (NEGATIVE_PROBABILITY_WARNING, build_problem,
-                                  negative_conductivity_probability,
                                   warn_negative_conductivity)
+from sssph.uq.statistics import negative_conductivity_probability
 from sssph.errors import SssphWarning
 
 SMALL = ["domain.resolution=16", "chaos.order=1", "time.end=15"]

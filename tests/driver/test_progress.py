@@ -3,7 +3,6 @@ a minute of compilation does not make the ETA of a 10-minute run read hours."""
 
 import io
 
-import pytest
 
 import sssph.driver.runtime as rt
 

@@ -105,9 +105,6 @@ def test_resume_refuses_a_checkpoint_of_another_case(tmp_path):
 
 def _sssph(*args: str, **kw) -> subprocess.Popen:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    # SIGINT as Python expects it in the child (a shell's background job inherits it
-    # ignored, and Python then keeps ignoring it)
-    kw.setdefault("preexec_fn", lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     return subprocess.Popen([sys.executable, "-m", "sssph", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env, **kw)
 

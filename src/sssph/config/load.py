@@ -26,7 +26,7 @@ from typing import Any, Mapping, Sequence
 
 from sssph.config.schema import EXCLUSIVE_KEYS, Case
 from sssph.config.validate import format_key, format_value, validate_case
-from sssph.errors import CaseError
+from sssph.errors import CaseError, CaseFileError
 
 __all__ = [
     "load_case",
@@ -164,27 +164,27 @@ def _read_raw(case: str | Path) -> tuple[dict[str, Any], str]:
             or any(c in text for c in "/\\"):
         if not is_file:
             what = "a directory" if is_dir else "no such file"
-            raise CaseError("CASE", f"no case file {shown} ({what}); give a TOML case file "
-                            f"or one of the built-in cases: {', '.join(builtin_cases())}")
+            raise CaseFileError(f"no case file {shown} ({what}); give a TOML case file "
+                                f"or one of the built-in cases: {', '.join(builtin_cases())}")
         try:
             content = path.read_text(encoding="utf-8")
         except UnicodeDecodeError as err:
-            raise CaseError("CASE", f"{shown} is not a UTF-8 text file ({err.reason} at "
-                            f"byte {err.start})") from None
+            raise CaseFileError(f"{shown} is not a UTF-8 text file ({err.reason} at "
+                                f"byte {err.start})") from None
         except OSError as err:
-            raise CaseError("CASE", f"{shown} cannot be read: {err.strerror or err}") \
+            raise CaseFileError(f"{shown} cannot be read: {err.strerror or err}") \
                 from None
         try:
             raw = tomllib.loads(content)
         except ValueError as err:   # TOMLDecodeError, or an integer of > 4300 digits
-            raise CaseError("CASE", f"{shown} is not valid TOML: {err}") from None
+            raise CaseFileError(f"{shown} is not valid TOML: {err}") from None
         return raw, path.stem
     names = builtin_cases()
     if text not in names:
         close = difflib.get_close_matches(text, list(names), n=1)
         hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise CaseError("CASE", f"unknown case {format_value(text)}{hint}; built-in cases: "
-                        f"{', '.join(names)}, or give a path to a .toml file")
+        raise CaseFileError(f"unknown case {format_value(text)}{hint}; built-in cases: "
+                            f"{', '.join(names)}, or give a path to a .toml file")
     entry = resources.files(CASES).joinpath(f"{text}.toml")
     return tomllib.loads(entry.read_text(encoding="utf-8")), text
 

@@ -33,7 +33,7 @@ from sssph.sph.particles import GhostLayer, Particles, lattice, mirror_ghosts
 from sssph.sph.smoothing import get_kernel
 
 __all__ = ["Problem", "build_problem", "check_well_posed", "output_times", "time_step",
-           "negative_conductivity_probability", "warn_negative_conductivity",
+           "warn_negative_conductivity",
            "NEGATIVE_PROBABILITY_WARNING"]
 
 FloatArray = NDArray[np.float64]
@@ -118,17 +118,6 @@ def _diffusion(case: Case, h: float) -> float:
 NEGATIVE_PROBABILITY_WARNING = 1e-6
 
 
-def negative_conductivity_probability(kbar: FloatArray, terms: FloatArray) -> FloatArray:
-    r"""P(k_i < 0) per particle for the truncated Gaussian field
-    :math:`k_i = \bar k_i + \sum_m \kappa_{m,i} \xi_m`, ξ standard normal:
-    :math:`\Phi(-\bar k_i / s_i)` with :math:`s_i^2 = \sum_m \kappa_{m,i}^2`."""
-    from scipy.special import ndtr
-
-    s = np.sqrt(np.sum(np.asarray(terms) ** 2, axis=1))
-    with np.errstate(divide="ignore"):
-        return np.where(s > 0, ndtr(-np.asarray(kbar) / np.where(s > 0, s, 1.0)), 0.0)
-
-
 def warn_negative_conductivity(problem: Problem) -> float:
     """Warn (:class:`~sssph.errors.SssphWarning`) when the truncated Gaussian conductivity
     is negative with a probability above :data:`NEGATIVE_PROBABILITY_WARNING` at some
@@ -141,6 +130,8 @@ def warn_negative_conductivity(problem: Problem) -> float:
         return 0.0
     case, positions = problem.case, problem.particles.positions
     kbar, terms = problem.kappa[:, 0], problem.kappa[:, 1:]
+    from sssph.uq.statistics import negative_conductivity_probability
+
     p = negative_conductivity_probability(kbar, terms)
     i = int(np.argmax(p))
     if p[i] <= NEGATIVE_PROBABILITY_WARNING:

@@ -422,7 +422,6 @@ class GalerkinOperator:
             key = ("tiled", self._tile_size)
         self._backend = backend
         self._plan_key = key
-        self._plan: Any = self._plans.get(key)
 
     @property
     def tile_size(self) -> int:
@@ -480,10 +479,10 @@ class GalerkinOperator:
 
     def plan(self) -> Any:
         """The chosen backend's plan (built on first use)."""
-        if self._plan is None:
-            self._plan = self._plans[self._plan_key] = self._backend.plan(self.data,
-                                                                          self.cdata)
-        return self._plan
+        plan = self._plans.get(self._plan_key)
+        if plan is None:
+            plan = self._plans[self._plan_key] = self._backend.plan(self.data, self.cdata)
+        return plan
 
     @property
     def lattice_kernel(self) -> Any:
@@ -503,7 +502,7 @@ class GalerkinOperator:
 
     def needs_compile(self) -> bool:
         """True when the first application will compile a rendered kernel (about 20 s)."""
-        if not (self.uses_stencil and self._specialize) or self._plan is not None:
+        if not (self.uses_stencil and self._specialize) or self._plan_key in self._plans:
             return False
         assert isinstance(self._backend, LatticeBackend)
         src = self._backend.source(self.data, self.cdata)
@@ -515,8 +514,7 @@ class GalerkinOperator:
         when it compiled (callers may say so first: :meth:`needs_compile`)."""
         if not self.needs_compile():
             return False
-        z = np.zeros((self.n, self.P))
-        self.fused(z, np.empty_like(z))
+        self.prime()
         return True
 
     def prime(self) -> None:

@@ -322,10 +322,11 @@ class _Theta:
         self.keep = scheme.extrapolation - 1
         theta = scheme.theta * h              # θΔt [s]
         n, P = op.n, op.P
+        from sssph.solvers.krylov import BlockPCG, extrapolate
+
+        self.extrapolate = extrapolate        # bound once: not an import per step
         self.solve: Solve
         if op.symmetric:
-            from sssph.solvers.krylov import BlockPCG
-
             pcg = BlockPCG(op, theta, tolerance, scheme.preconditioner)
             self.solve, self.iters, Pp = pcg.solve, pcg.iterations, pcg.Pp
         else:
@@ -370,9 +371,7 @@ class _Theta:
 
     def _advance(self, dt: float) -> None:
         new = self.spare.pop()
-        from sssph.solvers.krylov import extrapolate
-
-        extrapolate(new, self.T, self.t, self.hist, self.t + dt)
+        self.extrapolate(new, self.T, self.t, self.hist, self.t + dt)
         self.solve(self.b, new)
         self.hist.append((self.t, self.T))
         if len(self.hist) > self.keep:

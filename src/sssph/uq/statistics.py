@@ -45,7 +45,8 @@ from sssph._typing import FloatArray, IntArray
 __all__ = ["moments", "sobol_indices", "exceedance_probability", "exceedance_chunk",
            "exceedance_interval", "EXCEEDANCE_CHUNK_BYTES", "EXCEEDANCE_CONFIDENCE",
            "BatchStats", "batch_statistics", "merge_stats", "SampleMoments",
-           "monte_carlo_moments", "projection_coefficients"]
+           "monte_carlo_moments", "projection_coefficients",
+           "negative_conductivity_probability"]
 
 
 def moments(coefficients: FloatArray, norms: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -437,3 +438,13 @@ def projection_coefficients(stats: BatchStats, basis: Any, kind: str) -> tuple[F
     avg = np.asarray(stats.proj / (stats.n * norms), np.float64)
     return avg, (f"sample-average projection of the {stats.n} samples on the chaos basis "
                  f"(P = {P})")
+
+
+def negative_conductivity_probability(kbar: FloatArray, terms: FloatArray) -> FloatArray:
+    r"""P(k_i < 0) per particle for the truncated Gaussian field
+    :math:`k_i = \bar k_i + \sum_m \kappa_{m,i} \xi_m`, ξ standard normal:
+    :math:`\Phi(-\bar k_i / s_i)` with :math:`s_i^2 = \sum_m \kappa_{m,i}^2`."""
+    from scipy.special import ndtr
+
+    s = np.sqrt(np.sum(np.asarray(terms) ** 2, axis=1))
+    return np.where(s > 0, ndtr(-np.asarray(kbar) / np.where(s > 0, s, 1.0)), 0.0)
