@@ -348,3 +348,57 @@ def test_ctrl_c_while_writing_completes_the_results_then_exits_130(tmp_path):
     assert p.returncode == 130, err
     assert "Traceback" not in err
     assert (out / "results.nc").exists() and (out / "figures").is_dir()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("after", [0.0, 4.0])
+def test_ctrl_c_during_the_first_compilation_acts_at_once(tmp_path, after):
+    """With an empty numba cache (the first run after installing), a Ctrl-C while the
+    kernels compile before the first step stops the run there (it is not held for a step
+    that has not begun): status 130, one line, no results, no checkpoint."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "o"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONUNBUFFERED="1")
+    p = subprocess.Popen([sys.executable, "-m", "sssph", "run", *SMALL, "--out", str(out),
+                          "--set", 'time.integrator="crank-nicolson"', "--progress", "log"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    assert p.stderr is not None
+    seen = []
+    for line in p.stderr:
+        seen.append(line)
+        if "compiling the numerical kernels" in line:
+            break
+    time.sleep(after)      # about 30 s of compilation in all: the operator, then the solver
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    err = "".join(seen) + err
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    assert err.strip().splitlines()[-1] == "sssph: interrupted", err
+    assert " step " not in err                      # no step had begun
+    assert not (out / "results.nc").exists() and not (out / "checkpoint.npz").exists()
+
+
+def test_ctrl_c_while_the_results_are_completed_exits_130(tmp_path, monkeypatch, capsys):
+    """A Ctrl-C in the post-processing after the last step is held until the results
+    are whole; they are written, then the status is 130 (docs/cli.md)."""
+    import os
+    import signal
+
+    import sssph.driver.galerkin as dg
+
+    real = dg._galerkin_result
+
+    def interrupted(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(dg, "_galerkin_result", interrupted)
+    out = tmp_path / "o"
+    assert main(["run", *SMALL, "--out", str(out), "--set", "output.formats=['netcdf']"]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted by SIGINT after the run; the results were completed" in err
+    assert (out / "results.nc").exists()

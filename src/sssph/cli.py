@@ -229,9 +229,10 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
         if ckpt.exists():
             ckpt.unlink()
     t_write = time.perf_counter() - t_write
-    if flag.set:
+    held = flag.name or result.interrupted
+    if held:
         from sssph.errors import RunInterrupted
-        raise RunInterrupted(f"interrupted by {flag.name} after the run; the results were "
+        raise RunInterrupted(f"interrupted by {held} after the run; the results were "
                              f"completed and written to {out}")
     if not quiet:
         import numpy as np

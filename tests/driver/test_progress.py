@@ -70,11 +70,77 @@ def test_a_run_says_so_while_its_kernels_compile(monkeypatch, capsys):
     from sssph.operator.galerkin import GalerkinOperator as G
 
     case = ["domain.resolution=12", "time.end=1.0", "time.output_interval=1.0"]
-    monkeypatch.setattr(G, "prime", lambda self: time.sleep(1.3))
+    fused, calls = G.fused, []
+
+    def slow_first(self, *args, **kwargs):      # a first call that compiles for 1.3 s
+        if not calls:
+            time.sleep(1.3)
+        calls.append(1)
+        return fused(self, *args, **kwargs)
+
+    monkeypatch.setattr(G, "fused", slow_first)
     sssph.run("paper-dirichlet", case, progress="log")
     err = capsys.readouterr().err
     assert err.count("compiling the numerical kernels") == 1
     assert err.index("compiling") < err.index("step ")
+    # the clock of the progress line starts with the steps, not with the compilation
+    assert "elapsed 0." in err.split("compiling")[1]
     monkeypatch.undo()
     sssph.run("paper-dirichlet", case, progress="log")
     assert "compiling" not in capsys.readouterr().err
+
+
+def test_a_signal_during_the_set_up_acts_at_once():
+    """While the set-up runs (in a worker thread: the compiler), a Ctrl-C is not held
+    for a step that has not begun: it interrupts the main thread before the work ends."""
+    import os
+    import signal
+    import threading
+    import time
+
+    import pytest
+
+    release = threading.Event()
+    finished = []
+
+    def work():                       # stands for a compilation that is not interruptible
+        release.wait(30.0)
+        finished.append(1)
+        return 1
+
+    timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
+    with rt.catch_interrupts() as flag:
+        timer.start()
+        with pytest.raises(KeyboardInterrupt):
+            with flag.immediately():
+                rt.run_in_thread(work)
+        assert not finished           # interrupted while the work still ran
+        release.set()
+    # outside `immediately` the flag defers a signal again, and results come back
+    assert rt.run_in_thread(lambda: 7) == 7
+    with pytest.raises(ZeroDivisionError):
+        rt.run_in_thread(lambda: 1 / 0)
+
+
+def test_a_signal_while_the_results_are_completed_is_reported(monkeypatch):
+    """A Ctrl-C during the post-processing is held until the result is whole and then
+    reported on it (the command line exits 130 after writing)."""
+    import os
+    import signal
+
+    import sssph
+    import sssph.driver.galerkin as dg
+
+    real = dg._galerkin_result
+
+    def interrupted(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(dg, "_galerkin_result", interrupted)
+    case = ["domain.resolution=8", "time.end=1.0", "time.output_interval=1.0"]
+    res = sssph.run("paper-dirichlet", case, progress=False, catch_signals=True)
+    assert res.interrupted == "SIGINT" and res.dataset["mean"].shape[0] == 2
+    monkeypatch.undo()
+    assert sssph.run("paper-dirichlet", case, progress=False,
+                     catch_signals=True).interrupted == ""

@@ -12,7 +12,8 @@ from __future__ import annotations
 import sys
 import time as _time
 from pathlib import Path
-from typing import Any, Callable
+from functools import partial
+from typing import TYPE_CHECKING, Any, Callable, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -26,6 +27,11 @@ from sssph.errors import RunError, RunInterrupted
 from sssph.output.dataset import Result, build_dataset, exceedance_variables
 from sssph.solvers.timestepping import IntegratorState, get_integrator, step_counts
 from sssph.uq.statistics import exceedance_probability
+
+if TYPE_CHECKING:
+    from sssph.driver.runtime import InterruptFlag
+
+R = TypeVar("R")
 
 __all__ = ["run_galerkin"]
 
@@ -103,30 +109,27 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
 
     save: Callable[[IntegratorState], Path] | None = None
     if checkpoint is not None:
-        from functools import partial
-
         from sssph.driver.checkpoint import write_checkpoint
         save = partial(write_checkpoint, Path(checkpoint), case, dt=h)
 
     every = 0
     if checkpoint is not None and case.output.checkpoint_interval:
         every = max(1, int(round(case.output.checkpoint_interval / h)))
-    from sssph.driver.runtime import catch_interrupts, progress_reporter, say_if_slow
+    from sssph.driver.runtime import DeferredProgress, catch_interrupts, run_in_thread
     talk = progress is not False and progress is not None and not callable(progress)
     if op.needs_compile():
         if talk:
             print(f"{case.name}: compiling the operator kernel for this chaos order "
                   f"(once per installation, about 20 s)", file=sys.stderr, flush=True)
-        op.warm_up()
-    else:
-        # the kernels of the first step compile (first run after installing) or load
-        # from numba's cache here, not silently inside step 1
-        with say_if_slow(f"{case.name}: compiling the numerical kernels (the first run "
-                         f"after installing; they are cached afterwards)" if talk else None):
-            op.prime()
-    callback, close = progress_reporter(progress, n_total, case.name, step_time=h,
-                                        end_time=case.time.end,
-                                        initial=start.step if start else 0)
+        run_in_thread(op.warm_up)
+    # every kernel of the steps compiles (first run after installing) or loads from
+    # numba's cache before the first step, not silently inside it; a Ctrl-C then acts
+    # at once (there is no step to finish)
+    compiling = (f"{case.name}: compiling the numerical kernels (the first run after "
+                 f"installing; they are cached afterwards)" if talk else None)
+    # the bar and its clock begin after the set-up (see _prepare)
+    reporter = DeferredProgress(progress, n_total, case.name, step_time=h,
+                                end_time=case.time.end, initial=start.step if start else 0)
     resumed_at = start.step if start is not None else -1
     handover = [start]        # the only reference the integrator receives
     del start
@@ -137,18 +140,35 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
             control = _RunControl(TemperatureGuard(case, problem, h), n_sub, save=save,
                                   checkpoint_every=every, interrupt=flag)
             out = integ.integrate(op, T0, times, dt, tolerance=case.time.tolerance,
-                                  startup_steps=case.time.startup_steps, progress=callback,
-                                  control=control, start=handover.pop())
+                                  startup_steps=case.time.startup_steps,
+                                  progress=reporter.update, control=control,
+                                  start=handover.pop(),
+                                  prepare=partial(_prepare, flag, compiling, reporter.start))
     except RuntimeError as exc:
         raise RunError(str(exc)) from None
     finally:
-        close()
+        reporter.close()
     timings = dict(problem.timings)
     timings["integrate"] = _time.perf_counter() - t0
     # a signal during the post-processing is held until the result is complete
-    with catch_interrupts(catch, after="the results are completed first"):
-        return _galerkin_result(case, problem, out, timings, wall0, memory_estimate,
-                                resumed_at)
+    with catch_interrupts(catch, after="the results are completed first") as flag:
+        result = _galerkin_result(case, problem, out, timings, wall0, memory_estimate,
+                                  resumed_at)
+    result.interrupted = flag.name
+    return result
+
+
+def _prepare(flag: InterruptFlag, message: str | None, then: Callable[[], None],
+             setup: Callable[[], R]) -> R:
+    """The integrator's set-up before the first step, in a worker thread: a signal acts
+    at once (there is no step to finish), and ``message`` is printed if it takes over a
+    second (a first run's compilation); ``then()`` follows (the progress display)."""
+    from sssph.driver.runtime import run_in_thread, say_if_slow
+
+    with flag.immediately(), say_if_slow(message):
+        result = run_in_thread(setup)
+    then()
+    return result
 
 
 def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, float],

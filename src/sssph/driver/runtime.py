@@ -26,12 +26,15 @@ import threading
 import time as _time
 from pathlib import Path
 from types import FrameType
-from typing import Any, Callable, Iterator, TextIO
+from typing import Any, Callable, Iterator, TextIO, TypeVar
 
 from sssph.errors import SssphError
 
+R = TypeVar("R")
+
 __all__ = ["ProgressReporter", "progress_reporter", "InterruptFlag", "catch_interrupts",
-           "PROGRESS_MODES", "directory_lock", "DirectoryBusy", "say_if_slow"]
+           "PROGRESS_MODES", "directory_lock", "DirectoryBusy", "say_if_slow",
+           "run_in_thread", "DeferredProgress"]
 
 #: ``bar`` (tqdm), ``log`` (plain lines), ``auto`` (bar on a terminal, else log lines).
 PROGRESS_MODES = ("auto", "bar", "log")
@@ -183,6 +186,34 @@ def progress_reporter(progress: bool | str | Callable[[int, int], None] | None, 
     return rep.update, rep.close
 
 
+class DeferredProgress:
+    """:func:`progress_reporter` created when :meth:`start` is called (after a run's
+    set-up and compilation), so that its bar, clock and rate begin with the first step;
+    :meth:`update` before that does nothing."""
+
+    def __init__(self, progress: bool | str | Callable[[int, int], None] | None, total: int,
+                 label: str, **options: Any) -> None:
+        self._make = lambda: progress_reporter(progress, total, label, **options)
+        self._update: Callable[[int], None] | None = None
+        self._close: Callable[[], None] = lambda: None
+
+    def start(self) -> None:
+        """Create the reporter (once)."""
+        if self._update is None:
+            self._update, self._close = self._make()
+            if self._update is None:
+                self._update = lambda n: None
+
+    def update(self, n: int) -> None:
+        """Record ``n`` more units done."""
+        if self._update is not None:
+            self._update(n)
+
+    def close(self) -> None:
+        """Close the reporter's bar."""
+        self._close()
+
+
 def _isatty(stream: TextIO) -> bool:
     """A terminal that a bar can be drawn on (a pseudo-terminal of width 0, as some
     job runners open, counts as none: tqdm would draw nothing there)."""
@@ -201,6 +232,18 @@ class InterruptFlag:
 
     def __init__(self) -> None:
         self.signal: int | None = None
+        #: while True, a signal acts at once, as if it were not caught (set by
+        #: :meth:`immediately`: the set-up before the first step has no step to finish)
+        self.immediate = False
+
+    @contextlib.contextmanager
+    def immediately(self) -> Iterator[None]:
+        """A block during which a signal is not deferred but acts at once."""
+        self.immediate = True
+        try:
+            yield
+        finally:
+            self.immediate = False
 
     @property
     def set(self) -> bool:
@@ -220,7 +263,7 @@ def catch_interrupts(enabled: bool = True, *,
     (``after`` says on stderr what happens next).
 
     A second signal of the same kind restores the default behaviour and interrupts at
-    once (KeyboardInterrupt). Outside the main thread, or with ``enabled`` False,
+    once (KeyboardInterrupt); so does the first within :meth:`InterruptFlag.immediately`. Outside the main thread, or with ``enabled`` False,
     nothing is installed and the flag never gets set.
     """
     flag = InterruptFlag()
@@ -230,6 +273,12 @@ def catch_interrupts(enabled: bool = True, *,
     previous: dict[int, Any] = {}
 
     def handler(signum: int, frame: FrameType | None) -> None:
+        if flag.immediate:
+            # nothing to finish yet: the signal does what it would do uncaught
+            for sig, old in previous.items():
+                signal.signal(sig, old)
+            signal.raise_signal(signum)
+            return
         if flag.set:
             # second signal: give up on a clean stop
             for sig, old in previous.items():
@@ -333,3 +382,30 @@ def say_if_slow(message: str | None, after: float = 1.0,
         yield
     finally:
         timer.cancel()
+
+
+def run_in_thread(work: Callable[[], R]) -> R:
+    """``work()`` in a worker thread while the main thread waits, so that a signal is
+    handled at once in the main thread (as KeyboardInterrupt, or what its handler does)
+    rather than when the compiler returns, and never inside the compiler's callbacks.
+
+    Its result is returned and its exception raised here. After an interrupt the
+    worker is abandoned (a daemon thread: the process may exit while it compiles;
+    numba writes its cache files whole or not at all).
+    """
+    done: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            done["value"] = work()
+        except BaseException as exc:      # re-raised in the caller's thread
+            done["error"] = exc
+
+    worker = threading.Thread(target=target, name="sssph-setup", daemon=True)
+    worker.start()
+    while worker.is_alive():
+        worker.join(0.05)
+    if "error" in done:
+        raise done.pop("error")
+    value: R = done["value"]
+    return value

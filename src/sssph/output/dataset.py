@@ -136,11 +136,16 @@ class Result:
         The resolved case.
     timings : dict
         Wall time per phase [s].
+    interrupted : str
+        The signal (``"SIGINT"``) that arrived while the finished run's results were
+        being completed, which :func:`sssph.run` held until the result was whole; empty
+        if none. The command line writes the results and then exits with status 130.
     """
 
     dataset: xr.Dataset
     case: Case
     timings: dict[str, float] = field(default_factory=dict)
+    interrupted: str = ""
 
     @property
     def mean(self) -> xr.DataArray:

@@ -42,6 +42,17 @@ class BlockPCG:
         self.mtheta_v = -theta * op.volumes
         self.iterations: list[int] = []
 
+    def prime(self) -> None:
+        """Compile (or load from numba's cache) every kernel of :meth:`solve`: each is
+        called once on the workspace, which every solve overwrites before reading."""
+        op, r, z, p, q = self.op, self.r, self.z, self.p, self.q
+        p[...] = 0.0
+        op.fused(p, q, cx=1.0, X=p, xs=self.vrc, xp=op.norms, gs=self.mtheta_v)
+        residual_start(z.reshape(-1), q.reshape(-1), r.reshape(-1))
+        self.pre.apply(r, z)
+        update_xr(p.reshape(-1), r.reshape(-1), z.reshape(-1), q.reshape(-1), 0.0)
+        update_p(p.reshape(-1), z.reshape(-1), 0.0)
+
     def solve(self, b: FloatArray, x: FloatArray) -> FloatArray:
         """Solve in place: x (N, Pp) holds the initial guess on entry, the solution on exit."""
         op, r, z, p, q = self.op, self.r, self.z, self.p, self.q

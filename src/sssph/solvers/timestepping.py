@@ -53,7 +53,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, Protocol
+from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -71,6 +71,8 @@ __all__ = ["Integration", "Integrator", "IntegratorState", "Scheme", "StepContro
 FloatArray = NDArray[np.float64]
 Progress = Callable[[int], None]
 Solve = Callable[[FloatArray, FloatArray], FloatArray]
+#: runs the set-up before the first step and returns its result (see :func:`integrate`)
+Prepare = Callable[[Callable[[], Any]], Any]
 
 
 @dataclass(frozen=True)
@@ -140,7 +142,8 @@ class Integrator(Protocol):
     def integrate(self, op: GalerkinOperator, T0: FloatArray, times: FloatArray, dt: float,
                   *, tolerance: float = 1e-10, startup_steps: int = 4,
                   progress: Progress | None = None, control: StepControl | None = None,
-                  start: IntegratorState | None = None) -> Integration: ...
+                  start: IntegratorState | None = None,
+                  prepare: Prepare | None = None) -> Integration: ...
 
 
 @dataclass(frozen=True)
@@ -189,11 +192,12 @@ class Scheme:
     def integrate(self, op: GalerkinOperator, T0: FloatArray, times: FloatArray, dt: float,
                   *, tolerance: float = 1e-10, startup_steps: int = 4,
                   progress: Progress | None = None, control: StepControl | None = None,
-                  start: IntegratorState | None = None) -> Integration:
+                  start: IntegratorState | None = None,
+                  prepare: Prepare | None = None) -> Integration:
         """:func:`integrate` with this scheme."""
         return integrate(self, op, T0, times, dt, tolerance=tolerance,
                          startup_steps=startup_steps, progress=progress, control=control,
-                         start=start)
+                         start=start, prepare=prepare)
 
 
 def step_counts(times: FloatArray, dt: float) -> tuple[NDArray[np.int64], float]:
@@ -258,6 +262,13 @@ class _Stages:
         for U, out, g in self.passes:
             op.fused(U, out, cx=1.0, X=T, cs=1.0, gs=g, gp=gp)
 
+    def prime(self) -> None:
+        """Compile (or load from numba's cache) the kernel of :meth:`step`: one stage
+        pass on zeros into a scratch state (the state is untouched)."""
+        z = np.zeros_like(self.T)
+        _, _, g = self.passes[0]
+        self.op.fused(z, np.empty_like(z), cx=1.0, X=z, cs=1.0, gs=g, gp=self.inv_norm)
+
     def time(self, k: int) -> float:
         return k * self.h
 
@@ -269,8 +280,9 @@ class _Stages:
 
 
 def _gmres_solver(op: GalerkinOperator, theta: float, tolerance: float, method: str
-                  ) -> tuple[Solve, list[int]]:
-    """GMRES with the mean-block preconditioner (the paper's non-symmetric k_j form)."""
+                  ) -> tuple[Solve, list[int], Callable[[], None]]:
+    """GMRES with the mean-block preconditioner (the paper's non-symmetric k_j form):
+    the solve, its iteration counts, and a function that compiles its kernels."""
     n, P = op.n, op.P
     V = op.volumes[:, None]
     M = op.rho_c[:, None] * op.norms[None, :]
@@ -307,7 +319,12 @@ def _gmres_solver(op: GalerkinOperator, theta: float, tolerance: float, method: 
         x0[:, :P] = x.reshape(n, P)
         return x0
 
-    return solve, iters
+    def prime() -> None:
+        z = np.zeros(n * P)
+        matvec(z)
+        Mi.matvec(z)
+
+    return solve, iters, prime
 
 
 class _Theta:
@@ -326,13 +343,16 @@ class _Theta:
 
         self.extrapolate = extrapolate        # bound once: not an import per step
         self.solve: Solve
+        self.prime_solver: Callable[[], None]
         if op.symmetric:
             pcg = BlockPCG(op, theta, tolerance, scheme.preconditioner)
             self.solve, self.iters, Pp = pcg.solve, pcg.iterations, pcg.Pp
+            self.prime_solver = pcg.prime
         else:
-            self.solve, self.iters = _gmres_solver(op, theta, tolerance,
-                                                   scheme.preconditioner)
+            self.solve, self.iters, self.prime_solver = _gmres_solver(
+                op, theta, tolerance, scheme.preconditioner)
             Pp = P
+        self.depth = scheme.extrapolation
         self.vrc = op.volumes * op.rho_c
         self.tv = theta * op.volumes
         # the θ-step's right-hand side V(M T + (1-θ)Δt (G T + s Δt/((1-θ)Δt)))
@@ -393,6 +413,21 @@ class _Theta:
                      cs=self.cs)
             self._advance(self.h)
 
+    def prime(self) -> None:
+        """Compile (or load from numba's cache) every kernel of :meth:`step` without
+        changing the state: the solver's kernels on its own workspace, the
+        extrapolation for each number of past states it will see, and the explicit
+        half of a θ-step on zeros."""
+        self.prime_solver()
+        one = np.zeros(1)
+        for m in range(1, self.depth + 1):
+            self.extrapolate(one, one, 0.0, [(-float(j + 1), one) for j in range(m - 1)],
+                             1.0)
+        if not self.euler:
+            z = np.zeros_like(self.T)
+            self.op.fused(z, np.empty_like(z), cx=1.0, X=z, xs=self.vrc, xp=self.op.norms,
+                          gs=self.gs, cs=self.cs)
+
     def time(self, k: int) -> float:
         return self.t
 
@@ -406,24 +441,35 @@ class _Theta:
 def integrate(scheme: Scheme, op: GalerkinOperator, T0: FloatArray, times: FloatArray,
               dt: float, *, tolerance: float = 1e-10, startup_steps: int = 4,
               progress: Progress | None = None, control: StepControl | None = None,
-              start: IntegratorState | None = None) -> Integration:
+              start: IntegratorState | None = None,
+              prepare: Prepare | None = None) -> Integration:
     """Advance ``T0`` (N, P) over the output ``times`` with steps of at most ``dt``.
 
     tolerance : relative residual of the implicit solves; startup_steps : the start-up
     substeps (``Scheme.startup``); progress(1) is called after every step and
     ``control.after_step`` too (:class:`StepControl`); start : continue from this state
-    (bit-identical to the uninterrupted run).
+    (bit-identical to the uninterrupted run); prepare : called with the set-up before the
+    first step (the stepper built, the implicit solver factorised, and every kernel the
+    steps call compiled or loaded from numba's cache), it runs it and returns its result
+    (e.g. in a thread, saying so if it takes long); by default the set-up is just called.
     """
     counts, h = step_counts(times, dt)
     n_sub = int(counts[0]) if counts.size else 1
     total = int(counts.sum())
     T0 = np.asarray(T0, dtype=np.float64)
     _check_start(start, scheme.name, T0.shape, total)
-    stepper: _Stages | _Theta
-    if scheme.explicit:
-        stepper = _Stages(scheme, op, h, T0, start)
-    else:
-        stepper = _Theta(scheme, op, h, T0, start, tolerance, startup_steps, n_sub)
+
+    def setup() -> _Stages | _Theta:
+        stepper: _Stages | _Theta
+        if scheme.explicit:
+            stepper = _Stages(scheme, op, h, T0, start)
+        else:
+            stepper = _Theta(scheme, op, h, T0, start, tolerance, startup_steps, n_sub)
+        if (0 if start is None else start.step) < total:
+            stepper.prime()
+        return stepper
+
+    stepper: _Stages | _Theta = setup() if prepare is None else prepare(setup)
     P = op.P
     snaps = _snapshots(T0, counts.size + 1, start)
     first = 0 if start is None else start.step
