@@ -31,6 +31,7 @@ if TYPE_CHECKING:
     from sssph.driver.sampling import run_sampling
     from sssph.errors import CaseError, IllPosedError, SssphError
     from sssph.output.dataset import Result
+    from sssph.output.surrogate import Surrogate
 
 #: Public name -> the module that defines it.
 _LAZY = {
@@ -41,13 +42,14 @@ _LAZY = {
     "IllPosedError": "sssph.errors",
     "SssphError": "sssph.errors",
     "Result": "sssph.output.dataset",
+    "Surrogate": "sssph.output.surrogate",
     "run_sampling": "sssph.driver.sampling",
     "Problem": "sssph.driver.problem",
     "build_problem": "sssph.driver.problem",
     "run": "sssph.driver.dispatch",
 }
 
-__all__ = ["Case", "CaseError", "IllPosedError", "Problem", "Result", "SssphError",
+__all__ = ["Case", "CaseError", "IllPosedError", "Problem", "Result", "SssphError", "Surrogate",
            "__version__", "build_problem", "builtin_cases", "load_case", "run", "run_sampling"]
 assert sorted(__all__) == sorted([*_LAZY, "__version__"])
 

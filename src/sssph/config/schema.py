@@ -418,6 +418,23 @@ class OutputSpec:
         "s", "simulated time between restart checkpoints written to the output directory "
         "(continue with `sssph run --resume DIR`)", _POSITIVE,
         shown="– (a checkpoint only when the run is interrupted)"))
+    quantiles: tuple[float, ...] = field(default=(0.05, 0.5, 0.95), metadata=_meta(
+        "-", "quantile levels of the probes' time series and of the quantile map",
+        Bounds(0.0, 1.0, lo_open=True), rule="a list of levels in (0, 1]"))
+    quantile_map: bool = field(default=False, metadata=_meta(
+        "-", "if true, the quantiles of T at `output.quantiles` per particle and output "
+        "time (variable `quantile`), from `output.exceedance_samples` seeded samples of "
+        "the chaos surrogate (the same samples as `exceedance`)"))
+    probes: tuple[tuple[float, float], ...] = field(default=(), metadata=_meta(
+        "m", "sensor points `[[x, y], ...]` inside the domain: mean, std and quantiles "
+        "at every step (or `output.probe_interval`), interpolated from the particles "
+        "(variables `probe_*`, figures `probe_NAME.png`)", rule="points inside the domain",
+        shown="[] (none)"))
+    probe_names: tuple[str, ...] = field(default=(), metadata=_meta(
+        "-", "a name per probe (default `p0`, `p1`, …)", Text(shown="distinct names"),
+        shown="[] (p0, p1, …)"))
+    probe_interval: float | None = field(default=None, metadata=_meta(
+        "s", "simulated time between probe records", _POSITIVE, shown="– (every step)"))
 
 
 @dataclass(frozen=True)

@@ -210,6 +210,40 @@ def _pair(v: Any, b: Bounds | None, key: str) -> tuple[float, float]:
     return (a, c)
 
 
+def _numbers(v: Any, b: Bounds | None, key: str) -> tuple[float, ...]:
+    """A non-empty list of numbers, each within ``b``; returned sorted, without repeats."""
+    items = [v] if _float(v) is not None else v
+    if not isinstance(items, list) or not items or any(_float(x) is None for x in items):
+        raise CaseError(key, f"expected a list of numbers, got {format_value(v)}")
+    return tuple(sorted({_in_bounds(b, float(x), key) for x in items}))
+
+
+def _points(v: Any, key: str) -> tuple[tuple[float, float], ...]:
+    """A list of points ``[[x, y], ...]`` (possibly empty)."""
+    if not isinstance(v, list):
+        raise CaseError(key, f"expected a list of points [[x, y], ...], got {format_value(v)}")
+    out = []
+    for k, pt in enumerate(v):
+        if (not isinstance(pt, list) or len(pt) != 2 or any(_float(x) is None for x in pt)
+                or not all(math.isfinite(float(x)) for x in pt)):
+            raise CaseError(key, f"point {k} must be two finite numbers [x, y], got "
+                            f"{format_value(pt)}")
+        out.append((float(pt[0]), float(pt[1])))
+    return tuple(out)
+
+
+def _names(v: Any, text: Text, key: str) -> tuple[str, ...]:
+    """A list of distinct free strings (possibly empty)."""
+    if not isinstance(v, list):
+        raise CaseError(key, f"expected a list of names, got {format_value(v)}")
+    names = tuple(_text(x, text, key) for x in v)
+    dup = [x for x in dict.fromkeys(names) if names.count(x) > 1]
+    if dup:
+        raise CaseError(key, f"names must differ; {dup[0]!r} is given {names.count(dup[0])} "
+                        f"times")
+    return names
+
+
 def _choice(v: Any, choices: Iterable[str], key: str) -> str:
     names = sorted(choices)
     if not isinstance(v, str) or v not in names:
@@ -272,6 +306,12 @@ def _check_value(tp: Any, f: dataclasses.Field[Any], v: Any, key: str) -> Any:
         return _pair(v, bounds, key)
     if typing.get_origin(tp) is tuple and args == (str, Ellipsis) and choices is not None:
         return _choices_of(v, tuple(choices), key)
+    if typing.get_origin(tp) is tuple and args == (str, Ellipsis):
+        return _names(v, allowed if isinstance(allowed, Text) else Text(), key)
+    if typing.get_origin(tp) is tuple and args == (float, Ellipsis):
+        return _numbers(v, bounds, key)
+    if typing.get_origin(tp) is tuple and args == (tuple[float, float], Ellipsis):
+        return _points(v, key)
     raise TypeError(f"{key}: the schema has no validation for the type {tp!r}")  # pragma: no cover
 
 
@@ -650,6 +690,19 @@ def _explicit_steps(case: Case) -> None:
                         f"a shorter time.end or a coarser domain.resolution")
 
 
+def _probes(case: Case) -> None:
+    """Every probe lies in the domain (its closure), and names, if given, are one per probe."""
+    out = case.output
+    lx, ly = case.domain.size
+    for k, (x, y) in enumerate(out.probes):
+        if abs(x) > lx / 2 * (1 + 1e-12) or abs(y) > ly / 2 * (1 + 1e-12):
+            raise CaseError("output.probes", f"probe {k} at ({x:g}, {y:g}) m is outside the "
+                            f"domain [{-lx / 2:g}, {lx / 2:g}] x [{-ly / 2:g}, {ly / 2:g}] m")
+    if out.probe_names and len(out.probe_names) != len(out.probes):
+        raise CaseError("output.probe_names", f"gives {len(out.probe_names)} name(s) for "
+                        f"{len(out.probes)} probe(s) in output.probes")
+
+
 #: The rules between tables, in the order they are checked (each table is valid).
 CASE_RULES: tuple[Callable[[Case], None], ...] = (
     _std_below_mean,
@@ -662,6 +715,7 @@ CASE_RULES: tuple[Callable[[Case], None], ...] = (
     _uncorrected_laplacian,
     _artificial_diffusion_bound,
     _explicit_steps,
+    _probes,
 )
 
 

@@ -16,6 +16,7 @@ from functools import partial
 from typing import TYPE_CHECKING, Any, Callable, TypeVar
 
 import numpy as np
+import xarray as xr
 from numpy.typing import NDArray
 
 from sssph._version import __version__
@@ -26,9 +27,10 @@ from sssph.driver.problem import (Problem, build_problem, check_well_posed, outp
 from sssph.errors import RunError, RunInterrupted
 from sssph.output.dataset import Result, build_dataset, exceedance_variables
 from sssph.solvers.timestepping import IntegratorState, get_integrator, step_counts
-from sssph.uq.statistics import exceedance_probability
+from sssph.uq.statistics import exceedance_probability, surrogate_quantiles
 
 if TYPE_CHECKING:
+    from sssph.driver.probes import ProbeRecorder
     from sssph.driver.runtime import InterruptFlag
 
 R = TypeVar("R")
@@ -39,12 +41,15 @@ FloatArray = NDArray[np.float64]
 
 
 class _RunControl:
-    """Per-step hook: the temperature guard, periodic checkpoints and interrupts."""
+    """Per-step hook: the temperature guard, the probes, periodic checkpoints and
+    interrupts."""
 
     def __init__(self, guard: TemperatureGuard | None, n_sub: int, *,
                  save: Callable[[IntegratorState], Path] | None = None,
-                 checkpoint_every: int = 0, interrupt: Any = None) -> None:
+                 checkpoint_every: int = 0, interrupt: Any = None,
+                 probes: ProbeRecorder | None = None) -> None:
         self.guard = guard
+        self.probes = probes
         self.n_sub = max(n_sub, 1)
         self.save = save
         self.every = checkpoint_every
@@ -55,6 +60,8 @@ class _RunControl:
                    state: Callable[[], IntegratorState]) -> None:
         if self.guard is not None:
             self.guard.check(step, time, T, full=step % self.n_sub == 0)
+        if self.probes is not None:
+            self.probes.record(step, T)
         if self.interrupt is not None and self.interrupt.set:
             where = ""
             if self.save is not None:
@@ -131,6 +138,11 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     reporter = DeferredProgress(progress, n_total, case.name, step_time=h,
                                 end_time=case.time.end, initial=start.step if start else 0)
     resumed_at = start.step if start is not None else -1
+    probes = None
+    if case.output.probes:
+        from sssph.driver.probes import ProbeRecorder
+        probes = ProbeRecorder(case, problem, h, n_total)
+        probes.record(max(resumed_at, 0), T0 if start is None else start.T)
     handover = [start]        # the only reference the integrator receives
     del start
     catch = checkpoint is not None if catch_signals is None else catch_signals
@@ -138,7 +150,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     try:
         with catch_interrupts(catch) as flag:
             control = _RunControl(TemperatureGuard(case, problem, h), n_sub, save=save,
-                                  checkpoint_every=every, interrupt=flag)
+                                  checkpoint_every=every, interrupt=flag, probes=probes)
             out = integ.integrate(op, T0, times, dt, tolerance=case.time.tolerance,
                                   startup_steps=case.time.startup_steps,
                                   progress=reporter.update, control=control,
@@ -153,7 +165,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     # a signal during the post-processing is held until the result is complete
     with catch_interrupts(catch, after="the results are completed first") as flag:
         result = _galerkin_result(case, problem, out, timings, wall0, memory_estimate,
-                                  resumed_at)
+                                  resumed_at, probes)
     result.interrupted = flag.name
     return result
 
@@ -172,7 +184,8 @@ def _prepare(flag: InterruptFlag, message: str | None, then: Callable[[], None],
 
 
 def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, float],
-                     wall0: float, memory_estimate: int, resumed_at: int) -> Result:
+                     wall0: float, memory_estimate: int, resumed_at: int,
+                     probes: ProbeRecorder | None = None) -> Result:
     """Moments, exceedance and the labelled dataset of a finished Galerkin run."""
     from sssph.driver.memory import peak_rss
 
@@ -202,16 +215,39 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
     if out.iterations.size:
         extra["cg_iterations"] = ("step", out.iterations,
                                   {"long_name": "Krylov iterations per implicit step"})
-    if case.output.threshold is not None:
+    o = case.output
+    levels = np.asarray(o.quantiles, np.float64)
+    p: FloatArray | None = None
+    if o.quantile_map:
+        # the quantiles (and the exceedance) from one seeded set of surrogate samples
         if problem.basis is None:
-            p = (out.snapshots[..., 0] > case.output.threshold).astype(float)
-            err = np.zeros_like(p)
+            qmap = np.repeat(out.snapshots[..., :1], levels.size, axis=-1)
+            if o.threshold is not None:
+                p = (out.snapshots[..., 0] > o.threshold).astype(float)
         else:
-            p, err = exceedance_probability(out.snapshots, problem.basis.evaluate,
-                                            problem.n_kl, case.output.threshold,
-                                            case.output.exceedance_samples, case.output.seed)
+            xi = np.random.default_rng(o.seed).standard_normal((o.exceedance_samples,
+                                                                problem.n_kl))
+            qmap, p = surrogate_quantiles(out.snapshots, problem.basis.evaluate(xi), levels,
+                                          o.threshold)
+        extra["quantile"] = xr.DataArray(
+            qmap, dims=("time", "particle", "quantile"), coords={"quantile": levels},
+            attrs={"units": "degC", "samples": o.exceedance_samples, "seed": o.seed,
+                   "long_name": "quantiles of temperature (sampled chaos surrogate)"})
+    if probes is not None:
+        evaluate = problem.basis.evaluate if problem.basis is not None else None
+        extra.update(probes.variables(evaluate, problem.n_kl, op.norms, levels,
+                                      o.exceedance_samples, o.seed))
+    if o.threshold is not None:
+        if p is None and problem.basis is None:
+            p = (out.snapshots[..., 0] > o.threshold).astype(float)
+        elif p is None:
+            p, _ = exceedance_probability(out.snapshots, problem.basis.evaluate, problem.n_kl,
+                                          o.threshold, o.exceedance_samples, o.seed)
+        # the binomial standard error (0 for a deterministic run: p is exact)
+        err = (np.zeros_like(p) if problem.basis is None
+               else np.sqrt(p * (1.0 - p) / o.exceedance_samples))
         extra.update(exceedance_variables(
-            p, err, threshold=case.output.threshold, samples=case.output.exceedance_samples,
+            p, err, threshold=o.threshold, samples=case.output.exceedance_samples,
             seed=case.output.seed, method="sampling of the chaos surrogate",
             exact=problem.basis is None))
     kl_eig = problem.kl.eigenvalues if problem.kl is not None else np.zeros(0)

@@ -157,6 +157,14 @@ class Result:
         """Standard deviation of temperature (time, particle) [°C]."""
         return self.dataset["std"]
 
+    @property
+    def surrogate(self) -> Any:
+        """The run's chaos expansion as a :class:`sssph.Surrogate` (evaluate, sample,
+        quantiles, chaospy)."""
+        from sssph.output.surrogate import Surrogate
+
+        return Surrogate.from_dataset(self.dataset)
+
     def grid(self, name: str = "mean", time: float | None = None) -> xr.DataArray:
         """A particle variable on the lattice as a 2-D array: see :func:`lattice_grid`.
 

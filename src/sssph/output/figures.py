@@ -53,6 +53,8 @@ __all__ = [
     "frame_modes",
     "plot_std_sobol",
     "plot_exceedance",
+    "plot_probe",
+    "probe_figure_names",
     "write_figures",
     "DPI",
 ]
@@ -697,6 +699,78 @@ def plot_exceedance(
     return plot_field(ds, labelled, time=index, title=title, triangulation=triangulation)
 
 
+def plot_probe(ds: xr.Dataset, probe: int | str, *, samples: int = 20000,
+               seed: int = 12345) -> Figure:
+    """A probe's temperature over time and its probability density at the last record.
+
+    Left: the mean, the band between the lowest and the highest of the recorded
+    quantiles (5–95 % by default) and each quantile as a line. Right: the density of
+    T at the last record, from ``samples`` seeded samples of the probe's chaos
+    expansion (a histogram and a Gaussian kernel density estimate), with the mean and
+    the quantiles marked.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results with the ``probe_*`` variables (``output.probes``).
+    probe : int or str
+        The probe's position along ``probe`` or its name.
+    samples, seed : int
+        Draws of the density panel.
+    """
+    from scipy.stats import gaussian_kde
+
+    from sssph.uq.chaos.basis import ChaosBasis
+
+    names = [str(n) for n in ds["probe"].values]
+    k = names.index(probe) if isinstance(probe, str) else int(probe)
+    name = names[k]
+    t = np.asarray(ds["probe_time"].values, np.float64)
+    mean = np.asarray(ds["probe_mean"].values[:, k], np.float64)
+    quant = np.asarray(ds["probe_quantile"].values[:, k, :], np.float64)
+    levels = np.asarray(ds["quantile"].values, np.float64)
+    pos = ds["probe_position"].values[k]
+    fig = Figure(figsize=(10.0, 3.8), layout="constrained")
+    ax, ax_pdf = fig.subplots(1, 2, width_ratios=[2.2, 1.0])
+    if levels.size >= 2:
+        ax.fill_between(t, quant[:, 0], quant[:, -1], color="tab:blue", alpha=0.2, lw=0,
+                        label=f"{100 * levels[0]:g}–{100 * levels[-1]:g} %")
+    for j, q in enumerate(levels):
+        ax.plot(t, quant[:, j], color="tab:blue", lw=0.8, ls=":",
+                label=None if levels.size > 3 else f"q = {q:g}")
+    ax.plot(t, mean, color="black", lw=1.4, label="mean")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("T [°C]")
+    ax.set_title(f"probe {name} at ({1e3 * pos[0]:.3g}, {1e3 * pos[1]:.3g}) mm")
+    ax.legend(loc="best", fontsize="small")
+    # density at the last record with finite coefficients
+    coef = np.asarray(ds["probe_coefficients"].values[:, k, :], np.float64)
+    last = int(np.flatnonzero(np.isfinite(coef[:, 0]))[-1])
+    mi = np.asarray(ds["multi_index"].values, np.int64)
+    if mi.shape[1] > 0 and mi.shape[0] > 1:
+        basis = ChaosBasis(mi.shape[1], int(mi.sum(axis=1).max()), mi, ds["mode_norm"].values)
+        xi = np.random.default_rng(seed).standard_normal((samples, mi.shape[1]))
+        values = basis.evaluate(xi) @ coef[last]
+        ax_pdf.hist(values, bins=60, density=True, color="tab:blue", alpha=0.35)
+        if np.ptp(values) > 0:
+            grid = np.linspace(values.min(), values.max(), 200)
+            ax_pdf.plot(grid, gaussian_kde(values)(grid), color="tab:blue", lw=1.2)
+        for q in quant[last]:
+            ax_pdf.axvline(q, color="tab:blue", lw=0.8, ls=":")
+    ax_pdf.axvline(mean[last], color="black", lw=1.2)
+    ax_pdf.set_xlabel("T [°C]")
+    ax_pdf.set_ylabel("probability density [1/K]")
+    ax_pdf.set_title(f"t = {t[last]:g} s")
+    return fig
+
+
+def probe_figure_names(names: Sequence[str]) -> list[str]:
+    """``probe_{name}.png``, with characters other than letters, digits, ``-`` and ``_``
+    replaced by ``_``."""
+    return [f"probe_{''.join(c if c.isalnum() or c in '-_' else '_' for c in n)}.png"
+            for n in names]
+
+
 # --------------------------------------------------------------------------- files
 def _save(fig: Figure, path: Path, dpi: int) -> Path:
     with atomic_path(path) as tmp:
@@ -748,6 +822,7 @@ def write_figures(
     ``frames.png``                      :func:`plot_frames`
     ``std_sobol.png``                   :func:`plot_std_sobol`, if Sobol indices exist
     ``exceedance.png``                  :func:`plot_exceedance`, if it exists
+    ``probe_{name}.png``                :func:`plot_probe`, one per probe
     ==================================  =============================================
 
     Each file is written atomically and each figure is cleared once saved.
@@ -782,4 +857,8 @@ def write_figures(
     exceedance = plot_exceedance(ds, triangulation=tri)
     if exceedance is not None:
         written.append(_save(exceedance, out_dir / "exceedance.png", dpi))
+    if "probe_mean" in ds:
+        names = [str(n) for n in ds["probe"].values]
+        for k, fname in enumerate(probe_figure_names(names)):
+            written.append(_save(plot_probe(ds, k), out_dir / fname, dpi))
     return written

@@ -9,6 +9,8 @@ Hermite Ψ (E[Ψ_α²] = α!):
   E[\Psi_\alpha^2] / D`, A_m the non-zero multi-indices with only component m non-zero;
 - total index: :math:`S^T_m = \sum_{\alpha_m > 0} T_\alpha^2 E[\Psi_\alpha^2] / D`
   (Sudret 2008; :func:`sobol_indices`);
+- quantiles of T per value from one seeded set of surrogate samples
+  (:func:`surrogate_quantiles`, which can give the exceedance from the same samples);
 - exceedance P(T > T*) by sampling the chaos surrogate (seeded), with the binomial
   standard error √(p(1-p)/n) (:func:`exceedance_probability`) and a Wilson score
   interval at 95 % confidence (:func:`exceedance_interval`): the standard error is 0
@@ -46,7 +48,7 @@ __all__ = ["moments", "sobol_indices", "exceedance_probability", "exceedance_chu
            "exceedance_interval", "EXCEEDANCE_CHUNK_BYTES", "EXCEEDANCE_CONFIDENCE",
            "BatchStats", "batch_statistics", "merge_stats", "SampleMoments",
            "monte_carlo_moments", "projection_coefficients",
-           "negative_conductivity_probability"]
+           "negative_conductivity_probability", "surrogate_quantiles"]
 
 
 def moments(coefficients: FloatArray, norms: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -448,3 +450,52 @@ def negative_conductivity_probability(kbar: FloatArray, terms: FloatArray) -> Fl
 
     s = np.sqrt(np.sum(np.asarray(terms) ** 2, axis=1))
     return np.where(s > 0, ndtr(-np.asarray(kbar) / np.where(s > 0, s, 1.0)), 0.0)
+
+
+def surrogate_quantiles(coefficients: FloatArray, psi: FloatArray, levels: FloatArray,
+                        threshold: float | None = None, chunk_bytes: int | None = None,
+                        ) -> tuple[FloatArray, FloatArray | None]:
+    r"""Quantiles of the chaos surrogate per value, from the samples Ψ(ξ_s).
+
+    The surrogate's n values :math:`T^{(s)} = \sum_\alpha T_\alpha \Psi_\alpha(\xi_s)` of
+    each entry of ``coefficients`` are sorted and the empirical quantile at level q is
+    interpolated linearly between order statistics (:func:`numpy.quantile`'s default,
+    Hyndman–Fan type 7). The entries are done in chunks, each with all n samples, so
+    the result does not depend on the chunk size. With ``threshold`` the same samples
+    also give the exceedance fraction count / n (as :func:`exceedance_probability` for
+    the same draws).
+
+    Parameters
+    ----------
+    coefficients : array (..., P)
+        Chaos coefficients T_α.
+    psi : array (n, P)
+        The chaos basis at the n samples.
+    levels : array (Q,)
+        Quantile levels in [0, 1].
+    threshold : float, optional
+        T* for the exceedance fraction P(T > T*).
+    chunk_bytes : int, optional
+        Memory of one chunk's sample values (default :data:`EXCEEDANCE_CHUNK_BYTES`).
+
+    Returns
+    -------
+    quantiles : array (..., Q)
+    exceedance : array (...) or None
+    """
+    c = np.asarray(coefficients, np.float64)
+    psi = np.asarray(psi, np.float64)
+    q = np.asarray(levels, np.float64)
+    shape = c.shape[:-1]
+    flat = c.reshape(-1, c.shape[-1])
+    n = psi.shape[0]
+    budget = EXCEEDANCE_CHUNK_BYTES if chunk_bytes is None else int(chunk_bytes)
+    step = int(max(1, budget // max(16 * n, 1)))   # the values and np.quantile's copy
+    out = np.empty((flat.shape[0], q.size))
+    exceed = None if threshold is None else np.empty(flat.shape[0])
+    for a in range(0, flat.shape[0], step):
+        values = psi @ flat[a:a + step].T                    # (n, chunk)
+        out[a:a + step] = np.quantile(values, q, axis=0).T
+        if exceed is not None and threshold is not None:
+            exceed[a:a + step] = np.count_nonzero(values > threshold, axis=0) / n
+    return out.reshape(shape + (q.size,)), None if exceed is None else exceed.reshape(shape)
