@@ -434,7 +434,8 @@ class OutputSpec:
         "-", "a name per probe (default `p0`, `p1`, …)", Text(shown="distinct names"),
         shown="[] (p0, p1, …)"))
     probe_interval: float | None = field(default=None, metadata=_meta(
-        "s", "simulated time between probe records", _POSITIVE, shown="– (every step)"))
+        "s", "simulated time between probe records (each at the step nearest to a multiple "
+        "of it, and the last step)", _POSITIVE, shown="– (every step, at most 10 000 records)"))
 
 
 @dataclass(frozen=True)

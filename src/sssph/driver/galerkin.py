@@ -230,7 +230,7 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
             qmap, p = surrogate_quantiles(out.snapshots, problem.basis.evaluate(xi), levels,
                                           o.threshold)
         extra["quantile"] = xr.DataArray(
-            qmap, dims=("time", "particle", "quantile"), coords={"quantile": levels},
+            qmap, dims=("time", "particle", "q"), coords={"q": levels},
             attrs={"units": "degC", "samples": o.exceedance_samples, "seed": o.seed,
                    "long_name": "quantiles of temperature (sampled chaos surrogate)"})
     if probes is not None:

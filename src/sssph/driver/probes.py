@@ -63,10 +63,11 @@ class ProbeRecorder:
             raise CaseError("output.probes", str(exc)) from None
         interval = case.output.probe_interval
         if interval is None:
-            every = max(1, math.ceil(n_total / MAX_PROBE_RECORDS))
+            steps = np.arange(0, n_total + 1, max(1, math.ceil(n_total / MAX_PROBE_RECORDS)))
         else:
-            every = max(1, int(round(interval / dt)))
-        steps = np.arange(0, n_total + 1, every)
+            # the step nearest to each multiple of the interval (records at step times)
+            want = np.arange(0.0, n_total * dt + 0.5 * interval, interval)
+            steps = np.unique(np.clip(np.rint(want / dt), 0, n_total).astype(np.int64))
         if steps[-1] != n_total:
             steps = np.append(steps, n_total)
         self.steps = steps
@@ -115,7 +116,7 @@ class ProbeRecorder:
                                       attrs={"units": "degC", "long_name": "std of temperature "
                                              "at the probe"}),
             "probe_quantile": xr.DataArray(
-                quant, dims=dims + ("quantile",), coords={**coords, "quantile": levels},
+                quant, dims=dims + ("q",), coords={**coords, "q": levels},
                 attrs={"units": "degC", "samples": int(samples), "seed": int(seed),
                        "long_name": "quantiles of temperature at the probe (sampled "
                        "surrogate)"}),

@@ -728,7 +728,7 @@ def plot_probe(ds: xr.Dataset, probe: int | str, *, samples: int = 20000,
     t = np.asarray(ds["probe_time"].values, np.float64)
     mean = np.asarray(ds["probe_mean"].values[:, k], np.float64)
     quant = np.asarray(ds["probe_quantile"].values[:, k, :], np.float64)
-    levels = np.asarray(ds["quantile"].values, np.float64)
+    levels = np.asarray(ds["q"].values, np.float64)
     pos = ds["probe_position"].values[k]
     fig = Figure(figsize=(10.0, 3.8), layout="constrained")
     ax, ax_pdf = fig.subplots(1, 2, width_ratios=[2.2, 1.0])

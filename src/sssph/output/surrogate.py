@@ -217,10 +217,8 @@ class Surrogate:
         xi = np.random.default_rng(seed).standard_normal((int(samples), self.dim))
         vals, _ = surrogate_quantiles(self.coefficients(time), self._basis.evaluate(xi),
                                       levels)
-        dims = ("particle", "quantile") if time is not None else ("time", "particle",
-                                                                   "quantile")
-        coords: dict[str, Any] = {"particle": self.dataset["particle"].values,
-                                  "quantile": levels}
+        dims = ("particle", "q") if time is not None else ("time", "particle", "q")
+        coords: dict[str, Any] = {"particle": self.dataset["particle"].values, "q": levels}
         if time is None:
             coords["time"] = self.times
         return xr.DataArray(vals, dims=dims, coords=coords, name="quantile",
