@@ -46,7 +46,8 @@ def _interrupt_at(step: int, sig: int = signal.SIGINT):
 @pytest.mark.slow
 @pytest.mark.parametrize("integrator", ["predictor-corrector", "crank-nicolson"])
 def test_sigint_checkpoint_then_resume_matches_uninterrupted(tmp_path, integrator):
-    ov = SMALL + [f"time.integrator={integrator}"]
+    # with probes: their records before the checkpoint come back from it
+    ov = SMALL + [f"time.integrator={integrator}", "output.probes=[[0.0, 0.0], [0.02, 0.01]]"]
     whole = run("paper-dirichlet", ov, progress=False)
     n = int(whole.dataset.attrs["n_steps"])
     stop = n // 2 + 1          # not an output time
@@ -64,6 +65,10 @@ def test_sigint_checkpoint_then_resume_matches_uninterrupted(tmp_path, integrato
     b = again.dataset["coefficients"].values
     np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * np.abs(a).max())
     assert again.dataset.attrs["resumed_at_step"] == stop
+    pa = whole.dataset["probe_coefficients"].values
+    pb = again.dataset["probe_coefficients"].values
+    assert np.isfinite(pb).all()
+    np.testing.assert_allclose(pb, pa, rtol=0, atol=1e-12 * np.abs(pa).max())
     if integrator == "crank-nicolson":
         np.testing.assert_array_equal(again.dataset["cg_iterations"].values,
                                       whole.dataset["cg_iterations"].values)

@@ -33,7 +33,7 @@ from __future__ import annotations
 import json
 import os
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +68,8 @@ class Checkpoint:
     version: str
     path: Path
     kind: str
+    #: arrays the run stored beside its state (e.g. ``probe_coefficients``)
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def _meta(case: Case, kind: str, **extra: object) -> np.ndarray:
@@ -77,8 +79,9 @@ def _meta(case: Case, kind: str, **extra: object) -> np.ndarray:
 
 
 def write_checkpoint(path: str | os.PathLike[str], case: Case, state: IntegratorState,
-                     dt: float) -> Path:
-    """Write the state of a Galerkin run atomically; returns the path."""
+                     dt: float, extra: dict[str, np.ndarray] | None = None) -> Path:
+    """Write the state of a Galerkin run atomically, with the arrays ``extra`` that
+    the run keeps beside it (read back as :attr:`Checkpoint.extra`); returns the path."""
     target = Path(path)
     hist_t = np.array([h[0] for h in state.history], np.float64)
     # each past state its own entry: no stacked copy of up to 3 (N, P) arrays
@@ -86,6 +89,7 @@ def write_checkpoint(path: str | os.PathLike[str], case: Case, state: Integrator
                               "snapshots": state.snapshots,
                               "iterations": np.asarray(state.iterations, np.int64)}
     arrays.update({f"history_{i}": h[1] for i, h in enumerate(state.history)})
+    arrays.update({f"extra_{k}": v for k, v in (extra or {}).items()})
     meta = _meta(case, "galerkin", step=int(state.step), time=float(state.time),
                  dt=float(dt), integrator=state.integrator)
     arrays["meta"] = meta
@@ -146,7 +150,8 @@ def read_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
         if state.snapshots.ndim != 3 or state.snapshots.shape[1:] != state.T.shape:
             raise ValueError(f"snapshots {state.snapshots.shape} do not match the state "
                              f"{state.T.shape}")
-        return Checkpoint(case, state, float(meta["dt"]), version, p, "galerkin")
+        extra = {k[len("extra_"):]: v for k, v in arrays.items() if k.startswith("extra_")}
+        return Checkpoint(case, state, float(meta["dt"]), version, p, "galerkin", extra)
     except CheckpointError:
         raise
     except SssphError as err:     # the stored case no longer validates

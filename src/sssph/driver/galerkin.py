@@ -84,6 +84,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     memory_estimate = estimate_memory(case).total
     start: IntegratorState | None = None
     ck_dt = 0.0
+    ck_probes: FloatArray | None = None
     if resume:
         if checkpoint is None:
             raise ValueError("resume=True needs the checkpoint path")
@@ -94,6 +95,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
                                   f"({ck.case.name!r} with other keys); resume it with "
                                   f"'sssph run --resume {ck.path.parent}'")
         start, ck_dt, ck_path_read = ck.state, float(ck.dt or 0.0), ck.path
+        ck_probes = ck.extra.get("probe_coefficients")
         del ck                # the integrator copies the state; keep one reference only
     problem = build_problem(case)
     check_well_posed(problem)
@@ -114,10 +116,22 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
                                   f"problem (state {start.T.shape} vs {T0.shape}, step "
                                   f"{ck_dt:g} s vs {h:g} s)")
 
+    probes = None
+    if case.output.probes:
+        from sssph.driver.probes import ProbeRecorder
+        probes = ProbeRecorder(case, problem, h, n_total)
+        if start is None:
+            probes.record(0, T0)
+        elif ck_probes is not None and ck_probes.shape == probes.coefficients.shape:
+            probes.coefficients[...] = ck_probes      # the records before the checkpoint
+        else:
+            probes.record(start.step, start.T)
+
     save: Callable[[IntegratorState], Path] | None = None
     if checkpoint is not None:
         from sssph.driver.checkpoint import write_checkpoint
-        save = partial(write_checkpoint, Path(checkpoint), case, dt=h)
+        kept = {"probe_coefficients": probes.coefficients} if probes is not None else None
+        save = partial(write_checkpoint, Path(checkpoint), case, dt=h, extra=kept)
 
     every = 0
     if checkpoint is not None and case.output.checkpoint_interval:
@@ -138,11 +152,6 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     reporter = DeferredProgress(progress, n_total, case.name, step_time=h,
                                 end_time=case.time.end, initial=start.step if start else 0)
     resumed_at = start.step if start is not None else -1
-    probes = None
-    if case.output.probes:
-        from sssph.driver.probes import ProbeRecorder
-        probes = ProbeRecorder(case, problem, h, n_total)
-        probes.record(max(resumed_at, 0), T0 if start is None else start.T)
     handover = [start]        # the only reference the integrator receives
     del start
     catch = checkpoint is not None if catch_signals is None else catch_signals

@@ -86,8 +86,8 @@ class ProbeRecorder:
     def variables(self, evaluate: Any, dim: int, norms: FloatArray, levels: FloatArray,
                   samples: int, seed: int) -> dict[str, xr.DataArray]:
         """The dataset variables ``probe_position``, ``probe_coefficients``,
-        ``probe_mean``, ``probe_std`` and ``probe_quantile`` (records before a resumed
-        step are NaN)."""
+        ``probe_mean``, ``probe_std`` and ``probe_quantile`` (a record not made is NaN:
+        none, as the records before a resumed step come back from the checkpoint)."""
         c = self.coefficients
         mean, std = moments(c, norms)
         levels = np.asarray(levels, np.float64)
