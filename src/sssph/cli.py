@@ -85,7 +85,38 @@ def build_parser() -> argparse.ArgumentParser:
     add_case_args(c, optional=True)
     c.add_argument("--out", metavar="DIR", help="output directory (default results/compare-<case>)")
     c.add_argument("--quick", action="store_true", help="fewer orders/levels/samples")
+    v = sub.add_parser("verify", help="spot-check a run's chaos surrogate against "
+                                      "deterministic solves at random inputs")
+    v.add_argument("results", metavar="DIR", help="results.nc or the directory holding it")
+    v.add_argument("--samples", type=int, default=20, metavar="N",
+                   help="deterministic solves at seeded germ values (default 20)")
+    v.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0)")
+    v.add_argument("--tolerance", type=float, default=0.05, metavar="TOL",
+                   help="largest error allowed, as a fraction of the largest std "
+                        "(default 0.05)")
+    v.add_argument("--workers", type=int, default=1, metavar="W",
+                   help="Dask worker processes for the solves (default 1: in-process)")
+    v.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address")
     return p
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from sssph.driver.verify import verify_results
+    from sssph.output.surrogate import Surrogate
+
+    Surrogate.open(args.results)          # a missing or unreadable file: before any work
+    print(f"verify {args.results}: {args.samples} deterministic solve(s) at seeded germ "
+          f"values (seed {args.seed})", flush=True)
+    v = verify_results(args.results, args.samples, args.seed, args.tolerance,
+                       workers=args.workers, scheduler=args.scheduler)
+    s, t, i = v.worst
+    verdict = "passed" if v.passed else "FAILED"
+    print(f"  max error {v.max_error:.3g} K = {100 * v.relative_max:.3g} % of the largest "
+          f"std ({v.max_std:.4g} K), at particle {i}, t = {t:g} s, sample {s}")
+    print(f"  RMS error {v.rms_error:.3g} K = {100 * v.relative_rms:.3g} % of the RMS std "
+          f"({v.rms_std:.4g} K)")
+    print(f"  tolerance {100 * v.tolerance:g} % of the largest std: {verdict}")
+    return 0 if v.passed else EXIT_FAILURE
 
 
 def check_output_directory(out: Path) -> None:
@@ -336,6 +367,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_plot(args)
         if args.command == "compare":
             return _cmd_compare(args)
+        if args.command == "verify":
+            return _cmd_verify(args)
     except SssphError as err:
         if args.debug:
             raise

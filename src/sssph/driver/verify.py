@@ -1,0 +1,159 @@
+r"""A spot-check of a run's chaos surrogate against deterministic solves.
+
+At n seeded germ values :math:`\xi_s \sim N(0, I_M)` the deterministic problem with the
+conductivity :math:`k(x, \xi_s)` of the same truncated KL field is solved on the same
+particles with the same scheme and step, and compared with the surrogate
+:math:`\sum_\alpha T_\alpha \Psi_\alpha(\xi_s)` at every output time and particle. The
+difference is the chaos truncation error at those points (the space and time
+discretisation is common to both). It is reported relative to the std:
+
+.. math::
+
+    e_{\max} = \frac{\max_{s,t,i} |T_{\mathrm{sur}} - T_{\mathrm{det}}|}{\max_{t,i} \sigma},
+    \qquad
+    e_{\mathrm{rms}} = \frac{\mathrm{rms}_{s,t,i}(T_{\mathrm{sur}} - T_{\mathrm{det}})}
+                            {\mathrm{rms}_{t,i}\, \sigma},
+
+over the output times after the first, and the check passes when
+:math:`e_{\max} \le` ``tolerance``. The solves run in batches, in-process or on Dask
+(a local cluster of ``workers`` processes, or a ``scheduler``).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sssph.errors import SssphError
+
+__all__ = ["Verification", "verify_results"]
+
+
+@dataclass(frozen=True)
+class Verification:
+    """The outcome of :func:`verify_results` (errors in K; relative ones as fractions)."""
+
+    samples: int
+    seed: int
+    max_error: float
+    rms_error: float
+    max_std: float
+    rms_std: float
+    tolerance: float
+    worst: tuple[int, float, int]       # (sample, time [s], particle) of the max error
+
+    @property
+    def relative_max(self) -> float:
+        """e_max: the largest error over the largest std."""
+        return self.max_error / self.max_std if self.max_std > 0 else math.inf
+
+    @property
+    def relative_rms(self) -> float:
+        """e_rms: the RMS error over the RMS std."""
+        return self.rms_error / self.rms_std if self.rms_std > 0 else math.inf
+
+    @property
+    def passed(self) -> bool:
+        """e_max ≤ tolerance."""
+        return self.relative_max <= self.tolerance
+
+
+def _solve(setup: tuple[Any, Any, float, float, str, float, int], xi: np.ndarray
+           ) -> np.ndarray:
+    """One batch of deterministic solves: (n_out, N, S) temperatures (a Dask task)."""
+    import numba
+
+    from sssph.driver.batches import solve_samples
+
+    op, times, dt, initial, integrator, tolerance, startup = setup
+    numba.set_num_threads(1)
+    return solve_samples(op, xi, times, dt, initial, integrator=integrator,
+                         tolerance=tolerance, startup_steps=startup).values
+
+
+def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
+                   tolerance: float = 0.05, *, workers: int = 1, scheduler: str | None = None,
+                   batch: int = 8) -> Verification:
+    """Compare the surrogate of the results at ``path`` with ``samples`` deterministic
+    solves at seeded germ values (module docstring).
+
+    Raises
+    ------
+    SssphError
+        If the results cannot be read, hold no chaos expansion, or their case no longer
+        rebuilds the same particles.
+    """
+    from sssph.config import load_case
+    from sssph.driver.problem import build_problem
+    from sssph.output.surrogate import Surrogate
+
+    if int(samples) < 1:
+        raise SssphError(f"--samples must be at least 1, got {samples}")
+    if not tolerance > 0:
+        raise SssphError(f"--tolerance must be positive, got {tolerance:g}")
+    sur = Surrogate.open(path)
+    ds = sur.dataset
+    if sur.dim == 0:
+        raise SssphError(f"{path}: a deterministic run (no random variables): nothing to "
+                         f"verify")
+    try:
+        case = load_case(tomllib.loads(str(ds.attrs["case"])))
+    except (KeyError, tomllib.TOMLDecodeError) as exc:
+        raise SssphError(f"{path}: the results do not hold a readable case ({exc})") from None
+    problem = build_problem(case)
+    pos = problem.particles.positions
+    if pos.shape != sur.positions.shape or not np.allclose(pos, sur.positions, rtol=0,
+                                                           atol=1e-12):
+        raise SssphError(f"{path}: its case does not rebuild the particles of the results "
+                         f"(written by sssph {ds.attrs.get('sssph_version', '?')})")
+    if problem.n_kl != sur.dim:
+        raise SssphError(f"{path}: the rebuilt conductivity has {problem.n_kl} KL terms, "
+                         f"the results {sur.dim}")
+    xi = np.random.default_rng(seed).standard_normal((int(samples), sur.dim))
+    setup = (problem.operator, sur.times, float(ds.attrs["dt"]), case.initial.temperature,
+             case.time.integrator, case.time.tolerance, case.time.startup_steps)
+    chunks = [xi[a:a + batch] for a in range(0, xi.shape[0], batch)]
+    if scheduler is None and workers <= 1:
+        parts = [_solve(setup, c) for c in chunks]
+    else:
+        parts = _on_dask(setup, chunks, workers, scheduler)
+    det = np.concatenate(parts, axis=2)                     # (n_out, N, S)
+    got = sur.evaluate(xi).values                           # (S, n_out, N)
+    err = got - np.moveaxis(det, 2, 0)
+    later = slice(1, None) if sur.times.size > 1 else slice(None)
+    e = err[:, later]
+    std = sur.std().values[later]
+    s, t, i = np.unravel_index(int(np.argmax(np.abs(e))), e.shape)
+    times = sur.times[later]
+    return Verification(int(samples), int(seed), float(np.abs(e).max()),
+                        float(np.sqrt(np.mean(e * e))), float(std.max()),
+                        float(np.sqrt(np.mean(std * std))), float(tolerance),
+                        (int(s), float(times[t]), int(i)))
+
+
+def _on_dask(setup: Any, chunks: list[np.ndarray], workers: int, scheduler: str | None
+             ) -> list[np.ndarray]:
+    from distributed import Client
+
+    from sssph.driver.distributed import local_cluster
+
+    owned: list[Any] = []
+    try:
+        if scheduler:
+            client = Client(scheduler)
+            owned.append(client)
+        else:
+            cluster = local_cluster(max(int(workers), 1))
+            client = Client(cluster)
+            owned.extend([client, cluster])
+        shared = client.scatter(setup, broadcast=True, hash=False)
+        futures = [client.submit(_solve, shared, c, pure=False) for c in chunks]
+        return [f.result() for f in futures]
+    finally:
+        for obj in owned:
+            obj.close()
