@@ -282,8 +282,21 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
               f"{float(ds.attrs.get('dt', float('nan'))):.4g} s "
               f"({case.time.integrator}), {run_s + t_write:.2f} s wall (run {run_s:.2f} s, "
               f"output {t_write:.2f} s)")
+        worst = int(np.nanargmax(std.values)) if np.isfinite(std.values).any() else 0
+        x_mm = 1e3 * ds["position"].values[worst]
+        where = (f" at ({x_mm[0]:.3g}, {x_mm[1]:.3g}) mm" if float(std.max()) > 0 else "")
         print(f"  t = {t:g} s: mean T in [{float(mean.min()):.3f}, {float(mean.max()):.3f}] °C, "
-              f"max std {float(std.max()):.4f} °C")
+              f"max std {float(std.max()):.4f} °C{where}")
+        if "sobol_total" in ds and float(std.max()) > 0:
+            # the input with the largest share of the variance, summed over the particles
+            total = np.nan_to_num(ds["sobol_total"].isel(time=-1).values)   # (particle, kl)
+            var = np.nan_to_num(std.values) ** 2
+            share = var @ total / max(float(var.sum()), 1e-300)
+            k = int(np.argmax(share))
+            name = f"xi_{int(ds['kl'].values[k])}"
+            print(f"  dominant input: {name} (KL variable {int(ds['kl'].values[k])}; total "
+                  f"Sobol index {total[worst, k]:.2f} where the std is largest, "
+                  f"{share[k]:.2f} of the variance summed over the particles)")
         if ds.attrs.get("kl_truncation"):     # how M was chosen (clusters kept whole)
             print(f"  KL: {ds.attrs['kl_truncation']} ({ds.attrs.get('kl_method', '?')}, "
                   f"{100 * float(ds.attrs.get('kl_captured_fraction', float('nan'))):.1f} % "

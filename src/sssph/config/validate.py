@@ -691,13 +691,19 @@ def _explicit_steps(case: Case) -> None:
 
 
 def _probes(case: Case) -> None:
-    """Every probe lies in the domain (its closure), and names, if given, are one per probe."""
+    """Every probe lies in the domain (its closure), and names, if given, are one per
+    probe; probes and the quantile map are made by the Galerkin method."""
     out = case.output
     lx, ly = case.domain.size
     for k, (x, y) in enumerate(out.probes):
         if abs(x) > lx / 2 * (1 + 1e-12) or abs(y) > ly / 2 * (1 + 1e-12):
             raise CaseError("output.probes", f"probe {k} at ({x:g}, {y:g}) m is outside the "
                             f"domain [{-lx / 2:g}, {lx / 2:g}] x [{-ly / 2:g}, {ly / 2:g}] m")
+    for key, given in (("output.probes", bool(out.probes)),
+                       ("output.quantile_map", out.quantile_map)):
+        if given and case.method.name != "galerkin":
+            raise CaseError(key, f"is made by the galerkin method only, not "
+                            f"method.name = {case.method.name!r}")
     if out.probe_names and len(out.probe_names) != len(out.probes):
         raise CaseError("output.probe_names", f"gives {len(out.probe_names)} name(s) for "
                         f"{len(out.probes)} probe(s) in output.probes")
