@@ -266,6 +266,13 @@ class ChaosSpec:
     order: int = field(default=2, metadata=_meta(
         "-", "total degree p of the Hermite chaos, P = (M + p)! / (M! p!) terms; "
         "0 = deterministic run with the mean conductivity", Bounds(0, 12)))
+    error_estimate: bool = field(default=False, metadata=_meta(
+        "-", "if true, estimate the chaos truncation error of the std per particle and "
+        "output time (variables `chaos_error_estimate`, `chaos_error_estimate_max`): the "
+        "correction towards order p + 1, driven by the run's Galerkin residual and "
+        "integrated with a few implicit steps per output interval (about 30 % more run "
+        "time on the default case)",
+        rule="Galerkin runs with `sph.conductivity_mean = \"arithmetic\"`"))
 
 
 @dataclass(frozen=True)

@@ -709,6 +709,19 @@ def _probes(case: Case) -> None:
                         f"{len(out.probes)} probe(s) in output.probes")
 
 
+def _error_estimate(case: Case) -> None:
+    """The truncation estimate: a Galerkin run with the symmetric conductivity form."""
+    if not case.chaos.error_estimate:
+        return
+    if case.method.name != "galerkin":
+        raise CaseError("chaos.error_estimate", f"is made by the galerkin method only, not "
+                        f"method.name = {case.method.name!r}")
+    if case.sph.conductivity_mean != "arithmetic":
+        raise CaseError("chaos.error_estimate", f"needs sph.conductivity_mean = "
+                        f"\"arithmetic\" (its CG solves need the symmetric form), not "
+                        f"{case.sph.conductivity_mean!r}")
+
+
 #: The rules between tables, in the order they are checked (each table is valid).
 CASE_RULES: tuple[Callable[[Case], None], ...] = (
     _std_below_mean,
@@ -722,6 +735,7 @@ CASE_RULES: tuple[Callable[[Case], None], ...] = (
     _artificial_diffusion_bound,
     _explicit_steps,
     _probes,
+    _error_estimate,
 )
 
 

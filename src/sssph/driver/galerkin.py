@@ -47,9 +47,11 @@ class _RunControl:
     def __init__(self, guard: TemperatureGuard | None, n_sub: int, *,
                  save: Callable[[IntegratorState], Path] | None = None,
                  checkpoint_every: int = 0, interrupt: Any = None,
-                 probes: ProbeRecorder | None = None) -> None:
+                 probes: ProbeRecorder | None = None,
+                 estimate: _TruncationRecords | None = None) -> None:
         self.guard = guard
         self.probes = probes
+        self.estimate = estimate
         self.n_sub = max(n_sub, 1)
         self.save = save
         self.every = checkpoint_every
@@ -62,6 +64,8 @@ class _RunControl:
             self.guard.check(step, time, T, full=step % self.n_sub == 0)
         if self.probes is not None:
             self.probes.record(step, T)
+        if self.estimate is not None:
+            self.estimate.after_step(step, T)
         if self.interrupt is not None and self.interrupt.set:
             where = ""
             if self.save is not None:
@@ -75,6 +79,46 @@ class _RunControl:
             self.saved = self.save(state())
 
 
+#: Implicit-Euler steps of the truncation estimate per output interval (at most).
+ESTIMATE_STEPS = 8
+
+
+class _TruncationRecords:
+    """Drives a :class:`~sssph.solvers.truncation.TruncationEstimator` from the run's
+    steps: an estimator step every ``every`` run steps and at each output time, and the
+    std error estimate recorded at the output times."""
+
+    def __init__(self, problem: Problem, n_sub: int, h: float, n_out: int) -> None:
+        from sssph.driver.problem import next_order_operator
+        from sssph.solvers.truncation import TruncationEstimator
+
+        case = problem.case
+        self.n_sub, self.h = max(n_sub, 1), h
+        self.every = max(1, -(-self.n_sub // ESTIMATE_STEPS))
+        self.estimator = TruncationEstimator(next_order_operator(problem), problem.operator.P,
+                                             tolerance=max(case.time.tolerance, 1e-9))
+        self.records = np.zeros((n_out, problem.operator.n))
+        self.last = 0
+
+    def steps(self) -> tuple[float, ...]:
+        """The step lengths [s] the estimator takes."""
+        rest = self.n_sub % self.every
+        return tuple({self.every * self.h, *((rest * self.h,) if rest else ())})
+
+    def last_advance(self, step: int) -> int:
+        """The latest run step <= ``step`` at which the estimator advanced."""
+        base = (step // self.n_sub) * self.n_sub
+        return base + ((step - base) // self.every) * self.every
+
+    def after_step(self, step: int, T: FloatArray) -> None:
+        within = step % self.n_sub
+        if within % self.every == 0:
+            self.estimator.advance(T, (step - self.last) * self.h)
+            self.last = step
+        if within == 0:
+            self.records[step // self.n_sub] = self.estimator.std_error(T)
+
+
 def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] = True, *,
                  checkpoint: str | Path | None = None, resume: bool = False,
                  catch_signals: bool | None = None) -> Result:
@@ -85,6 +129,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     start: IntegratorState | None = None
     ck_dt = 0.0
     ck_probes: FloatArray | None = None
+    ck_extra: dict[str, FloatArray] = {}
     if resume:
         if checkpoint is None:
             raise ValueError("resume=True needs the checkpoint path")
@@ -95,7 +140,8 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
                                   f"({ck.case.name!r} with other keys); resume it with "
                                   f"'sssph run --resume {ck.path.parent}'")
         start, ck_dt, ck_path_read = ck.state, float(ck.dt or 0.0), ck.path
-        ck_probes = ck.extra.get("probe_coefficients")
+        ck_extra = ck.extra
+        ck_probes = ck_extra.get("probe_coefficients")
         del ck                # the integrator copies the state; keep one reference only
     problem = build_problem(case)
     check_well_posed(problem)
@@ -127,10 +173,29 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
         else:
             probes.record(start.step, start.T)
 
+    estimate = None
+    if case.chaos.error_estimate and problem.basis is not None and problem.n_kl > 0:
+        estimate = _TruncationRecords(problem, n_sub, h, counts.size + 1)
+        if start is not None:
+            ck_c, ck_r = ck_extra.get("chaos_correction"), ck_extra.get("chaos_error_records")
+            if (ck_c is None or ck_r is None or ck_c.shape != estimate.estimator.c.shape
+                    or ck_r.shape != estimate.records.shape):
+                from sssph.driver.checkpoint import CheckpointError
+                raise CheckpointError(f"the checkpoint {ck_path_read} holds no truncation "
+                                      f"estimate state for chaos.error_estimate")
+            estimate.estimator.c[...] = ck_c
+            estimate.records[...] = ck_r
+            estimate.last = estimate.last_advance(start.step)
+
     save: Callable[[IntegratorState], Path] | None = None
     if checkpoint is not None:
         from sssph.driver.checkpoint import write_checkpoint
-        kept = {"probe_coefficients": probes.coefficients} if probes is not None else None
+        kept: dict[str, FloatArray] = {}
+        if probes is not None:
+            kept["probe_coefficients"] = probes.coefficients
+        if estimate is not None:
+            kept["chaos_correction"] = estimate.estimator.c
+            kept["chaos_error_records"] = estimate.records
         save = partial(write_checkpoint, Path(checkpoint), case, dt=h, extra=kept)
 
     every = 0
@@ -159,12 +224,14 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     try:
         with catch_interrupts(catch) as flag:
             control = _RunControl(TemperatureGuard(case, problem, h), n_sub, save=save,
-                                  checkpoint_every=every, interrupt=flag, probes=probes)
+                                  checkpoint_every=every, interrupt=flag, probes=probes,
+                                  estimate=estimate)
             out = integ.integrate(op, T0, times, dt, tolerance=case.time.tolerance,
                                   startup_steps=case.time.startup_steps,
                                   progress=reporter.update, control=control,
                                   start=handover.pop(),
-                                  prepare=partial(_prepare, flag, compiling, reporter.start))
+                                  prepare=partial(_prepare, flag, compiling, reporter.start,
+                                                  _estimate_setup(estimate)))
     except RuntimeError as exc:
         raise RunError(str(exc)) from None
     finally:
@@ -174,27 +241,41 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     # a signal during the post-processing is held until the result is complete
     with catch_interrupts(catch, after="the results are completed first") as flag:
         result = _galerkin_result(case, problem, out, timings, wall0, memory_estimate,
-                                  resumed_at, probes)
+                                  resumed_at, probes, estimate)
     result.interrupted = flag.name
     return result
 
 
+def _estimate_setup(estimate: _TruncationRecords | None) -> Callable[[], None]:
+    """The truncation estimate's set-up (solvers, kernels), for :func:`_prepare`."""
+    if estimate is None:
+        return lambda: None
+    return lambda: estimate.estimator.prime(*estimate.steps())
+
+
 def _prepare(flag: InterruptFlag, message: str | None, then: Callable[[], None],
-             setup: Callable[[], R]) -> R:
-    """The integrator's set-up before the first step, in a worker thread: a signal acts
-    at once (there is no step to finish), and ``message`` is printed if it takes over a
-    second (a first run's compilation); ``then()`` follows (the progress display)."""
+             before: Callable[[], None], setup: Callable[[], R]) -> R:
+    """The set-up before the first step, in a worker thread: ``before()`` (the run's
+    own, e.g. the truncation estimate's solvers), then the integrator's ``setup()``. A
+    signal acts at once (there is no step to finish), and ``message`` is printed if it
+    takes over a second (a first run's compilation); ``then()`` follows (the progress
+    display)."""
     from sssph.driver.runtime import run_in_thread, say_if_slow
 
+    def both() -> R:
+        before()
+        return setup()
+
     with flag.immediately(), say_if_slow(message):
-        result = run_in_thread(setup)
+        result = run_in_thread(both)
     then()
     return result
 
 
 def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, float],
                      wall0: float, memory_estimate: int, resumed_at: int,
-                     probes: ProbeRecorder | None = None) -> Result:
+                     probes: ProbeRecorder | None = None,
+                     estimate: _TruncationRecords | None = None) -> Result:
     """Moments, exceedance and the labelled dataset of a finished Galerkin run."""
     from sssph.driver.memory import peak_rss
 
@@ -242,6 +323,17 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
             qmap, dims=("time", "particle", "q"), coords={"q": levels},
             attrs={"units": "degC", "samples": o.exceedance_samples, "seed": o.seed,
                    "long_name": "quantiles of temperature (sampled chaos surrogate)"})
+    if estimate is not None:
+        rec = estimate.records
+        extra["chaos_error_estimate"] = (
+            ("time", "particle"), rec,
+            {"units": "degC", "long_name": "estimated chaos truncation error of the std "
+             "(the change one more chaos order brings)", "method": "order p+1 correction "
+             "forced by the Galerkin residual, implicit Euler, "
+             f"{estimate.every} run steps per estimator step"})
+        extra["chaos_error_estimate_max"] = (
+            "time", rec.max(axis=1),
+            {"units": "degC", "long_name": "largest chaos_error_estimate over the particles"})
     if probes is not None:
         evaluate = problem.basis.evaluate if problem.basis is not None else None
         extra.update(probes.variables(evaluate, problem.n_kl, op.norms, levels,

@@ -201,6 +201,37 @@ def build_problem(case: Case | str, overrides: Sequence[str] = ()) -> Problem:
                    timings)
 
 
+def next_order_operator(problem: Problem) -> GalerkinOperator:
+    """The Galerkin operator of the same particles and conductivity with the chaos basis
+    of one order more (its first P modes are the problem's, in the same graded order):
+    for the truncation estimate (:mod:`sssph.solvers.truncation`).
+
+    Raises
+    ------
+    CaseError
+        On ``chaos.error_estimate`` when the order-(p+1) system is not well posed.
+    """
+    from sssph.uq.chaos.basis import ChaosBasis
+    from sssph.uq.chaos.bounds import galerkin_radius
+    from sssph.uq.chaos.tensors import linear_tensor
+
+    assert problem.basis is not None
+    p = problem.basis.order + 1
+    basis = ChaosBasis.create(problem.basis.dim, p)
+    if not np.array_equal(basis.multi_indices[: problem.basis.size],
+                          problem.basis.multi_indices):
+        raise AssertionError("the graded bases of orders p and p + 1 do not nest")
+    op = problem.operator.with_coupling(ModeCoupling.from_tensor(
+        linear_tensor(basis), basis.norms, galerkin_radius(p)))
+    wp = op.well_posedness()
+    if not wp.ok:
+        raise CaseError("chaos.error_estimate", f"the order {p} Galerkin system it solves "
+                        f"is not well posed at this conductivity.std (smallest Galerkin "
+                        f"conductivity {wp.minimum:.4g} W/(m K)); lower conductivity.std "
+                        f"or set chaos.error_estimate = false")
+    return op
+
+
 def check_well_posed(problem: Problem) -> WellPosedness:
     """Refuse a Galerkin system whose conductivity is not definite (docs/theory.md,
     section 2, "Well-posedness").
