@@ -246,6 +246,27 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     return result
 
 
+def _kl_truncation_variables(case: Case, problem: Problem, snapshots: FloatArray,
+                             norms: FloatArray) -> dict[str, Any]:
+    """``kl_variance_fraction`` (particle) and ``kl_std_lost_estimate`` (time, particle)."""
+    from sssph.uq.statistics import kl_dropped_std
+
+    assert problem.kl is not None and problem.basis is not None
+    sigma2 = case.conductivity.std ** 2
+    captured = np.sum(problem.kappa[:, 1:] ** 2, axis=1) / sigma2 if sigma2 > 0 else \
+        np.ones(problem.operator.n)
+    lost = kl_dropped_std(snapshots, norms, problem.basis.first_order_modes(),
+                          problem.kl.eigenvalues, sigma2 * float(problem.particles.volumes.sum()),
+                          case.conductivity.kl_cluster_tolerance)
+    return {
+        "kl_variance_fraction": ("particle", captured, {
+            "long_name": "fraction of the conductivity variance the KL terms capture"}),
+        "kl_std_lost_estimate": (("time", "particle"), lost, {
+            "units": "degC", "long_name": "rough estimate of the std of T the dropped KL "
+            "terms would add (as much per unit variance as the last kept cluster)"}),
+    }
+
+
 def _estimate_setup(estimate: _TruncationRecords | None) -> Callable[[], None]:
     """The truncation estimate's set-up (solvers, kernels), for :func:`_prepare`."""
     if estimate is None:
@@ -334,6 +355,8 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
         extra["chaos_error_estimate_max"] = (
             "time", rec.max(axis=1),
             {"units": "degC", "long_name": "largest chaos_error_estimate over the particles"})
+    if problem.kl is not None and problem.basis is not None and problem.basis.order >= 1:
+        extra.update(_kl_truncation_variables(case, problem, out.snapshots, op.norms))
     if probes is not None:
         evaluate = problem.basis.evaluate if problem.basis is not None else None
         extra.update(probes.variables(evaluate, problem.n_kl, op.norms, levels,

@@ -48,7 +48,7 @@ __all__ = ["moments", "sobol_indices", "exceedance_probability", "exceedance_chu
            "exceedance_interval", "EXCEEDANCE_CHUNK_BYTES", "EXCEEDANCE_CONFIDENCE",
            "BatchStats", "batch_statistics", "merge_stats", "SampleMoments",
            "monte_carlo_moments", "projection_coefficients",
-           "negative_conductivity_probability", "surrogate_quantiles"]
+           "negative_conductivity_probability", "surrogate_quantiles", "kl_dropped_std"]
 
 
 def moments(coefficients: FloatArray, norms: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -499,3 +499,42 @@ def surrogate_quantiles(coefficients: FloatArray, psi: FloatArray, levels: Float
         if exceed is not None and threshold is not None:
             exceed[a:a + step] = np.count_nonzero(values > threshold, axis=0) / n
     return out.reshape(shape + (q.size,)), None if exceed is None else exceed.reshape(shape)
+
+
+def kl_dropped_std(coefficients: FloatArray, norms: FloatArray, first_modes: IntArray,
+                   eigenvalues: FloatArray, total_variance: float,
+                   cluster_tolerance: float = 1e-8) -> FloatArray:
+    r"""A rough estimate of the std of T that the dropped KL terms would add.
+
+    The first-order chaos coefficient of :math:`\xi_m` is, to first order in the
+    conductivity's fluctuation, proportional to :math:`\sqrt{\lambda_m}`, so
+    :math:`s_m = T_{e_m}^2 / \lambda_m` is the variance of T per unit KL variance that
+    term m brings. Assuming that every dropped term brings as much per unit variance as
+    the last kept cluster (the kept terms whose eigenvalue ties with the last, relative
+    gap below ``cluster_tolerance``), the dropped variance
+    :math:`\Lambda = \mathrm{tr}\,C - \sum_{m \le M} \lambda_m` (``total_variance`` is
+    :math:`\mathrm{tr}\,C = \int \sigma^2 dx`) adds :math:`\bar s \Lambda` to the
+    variance:
+
+    .. math:: \delta\sigma = \sqrt{\sigma^2 + \bar s\, \Lambda} - \sigma .
+
+    Parameters
+    ----------
+    coefficients : array (..., P)
+    norms : array (P,)
+    first_modes : int array (M,)
+        The mode of :math:`\Psi_{e_m} = \xi_m` for each KL term.
+    eigenvalues : array (M,)
+        :math:`\lambda_m`, descending.
+    total_variance : float
+        :math:`\int \sigma^2 dx` (σ² times the area for a stationary field).
+    """
+    c = np.asarray(coefficients, np.float64)
+    lam = np.asarray(eigenvalues, np.float64)
+    _, std = moments(c, norms)
+    if lam.size == 0:
+        return np.zeros_like(std)
+    dropped = max(float(total_variance) - float(lam.sum()), 0.0)
+    last = np.flatnonzero(lam <= lam[-1] * (1.0 + cluster_tolerance))
+    s = np.mean([c[..., first_modes[m]] ** 2 / lam[m] for m in last], axis=0)
+    return np.sqrt(std * std + s * dropped) - std
