@@ -297,10 +297,18 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
             print(f"  dominant input: {name} (KL variable {int(ds['kl'].values[k])}; total "
                   f"Sobol index {total[worst, k]:.2f} where the std is largest, "
                   f"{share[k]:.2f} of the variance summed over the particles)")
+        if "chaos_error_estimate_max" in ds:
+            print(f"  chaos truncation: estimated std error at most "
+                  f"{float(ds['chaos_error_estimate_max'].max()):.3g} °C (order "
+                  f"{case.chaos.order}; one order more changes the std by that much)")
         if ds.attrs.get("kl_truncation"):     # how M was chosen (clusters kept whole)
+            lost = ""
+            if "kl_std_lost_estimate" in ds:
+                lost = (f"; the dropped terms would add roughly "
+                        f"{float(ds['kl_std_lost_estimate'].isel(time=-1).max()):.2g} °C of std")
             print(f"  KL: {ds.attrs['kl_truncation']} ({ds.attrs.get('kl_method', '?')}, "
                   f"{100 * float(ds.attrs.get('kl_captured_fraction', float('nan'))):.1f} % "
-                  f"of the variance)")
+                  f"of the variance{lost})")
         print(f"  wrote {len(paths)} file(s) to {out}{os.sep}")
         print(f"  peak memory {format_bytes(peak_rss())}")
     return 0

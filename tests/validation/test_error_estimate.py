@@ -4,7 +4,7 @@ error of the std, measured against an order p + 2 run, within a factor of 3.
 Dirichlet and Neumann plates, CoV 0.05, 0.1 and 0.3, orders p = 1…4 (at CoV 0.3 up to
 p = 3: the order-6 reference is not well posed there). The runs share one implicit step
 so that the orders differ in their chaos truncation only. Measured ratios
-(estimate / true, largest over the particles): 0.46–1.10, the low end at CoV 0.3,
+(estimate / true, largest over the particles): 0.45–1.18, the low end at CoV 0.3,
 where the orders above p + 1 still add to the error."""
 
 import numpy as np

@@ -270,7 +270,7 @@ class ChaosSpec:
         "-", "if true, estimate the chaos truncation error of the std per particle and "
         "output time (variables `chaos_error_estimate`, `chaos_error_estimate_max`): the "
         "correction towards order p + 1, driven by the run's Galerkin residual and "
-        "integrated with a few implicit steps per output interval (about 30 % more run "
+        "integrated with four implicit steps per output interval (about 25 % more run "
         "time on the default case)",
         rule="Galerkin runs with `sph.conductivity_mean = \"arithmetic\"`"))
 

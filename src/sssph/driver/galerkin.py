@@ -80,7 +80,9 @@ class _RunControl:
 
 
 #: Implicit-Euler steps of the truncation estimate per output interval (at most).
-ESTIMATE_STEPS = 8
+ESTIMATE_STEPS = 4
+#: Relative residual of its CG solves: the estimate needs a few digits, not ten.
+ESTIMATE_TOLERANCE = 1e-4
 
 
 class _TruncationRecords:
@@ -92,11 +94,10 @@ class _TruncationRecords:
         from sssph.driver.problem import next_order_operator
         from sssph.solvers.truncation import TruncationEstimator
 
-        case = problem.case
         self.n_sub, self.h = max(n_sub, 1), h
         self.every = max(1, -(-self.n_sub // ESTIMATE_STEPS))
         self.estimator = TruncationEstimator(next_order_operator(problem), problem.operator.P,
-                                             tolerance=max(case.time.tolerance, 1e-9))
+                                             tolerance=ESTIMATE_TOLERANCE)
         self.records = np.zeros((n_out, problem.operator.n))
         self.last = 0
 
