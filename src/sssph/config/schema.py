@@ -273,6 +273,18 @@ class ChaosSpec:
         "integrated with four implicit steps per output interval (about 25 % more run "
         "time on the default case)",
         rule="Galerkin runs with `sph.conductivity_mean = \"arithmetic\"`"))
+    adaptive: bool = field(default=False, metadata=_meta(
+        "-", "if true, start from total degree `chaos.order` and enrich the index set "
+        "anisotropically (the reduced-margin terms that carry half of the estimated "
+        "error, Dörfler marking) until `chaos_error_estimate` is at most "
+        "`chaos.tolerance` at every particle and output time; the set used is "
+        "`multi_index` in results.nc", rule="needs `chaos.tolerance`"))
+    tolerance: float | None = field(default=None, metadata=_meta(
+        "°C", "the adaptive run's target for the estimated chaos truncation error of the "
+        "std", _POSITIVE, shown="– (none)"))
+    max_terms: int = field(default=200, metadata=_meta(
+        "-", "the adaptive run stops enriching at this many chaos terms (and says so)",
+        Bounds(2, 5000)))
 
 
 @dataclass(frozen=True)

@@ -710,14 +710,24 @@ def _probes(case: Case) -> None:
 
 
 def _error_estimate(case: Case) -> None:
-    """The truncation estimate: a Galerkin run with the symmetric conductivity form."""
-    if not case.chaos.error_estimate:
+    """The truncation estimate (and the adaptive order, which uses it): a Galerkin run
+    with the symmetric conductivity form; the adaptive order needs its tolerance."""
+    ch = case.chaos
+    if ch.adaptive and ch.tolerance is None:
+        raise CaseError("chaos.tolerance", "is needed with chaos.adaptive = true: the "
+                        "target of the estimated truncation error of the std [°C], e.g. "
+                        "chaos.tolerance = 0.01")
+    if ch.adaptive and ch.order < 1:
+        raise CaseError("chaos.order", "must be at least 1 with chaos.adaptive = true (the "
+                        "start of the enrichment)")
+    if not (ch.error_estimate or ch.adaptive):
         return
+    key = "chaos.adaptive" if ch.adaptive else "chaos.error_estimate"
     if case.method.name != "galerkin":
-        raise CaseError("chaos.error_estimate", f"is made by the galerkin method only, not "
+        raise CaseError(key, f"is made by the galerkin method only, not "
                         f"method.name = {case.method.name!r}")
     if case.sph.conductivity_mean != "arithmetic":
-        raise CaseError("chaos.error_estimate", f"needs sph.conductivity_mean = "
+        raise CaseError(key, f"needs sph.conductivity_mean = "
                         f"\"arithmetic\" (its CG solves need the symmetric form), not "
                         f"{case.sph.conductivity_mean!r}")
 

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from sssph.config import Case, load_case
-from sssph.driver.galerkin import run_galerkin
+from sssph.driver.galerkin import run_adaptive, run_galerkin
 from sssph.driver.memory import check_memory
 from sssph.driver.sampling import run_sampling
 from sssph.output.dataset import Result
@@ -65,5 +65,11 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
     check_memory(case)
     if case.method.name != "galerkin":
         return run_sampling(case, progress=progress)  # type: ignore[arg-type]
+    if case.chaos.adaptive:
+        if resume:
+            from sssph.errors import CaseError
+            raise CaseError("chaos.adaptive", "an adaptive run cannot be resumed (it keeps "
+                            "no checkpoint); run it again")
+        return run_adaptive(case, progress, catch_signals=catch_signals)
     return run_galerkin(case, progress, checkpoint=checkpoint, resume=resume,
                         catch_signals=catch_signals)

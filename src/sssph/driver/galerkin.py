@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
 R = TypeVar("R")
 
-__all__ = ["run_galerkin"]
+__all__ = ["run_galerkin", "run_adaptive"]
 
 FloatArray = NDArray[np.float64]
 
@@ -99,7 +99,14 @@ class _TruncationRecords:
         self.estimator = TruncationEstimator(next_order_operator(problem), problem.operator.P,
                                              tolerance=ESTIMATE_TOLERANCE)
         self.records = np.zeros((n_out, problem.operator.n))
-        self.last = 0
+        from sssph.uq.chaos.basis import reduced_margin
+
+        assert problem.basis is not None
+        self.margin = reduced_margin(problem.basis.multi_indices)
+        #: Σ_i V_i E[Ψ_β²] c_iβ² of each margin index β at the output times [K² m²]
+        self.energy = np.zeros((n_out, self.margin.shape[0]))
+        self._volumes = problem.particles.volumes
+        self.last: int = 0          # the run step of the estimator's latest advance
 
     def steps(self) -> tuple[float, ...]:
         """The step lengths [s] the estimator takes."""
@@ -117,13 +124,94 @@ class _TruncationRecords:
             self.estimator.advance(T, (step - self.last) * self.h)
             self.last = step
         if within == 0:
-            self.records[step // self.n_sub] = self.estimator.std_error(T)
+            k = step // self.n_sub
+            self.records[k] = self.estimator.std_error(T)
+            est = self.estimator
+            c = est.c[:, est.P:est.P1]
+            self.energy[k] = (self._volumes @ (c * c)) * est.op.norms[est.P:]
+
+
+#: Dörfler marking of the adaptive order: the margin terms carrying this share of the
+#: estimated error energy are added at each enrichment.
+MARKING = 0.5
+
+
+def run_adaptive(case: Case, progress: bool | str | Callable[[int, int], None] = True, *,
+                 catch_signals: bool | None = None) -> Result:
+    r"""An adaptive-order Galerkin run (``chaos.adaptive``).
+
+    From total degree ``chaos.order``, each run estimates its truncation error
+    (:mod:`sssph.solvers.truncation`) and the error energy
+    :math:`E_\beta = \max_t \sum_i V_i E[\Psi_\beta^2] c_{i\beta}^2` of every term β
+    of the reduced margin; while the largest ``chaos_error_estimate`` exceeds
+    ``chaos.tolerance``, the fewest margin terms that carry :data:`MARKING` of
+    :math:`\sum_\beta E_\beta` are added (the set stays downward closed) and the run
+    is repeated. So the degree grows in the variables that matter (anisotropic sets).
+    The result is the last run's, with ``adaptive_terms`` and ``adaptive_estimate``
+    (per enrichment) and the attribute ``chaos_index_set = "adaptive"``.
+    """
+    import dataclasses
+
+    from sssph.uq.chaos.basis import graded
+
+    ch = case.chaos
+    assert ch.tolerance is not None
+    run_case = dataclasses.replace(case, chaos=dataclasses.replace(ch, error_estimate=True))
+    talk = progress is not False and progress is not None and not callable(progress)
+    mi = None
+    terms: list[int] = []
+    estimates: list[float] = []
+    reached = False
+    while True:
+        res = run_galerkin(run_case, progress, catch_signals=catch_signals, multi_indices=mi)
+        ds = res.dataset
+        est = float(ds["chaos_error_estimate_max"].max())
+        current = np.asarray(ds["multi_index"].values, np.int64)
+        terms.append(current.shape[0])
+        estimates.append(est)
+        reached = est <= ch.tolerance
+        energy = np.asarray(ds["margin_energy"].values).max(axis=0)
+        margin = np.asarray(ds["margin_index"].values, np.int64)
+        order = np.argsort(-energy, kind="stable")
+        share = np.cumsum(energy[order]) / max(float(energy.sum()), 1e-300)
+        take = order[: int(np.searchsorted(share, MARKING)) + 1]
+        new = graded(np.concatenate([current, margin[take]]))
+        if talk:
+            degrees = ", ".join(f"xi_{m + 1} {int(current[:, m].max())}"
+                                for m in range(current.shape[1]))
+            what = ("reached" if reached else
+                    f"above; adding {take.size} term(s)" if new.shape[0] <= ch.max_terms
+                    else "above; chaos.max_terms reached")
+            print(f"{case.name}: adaptive chaos: {current.shape[0]} terms (largest degree "
+                  f"per variable: {degrees}), estimated std error {est:.3g} °C, tolerance "
+                  f"{ch.tolerance:g} °C: {what}", file=sys.stderr, flush=True)
+        if reached or new.shape[0] > ch.max_terms:
+            break
+        mi = new
+    ds.attrs["chaos_index_set"] = "adaptive"
+    ds.attrs["chaos_tolerance"] = float(ch.tolerance)
+    ds.attrs["chaos_tolerance_reached"] = int(reached)
+    ds["adaptive_terms"] = ("enrichment", np.array(terms, np.int64),
+                            {"long_name": "chaos terms of each adaptive run"})
+    ds["adaptive_estimate"] = ("enrichment", np.array(estimates), {
+        "units": "degC", "long_name": "largest chaos_error_estimate of each adaptive run"})
+    if not reached:
+        import warnings
+
+        from sssph.errors import SssphWarning
+
+        warnings.warn(f"chaos.adaptive stopped at {terms[-1]} terms (chaos.max_terms = "
+                      f"{ch.max_terms}) with an estimated std error of {estimates[-1]:.3g} "
+                      f"°C, above chaos.tolerance = {ch.tolerance:g} °C", SssphWarning,
+                      stacklevel=2)
+    return res
 
 
 def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] = True, *,
                  checkpoint: str | Path | None = None, resume: bool = False,
-                 catch_signals: bool | None = None) -> Result:
-    """Run a validated Galerkin case (:func:`sssph.run` has the parameters and errors)."""
+                 catch_signals: bool | None = None, multi_indices: Any = None) -> Result:
+    """Run a validated Galerkin case (:func:`sssph.run` has the parameters and errors);
+    ``multi_indices``: a chaos index set instead of total degree ``chaos.order``."""
     wall0 = _time.perf_counter()
     from sssph.driver.memory import estimate_memory
     memory_estimate = estimate_memory(case).total
@@ -144,7 +232,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
         ck_extra = ck.extra
         ck_probes = ck_extra.get("probe_coefficients")
         del ck                # the integrator copies the state; keep one reference only
-    problem = build_problem(case)
+    problem = build_problem(case, multi_indices=multi_indices)
     check_well_posed(problem)
     warn_negative_conductivity(problem)
     dt = time_step(problem)
@@ -356,6 +444,12 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
         extra["chaos_error_estimate_max"] = (
             "time", rec.max(axis=1),
             {"units": "degC", "long_name": "largest chaos_error_estimate over the particles"})
+        extra["margin_index"] = (("margin", "kl"), estimate.margin, {
+            "long_name": "the reduced margin of the chaos index set (the terms one "
+            "enrichment may add)"})
+        extra["margin_energy"] = (("time", "margin"), estimate.energy, {
+            "units": "degC2 m2", "long_name": "sum_i V_i E[Psi^2] c_i^2 of each margin "
+            "term in the truncation estimate's correction"})
     if problem.kl is not None and problem.basis is not None and problem.basis.order >= 1:
         extra.update(_kl_truncation_variables(case, problem, out.snapshots, op.norms))
     if probes is not None:

@@ -15,6 +15,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 import time as _time
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -146,8 +147,12 @@ def warn_negative_conductivity(problem: Problem) -> float:
     return float(p[i])
 
 
-def build_problem(case: Case | str, overrides: Sequence[str] = ()) -> Problem:
-    """Assemble particles, ghosts, pair weights, KL terms, chaos tensors and operator."""
+def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
+                  multi_indices: Any = None) -> Problem:
+    """Assemble particles, ghosts, pair weights, KL terms, chaos tensors and operator.
+
+    ``multi_indices``: a downward-closed chaos index set (P, M) to use instead of the
+    total degree ``chaos.order`` (an adaptive run's anisotropic set)."""
     if not isinstance(case, Case) or overrides:
         case = load_case(case, overrides)
     timings: dict[str, float] = {}
@@ -182,9 +187,16 @@ def build_problem(case: Case | str, overrides: Sequence[str] = ()) -> Problem:
             raise CaseError(getattr(err, "key", "conductivity"), str(err)) from None
         timings["kl"] = _time.perf_counter() - t0
         t0 = _time.perf_counter()
-        basis = ChaosBasis.create(kl.n_terms, case.chaos.order)
+        if multi_indices is None:
+            basis = ChaosBasis.create(kl.n_terms, case.chaos.order)
+        else:
+            basis = ChaosBasis.from_indices(multi_indices)
+            if basis.dim != kl.n_terms:
+                raise ValueError(f"the index set has {basis.dim} variables, the KL "
+                                 f"{kl.n_terms} terms")
+        # a subset of the total-degree set of order p: the same (conservative) radius
         coupling = ModeCoupling.from_tensor(linear_tensor(basis), basis.norms,
-                                            galerkin_radius(case.chaos.order))
+                                            galerkin_radius(basis.order))
         kappa = np.column_stack([kbar, kl.terms])
         timings["tensors"] = _time.perf_counter() - t0
     else:
@@ -202,25 +214,28 @@ def build_problem(case: Case | str, overrides: Sequence[str] = ()) -> Problem:
 
 
 def next_order_operator(problem: Problem) -> GalerkinOperator:
-    """The Galerkin operator of the same particles and conductivity with the chaos basis
-    of one order more (its first P modes are the problem's, in the same graded order):
-    for the truncation estimate (:mod:`sssph.solvers.truncation`).
+    """The Galerkin operator of the same particles and conductivity on the problem's
+    chaos basis followed by its reduced margin (for total degree p: every index of degree
+    p + 1), so that its first P modes are the problem's: for the truncation estimate
+    (:mod:`sssph.solvers.truncation`).
 
     Raises
     ------
     CaseError
         On ``chaos.error_estimate`` when the order-(p+1) system is not well posed.
     """
-    from sssph.uq.chaos.basis import ChaosBasis
+    from sssph.uq.chaos.basis import ChaosBasis, reduced_margin
     from sssph.uq.chaos.bounds import galerkin_radius
     from sssph.uq.chaos.tensors import linear_tensor
 
     assert problem.basis is not None
-    p = problem.basis.order + 1
-    basis = ChaosBasis.create(problem.basis.dim, p)
-    if not np.array_equal(basis.multi_indices[: problem.basis.size],
-                          problem.basis.multi_indices):
-        raise AssertionError("the graded bases of orders p and p + 1 do not nest")
+    own = problem.basis.multi_indices
+    margin = reduced_margin(own)
+    mi = np.concatenate([own, margin])
+    fact = np.array([math.factorial(n) for n in range(int(mi.max(initial=0)) + 1)])
+    basis = ChaosBasis(problem.basis.dim, int(mi.sum(axis=1).max()), mi,
+                       np.prod(fact[mi], axis=1).astype(np.float64))
+    p = basis.order
     op = problem.operator.with_coupling(ModeCoupling.from_tensor(
         linear_tensor(basis), basis.norms, galerkin_radius(p)))
     wp = op.well_posedness()

@@ -72,6 +72,63 @@ def total_degree_indices(dim: int, order: int) -> NDArray[np.int64]:
     return np.concatenate(rows, axis=0)
 
 
+def graded(multi_indices: ArrayLike) -> NDArray[np.int64]:
+    """The rows of ``multi_indices`` (P, M), without repeats, in the graded order of
+    :func:`total_degree_indices` (by total degree, then decreasing lexicographic).
+
+    Examples
+    --------
+    >>> graded([[0, 2], [1, 0], [0, 0], [0, 1], [1, 0]]).tolist()
+    [[0, 0], [1, 0], [0, 1], [0, 2]]
+    """
+    mi = np.unique(np.atleast_2d(np.asarray(multi_indices, np.int64)), axis=0)
+    keys = [-mi[:, m] for m in range(mi.shape[1] - 1, -1, -1)] + [mi.sum(axis=1)]
+    return np.ascontiguousarray(mi[np.lexsort(keys)]) if mi.size else mi
+
+
+def is_downward_closed(multi_indices: ArrayLike) -> bool:
+    """True when every α − e_m (α_m > 0) of the set is in the set, and it holds 0."""
+    mi = np.atleast_2d(np.asarray(multi_indices, np.int64))
+    have = {tuple(r) for r in mi}
+    if tuple(np.zeros(mi.shape[1], np.int64)) not in have:
+        return False
+    for r in mi:
+        for m in np.flatnonzero(r):
+            b = r.copy()
+            b[m] -= 1
+            if tuple(b) not in have:
+                return False
+    return True
+
+
+def reduced_margin(multi_indices: ArrayLike) -> NDArray[np.int64]:
+    r"""The reduced margin of a downward-closed set Λ: the β ∉ Λ whose every backward
+    neighbour :math:`\beta - e_m` (β_m > 0) is in Λ, in graded order; adding any of
+    them keeps Λ downward closed. For the total-degree set of order p it is every index
+    of degree p + 1.
+
+    Examples
+    --------
+    >>> reduced_margin([[0, 0], [1, 0], [2, 0], [0, 1]]).tolist()
+    [[1, 1], [0, 2], [3, 0]]
+    """
+    mi = np.atleast_2d(np.asarray(multi_indices, np.int64))
+    have = {tuple(r) for r in mi}
+    out = []
+    for r in mi:
+        for m in range(mi.shape[1]):
+            b = r.copy()
+            b[m] += 1
+            if tuple(b) in have:
+                continue
+            back = [b - np.eye(mi.shape[1], dtype=np.int64)[j] for j in np.flatnonzero(b)]
+            if all(tuple(x) in have for x in back):
+                out.append(b)
+    if not out:
+        return np.zeros((0, mi.shape[1]), np.int64)
+    return graded(np.array(out))
+
+
 def hermite_he(x: ArrayLike, order: int) -> NDArray[np.float64]:
     r"""Probabilists' Hermite polynomials :math:`He_0, \dots, He_p` at ``x``.
 
@@ -128,9 +185,24 @@ class ChaosBasis:
         norms.setflags(write=False)
         return cls(int(dim), int(order), mi, norms)
 
+    @classmethod
+    def from_indices(cls, multi_indices: ArrayLike) -> ChaosBasis:
+        """The basis of a downward-closed index set (e.g. anisotropic), in graded order;
+        ``order`` is its largest total degree."""
+        mi = graded(multi_indices)
+        if not is_downward_closed(mi):
+            raise ValueError("the chaos index set is not downward closed (it must hold "
+                             "every alpha - e_m of its members)")
+        fact = np.array([math.factorial(n) for n in range(int(mi.max(initial=0)) + 1)])
+        norms = (np.prod(fact[mi], axis=1).astype(np.float64) if mi.shape[1] > 0
+                 else np.ones(1))
+        mi.setflags(write=False)
+        norms.setflags(write=False)
+        return cls(int(mi.shape[1]), int(mi.sum(axis=1).max(initial=0)), mi, norms)
+
     @property
     def size(self) -> int:
-        """P = (M+p)!/(M! p!), the number of basis functions."""
+        """P, the number of basis functions ((M+p)!/(M! p!) for total degree p)."""
         return int(self.multi_indices.shape[0])
 
     @property
@@ -142,7 +214,11 @@ class ChaosBasis:
         """Index of :math:`\\Psi_{e_k} = \\xi_k` for k = 1..M, (M,) (empty if p = 0)."""
         if self.order < 1:
             return np.zeros(0, dtype=np.int64)
-        return np.arange(1, self.dim + 1, dtype=np.int64)
+        where = {tuple(r): i for i, r in enumerate(self.multi_indices)}
+        eye = np.eye(self.dim, dtype=np.int64)
+        if not all(tuple(e) in where for e in eye):
+            raise ValueError("the index set lacks a first-order term xi_k")
+        return np.array([where[tuple(e)] for e in eye], dtype=np.int64)
 
     def evaluate(self, xi: ArrayLike) -> NDArray[np.float64]:
         r""":math:`\Psi_\alpha(\xi_s)` for samples ``xi`` (n, M) -> (n, P).

@@ -178,6 +178,9 @@ def linear_tensor(basis: ChaosBasis) -> SparseTensor3:
     :math:`c_{k,\alpha,\alpha+e_k} = c_{k,\alpha+e_k,\alpha} = (\alpha+e_k)!`
     (the norm of the higher one).
 
+    Any index set works (total degree or anisotropic): the pairs are those with both
+    α and α + e_k in the basis.
+
     Returns
     -------
     SparseTensor3 of shape (M+1, P, P), symmetric in (alpha, beta) for every k.
@@ -185,12 +188,12 @@ def linear_tensor(basis: ChaosBasis) -> SparseTensor3:
     mi = basis.multi_indices
     p, m = basis.size, basis.dim
     ks, al, be, va = [np.zeros(p, np.int64)], [np.arange(p)], [np.arange(p)], [basis.norms]
-    low = np.flatnonzero(basis.degree < basis.order)  # alpha + e_k stays in the basis
     for k in range(m):
-        up = mi[low].copy()
+        up = mi.copy()
         up[:, k] += 1
-        hi = lookup_indices(mi, up)
-        assert np.all(hi >= 0)
+        found = lookup_indices(mi, up)
+        low = np.flatnonzero(found >= 0)           # alpha + e_k is in the basis
+        hi = found[low]
         vals = basis.norms[hi]
         kk = np.full(low.size, k + 1, np.int64)
         ks += [kk, kk]
