@@ -50,3 +50,19 @@ def test_what_cannot_be_verified_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err == f"sssph: error: no results file at {tmp_path / 'none' / 'results.nc'}" \
         or err == f"sssph: error: no results file at {tmp_path / 'none'}", err
+
+
+@pytest.mark.slow
+def test_a_local_cluster_leaves_this_process_environment_alone():
+    """distributed's nanny writes the workers' NUMBA_NUM_THREADS=1 into the parent's
+    os.environ before spawning; local_cluster puts the parent's values back."""
+    import os
+
+    from sssph.driver.distributed import WORKER_ENV, local_cluster
+
+    before = {k: os.environ.get(k) for k in WORKER_ENV}
+    cluster = local_cluster(1)
+    try:
+        assert {k: os.environ.get(k) for k in WORKER_ENV} == before
+    finally:
+        cluster.close()

@@ -255,12 +255,25 @@ WORKER_ENV = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS"
 def local_cluster(workers: int, processes: bool = True) -> Any:
     """A :class:`distributed.LocalCluster` of ``workers`` single-threaded workers with
     :data:`WORKER_ENV` (close it when done)."""
+    import os
+
     import dask
     from distributed import LocalCluster
 
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": dict(WORKER_ENV)}):
-        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
-                            dashboard_address=None)
+    # the nanny sets these in *this* process's environment before it spawns a worker
+    # (distributed.nanny); put them back, or a later numba config reload here would
+    # read NUMBA_NUM_THREADS=1
+    saved = {k: os.environ.get(k) for k in WORKER_ENV}
+    try:
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": dict(WORKER_ENV)}):
+            return LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
+                                dashboard_address=None)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _run_dask(setup: SamplingSetup, batches: Sequence[tuple[np.ndarray, np.ndarray | None]],

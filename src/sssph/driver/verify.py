@@ -63,15 +63,21 @@ class Verification:
         return self.relative_max <= self.tolerance
 
 
-def _solve(setup: tuple[Any, Any, float, float, str, float, int], xi: np.ndarray
-           ) -> np.ndarray:
-    """One batch of deterministic solves: (n_out, N, S) temperatures (a Dask task)."""
+def _solve_task(setup: tuple[Any, Any, float, float, str, float, int], xi: np.ndarray
+                ) -> np.ndarray:
+    """:func:`_solve` as a Dask task: single-threaded (one task per worker thread)."""
     import numba
 
+    numba.set_num_threads(1)
+    return _solve(setup, xi)
+
+
+def _solve(setup: tuple[Any, Any, float, float, str, float, int], xi: np.ndarray
+           ) -> np.ndarray:
+    """One batch of deterministic solves: (n_out, N, S) temperatures."""
     from sssph.driver.batches import solve_samples
 
     op, times, dt, initial, integrator, tolerance, startup = setup
-    numba.set_num_threads(1)
     return solve_samples(op, xi, times, dt, initial, integrator=integrator,
                          tolerance=tolerance, startup_steps=startup).values
 
@@ -152,7 +158,7 @@ def _on_dask(setup: Any, chunks: list[np.ndarray], workers: int, scheduler: str 
             client = Client(cluster)
             owned.extend([client, cluster])
         shared = client.scatter(setup, broadcast=True, hash=False)
-        futures = [client.submit(_solve, shared, c, pure=False) for c in chunks]
+        futures = [client.submit(_solve_task, shared, c, pure=False) for c in chunks]
         return [f.result() for f in futures]
     finally:
         for obj in owned:
