@@ -117,3 +117,26 @@ def test_probe_figures(probed, tmp_path):
     paths = probed.write(str(tmp_path), ("png",))
     names = {p.name for p in paths}
     assert {"probe_centre.png", "probe_hot.png", "probe_low.png", "probe_corner.png"} <= names
+
+
+def test_a_probe_at_a_particle_converges_to_that_particle():
+    """At a particle's own position the probe is the linear fit through the particles
+    around it, which differs from the particle's value by the O(h²) interpolation error:
+    on lattices of 15, 45 and 135 particles across, whose particle centres include those
+    of the coarsest, the difference at those centres falls at second order."""
+    # particle centres at n = 15: -0.05 + (i + 1/2) 0.1/15
+    points = [[-0.05 + (i + 0.5) / 150, -0.05 + (j + 0.5) / 150] for i, j in ((1, 7), (5, 10), (11, 3))]
+    diffs = []
+    for n in (15, 45, 135):
+        ds = sssph.run("paper-dirichlet", [f"domain.resolution={n}", "time.end=10",
+                                           "time.output_interval=10", "chaos.order=1",
+                                           "conductivity.kl_terms=3",
+                                           'time.integrator="crank-nicolson"', "time.dt=0.5",
+                                           f"output.probes={points}"], progress=False).dataset
+        pos = ds["position"].values
+        at = [int(np.argmin(np.sum((pos - p) ** 2, axis=1))) for p in points]
+        assert np.allclose(pos[at], points, atol=1e-12)           # they are particles
+        diffs.append(max(np.abs(ds["probe_mean"].values[-1] - ds["mean"].values[-1, at]).max(),
+                         np.abs(ds["probe_std"].values[-1] - ds["std"].values[-1, at]).max()))
+    rates = np.log(np.array(diffs[:-1]) / np.array(diffs[1:])) / np.log(3.0)
+    assert np.all(rates > 1.7), (diffs, rates)
