@@ -23,6 +23,7 @@ nav:
   - Validation: validation.md
   - Results in ParaView and xarray: results.md
   - Python API: api.md
+  - Using the surrogate: surrogate.md
   - Benchmarks: benchmarks.md
   - Limits: limits.md
 

@@ -277,3 +277,19 @@ def test_docstring_math_becomes_arithmatex_math():
             ".. math:: a = b\n    + c\n\nend")
     out = mod.markdown(text)
     assert "\\(\\lambda_m\\)" in out and "`run`" in out and "\\[a = b + c\\]" in out
+
+
+def test_the_surrogate_page_is_a_true_session(tmp_path, monkeypatch):
+    """docs/surrogate.md's session runs as a doctest and prints what the page shows."""
+    import doctest
+    import re
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "surrogate.md").read_text(
+        encoding="utf-8")
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    monkeypatch.chdir(tmp_path)
+    test = doctest.DocTestParser().get_doctest("\n".join(blocks), {}, "surrogate.md",
+                                               "docs/surrogate.md", 0)
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    runner.run(test)
+    assert runner.summarize(verbose=False).failed == 0

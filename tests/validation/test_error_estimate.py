@@ -14,7 +14,7 @@ import sssph
 from sssph.errors import SssphWarning
 
 CASES = [(base, cov, p) for base in ("paper-dirichlet", "paper-neumann")
-         for cov, orders in ((0.05, (1, 3)), (0.1, (1, 2, 3, 4)), (0.3, (1, 3)))
+         for cov, orders in ((0.05, (1, 2, 3, 4)), (0.1, (1, 2, 3, 4)), (0.3, (1, 2, 3)))
          for p in orders]
 
 
