@@ -454,7 +454,7 @@ class OutputSpec:
         shown="[] (p0, p1, …)"))
     probe_interval: float | None = field(default=None, metadata=_meta(
         "s", "simulated time between probe records (each at the step nearest to a multiple "
-        "of it, and the last step)", _POSITIVE, shown="– (every step, at most 10 000 records)"))
+        "of it, and the last step)", _POSITIVE, shown="– (every step, at most 2 000 records)"))
 
 
 @dataclass(frozen=True)

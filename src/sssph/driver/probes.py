@@ -27,8 +27,9 @@ __all__ = ["ProbeRecorder", "MAX_PROBE_RECORDS", "probe_names"]
 FloatArray = NDArray[np.float64]
 
 #: Without ``output.probe_interval`` every step is recorded, thinned evenly to at most
-#: this many records (the memory is records x probes x P x 8 bytes).
-MAX_PROBE_RECORDS = 10_000
+#: this many records (memory: records x probes x P x 8 bytes; the quantiles cost
+#: about 0.8 ms per record and probe at 20 000 samples).
+MAX_PROBE_RECORDS = 2_000
 
 
 def probe_names(case: Case) -> tuple[str, ...]:
