@@ -53,7 +53,8 @@ def test_the_estimate_needs_the_symmetric_form_and_galerkin(capsys, tmp_path):
     from sssph.cli import main
 
     for setting, msg in (("sph.conductivity_mean='neighbour'", "needs sph.conductivity_mean"),
-                         ("method.name='monte-carlo'", "galerkin method only")):
+                         ("method.name='monte-carlo'", "galerkin method only"),
+                         ("chaos.order=0", "a deterministic run")):
         code = main(["run", "--set", "chaos.error_estimate=true", "--set", setting,
                      "--out", str(tmp_path)])
         err = capsys.readouterr().err

@@ -723,6 +723,9 @@ def _error_estimate(case: Case) -> None:
     if not (ch.error_estimate or ch.adaptive):
         return
     key = "chaos.adaptive" if ch.adaptive else "chaos.error_estimate"
+    if not case.stochastic:
+        raise CaseError(key, "a deterministic run (conductivity.std = 0 or chaos.order = "
+                        "0) has no chaos truncation to estimate")
     if case.method.name != "galerkin":
         raise CaseError(key, f"is made by the galerkin method only, not "
                         f"method.name = {case.method.name!r}")
