@@ -47,7 +47,8 @@ def _interrupt_at(step: int, sig: int = signal.SIGINT):
 @pytest.mark.parametrize("integrator", ["predictor-corrector", "crank-nicolson"])
 def test_sigint_checkpoint_then_resume_matches_uninterrupted(tmp_path, integrator):
     # with probes: their records before the checkpoint come back from it
-    ov = SMALL + [f"time.integrator={integrator}", "output.probes=[[0.0, 0.0], [0.02, 0.01]]"]
+    ov = SMALL + [f"time.integrator={integrator}", "output.probes=[[0.0, 0.0], [0.02, 0.01]]",
+                  "chaos.error_estimate=true"]
     whole = run("paper-dirichlet", ov, progress=False)
     n = int(whole.dataset.attrs["n_steps"])
     stop = n // 2 + 1          # not an output time
@@ -69,6 +70,11 @@ def test_sigint_checkpoint_then_resume_matches_uninterrupted(tmp_path, integrato
     pb = again.dataset["probe_coefficients"].values
     assert np.isfinite(pb).all()
     np.testing.assert_allclose(pb, pa, rtol=0, atol=1e-12 * np.abs(pa).max())
+    # and the truncation estimate's correction comes back from the checkpoint too
+    ea = whole.dataset["chaos_error_estimate"].values
+    eb = again.dataset["chaos_error_estimate"].values
+    assert ea[-1].max() > 0
+    np.testing.assert_allclose(eb, ea, rtol=1e-9, atol=1e-12 * ea.max())
     if integrator == "crank-nicolson":
         np.testing.assert_array_equal(again.dataset["cg_iterations"].values,
                                       whole.dataset["cg_iterations"].values)
