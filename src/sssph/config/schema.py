@@ -296,6 +296,15 @@ class InitialSpec:
 
 
 @dataclass(frozen=True)
+class SourceSpec:
+    """A uniform volumetric heat source [W/m^3] (negative: a sink)."""
+
+    power_density: float = field(default=0.0, metadata=_meta(
+        "W/m³", "uniform volumetric heat source q (negative: a sink), deterministic: it "
+        "adds q to the mean's right-hand side, ρc ∂T/∂t = ∇·(k∇T) + q", Bounds()))
+
+
+@dataclass(frozen=True)
 class BoundarySpec:
     """One edge: ``dirichlet`` with a temperature [°C] or ``neumann`` with a heat flux
     [W/m^2], positive into the plate (0 = insulated)."""
@@ -521,6 +530,8 @@ class Case:
         "-", "The Hermite polynomial chaos of the temperature."))
     initial: InitialSpec = field(default=InitialSpec(), metadata=_meta(
         "-", "The initial condition."))
+    source: SourceSpec = field(default=SourceSpec(), metadata=_meta(
+        "-", "A uniform volumetric heat source (default none)."))
     boundary: BoundarySet = field(default=BoundarySet(), metadata=_meta(
         "-", "One table per edge: `[boundary.left]` (x = −Lx/2), `[boundary.right]`, "
         "`[boundary.bottom]` (y = −Ly/2), `[boundary.top]`; an edge without a table is "

@@ -25,7 +25,8 @@ class TemperatureGuard:
     Without heat sources the temperature stays within
     :math:`[\min(T_0, T_D), \max(T_0, T_D)]` (initial and Dirichlet temperatures). Edge
     fluxes add at most (i) the heat they bring in, spread over the plate,
-    :math:`t \sum_s q_s^+ l_s / (\rho c\, L_x L_y)` (what an insulated plate keeps), plus
+    :math:`t \sum_s q_s^+ l_s / (\rho c\, L_x L_y)` (what an insulated plate keeps; a
+    uniform volumetric source q adds :math:`t q^+ / \rho c`), plus
     (ii) the surface rise of a half-space, :math:`2 q \sqrt{t / (\pi k \rho c)}`, for the
     (at most two) heated edges that meet at a point, with a factor 1.5 on (ii); k is the
     smallest Galerkin conductivity; likewise for cooling fluxes on the lower bound. The
@@ -84,6 +85,11 @@ class TemperatureGuard:
             elif b.heat_flux:
                 cooling.append(-b.heat_flux)
                 power_out -= b.heat_flux * length[side]
+        # a uniform source q heats (or cools) the plate by q/ρc per second at most:
+        # T - t q/ρc is bounded by the maximum principle
+        q = case.source.power_density
+        power_in += max(q, 0.0) * lx * ly
+        power_out += max(-q, 0.0) * lx * ly
         # at most two edges meet at a point
         self.q_in = sum(sorted(heating, reverse=True)[:2])
         self.q_out = sum(sorted(cooling, reverse=True)[:2])

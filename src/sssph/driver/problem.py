@@ -163,7 +163,8 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     ghosts = mirror_ghosts(particles, d.size, case.boundary.walls(),
                            depth=kernel.support * particles.h * (1 + 1e-9))
     pattern = build_pattern(particles, ghosts, kernel, correction=case.sph.laplacian_correction)
-    flux = neumann_source(pattern)
+    # edge fluxes (levers) and the uniform volumetric source, both deterministic [W/m^3]
+    flux = neumann_source(pattern) + case.source.power_density
     timings["neighbours"] = _time.perf_counter() - t0
 
     t0 = _time.perf_counter()
