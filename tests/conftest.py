@@ -22,6 +22,21 @@ if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
 
 
 @pytest.fixture
+def sigint_during(monkeypatch):
+    """``sigint_during(module, name)``: every call of ``module.name`` first sends SIGINT
+    to this process (a Ctrl-C that lands inside that phase of a run)."""
+    def patch(module, name):
+        real = getattr(module, name)
+
+        def interrupted(*args, **kwargs):
+            os.kill(os.getpid(), signal.SIGINT)
+            return real(*args, **kwargs)
+
+        monkeypatch.setattr(module, name, interrupted)
+    return patch
+
+
+@pytest.fixture
 def small_dirichlet():
     """Deterministic paper-dirichlet at resolution 16."""
     return load_case("paper-dirichlet", ["domain.resolution=16", "chaos.order=0"])

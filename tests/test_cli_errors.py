@@ -382,21 +382,12 @@ def test_ctrl_c_during_the_first_compilation_acts_at_once(tmp_path, after):
     assert not (out / "results.nc").exists() and not (out / "checkpoint.npz").exists()
 
 
-def test_ctrl_c_while_the_results_are_completed_exits_130(tmp_path, monkeypatch, capsys):
+def test_ctrl_c_while_the_results_are_completed_exits_130(tmp_path, sigint_during, capsys):
     """A Ctrl-C in the post-processing after the last step is held until the results
     are whole; they are written, then the status is 130 (docs/cli.md)."""
-    import os
-    import signal
-
     import sssph.driver.galerkin as dg
 
-    real = dg._galerkin_result
-
-    def interrupted(*args, **kwargs):
-        os.kill(os.getpid(), signal.SIGINT)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(dg, "_galerkin_result", interrupted)
+    sigint_during(dg, "_galerkin_result")
     out = tmp_path / "o"
     assert main(["run", *SMALL, "--out", str(out), "--set", "output.formats=['netcdf']"]) == 130
     err = capsys.readouterr().err

@@ -96,7 +96,6 @@ def test_a_signal_during_the_set_up_acts_at_once():
     import os
     import signal
     import threading
-    import time
 
     import pytest
 
@@ -122,22 +121,13 @@ def test_a_signal_during_the_set_up_acts_at_once():
         rt.run_in_thread(lambda: 1 / 0)
 
 
-def test_a_signal_while_the_results_are_completed_is_reported(monkeypatch):
+def test_a_signal_while_the_results_are_completed_is_reported(monkeypatch, sigint_during):
     """A Ctrl-C during the post-processing is held until the result is whole and then
     reported on it (the command line exits 130 after writing)."""
-    import os
-    import signal
-
     import sssph
     import sssph.driver.galerkin as dg
 
-    real = dg._galerkin_result
-
-    def interrupted(*args, **kwargs):
-        os.kill(os.getpid(), signal.SIGINT)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(dg, "_galerkin_result", interrupted)
+    sigint_during(dg, "_galerkin_result")
     case = ["domain.resolution=8", "time.end=1.0", "time.output_interval=1.0"]
     res = sssph.run("paper-dirichlet", case, progress=False, catch_signals=True)
     assert res.interrupted == "SIGINT" and res.dataset["mean"].shape[0] == 2

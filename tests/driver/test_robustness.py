@@ -496,16 +496,10 @@ def test_resume_accepts_the_checkpoint_file_itself(tmp_path):
 
 
 @pytest.mark.slow
-def test_ctrl_c_while_writing_completes_the_results_first(tmp_path, monkeypatch, capsys):
+def test_ctrl_c_while_writing_completes_the_results_first(tmp_path, sigint_during, capsys):
     import sssph.output.write as writer
 
-    real = writer.write_vtk
-
-    def interrupted_write_vtk(*a, **k):
-        os.kill(os.getpid(), signal.SIGINT)
-        return real(*a, **k)
-
-    monkeypatch.setattr(writer, "write_vtk", interrupted_write_vtk)
+    sigint_during(writer, "write_vtk")
     out = tmp_path / "o"
     code = cli.main(["run", "--set", "domain.resolution=12", "--set", "time.end=15",
                      "--set", "chaos.order=1", "--out", str(out), "-q"])

@@ -22,6 +22,7 @@ This module does I/O (checkpoints) and talks to Dask; the numerics stay in
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -29,7 +30,7 @@ import tempfile
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -37,7 +38,7 @@ from sssph.uq.statistics import BatchStats, merge_stats
 from sssph.driver.batches import SamplingSetup, solve_batch
 
 __all__ = ["BatchCache", "ExecutionReport", "case_key", "default_cache_dir", "run_batches",
-           "local_cluster", "WORKER_ENV"]
+           "local_cluster", "dask_client", "WORKER_ENV"]
 
 #: Bump when the layout of a checkpoint changes.
 CACHE_FORMAT = 1
@@ -255,8 +256,6 @@ WORKER_ENV = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS"
 def local_cluster(workers: int, processes: bool = True) -> Any:
     """A :class:`distributed.LocalCluster` of ``workers`` single-threaded workers with
     :data:`WORKER_ENV` (close it when done)."""
-    import os
-
     import dask
     from distributed import LocalCluster
 
@@ -276,11 +275,12 @@ def local_cluster(workers: int, processes: bool = True) -> Any:
                 os.environ[k] = v
 
 
-def _run_dask(setup: SamplingSetup, batches: Sequence[tuple[np.ndarray, np.ndarray | None]],
-              todo: list[int], keys: list[str], cache: BatchCache, merged: _OrderedMerge,
-              update: Callable[[int], None], client: Any, scheduler: str | None, workers: int,
-              hook: Callable[[int], None] | None, retries: int) -> tuple[str, int]:
-    from distributed import Client, as_completed
+@contextlib.contextmanager
+def dask_client(client: Any = None, scheduler: str | None = None,
+                workers: int = 1) -> Iterator[Any]:
+    """``client`` as given; else a new client of ``scheduler``, or of a new
+    :func:`local_cluster` of ``workers`` processes. What this opens it closes on exit."""
+    from distributed import Client
 
     owned: list[Any] = []
     try:
@@ -289,10 +289,23 @@ def _run_dask(setup: SamplingSetup, batches: Sequence[tuple[np.ndarray, np.ndarr
                 client = Client(scheduler)
                 owned.append(client)
             else:
-                cluster = local_cluster(workers)
+                cluster = local_cluster(max(int(workers), 1))
                 owned.append(cluster)
                 client = Client(cluster)
                 owned.insert(0, client)
+        yield client
+    finally:
+        for obj in owned:
+            obj.close()
+
+
+def _run_dask(setup: SamplingSetup, batches: Sequence[tuple[np.ndarray, np.ndarray | None]],
+              todo: list[int], keys: list[str], cache: BatchCache, merged: _OrderedMerge,
+              update: Callable[[int], None], client: Any, scheduler: str | None, workers: int,
+              hook: Callable[[int], None] | None, retries: int) -> tuple[str, int]:
+    from distributed import as_completed
+
+    with dask_client(client, scheduler, workers) as client:
         n_workers = max(1, len(client.scheduler_info().get("workers", {})))
         address = str(client.scheduler.address)
         if not todo:
@@ -313,6 +326,3 @@ def _run_dask(setup: SamplingSetup, batches: Sequence[tuple[np.ndarray, np.ndarr
             update(stats.n)
             fut.release()
         return address, n_workers
-    finally:
-        for obj in owned:
-            obj.close()

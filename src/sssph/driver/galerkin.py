@@ -96,13 +96,10 @@ class _TruncationRecords:
 
         self.n_sub, self.h = max(n_sub, 1), h
         self.every = max(1, -(-self.n_sub // ESTIMATE_STEPS))
-        self.estimator = TruncationEstimator(next_order_operator(problem), problem.operator.P,
+        op_next, self.margin = next_order_operator(problem)
+        self.estimator = TruncationEstimator(op_next, problem.operator.P,
                                              tolerance=ESTIMATE_TOLERANCE)
         self.records = np.zeros((n_out, problem.operator.n))
-        from sssph.uq.chaos.basis import reduced_margin
-
-        assert problem.basis is not None
-        self.margin = reduced_margin(problem.basis.multi_indices)
         #: Σ_i V_i E[Ψ_β²] c_iβ² of each margin index β at the output times [K² m²]
         self.energy = np.zeros((n_out, self.margin.shape[0]))
         self._volumes = problem.particles.volumes

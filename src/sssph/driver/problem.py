@@ -15,7 +15,6 @@ Examples
 
 from __future__ import annotations
 
-import math
 import time as _time
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -214,11 +213,11 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
                    timings)
 
 
-def next_order_operator(problem: Problem) -> GalerkinOperator:
+def next_order_operator(problem: Problem) -> tuple[GalerkinOperator, NDArray[np.int64]]:
     """The Galerkin operator of the same particles and conductivity on the problem's
     chaos basis followed by its reduced margin (for total degree p: every index of degree
-    p + 1), so that its first P modes are the problem's: for the truncation estimate
-    (:mod:`sssph.solvers.truncation`).
+    p + 1), so that its first P modes are the problem's, and that margin (its last
+    modes' multi-indices): for the truncation estimate (:mod:`sssph.solvers.truncation`).
 
     Raises
     ------
@@ -230,12 +229,8 @@ def next_order_operator(problem: Problem) -> GalerkinOperator:
     from sssph.uq.chaos.tensors import linear_tensor
 
     assert problem.basis is not None
-    own = problem.basis.multi_indices
-    margin = reduced_margin(own)
-    mi = np.concatenate([own, margin])
-    fact = np.array([math.factorial(n) for n in range(int(mi.max(initial=0)) + 1)])
-    basis = ChaosBasis(problem.basis.dim, int(mi.sum(axis=1).max()), mi,
-                       np.prod(fact[mi], axis=1).astype(np.float64))
+    margin = reduced_margin(problem.basis.multi_indices)
+    basis = ChaosBasis.of(np.concatenate([problem.basis.multi_indices, margin]))
     p = basis.order
     op = problem.operator.with_coupling(ModeCoupling.from_tensor(
         linear_tensor(basis), basis.norms, galerkin_radius(p)))
@@ -245,7 +240,7 @@ def next_order_operator(problem: Problem) -> GalerkinOperator:
                         f"is not well posed at this conductivity.std (smallest Galerkin "
                         f"conductivity {wp.minimum:.4g} W/(m K)); lower conductivity.std "
                         f"or set chaos.error_estimate = false")
-    return op
+    return op, margin
 
 
 def check_well_posed(problem: Problem) -> WellPosedness:

@@ -144,22 +144,9 @@ def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
 
 def _on_dask(setup: Any, chunks: list[np.ndarray], workers: int, scheduler: str | None
              ) -> list[np.ndarray]:
-    from distributed import Client
+    from sssph.driver.distributed import dask_client
 
-    from sssph.driver.distributed import local_cluster
-
-    owned: list[Any] = []
-    try:
-        if scheduler:
-            client = Client(scheduler)
-            owned.append(client)
-        else:
-            cluster = local_cluster(max(int(workers), 1))
-            client = Client(cluster)
-            owned.extend([client, cluster])
+    with dask_client(None, scheduler, workers) as client:
         shared = client.scatter(setup, broadcast=True, hash=False)
         futures = [client.submit(_solve_task, shared, c, pure=False) for c in chunks]
         return [f.result() for f in futures]
-    finally:
-        for obj in owned:
-            obj.close()

@@ -748,7 +748,7 @@ def plot_probe(ds: xr.Dataset, probe: int | str, *, samples: int = 20000,
     last = int(np.flatnonzero(np.isfinite(coef[:, 0]))[-1])
     mi = np.asarray(ds["multi_index"].values, np.int64)
     if mi.shape[1] > 0 and mi.shape[0] > 1:
-        basis = ChaosBasis(mi.shape[1], int(mi.sum(axis=1).max()), mi, ds["mode_norm"].values)
+        basis = ChaosBasis.of(mi)
         xi = np.random.default_rng(seed).standard_normal((samples, mi.shape[1]))
         values = basis.evaluate(xi) @ coef[last]
         ax_pdf.hist(values, bins=60, density=True, color="tab:blue", alpha=0.35)

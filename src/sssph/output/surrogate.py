@@ -30,7 +30,6 @@ True
 
 from __future__ import annotations
 
-import math
 import os
 from typing import TYPE_CHECKING, Any
 
@@ -84,11 +83,9 @@ class Surrogate:
         mi = np.asarray(dataset["multi_index"].values, np.int64)
         if mi.ndim != 2:
             mi = mi.reshape(mi.shape[0], -1)
-        self.multi_index: IntArray = mi
-        self.norms: FloatArray = np.array([math.prod(math.factorial(int(a)) for a in row)
-                                           for row in mi], np.float64)
-        self._basis = ChaosBasis(int(mi.shape[1]), int(mi.sum(axis=1).max(initial=0)),
-                                 mi, self.norms)
+        self._basis = ChaosBasis.of(mi)
+        self.multi_index: IntArray = self._basis.multi_indices
+        self.norms: FloatArray = self._basis.norms
         kl = dataset["kl"].values if "kl" in dataset.coords else np.arange(1, mi.shape[1] + 1)
         self.variables: tuple[str, ...] = tuple(f"xi_{int(k)}" for k in kl)
         self.times: FloatArray = np.asarray(dataset["time"].values, np.float64)

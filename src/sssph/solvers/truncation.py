@@ -85,11 +85,6 @@ class TruncationEstimator:
             self._solvers[key] = BlockPCG(self.op, key, self.tolerance, self.preconditioner)
         return self._solvers[key]
 
-    @property
-    def iterations(self) -> list[int]:
-        """CG iterations of every solve so far."""
-        return [i for s in self._solvers.values() for i in s.iterations]
-
     def advance(self, T: FloatArray, dt: float) -> None:
         """One implicit-Euler step of length dt [s] of the correction, forced by the
         residual of the run's state T (N, ≥P) at the end of the step:

@@ -178,12 +178,21 @@ class ChaosBasis:
     @classmethod
     def create(cls, dim: int, order: int) -> ChaosBasis:
         """The total-degree basis of degree ``order`` in ``dim`` variables."""
-        mi = total_degree_indices(int(dim), int(order))
-        fact = np.array([math.factorial(n) for n in range(int(order) + 1)], dtype=np.float64)
-        norms = np.prod(fact[mi], axis=1) if dim > 0 else np.ones(1)
+        basis = cls.of(total_degree_indices(int(dim), int(order)))
+        return cls(int(dim), int(order), basis.multi_indices, basis.norms)
+
+    @classmethod
+    def of(cls, multi_indices: ArrayLike) -> ChaosBasis:
+        """The basis of exactly these multi-indices (P, M), in the order given (no
+        check: e.g. a set read back from results, or a set and its margin); the norms
+        :math:`\\prod_m \\alpha_m!` and ``order`` (the largest total degree) follow."""
+        mi = np.array(np.atleast_2d(np.asarray(multi_indices, np.int64)), copy=True)
+        fact = np.array([math.factorial(n) for n in range(int(mi.max(initial=0)) + 1)],
+                        dtype=np.float64)
+        norms = np.prod(fact[mi], axis=1) if mi.shape[1] > 0 else np.ones(mi.shape[0])
         mi.setflags(write=False)
         norms.setflags(write=False)
-        return cls(int(dim), int(order), mi, norms)
+        return cls(int(mi.shape[1]), int(mi.sum(axis=1).max(initial=0)), mi, norms)
 
     @classmethod
     def from_indices(cls, multi_indices: ArrayLike) -> ChaosBasis:
@@ -193,12 +202,7 @@ class ChaosBasis:
         if not is_downward_closed(mi):
             raise ValueError("the chaos index set is not downward closed (it must hold "
                              "every alpha - e_m of its members)")
-        fact = np.array([math.factorial(n) for n in range(int(mi.max(initial=0)) + 1)])
-        norms = (np.prod(fact[mi], axis=1).astype(np.float64) if mi.shape[1] > 0
-                 else np.ones(1))
-        mi.setflags(write=False)
-        norms.setflags(write=False)
-        return cls(int(mi.shape[1]), int(mi.sum(axis=1).max(initial=0)), mi, norms)
+        return cls.of(mi)
 
     @property
     def size(self) -> int:
