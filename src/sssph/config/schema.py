@@ -61,6 +61,10 @@ __all__ = [
     "DISTRIBUTIONS",
     "BOUNDARY_TYPES",
     "MAX_TEMPERATURE",
+    "Uncertain",
+    "SCALAR_DISTRIBUTIONS",
+    "mean_of",
+    "RANDOM_INPUT_KEYS",
 ]
 
 OUTPUT_FORMATS = ("netcdf", "vtk", "png")
@@ -69,7 +73,16 @@ METHODS = ("galerkin", "monte-carlo", "collocation")
 SAMPLINGS = QUADRATURE_SAMPLINGS
 GRIDS = QUADRATURE_GRIDS
 DISTRIBUTIONS = ("gaussian",)
+#: Distributions of a random scalar input (:class:`Uncertain`).
+SCALAR_DISTRIBUTIONS = ("gaussian", "uniform", "lognormal")
 BOUNDARY_TYPES = ("dirichlet", "neumann")
+
+#: The keys that may hold a random scalar (:class:`Uncertain`), in variable order: each
+#: edge's ``temperature`` and ``heat_flux`` (edges in :data:`SIDES` order), then
+#: ``initial.temperature`` and ``source.power_density``.
+RANDOM_INPUT_KEYS = tuple([f"boundary.{s}.{k}" for s in SIDES
+                           for k in ("temperature", "heat_flux")]
+                          + ["initial.temperature", "source.power_density"])
 
 #: Highest temperature [°C] accepted (its square, in the moments, stays finite).
 MAX_TEMPERATURE = 1e12
@@ -159,6 +172,48 @@ def _meta(unit: str, doc: str, allowed: Any = None, *, rule: str | None = None,
 _POSITIVE = Bounds(0.0, lo_open=True)
 _NONNEG = Bounds(0.0)
 _TEMPERATURE = Bounds(-273.15, MAX_TEMPERATURE)
+
+
+# --------------------------------------------------------------------------- random scalars
+@dataclass(frozen=True)
+class Uncertain:
+    """A random scalar input: one independent random variable with this mean and standard
+    deviation (in the unit of the key it stands for), fully correlated over its boundary
+    or the domain. ``gaussian``: mean + std ξ, ξ standard normal (Hermite chaos);
+    ``uniform``: on mean ± √3 std (Legendre chaos); ``lognormal``: exp of a Gaussian, with
+    this mean and std (Hermite chaos; the mean must be positive)."""
+
+    # rule: validate._uncertain (required; within the key's own bounds)
+    mean: float = field(default=0.0, metadata=_meta(
+        "(the key's)", "mean of the input", Bounds(), rule="required"))
+    std: float = field(default=0.0, metadata=_meta(
+        "(the key's)", "standard deviation of the input (0: the mean, deterministic)",
+        Bounds(0.0)))
+    distribution: str = field(default="gaussian", metadata=_meta(
+        "-", "`gaussian`, `uniform` (mean ± √3 std) or `lognormal` (positive mean)",
+        SCALAR_DISTRIBUTIONS))
+
+    @property
+    def random(self) -> bool:
+        """True when the input has a spread (std > 0)."""
+        return self.std > 0.0
+
+
+def mean_of(value: float | Uncertain | None) -> float | None:
+    """The mean of a scalar key that may be a number or an :class:`Uncertain` table.
+
+    >>> mean_of(Uncertain(100.0, 5.0)), mean_of(20.0), mean_of(None)
+    (100.0, 20.0, None)
+    """
+    if value is None:
+        return None
+    if isinstance(value, Uncertain):
+        return float(value.mean)
+    return float(value)
+
+
+_UNCERTAIN = ("; or a table `{mean, std, distribution}` (`gaussian`, `uniform`, "
+              "`lognormal`): an uncertain input")
 
 
 # --------------------------------------------------------------------------- sections
@@ -291,17 +346,18 @@ class ChaosSpec:
 class InitialSpec:
     """Uniform initial temperature [°C]."""
 
-    temperature: float = field(default=20.0, metadata=_meta(
-        "°C", "uniform initial temperature", _TEMPERATURE))
+    temperature: float | Uncertain = field(default=20.0, metadata=_meta(
+        "°C", "uniform initial temperature" + _UNCERTAIN + " (the same at every particle)",
+        _TEMPERATURE))
 
 
 @dataclass(frozen=True)
 class SourceSpec:
     """A uniform volumetric heat source [W/m^3] (negative: a sink)."""
 
-    power_density: float = field(default=0.0, metadata=_meta(
-        "W/m³", "uniform volumetric heat source q (negative: a sink), deterministic: it "
-        "adds q to the mean's right-hand side, ρc ∂T/∂t = ∇·(k∇T) + q", Bounds()))
+    power_density: float | Uncertain = field(default=0.0, metadata=_meta(
+        "W/m³", "uniform volumetric heat source q (negative: a sink), "
+        "ρc ∂T/∂t = ∇·(k∇T) + q" + _UNCERTAIN, Bounds()))
 
 
 @dataclass(frozen=True)
@@ -315,11 +371,12 @@ class BoundarySpec:
         BOUNDARY_TYPES,
         rule="required in every `[boundary.<side>]` table; a side without a table is "
         "insulated (`neumann` with `heat_flux = 0`)"))
-    temperature: float | None = field(default=None, metadata=_meta(
-        "°C", "wall temperature of a `dirichlet` edge", _TEMPERATURE,
+    temperature: float | Uncertain | None = field(default=None, metadata=_meta(
+        "°C", "wall temperature of a `dirichlet` edge" + _UNCERTAIN, _TEMPERATURE,
         rule="required on `dirichlet`, refused on `neumann`", shown="– (required on dirichlet)"))
-    heat_flux: float | None = field(default=None, metadata=_meta(
-        "W/m²", "heat flux into the plate through a `neumann` edge; 0 = insulated",
+    heat_flux: float | Uncertain | None = field(default=None, metadata=_meta(
+        "W/m²", "heat flux into the plate through a `neumann` edge; 0 = insulated"
+        + _UNCERTAIN,
         Bounds(), rule="refused on `dirichlet`", shown="`0.0` on neumann"))
 
 
@@ -350,8 +407,9 @@ class BoundarySet:
         out = {}
         for name in SIDES:
             b = self.side(name)
-            out[name] = (Wall.dirichlet(b.temperature) if b.type == "dirichlet"
-                         and b.temperature is not None else Wall.neumann(b.heat_flux or 0.0))
+            t, q = mean_of(b.temperature), mean_of(b.heat_flux)
+            out[name] = (Wall.dirichlet(t) if b.type == "dirichlet" and t is not None
+                         else Wall.neumann(q or 0.0))
         return out
 
 
@@ -556,8 +614,28 @@ class Case:
 
     @property
     def stochastic(self) -> bool:
-        """True when the conductivity is random and the chaos order is positive."""
-        return self.conductivity.std > 0.0 and self.chaos.order > 0
+        """True when the conductivity or a scalar input is random and the chaos order is
+        positive."""
+        return ((self.conductivity.std > 0.0 or bool(self.random_inputs()))
+                and self.chaos.order > 0)
+
+    @property
+    def random_conductivity(self) -> bool:
+        """True when the conductivity field is random (``conductivity.std`` > 0)."""
+        return self.conductivity.std > 0.0
+
+    def random_inputs(self) -> list[tuple[str, Uncertain]]:
+        """The random scalar inputs as ``(key, Uncertain)`` in the order of
+        :data:`RANDOM_INPUT_KEYS` (each one random variable, after the KL terms)."""
+        out = []
+        for key in RANDOM_INPUT_KEYS:
+            table, *rest = key.split(".")
+            obj: Any = getattr(self, table)
+            for part in rest:
+                obj = obj.side(part) if isinstance(obj, BoundarySet) else getattr(obj, part)
+            if isinstance(obj, Uncertain) and obj.random:
+                out.append((key, obj))
+        return out
 
     def replace(self, **sections: Any) -> "Case":
         """A copy with whole sections replaced (``case.replace(chaos=ChaosSpec(3))``)."""

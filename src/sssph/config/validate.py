@@ -54,6 +54,7 @@ from sssph.config.schema import (
     Registry,
     Text,
     TimeSpec,
+    Uncertain,
     registry,
 )
 from sssph.errors import CaseError
@@ -276,10 +277,46 @@ def _alternatives(values: list[Any]) -> str:
     return " or ".join(shown) if len(shown) <= 2 else f"{', '.join(shown[:-1])} or {shown[-1]}"
 
 
+def _bounds_words(b: Bounds) -> str:
+    lo = "" if b.lo is None else f"{'>' if b.lo_open else '>='} {b.lo:g}"
+    hi = "" if b.hi is None else f"<= {b.hi:g}"
+    return " and ".join(x for x in (lo, hi) if x)
+
+
+def _uncertain(v: Mapping[str, Any], f: dataclasses.Field[Any], key: str) -> Any:
+    """A random scalar table ``{mean, std, distribution}`` for the key of field ``f``:
+    its mean within the key's bounds, a uniform range mean ± √3 std too, a lognormal
+    mean positive. A std of 0 gives the plain number (a deterministic input)."""
+    u = validate_table(Uncertain, v, key)
+    if "mean" not in v:
+        raise CaseError(f"{key}.mean", "missing; an uncertain input is a table "
+                        "{mean = ..., std = ..., distribution = \"gaussian\" | \"uniform\" "
+                        "| \"lognormal\"}")
+    allowed = f.metadata.get("allowed")
+    bounds = allowed if isinstance(allowed, Bounds) else None
+    _in_bounds(bounds, u.mean, f"{key}.mean")
+    if u.distribution == "uniform" and u.std > 0 and bounds is not None:
+        half = math.sqrt(3.0) * u.std
+        for end in (u.mean - half, u.mean + half):
+            if _below(bounds, end) or _above(bounds, end):
+                raise CaseError(f"{key}.std", f"the uniform range mean ± √3 std = "
+                                f"[{u.mean - half:g}, {u.mean + half:g}] leaves the allowed "
+                                f"values of {key} ({_bounds_words(bounds)}); lower the std")
+    if u.distribution == "lognormal" and u.std > 0 and not u.mean > 0:
+        raise CaseError(f"{key}.mean", f"a lognormal input needs a positive mean, got "
+                        f"{u.mean:g}; use distribution = \"gaussian\" or \"uniform\"")
+    return u if u.random else float(u.mean)
+
+
 def _check_value(tp: Any, f: dataclasses.Field[Any], v: Any, key: str) -> Any:
     """``v`` checked against the type and the allowed values of field ``f``."""
     if typing.get_origin(tp) in (typing.Union, types.UnionType):       # X | None
-        (tp,) = [a for a in typing.get_args(tp) if a is not type(None)]
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if Uncertain in args:                     # float | Uncertain: a number or a table
+            if isinstance(v, Mapping):
+                return _uncertain(v, f, key)
+            args = [a for a in args if a is not Uncertain]
+        (tp,) = args
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return validate_table(tp, v, key)
     allowed = f.metadata.get("allowed")

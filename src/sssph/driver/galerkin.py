@@ -235,8 +235,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     dt = time_step(problem)
     times = output_times(case)
     op = problem.operator
-    T0 = np.zeros((op.n, op.P))
-    T0[:, 0] = case.initial.temperature
+    T0 = problem.initial_state()
     integ = get_integrator(case.time.integrator)
     counts, h = step_counts(times, dt)
     n_sub = int(counts[0]) if counts.size else 1
@@ -332,6 +331,11 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     return result
 
 
+def _normal_evaluate(basis: Any) -> Callable[[FloatArray], FloatArray]:
+    """Ψ at the germs of standard normal draws z (:meth:`ChaosBasis.from_normal`)."""
+    return lambda z: basis.evaluate(basis.from_normal(z))
+
+
 def _kl_truncation_variables(case: Case, problem: Problem, snapshots: FloatArray,
                              norms: FloatArray) -> dict[str, Any]:
     """``kl_variance_fraction`` (particle) and ``kl_std_lost_estimate`` (time, particle)."""
@@ -341,7 +345,7 @@ def _kl_truncation_variables(case: Case, problem: Problem, snapshots: FloatArray
     sigma2 = case.conductivity.std ** 2
     captured = np.sum(problem.kappa[:, 1:] ** 2, axis=1) / sigma2 if sigma2 > 0 else \
         np.ones(problem.operator.n)
-    lost = kl_dropped_std(snapshots, norms, problem.basis.first_order_modes(),
+    lost = kl_dropped_std(snapshots, norms, problem.basis.first_order_modes()[:problem.n_kl],
                           problem.kl.eigenvalues, sigma2 * float(problem.particles.volumes.sum()),
                           case.conductivity.kl_cluster_tolerance)
     return {
@@ -422,10 +426,11 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
             if o.threshold is not None:
                 p = (out.snapshots[..., 0] > o.threshold).astype(float)
         else:
-            xi = np.random.default_rng(o.seed).standard_normal((o.exceedance_samples,
-                                                                problem.n_kl))
-            qmap, p = surrogate_quantiles(out.snapshots, problem.basis.evaluate(xi), levels,
-                                          o.threshold)
+            z = np.random.default_rng(o.seed).standard_normal((o.exceedance_samples,
+                                                               problem.n_variables))
+            qmap, p = surrogate_quantiles(out.snapshots,
+                                          problem.basis.evaluate(problem.basis.from_normal(z)),
+                                          levels, o.threshold)
         extra["quantile"] = xr.DataArray(
             qmap, dims=("time", "particle", "q"), coords={"q": levels},
             attrs={"units": "degC", "samples": o.exceedance_samples, "seed": o.seed,
@@ -450,15 +455,16 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
     if problem.kl is not None and problem.basis is not None and problem.basis.order >= 1:
         extra.update(_kl_truncation_variables(case, problem, out.snapshots, op.norms))
     if probes is not None:
-        evaluate = problem.basis.evaluate if problem.basis is not None else None
-        extra.update(probes.variables(evaluate, problem.n_kl, op.norms, levels,
+        evaluate = _normal_evaluate(problem.basis) if problem.basis is not None else None
+        extra.update(probes.variables(evaluate, problem.n_variables, op.norms, levels,
                                       o.exceedance_samples, o.seed))
     if o.threshold is not None:
         if p is None and problem.basis is None:
             p = (out.snapshots[..., 0] > o.threshold).astype(float)
         elif p is None:
-            p, _ = exceedance_probability(out.snapshots, problem.basis.evaluate, problem.n_kl,
-                                          o.threshold, o.exceedance_samples, o.seed)
+            p, _ = exceedance_probability(out.snapshots, _normal_evaluate(problem.basis),
+                                          problem.n_variables, o.threshold,
+                                          o.exceedance_samples, o.seed)
         # the binomial standard error (0 for a deterministic run: p is exact)
         err = (np.zeros_like(p) if problem.basis is None
                else np.sqrt(p * (1.0 - p) / o.exceedance_samples))
@@ -477,5 +483,6 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
                        volumes=problem.particles.volumes, times=out.times,
                        coefficients=out.snapshots, multi_index=problem.multi_index,
                        norms=op.norms, kl_eigenvalues=kl_eig, kl_terms=kl_terms,
-                       conductivity_mean=problem.kappa[:, 0], attrs=attrs, extra=extra)
+                       conductivity_mean=problem.kappa[:, 0], attrs=attrs, extra=extra,
+                       variables=problem.variables or None)
     return Result(ds, case, timings)

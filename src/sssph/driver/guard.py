@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,6 +17,25 @@ from sssph.solvers.timestepping import get_integrator
 __all__ = ["TemperatureGuard"]
 
 FloatArray = NDArray[np.float64]
+
+
+#: A random scalar's values beyond this many standard deviations of its germ are not
+#: sampled (Monte Carlo clips normal draws at |ξ| <= 6.4, :data:`sssph.uq.quadrature.CLIP`).
+GERM_REACH = 6.5
+
+
+def _extent(value: Any) -> tuple[float, float]:
+    """The range of a scalar key's values: the number itself, or a random input's range
+    (gaussian: mean ± 6.5 std; uniform: mean ± √3 std; lognormal: its germ ± 6.5)."""
+    from sssph.config.schema import Uncertain
+    from sssph.uq.variables import RandomScalar
+
+    if not isinstance(value, Uncertain):
+        return float(value), float(value)
+    x = RandomScalar("", value.mean, value.std, value.distribution)
+    reach = 1.0 if value.distribution == "uniform" else GERM_REACH
+    ends = x.value(np.array([-reach, reach]))
+    return float(ends.min()), float(ends.max())
 
 
 class TemperatureGuard:
@@ -71,25 +91,27 @@ class TemperatureGuard:
         self._rho_c = rho_c = case.material.density * case.material.specific_heat
         lx, ly = case.domain.size
         length = {"left": ly, "right": ly, "bottom": lx, "top": lx}
-        temps = [case.initial.temperature]
+        temps = list(_extent(case.initial.temperature))
         heating: list[float] = []     # edge fluxes into the plate [W/m^2]
         cooling: list[float] = []     # edge fluxes out of it
         power_in = power_out = 0.0    # [W/m]
         for side in SIDES:
             b = case.boundary.side(side)
             if b.type == "dirichlet":
-                temps.append(float(b.temperature))  # type: ignore[arg-type]
-            elif b.heat_flux and b.heat_flux > 0:
-                heating.append(b.heat_flux)
-                power_in += b.heat_flux * length[side]
-            elif b.heat_flux:
-                cooling.append(-b.heat_flux)
-                power_out -= b.heat_flux * length[side]
+                temps.extend(_extent(b.temperature))
+                continue
+            q_lo, q_hi = _extent(b.heat_flux or 0.0)
+            if q_hi > 0:
+                heating.append(q_hi)
+                power_in += q_hi * length[side]
+            if q_lo < 0:
+                cooling.append(-q_lo)
+                power_out -= q_lo * length[side]
         # a uniform source q heats (or cools) the plate by q/ρc per second at most:
         # T - t q/ρc is bounded by the maximum principle
-        q = case.source.power_density
-        power_in += max(q, 0.0) * lx * ly
-        power_out += max(-q, 0.0) * lx * ly
+        q_lo, q_hi = _extent(case.source.power_density)
+        power_in += max(q_hi, 0.0) * lx * ly
+        power_out += max(-q_lo, 0.0) * lx * ly
         # at most two edges meet at a point
         self.q_in = sum(sorted(heating, reverse=True)[:2])
         self.q_out = sum(sorted(cooling, reverse=True)[:2])

@@ -27,10 +27,13 @@ from sssph.errors import CaseError, IllPosedError
 from sssph.operator.coupling import ModeCoupling, deterministic_coupling
 from sssph.operator.galerkin import GalerkinOperator, WellPosedness
 from sssph.solvers.timestepping import get_integrator, step_counts
+from sssph.operator.data import InputSource
 from sssph.sph.conduction import ConductionPattern, artificial_diffusion, build_pattern, \
-    neumann_source
+    neumann_source, pair_flux_source
+from sssph.sph.domain import Wall
 from sssph.sph.particles import GhostLayer, Particles, lattice, mirror_ghosts
 from sssph.sph.smoothing import get_kernel
+from sssph.uq.variables import RandomScalar, RandomVariable, univariate_modes
 
 __all__ = ["Problem", "build_problem", "check_well_posed", "output_times", "time_step",
            "warn_negative_conductivity",
@@ -65,6 +68,11 @@ class Problem:
     operator : GalerkinOperator
     timings : dict
         Setup wall time per phase [s].
+    scalars : tuple of RandomScalar
+        The random scalar inputs (germs M+1.. after the KL terms), in
+        :data:`~sssph.config.schema.RANDOM_INPUT_KEYS` order.
+    inputs : tuple of InputSource
+        Where each scalar acts, per unit value (none for the initial temperature).
     """
 
     case: Case
@@ -78,10 +86,12 @@ class Problem:
     flux_source: FloatArray
     operator: GalerkinOperator
     timings: dict[str, float]
+    scalars: tuple[RandomScalar, ...] = ()
+    inputs: tuple[InputSource, ...] = ()
 
     @property
     def multi_index(self) -> NDArray[np.int64]:
-        """(P, M) multi-indices (an (1, 0) array for a deterministic run)."""
+        """(P, M + S) multi-indices (an (1, 0) array for a deterministic run)."""
         if self.basis is None:
             return np.zeros((1, 0), np.int64)
         return np.asarray(self.basis.multi_indices, np.int64)
@@ -90,6 +100,53 @@ class Problem:
     def n_kl(self) -> int:
         """Number of KL variables M."""
         return int(self.kappa.shape[1] - 1)
+
+    @property
+    def n_variables(self) -> int:
+        """Number of germs: the M KL variables and the S random scalars."""
+        return self.n_kl + len(self.scalars) if self.basis is not None else 0
+
+    @property
+    def variables(self) -> tuple[RandomVariable, ...]:
+        """Every germ: ``kl1``… (group ``conductivity``), then the random scalars."""
+        if self.basis is None:
+            return ()
+        dist = self.case.conductivity.distribution
+        kl = tuple(RandomVariable(f"kl{m + 1}", dist, "hermite", "conductivity")
+                   for m in range(self.n_kl))
+        return kl + tuple(s.variable for s in self.scalars)
+
+    def input_modes(self, basis: Any = None) -> NDArray[np.float64] | None:
+        """(R, P) chaos coefficients of each source input's fluctuation X_r − μ_r in
+        ``basis`` (default the problem's); None without source inputs."""
+        basis = self.basis if basis is None else basis
+        rows = [self._scalar_modes(basis, j) for j, s in enumerate(self.scalars)
+                if s.name != "initial.temperature"]
+        return np.array(rows) if rows else None
+
+    def _scalar_modes(self, basis: Any, j: int) -> NDArray[np.float64]:
+        s = self.scalars[j]
+        c = s.coefficients(basis.order)
+        c[0] = 0.0
+        return univariate_modes(basis.multi_indices, self.n_kl + j, c)
+
+    def initial_state(self, basis: Any = None) -> NDArray[np.float64]:
+        """(N, P) initial chaos coefficients: the initial temperature's expansion
+        (:meth:`RandomScalar.coefficients`) in every particle, or its value in mode 0."""
+        basis = self.basis if basis is None else basis
+        P = 1 if basis is None else basis.size
+        T0 = np.zeros((self.operator.n, P))
+        t0 = self.case.initial.temperature
+        names = [s.name for s in self.scalars]
+        if basis is not None and "initial.temperature" in names:
+            j = names.index("initial.temperature")
+            c = self.scalars[j].coefficients(basis.order)
+            T0[:] = univariate_modes(basis.multi_indices, self.n_kl + j, c)[None, :]
+        else:
+            from sssph.config.schema import mean_of
+
+            T0[:, 0] = mean_of(t0)
+        return T0
 
     def operator_for(self, kappa: FloatArray, coupling: ModeCoupling | None = None,
                      backend: str | None = None) -> GalerkinOperator:
@@ -103,7 +160,7 @@ class Problem:
                                 diffusion=_diffusion(case, self.particles.h),
                                 backend=backend or case.sph.operator,
                                 positions=self.particles.positions,
-                                spacing=self.particles.spacing)
+                                spacing=self.particles.spacing, inputs=self.inputs)
 
 
 def _diffusion(case: Case, h: float) -> float:
@@ -162,14 +219,30 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     ghosts = mirror_ghosts(particles, d.size, case.boundary.walls(),
                            depth=kernel.support * particles.h * (1 + 1e-9))
     pattern = build_pattern(particles, ghosts, kernel, correction=case.sph.laplacian_correction)
-    # edge fluxes (levers) and the uniform volumetric source, both deterministic [W/m^3]
-    flux = neumann_source(pattern) + case.source.power_density
+    from sssph.config.schema import mean_of
+
+    # edge fluxes (levers) and the uniform volumetric source at their means [W/m^3]
+    flux = neumann_source(pattern) + mean_of(case.source.power_density)
+    scalars = tuple(RandomScalar(key, u.mean, u.std, u.distribution)
+                    for key, u in case.random_inputs()) if case.stochastic else ()
+    inputs = tuple(_input_source(case, particles, ghosts, pattern, s.name,
+                                 kernel.support * particles.h * (1 + 1e-9))
+                   for s in scalars if s.name != "initial.temperature")
     timings["neighbours"] = _time.perf_counter() - t0
 
     t0 = _time.perf_counter()
     kbar = np.full(particles.n, case.material.conductivity)
     kl = basis = None
-    if case.stochastic:
+    if case.stochastic and not case.random_conductivity:
+        from sssph.uq.chaos.basis import ChaosBasis
+
+        families = tuple(s.family for s in scalars)
+        basis = (ChaosBasis.create(len(scalars), case.chaos.order, families)
+                 if multi_indices is None else ChaosBasis.from_indices(multi_indices, families))
+        coupling = ModeCoupling.from_tensor(_mean_tensor(basis), basis.norms, 0.0)
+        kappa = kbar[:, None]
+        timings["tensors"] = _time.perf_counter() - t0
+    elif case.stochastic:
         from sssph.uq.chaos.basis import ChaosBasis
         from sssph.uq.chaos.bounds import galerkin_radius
         from sssph.uq.chaos.tensors import linear_tensor
@@ -187,15 +260,14 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
             raise CaseError(getattr(err, "key", "conductivity"), str(err)) from None
         timings["kl"] = _time.perf_counter() - t0
         t0 = _time.perf_counter()
+        families = ("hermite",) * kl.n_terms + tuple(s.family for s in scalars)
+        dim = len(families)
         if multi_indices is None:
-            basis = ChaosBasis.create(kl.n_terms, case.chaos.order)
+            basis = ChaosBasis.create(dim, case.chaos.order, families)
         else:
-            basis = ChaosBasis.from_indices(multi_indices)
-            if basis.dim != kl.n_terms:
-                raise ValueError(f"the index set has {basis.dim} variables, the KL "
-                                 f"{kl.n_terms} terms")
+            basis = ChaosBasis.from_indices(multi_indices, families)
         # a subset of the total-degree set of order p: the same (conservative) radius
-        coupling = ModeCoupling.from_tensor(linear_tensor(basis), basis.norms,
+        coupling = ModeCoupling.from_tensor(linear_tensor(basis, kl.n_terms), basis.norms,
                                             galerkin_radius(basis.order))
         kappa = np.column_stack([kbar, kl.terms])
         timings["tensors"] = _time.perf_counter() - t0
@@ -204,13 +276,45 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
         kappa = kbar[:, None]
     t0 = _time.perf_counter()
     rho_c = case.material.density * case.material.specific_heat
+    problem = Problem(case, particles, ghosts, pattern, kl, basis, coupling, kappa, flux,
+                      None, timings, scalars, inputs)       # type: ignore[arg-type]
+    if basis is not None:
+        coupling = coupling.with_inputs(problem.input_modes())
     op = GalerkinOperator(pattern, kappa, coupling, rho_c, particles.volumes, flux,
                           form=case.sph.conductivity_mean,
                           diffusion=_diffusion(case, particles.h), backend=case.sph.operator,
-                          positions=particles.positions, spacing=particles.spacing)
+                          positions=particles.positions, spacing=particles.spacing,
+                          inputs=inputs)
     timings["operator"] = _time.perf_counter() - t0
     return Problem(case, particles, ghosts, pattern, kl, basis, coupling, kappa, flux, op,
-                   timings)
+                   timings, scalars, inputs)
+
+
+def _mean_tensor(basis: Any) -> Any:
+    """c_0 = diag(E[Ψ²]) alone: the coupling of a deterministic conductivity."""
+    from sssph.uq.chaos.tensors import linear_tensor
+
+    return linear_tensor(basis, 0)
+
+
+def _input_source(case: Case, particles: Particles, ghosts: GhostLayer,
+                  pattern: ConductionPattern, key: str, depth: float) -> InputSource:
+    """Where the random scalar ``key`` acts per unit value: a wall temperature through the
+    offsets of ghosts whose walls are all 0 but this one at 1 °C, a heat flux through its
+    levers at 1 W/m², a heat source as 1 W/m³ everywhere."""
+    if key == "source.power_density":
+        return InputSource(volume=np.ones(particles.n))
+    _, side, what = key.split(".")
+    walls = case.boundary.walls()
+    unit = {name: (Wall.dirichlet(1.0 if name == side else 0.0) if w.kind == "dirichlet"
+                   else Wall.neumann(1.0 if name == side else 0.0))
+            for name, w in walls.items()}
+    g = mirror_ghosts(particles, case.domain.size, unit, depth)
+    if g.n != ghosts.n or not np.array_equal(g.source, ghosts.source):
+        raise AssertionError("the unit-wall ghosts differ from the run's")  # pragma: no cover
+    if what == "temperature":
+        return InputSource(offset=pattern.ghost_pair_values(g.offset))
+    return InputSource(volume=pair_flux_source(pattern, pattern.ghost_pair_values(g.flux)))
 
 
 def next_order_operator(problem: Problem) -> tuple[GalerkinOperator, NDArray[np.int64]]:
@@ -230,10 +334,12 @@ def next_order_operator(problem: Problem) -> tuple[GalerkinOperator, NDArray[np.
 
     assert problem.basis is not None
     margin = reduced_margin(problem.basis.multi_indices)
-    basis = ChaosBasis.of(np.concatenate([problem.basis.multi_indices, margin]))
+    basis = ChaosBasis.of(np.concatenate([problem.basis.multi_indices, margin]),
+                          problem.basis.families)
     p = basis.order
     op = problem.operator.with_coupling(ModeCoupling.from_tensor(
-        linear_tensor(basis), basis.norms, galerkin_radius(p)))
+        linear_tensor(basis, problem.n_kl), basis.norms, galerkin_radius(p)
+        if problem.n_kl else 0.0).with_inputs(problem.input_modes(basis)))
     wp = op.well_posedness()
     if not wp.ok:
         raise CaseError("chaos.error_estimate", f"the order {p} Galerkin system it solves "

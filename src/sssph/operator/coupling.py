@@ -42,6 +42,10 @@ class ModeCoupling:
         data enter through it.
     samples : (S, M) float64 or None
         For a batch of deterministic samples (:meth:`batch`), their ξ.
+    input_modes : (R, P) float64 or None
+        For each random scalar input (after the conductivity), the chaos coefficients
+        of its fluctuation X_r − E[X_r] in these modes (for a batch: its value minus
+        its mean at each sample); None: the inputs are at their means.
     """
 
     k: NDArray[np.int64]
@@ -53,6 +57,16 @@ class ModeCoupling:
     radius: float
     unit: FloatArray | None = None
     samples: FloatArray | None = None
+    input_modes: FloatArray | None = None
+
+    def with_inputs(self, input_modes: FloatArray | None) -> "ModeCoupling":
+        """The same coupling with these random inputs' coefficients (R, P)."""
+        import dataclasses
+
+        im = None if input_modes is None else np.asarray(input_modes, np.float64)
+        if im is not None and (im.ndim != 2 or im.shape[1] != self.size):
+            raise ValueError(f"input_modes must be (R, {self.size}), got {im.shape}")
+        return dataclasses.replace(self, input_modes=im)
 
     @property
     def constant(self) -> FloatArray:

@@ -25,10 +25,32 @@ from sssph.operator.coupling import CouplingEntries, ModeCoupling, coupling_entr
 from sssph.operator.choices import CONDUCTIVITY_FORMS
 from sssph.sph.conduction import ConductionPattern, laplacian_matrix
 
-__all__ = ["OperatorData", "CouplingData", "ArtificialDiffusion", "CONDUCTIVITY_FORMS"]
+__all__ = ["OperatorData", "CouplingData", "ArtificialDiffusion", "InputSource", "InputTerm",
+           "CONDUCTIVITY_FORMS"]
 
 FloatArray = NDArray[np.float64]
 
+
+@dataclass(frozen=True, eq=False)
+class InputSource:
+    """Where a random scalar input acts, per unit of its value: through ghost offsets
+    (a wall temperature: ``offset`` (nnz,) [1], the pairs' a_p for a unit value) and/or
+    as a volumetric source (a heat flux's levers, a heat source: ``volume`` (N,)
+    [W/m^3 per unit])."""
+
+    offset: FloatArray | None = None
+    volume: FloatArray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class InputTerm:
+    r"""An :class:`InputSource` on the conductivity terms: ``boundary`` (N, K) the pair
+    sums :math:`b^r_{k,i} = \sum_p w_p \kappa_{k,p} a^r_p` of its offsets (None without),
+    ``volume`` (N,) its volumetric source with the artificial diffusion's share of its
+    offsets (None without)."""
+
+    boundary: FloatArray | None
+    volume: FloatArray | None
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,6 +101,9 @@ class OperatorData:
     half : (float, float)
         (½, ½) for the arithmetic form, (0, 1) for the neighbour form.
     artificial : ArtificialDiffusion or None
+    inputs : tuple of InputTerm
+        The random scalar inputs' sources per unit value (their chaos coefficients come
+        with the coupling: :attr:`ModeCoupling.input_modes`).
     """
 
     pattern: ConductionPattern
@@ -96,6 +121,7 @@ class OperatorData:
     kdt: FloatArray
     half: tuple[float, float]
     artificial: ArtificialDiffusion | None
+    inputs: tuple[InputTerm, ...] = ()
     _tiles: dict[int, TileArrays] = field(default_factory=dict, repr=False)
     _lattice_tiles: dict[tuple[int, int], LatticeTiles] = field(default_factory=dict,
                                                                  repr=False)
@@ -105,7 +131,8 @@ class OperatorData:
               volumes: FloatArray, flux_source: FloatArray | None = None,
               form: str = "arithmetic", diffusion: float = 0.0,
               positions: FloatArray | None = None,
-              spacing: tuple[float, ...] | None = None) -> "OperatorData":
+              spacing: tuple[float, ...] | None = None,
+              inputs: tuple[InputSource, ...] = ()) -> "OperatorData":
         """The pair sums d, b (without storing the (nnz, K) pair conductivities), the
         signed weights and the artificial-diffusion matrix of a pattern and κ."""
         if form not in CONDUCTIVITY_FORMS:
@@ -126,6 +153,21 @@ class OperatorData:
             art = ArtificialDiffusion(off.indptr.astype(np.int64), off.indices.astype(np.int64),
                                       off.data.copy(), La.diagonal().copy(), La.tocsr(), ba)
         n_ = pattern.n
+        terms = []
+        for inp in inputs:
+            b = vol = None
+            if inp.offset is not None:
+                off = np.ascontiguousarray(inp.offset, np.float64)
+                b = np.empty((n, K))
+                pair_sums(pattern.indptr, pattern.col, pattern.weight, off, kappa,
+                          form == "arithmetic", np.empty((n, K)), b)
+                if diffusion > 0.0:
+                    vol = np.bincount(pattern.rows(), weights=diffusion *
+                                      pattern.diffusion_weight * off, minlength=n)
+            if inp.volume is not None:
+                v = np.broadcast_to(np.asarray(inp.volume, np.float64), (n,))
+                vol = v.copy() if vol is None else vol + v
+            terms.append(InputTerm(b, vol))
         return cls(pattern, kappa, form,
                    np.broadcast_to(np.asarray(rho_c, np.float64), (n_,)).copy(),
                    np.asarray(volumes, np.float64),
@@ -133,7 +175,7 @@ class OperatorData:
                    float(diffusion), positions, spacing,
                    np.ascontiguousarray(pattern.weight * pattern.sign), dcoef, bk,
                    np.ascontiguousarray(np.vstack([kappa.T, dcoef.T])),
-                   (0.5, 0.5) if form == "arithmetic" else (0.0, 1.0), art)
+                   (0.5, 0.5) if form == "arithmetic" else (0.0, 1.0), art, tuple(terms))
 
     @property
     def n(self) -> int:
@@ -248,23 +290,39 @@ class CouplingData:
     def build(cls, data: OperatorData, coupling: ModeCoupling) -> "CouplingData":
         r"""The sources of every mode and the kernels' coupling.
 
-        Ghost offsets enter as :math:`s_{i\beta} = \sum_k c_{k0\beta} b_{k,i}` (through
-        the coefficients of the constant 1, which may be a sample batch's ones), the flux
-        and the artificial diffusion's boundary source in the constant's modes; only the
-        rows with a source are kept.
+        Ghost offsets enter as :math:`s_{i\beta} = \sum_k \sum_\alpha c_{k\alpha\beta}
+        u_\alpha b_{k,i}` with u the coefficients of the constant 1 (e_0, or a sample
+        batch's ones), the flux and the artificial diffusion's boundary source as
+        :math:`u_\beta E[\Psi_\beta^2]\, s_i`. A random scalar input r enters the same
+        way with its fluctuation's coefficients :math:`u^r` (``coupling.input_modes``)
+        and its own sums :math:`b^r`, :math:`s^r` (:class:`InputTerm`). Only the rows
+        with a source are kept.
         """
         P = coupling.size
-        bk = data.boundary_sums
-        u = coupling.constant
         source = np.zeros((data.n, P))
-        m = u[coupling.alpha] != 0.0
-        np.add.at(source.T, coupling.beta[m],
-                  (coupling.value[m] * u[coupling.alpha[m]])[:, None] * bk[:, coupling.k[m]].T)
+
+        def offsets(u: FloatArray, bk: FloatArray) -> None:
+            m = u[coupling.alpha] != 0.0
+            np.add.at(source.T, coupling.beta[m], (coupling.value[m] * u[coupling.alpha[m]])
+                      [:, None] * bk[:, coupling.k[m]].T)
+
+        u = coupling.constant
+        offsets(u, data.boundary_sums)
         un = u * coupling.norms
         if data.flux_source is not None:
             source += data.flux_source[:, None] * un[None, :]
         if data.artificial is not None:
             source += data.artificial.source[:, None] * un[None, :]
+        modes = coupling.input_modes
+        if data.inputs and modes is not None:
+            if modes.shape != (len(data.inputs), P):
+                raise ValueError(f"the coupling has input modes {modes.shape}, the operator "
+                                 f"{len(data.inputs)} inputs and {P} modes")
+            for term, ur in zip(data.inputs, modes):
+                if term.boundary is not None:
+                    offsets(ur, term.boundary)
+                if term.volume is not None:
+                    source += term.volume[:, None] * (ur * coupling.norms)[None, :]
         rows = np.flatnonzero(np.any(source != 0.0, axis=1))
         srow = np.full(data.n, rows.size, np.int64)
         srow[rows] = np.arange(rows.size)

@@ -71,7 +71,7 @@ from sssph.operator.backends.lattice import (LatticeArrays, LatticePlan, Lattice
 from sssph.operator.backends.plain import render_plain_lattice_kernel
 from sssph.operator.choices import OPERATOR_BACKEND_NAMES
 from sssph.operator.coupling import CouplingEntries, ModeCoupling
-from sssph.operator.data import CouplingData, OperatorData
+from sssph.operator.data import CouplingData, InputSource, OperatorData
 from sssph.sph.conduction import ConductionPattern
 
 __all__ = ["GalerkinOperator", "WellPosedness", "MeanBlock", "Backend", "OPERATOR_BACKENDS"]
@@ -274,6 +274,10 @@ class GalerkinOperator:
         (:func:`sssph.operator.backends.lattice.plan_lattice`).
     spacing : tuple of float, optional
         Lattice spacing (dx, dy) [m].
+    inputs : tuple of InputSource, optional
+        Random scalar inputs (wall temperatures, fluxes, a heat source) per unit value;
+        their chaos coefficients come with the coupling
+        (:attr:`~sssph.operator.coupling.ModeCoupling.input_modes`).
 
     Examples
     --------
@@ -291,13 +295,14 @@ class GalerkinOperator:
                  flux_source: FloatArray | None = None, form: str = "arithmetic",
                  diffusion: float = 0.0, backend: str = "compiled",
                  positions: FloatArray | None = None,
-                 spacing: tuple[float, ...] | None = None) -> None:
+                 spacing: tuple[float, ...] | None = None,
+                 inputs: tuple[InputSource, ...] = ()) -> None:
         kappa = np.ascontiguousarray(np.atleast_2d(np.asarray(kappa, np.float64).T).T)
         if kappa.shape != (pattern.n, coupling.n_terms):
             raise ValueError(f"kappa has shape {kappa.shape}, expected "
                              f"({pattern.n}, {coupling.n_terms})")
         data = OperatorData.build(pattern, kappa, rho_c, volumes, flux_source, form,
-                                  diffusion, positions, spacing)
+                                  diffusion, positions, spacing, tuple(inputs))
         self._init(data, coupling, backend)
 
     @classmethod

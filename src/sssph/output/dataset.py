@@ -73,10 +73,27 @@ def exceedance_variables(p: FloatArray, err: FloatArray, *, threshold: float, sa
 def build_dataset(*, case: Case, positions: FloatArray, volumes: FloatArray, times: FloatArray,
                   coefficients: FloatArray, multi_index: IntArray, norms: FloatArray,
                   kl_eigenvalues: FloatArray, kl_terms: FloatArray, conductivity_mean: FloatArray,
-                  attrs: dict[str, Any], extra: dict[str, Any] | None = None) -> xr.Dataset:
-    """Assemble the labelled results (the layout of ``results.nc``, a public contract)."""
+                  attrs: dict[str, Any], extra: dict[str, Any] | None = None,
+                  variables: Any = None) -> xr.Dataset:
+    """Assemble the labelled results (the layout of ``results.nc``, a public contract).
+
+    ``variables``: the :class:`~sssph.uq.variables.RandomVariable` of every germ (the
+    columns of ``multi_index``; default: every column a KL variable). They label the
+    ``variable`` coordinate (with ``variable_distribution``, ``variable_family`` and
+    ``variable_group``), and give the Sobol indices per variable and per input group
+    (``group``: all KL terms are ``conductivity``)."""
+    from sssph.uq.variables import RandomVariable
+
     P = coefficients.shape[-1]
-    M = multi_index.shape[1]
+    V = multi_index.shape[1]
+    M = int(np.asarray(kl_eigenvalues).size)
+    if variables is None:
+        variables = [RandomVariable(f"kl{m + 1}", case.conductivity.distribution, "hermite",
+                                    "conductivity") for m in range(V)]
+    variables = list(variables)
+    if len(variables) != V:
+        raise ValueError(f"{len(variables)} variables for {V} multi-index columns")
+    family = "; ".join(sorted({v.family for v in variables})) or "hermite"
     mean, std = moments(coefficients, norms)
     ds = xr.Dataset(
         {
@@ -84,12 +101,14 @@ def build_dataset(*, case: Case, positions: FloatArray, volumes: FloatArray, tim
             "volume": ("particle", volumes, {"units": "m2", "long_name": "particle volume (area)"}),
             "coefficients": (("time", "particle", "mode"), coefficients,
                              {"units": "degC", "long_name": "chaos coefficients of temperature "
-                              "(unnormalised probabilists' Hermite basis; mode 0 = mean)"}),
+                              "(unnormalised probabilists' Hermite basis; Legendre for "
+                              "uniform variables; mode 0 = mean)", "families": family}),
             "mean": (("time", "particle"), mean, {"units": "degC", "long_name": "mean temperature"}),
             "std": (("time", "particle"), std,
                     {"units": "degC", "long_name": "standard deviation of temperature"}),
-            "multi_index": (("mode", "kl"), np.asarray(multi_index, np.int64),
-                            {"long_name": "Hermite degree of each KL variable in each chaos term"}),
+            "multi_index": (("mode", "variable"), np.asarray(multi_index, np.int64),
+                            {"long_name": "polynomial degree of each random variable in each "
+                             "chaos term"}),
             "mode_norm": ("mode", np.asarray(norms, np.float64), {"long_name": "E[Psi^2]"}),
             "mode_degree": ("mode", np.asarray(multi_index, np.int64).sum(axis=1),
                             {"long_name": "total degree of each chaos term"}),
@@ -110,15 +129,39 @@ def build_dataset(*, case: Case, positions: FloatArray, volumes: FloatArray, tim
             "dim": ["x", "y", "z"][: positions.shape[1]],
             "mode": np.arange(P),
             "kl": np.arange(1, M + 1),
+            "variable": ("variable", [v.name for v in variables],
+                         {"long_name": "random variables (germs): KL terms kl1.., then "
+                          "random scalar inputs by case key"}),
+            "variable_distribution": ("variable", [v.distribution for v in variables]),
+            "variable_family": ("variable", [v.family for v in variables],
+                                {"long_name": "polynomial family of the germ"}),
+            "variable_group": ("variable", [v.group for v in variables],
+                               {"long_name": "input each variable belongs to"}),
         },
         attrs={"case": case.to_toml(), "case_name": case.name, **attrs},
     )
-    if M > 0:
+    if V > 0:
         first, total = sobol_indices(coefficients, multi_index, norms)
-        ds["sobol_first"] = (("time", "particle", "kl"), first,
-                             {"long_name": "first-order Sobol index of T per KL variable"})
-        ds["sobol_total"] = (("time", "particle", "kl"), total,
-                             {"long_name": "total Sobol index of T per KL variable"})
+        if M > 0:
+            ds["sobol_first"] = (("time", "particle", "kl"), first[..., :M],
+                                 {"long_name": "first-order Sobol index of T per KL variable"})
+            ds["sobol_total"] = (("time", "particle", "kl"), total[..., :M],
+                                 {"long_name": "total Sobol index of T per KL variable"})
+        ds["sobol_first_variable"] = (("time", "particle", "variable"), first, {
+            "long_name": "first-order Sobol index of T per random variable"})
+        ds["sobol_total_variable"] = (("time", "particle", "variable"), total, {
+            "long_name": "total Sobol index of T per random variable"})
+        groups = list(dict.fromkeys(v.group for v in variables))
+        member = np.array([[v.group == g for g in groups] for v in variables])   # (V, G)
+        gfirst, gtotal = sobol_indices(coefficients, multi_index, norms, groups=member)
+        ds = ds.assign_coords(group=("group", groups, {
+            "long_name": "uncertain inputs (all KL terms of the conductivity are one)"}))
+        ds["sobol_first_group"] = (("time", "particle", "group"), gfirst, {
+            "long_name": "first-order Sobol index of T per uncertain input (its variables "
+                         "alone)"})
+        ds["sobol_total_group"] = (("time", "particle", "group"), gtotal, {
+            "long_name": "total Sobol index of T per uncertain input (every term with one "
+                         "of its variables)"})
     for name, value in (extra or {}).items():
         ds[name] = value
     return ds

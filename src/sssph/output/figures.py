@@ -44,7 +44,7 @@ from matplotlib.ticker import MaxNLocator
 from matplotlib.tri import Triangulation
 
 from sssph.output.files import atomic_path
-from sssph.output.modes import first_order_modes
+from sssph.output.modes import basis_of, first_order_modes, multi_index_of
 
 __all__ = [
     "particle_triangulation",
@@ -720,7 +720,6 @@ def plot_probe(ds: xr.Dataset, probe: int | str, *, samples: int = 20000,
     """
     from scipy.stats import gaussian_kde
 
-    from sssph.uq.chaos.basis import ChaosBasis
 
     names = [str(n) for n in ds["probe"].values]
     k = names.index(probe) if isinstance(probe, str) else int(probe)
@@ -746,10 +745,11 @@ def plot_probe(ds: xr.Dataset, probe: int | str, *, samples: int = 20000,
     # density at the last record with finite coefficients
     coef = np.asarray(ds["probe_coefficients"].values[:, k, :], np.float64)
     last = int(np.flatnonzero(np.isfinite(coef[:, 0]))[-1])
-    mi = np.asarray(ds["multi_index"].values, np.int64)
+    mi = multi_index_of(ds)
     if mi.shape[1] > 0 and mi.shape[0] > 1:
-        basis = ChaosBasis.of(mi)
-        xi = np.random.default_rng(seed).standard_normal((samples, mi.shape[1]))
+        basis = basis_of(ds)
+        xi = basis.from_normal(np.random.default_rng(seed).standard_normal((samples,
+                                                                           mi.shape[1])))
         values = basis.evaluate(xi) @ coef[last]
         ax_pdf.hist(values, bins=60, density=True, color="tab:blue", alpha=0.35)
         if np.ptp(values) > 0:

@@ -11,20 +11,49 @@ above the writers.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import xarray as xr
 
-__all__ = ["first_order_modes"]
+__all__ = ["first_order_modes", "multi_index_of", "basis_of", "families_of"]
+
+
+def multi_index_of(ds: xr.Dataset) -> np.ndarray:
+    """``multi_index`` as a (mode, variable) int array, from a results dataset of this
+    version (dims ``mode``, ``variable``) or of one before random scalar inputs (dims
+    ``mode``, ``kl``)."""
+    da = ds["multi_index"]
+    other = [d for d in da.dims if d != "mode"]
+    return np.asarray(da.transpose("mode", *other).values, np.int64).reshape(da.sizes["mode"], -1)
+
+
+def families_of(ds: xr.Dataset) -> tuple[str, ...] | None:
+    """The polynomial family of each germ (``variable_family``), None for all Hermite
+    (or a dataset from before random scalar inputs)."""
+    if "variable_family" not in ds.coords and "variable_family" not in ds:
+        return None
+    fam = tuple(str(f) for f in np.asarray(ds["variable_family"].values).tolist())
+    return None if all(f == "hermite" for f in fam) else fam
+
+
+def basis_of(ds: xr.Dataset) -> Any:
+    """The :class:`~sssph.uq.chaos.basis.ChaosBasis` of a results dataset (its
+    ``multi_index``, in its order, with the families of its germs)."""
+    from sssph.uq.chaos.basis import ChaosBasis
+
+    return ChaosBasis.of(multi_index_of(ds), families_of(ds))
 
 
 def first_order_modes(ds: xr.Dataset) -> list[tuple[int, int]]:
-    """The first-order chaos modes of a results dataset, in mode order.
+    """The first-order chaos modes of the KL variables of a results dataset, in mode
+    order.
 
     A mode is first order when its degree (``mode_degree``, or the row sum of
-    ``multi_index``) is 1; its coefficient is the linear response to one KL variable
-    ξ_m. Returns ``(position, m)`` pairs: the mode's position along ``mode`` and the
-    ``kl`` coordinate value m of its variable (numbered 1.. when ``multi_index`` is
-    absent).
+    ``multi_index``) is 1; its coefficient is the linear response to one germ. Those of
+    the KL variables ξ_m (the first ``kl`` columns of ``multi_index``) are returned as
+    ``(position, m)`` pairs: the mode's position along ``mode`` and the ``kl``
+    coordinate value m of its variable (numbered 1.. when ``multi_index`` is absent).
 
     Parameters
     ----------
@@ -38,22 +67,29 @@ def first_order_modes(ds: xr.Dataset) -> list[tuple[int, int]]:
 
     Examples
     --------
-    >>> ds = xr.Dataset({"multi_index": (("mode", "kl"), [[0, 0], [1, 0], [0, 1], [2, 0]]),
-    ...                  "mode_degree": ("mode", [0, 1, 1, 2])}, coords={"kl": [1, 2]})
+    >>> ds = xr.Dataset({"multi_index": (("mode", "variable"),
+    ...                                  [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]),
+    ...                  "mode_degree": ("mode", [0, 1, 1, 1])}, coords={"kl": [1, 2]})
     >>> first_order_modes(ds)
     [(1, 1), (2, 2)]
     """
     if "mode_degree" in ds:
         degree = np.asarray(ds["mode_degree"].values)
     elif "multi_index" in ds:
-        degree = np.asarray(ds["multi_index"].transpose("mode", "kl").values).sum(axis=1)
+        degree = multi_index_of(ds).sum(axis=1)
     else:
         return []
     positions = [int(p) for p in np.flatnonzero(degree == 1)]
-    if "multi_index" in ds and ds.sizes.get("kl", 0) > 0:
-        multi = np.asarray(ds["multi_index"].transpose("mode", "kl").values)
+    if "multi_index" in ds and multi_index_of(ds).shape[1] > 0:
+        multi = multi_index_of(ds)
+        n_kl = int(ds.sizes.get("kl", multi.shape[1]))
         kl_values = (
-            np.asarray(ds["kl"].values) if "kl" in ds.coords else np.arange(1, multi.shape[1] + 1)
+            np.asarray(ds["kl"].values) if "kl" in ds.coords else np.arange(1, n_kl + 1)
         )
-        return [(p, int(kl_values[int(np.argmax(multi[p]))])) for p in positions]
+        out = []
+        for p in positions:
+            m = int(np.argmax(multi[p]))
+            if m < n_kl:
+                out.append((p, int(kl_values[m])))
+        return out
     return [(p, j + 1) for j, p in enumerate(positions)]

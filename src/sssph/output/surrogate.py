@@ -38,7 +38,7 @@ import xarray as xr
 
 from sssph._typing import FloatArray, IntArray
 from sssph.errors import SssphError
-from sssph.uq.chaos.basis import ChaosBasis
+from sssph.output.modes import basis_of
 from sssph.uq.statistics import moments, surrogate_quantiles
 
 if TYPE_CHECKING:
@@ -80,14 +80,17 @@ class Surrogate:
             raise SurrogateError(f"these results hold no chaos coefficients (method "
                                  f"{method}); a surrogate needs a galerkin run")
         self.dataset = dataset
-        mi = np.asarray(dataset["multi_index"].values, np.int64)
-        if mi.ndim != 2:
-            mi = mi.reshape(mi.shape[0], -1)
-        self._basis = ChaosBasis.of(mi)
+        self._basis = basis_of(dataset)
+        mi = self._basis.multi_indices
         self.multi_index: IntArray = self._basis.multi_indices
         self.norms: FloatArray = self._basis.norms
-        kl = dataset["kl"].values if "kl" in dataset.coords else np.arange(1, mi.shape[1] + 1)
-        self.variables: tuple[str, ...] = tuple(f"xi_{int(k)}" for k in kl)
+        if "variable" in dataset.coords and dataset.sizes.get("variable", 0) == mi.shape[1]:
+            names = [str(v) for v in dataset["variable"].values]
+            self.variables: tuple[str, ...] = tuple(
+                f"xi_{n[2:]}" if n.startswith("kl") and n[2:].isdigit() else n for n in names)
+        else:
+            kl = dataset["kl"].values if "kl" in dataset.coords else np.arange(1, mi.shape[1] + 1)
+            self.variables = tuple(f"xi_{int(k)}" for k in kl)
         self.times: FloatArray = np.asarray(dataset["time"].values, np.float64)
         self.positions: FloatArray = np.asarray(dataset["position"].values, np.float64)
 
@@ -184,12 +187,18 @@ class Surrogate:
 
     def sample(self, n: int, seed: int = 0, time: float | None = None
                ) -> tuple[FloatArray, xr.DataArray]:
-        """``n`` seeded draws ξ ~ N(0, I_M) (:func:`numpy.random.default_rng`) and the
-        surrogate's temperatures there (:meth:`evaluate`)."""
+        """``n`` seeded draws of the germs ξ (standard normal for Hermite variables,
+        uniform on [−1, 1] for Legendre ones: :meth:`ChaosBasis.from_normal` of
+        :func:`numpy.random.default_rng` normal draws) and the surrogate's temperatures
+        there (:meth:`evaluate`)."""
         if int(n) < 1:
             raise SurrogateError(f"n must be at least 1, got {n}")
-        xi = np.random.default_rng(seed).standard_normal((int(n), self.dim))
+        xi = self._draw(int(n), seed)
         return xi, self.evaluate(xi, time)
+
+    def _draw(self, n: int, seed: int) -> FloatArray:
+        z = np.random.default_rng(seed).standard_normal((n, self.dim))
+        return self._basis.from_normal(z)
 
     def mean(self, time: float | None = None) -> xr.DataArray:
         """E[T] = T_0 [°C] per particle (at ``time``, or over time)."""
@@ -211,7 +220,7 @@ class Surrogate:
             raise SurrogateError(f"quantile levels must lie in [0, 1], got {q}")
         if int(samples) < 2:
             raise SurrogateError(f"samples must be at least 2, got {samples}")
-        xi = np.random.default_rng(seed).standard_normal((int(samples), self.dim))
+        xi = self._draw(int(samples), seed)
         vals, _ = surrogate_quantiles(self.coefficients(time), self._basis.evaluate(xi),
                                       levels)
         dims = ("particle", "q") if time is not None else ("time", "particle", "q")
@@ -234,6 +243,9 @@ class Surrogate:
         """
         import chaospy
 
+        if self._basis.families is not None:
+            raise SurrogateError("to_chaospy builds Hermite expansions; these results have "
+                                 "uniform (Legendre) variables")
         c = self.coefficients(time)
         if particles is not None:
             c = c[np.asarray(particles)]

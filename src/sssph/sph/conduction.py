@@ -43,6 +43,7 @@ from sssph.sph.particles import GhostLayer, Particles
 
 __all__ = [
     "ConductionPattern",
+    "pair_flux_source",
     "pair_geometry",
     "correction_tensors",
     "lattice_conduction_rates",
@@ -78,6 +79,9 @@ class ConductionPattern:
         Flux lever f_p = k_p (T_g - a_p - s_p T_j) = 2 d q [W/m] of a pair with a ghost
         beyond a wall with heat flux q (0 elsewhere); the source of row i is
         sum_p w_p f_p (:func:`neumann_source`).
+    ghost : (nnz,) int64 or None
+        The ghost of each pair (its index in the :class:`~sssph.sph.particles.GhostLayer`),
+        -1 for a real pair; None when not recorded.
     """
 
     indptr: NDArray[np.int64]
@@ -87,10 +91,23 @@ class ConductionPattern:
     offset: FloatArray
     diffusion_weight: FloatArray
     flux: FloatArray = None  # type: ignore[assignment]  # None: no flux walls
+    ghost: NDArray[np.int64] | None = None
 
     def __post_init__(self) -> None:
         if self.flux is None:
             object.__setattr__(self, "flux", np.zeros(self.col.shape[0]))
+
+    def ghost_pair_values(self, values: FloatArray) -> FloatArray:
+        """(nnz,) per-pair copy of a per-ghost array (G,) (0 on real pairs): e.g. the
+        offsets or flux levers of other wall values on the same ghosts (walls of the
+        same kinds give the same ghosts, and offsets and levers are linear in the
+        values)."""
+        if self.ghost is None:
+            raise ValueError("the pattern holds no ghost index (build it with build_pattern)")
+        out = np.zeros(self.ghost.size)
+        on = self.ghost >= 0
+        out[on] = np.asarray(values, np.float64)[self.ghost[on]]
+        return out
 
     @property
     def n(self) -> int:
@@ -297,8 +314,10 @@ def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cub
     flux = np.zeros(j.size)
     flux[is_ghost] = ghosts.flux[gidx]
     dweight = vj * np.abs(kernel.dwdr(nbrs.r, h, dim))
+    ghost = np.full(j.size, -1, np.int64)
+    ghost[is_ghost] = gidx
     return ConductionPattern(nbrs.indptr, col.astype(np.int64), weight, sign, offset, dweight,
-                             flux)
+                             flux, ghost)
 
 
 def laplacian_matrix(pattern: ConductionPattern, pair_k: FloatArray,
@@ -363,7 +382,13 @@ def neumann_source(pattern: ConductionPattern) -> FloatArray:
     - the flux does not depend on the conductivity, so in a stochastic run it enters
       the mean only.
     """
-    return np.bincount(pattern.rows(), weights=pattern.weight * pattern.flux,
+    return pair_flux_source(pattern, pattern.flux)
+
+
+def pair_flux_source(pattern: ConductionPattern, levers: FloatArray) -> FloatArray:
+    r""":math:`s_i = \sum_{p \in \mathrm{row}\ i} w_p f_p` [W/m^3] for per-pair flux levers
+    ``levers`` (nnz,) [W/m] (:func:`neumann_source` with the pattern's own)."""
+    return np.bincount(pattern.rows(), weights=pattern.weight * levers,
                        minlength=pattern.n).astype(np.float64)
 
 

@@ -76,13 +76,17 @@ def moments(coefficients: FloatArray, norms: FloatArray) -> tuple[FloatArray, Fl
 
 
 def sobol_indices(coefficients: FloatArray, multi_index: IntArray,
-                  norms: FloatArray, tiny: float = 1e-300) -> tuple[FloatArray, FloatArray]:
-    r"""First-order and total Sobol indices (..., M) of each KL variable.
+                  norms: FloatArray, tiny: float = 1e-300,
+                  groups: Any = None) -> tuple[FloatArray, FloatArray]:
+    r"""First-order and total Sobol indices (..., M) of each random variable (or group).
 
     :math:`S_m = \sum_{\alpha \in A_m} T_\alpha^2 E[\Psi_\alpha^2] / D`, A_m the
     non-zero multi-indices with only component m non-zero, and
     :math:`S^T_m = \sum_{\alpha_m > 0} T_\alpha^2 E[\Psi_\alpha^2] / D`
-    (Sudret 2008), D the variance (:func:`moments`).
+    (Sudret 2008), D the variance (:func:`moments`). With ``groups`` (M, G) bool, a
+    variable's membership of each group, the indices are those of each group u:
+    :math:`S_u` over the α whose non-zero components all lie in u, :math:`S^T_u` over
+    the α with a non-zero component in u.
 
     Parameters
     ----------
@@ -94,20 +98,28 @@ def sobol_indices(coefficients: FloatArray, multi_index: IntArray,
         E[Ψ_α²] of each mode.
     tiny : float
         Variances at or below this are treated as zero.
+    groups : bool array (M, G), optional
+        Group membership of each variable.
 
     Returns
     -------
-    first, total : arrays (..., M)
+    first, total : arrays (..., M) or (..., G)
         NaN where the variance is zero (e.g. at t = 0).
     """
     c = np.asarray(coefficients, np.float64)
     mi = np.asarray(multi_index)
-    M = mi.shape[1]
     contrib = c**2 * norms                                  # (..., P)
     contrib[..., 0] = 0.0
     var = contrib.sum(axis=-1, keepdims=True)
     nonzero = mi > 0                                        # (P, M)
-    only = nonzero & (nonzero.sum(axis=1, keepdims=True) == 1)
+    if groups is not None:
+        g = np.asarray(groups, bool).reshape(mi.shape[1], -1)
+        touches = (nonzero.astype(np.int64) @ g.astype(np.int64)) > 0          # (P, G)
+        inside = touches & ~((nonzero.astype(np.int64) @ (~g).astype(np.int64)) > 0)
+        nonzero, only = touches, inside & nonzero.any(axis=1, keepdims=True)
+    else:
+        only = nonzero & (nonzero.sum(axis=1, keepdims=True) == 1)
+    M = nonzero.shape[1]
     first = contrib @ only.astype(np.float64)
     total = contrib @ nonzero.astype(np.float64)
     with np.errstate(invalid="ignore", divide="ignore"):

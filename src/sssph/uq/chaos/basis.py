@@ -1,12 +1,16 @@
-r"""Total-degree Hermite polynomial chaos basis in M standard normal variables.
+r"""Total-degree polynomial chaos bases (Wiener–Askey): Hermite polynomials of standard
+normal germs, Legendre polynomials of uniform germs on [−1, 1], mixed in one basis.
 
-.. math:: \Psi_\alpha(\xi) = \prod_{m=1}^{M} He_{\alpha_m}(\xi_m),\qquad |\alpha| \le p,
-          \qquad E[\Psi_\alpha \Psi_\beta] = \delta_{\alpha\beta}\, \alpha!,
-          \quad \alpha! = \prod_m \alpha_m!
+.. math:: \Psi_\alpha(\xi) = \prod_{m=1}^{M} \psi^{(m)}_{\alpha_m}(\xi_m),\qquad
+          |\alpha| \le p, \qquad E[\Psi_\alpha \Psi_\beta] = \delta_{\alpha\beta}
+          \prod_m E[(\psi^{(m)}_{\alpha_m})^2]
 
-with the probabilists' Hermite polynomials He (unnormalised: :math:`E[He_n^2] = n!`),
-:math:`He_0 = 1, He_1 = x, He_{n+1} = x He_n - n He_{n-1}`. There are
-:math:`P = (M+p)!/(M!\,p!)` basis functions (docs/theory.md, section 2).
+with, per variable, the probabilists' Hermite polynomials He (unnormalised:
+:math:`E[He_n^2] = n!`; :math:`He_{n+1} = x He_n - n He_{n-1}`) or the Legendre
+polynomials :math:`P_n` of a uniform germ on [−1, 1] (:math:`E[P_n^2] = 1/(2n+1)`;
+:math:`(n+1) P_{n+1} = (2n+1) x P_n - n P_{n-1}`). There are
+:math:`P = (M+p)!/(M!\,p!)` basis functions (docs/theory.md, section 2). A basis without
+``families`` is all Hermite.
 
 Examples
 --------
@@ -28,7 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["ChaosBasis", "make_basis", "total_degree_indices", "hermite_he"]
+__all__ = ["ChaosBasis", "make_basis", "total_degree_indices", "hermite_he", "legendre_p",
+           "FAMILIES", "family_norms"]
+
+#: Orthogonal polynomial families by name, with the germ they are orthogonal for.
+FAMILIES = {"hermite": "standard normal", "legendre": "uniform on [-1, 1]"}
 
 
 def total_degree_indices(dim: int, order: int) -> NDArray[np.int64]:
@@ -153,56 +161,136 @@ def hermite_he(x: ArrayLike, order: int) -> NDArray[np.float64]:
     return out
 
 
+def legendre_p(x: ArrayLike, order: int) -> NDArray[np.float64]:
+    r"""Legendre polynomials :math:`P_0, \dots, P_p` at ``x``.
+
+    Bonnet's recurrence :math:`(n+1) P_{n+1} = (2n+1) x P_n - n P_{n-1}`; orthogonal for
+    the uniform germ on [−1, 1] with :math:`E[P_n^2] = 1/(2n+1)`.
+
+    Returns
+    -------
+    array of shape ``x.shape + (p + 1,)``.
+
+    Examples
+    --------
+    >>> legendre_p(0.5, 2).tolist()
+    [1.0, 0.5, -0.125]
+    """
+    xa = np.asarray(x, dtype=np.float64)
+    out = np.empty(xa.shape + (order + 1,))
+    out[..., 0] = 1.0
+    if order >= 1:
+        out[..., 1] = xa
+    for n in range(1, order):
+        out[..., n + 1] = ((2 * n + 1) * xa * out[..., n] - n * out[..., n - 1]) / (n + 1)
+    return out
+
+
+def family_norms(family: str, order: int) -> NDArray[np.float64]:
+    """:math:`E[\psi_n^2]`, n = 0..order, of one family: n! (Hermite), 1/(2n+1) (Legendre).
+
+    >>> family_norms("legendre", 2).tolist()
+    [1.0, 0.3333333333333333, 0.2]
+    """
+    n = np.arange(int(order) + 1)
+    if family == "hermite":
+        return np.array([math.factorial(int(k)) for k in n], dtype=np.float64)
+    if family == "legendre":
+        return 1.0 / (2.0 * n + 1.0)
+    raise ValueError(f"unknown polynomial family {family!r}; allowed: {', '.join(FAMILIES)}")
+
+
+def _families(families: tuple[str, ...] | None, dim: int) -> tuple[str, ...]:
+    fam = ("hermite",) * dim if families is None else tuple(str(f) for f in families)
+    if len(fam) != dim:
+        raise ValueError(f"{len(fam)} polynomial families for {dim} variables")
+    for f in fam:
+        if f not in FAMILIES:
+            raise ValueError(f"unknown polynomial family {f!r}; allowed: {', '.join(FAMILIES)}")
+    return fam
+
+
 @dataclass(frozen=True, eq=False)
 class ChaosBasis:
-    r"""Total-degree Hermite chaos basis :math:`\{\Psi_\alpha : |\alpha| \le p\}`.
+    r"""Chaos basis :math:`\{\Psi_\alpha : \alpha \in \Lambda\}` (total degree p by default).
 
     Attributes
     ----------
     dim : int
-        M, the number of standard normal variables (KL terms).
+        M, the number of random variables (germs).
     order : int
         p, the total degree.
     multi_indices : (P, M) int64
         :math:`\alpha` of each basis function, in the graded order of
         :func:`total_degree_indices` (row 0 is the constant).
     norms : (P,) float64
-        :math:`E[\Psi_\alpha^2] = \prod_m \alpha_m!` (dimensionless).
+        :math:`E[\Psi_\alpha^2] = \prod_m E[(\psi_{\alpha_m})^2]` (dimensionless;
+        :math:`\prod_m \alpha_m!` for Hermite variables).
+    families : tuple of str or None
+        The polynomial family of each variable (:data:`FAMILIES`); None: all Hermite.
     """
 
     dim: int
     order: int
     multi_indices: NDArray[np.int64]
     norms: NDArray[np.float64]
+    families: tuple[str, ...] | None = None
 
     @classmethod
-    def create(cls, dim: int, order: int) -> ChaosBasis:
+    def create(cls, dim: int, order: int,
+               families: tuple[str, ...] | None = None) -> ChaosBasis:
         """The total-degree basis of degree ``order`` in ``dim`` variables."""
-        basis = cls.of(total_degree_indices(int(dim), int(order)))
-        return cls(int(dim), int(order), basis.multi_indices, basis.norms)
+        basis = cls.of(total_degree_indices(int(dim), int(order)), families)
+        return cls(int(dim), int(order), basis.multi_indices, basis.norms, basis.families)
 
     @classmethod
-    def of(cls, multi_indices: ArrayLike) -> ChaosBasis:
+    def of(cls, multi_indices: ArrayLike,
+           families: tuple[str, ...] | None = None) -> ChaosBasis:
         """The basis of exactly these multi-indices (P, M), in the order given (no
         check: e.g. a set read back from results, or a set and its margin); the norms
-        :math:`\\prod_m \\alpha_m!` and ``order`` (the largest total degree) follow."""
+        (:func:`family_norms` per variable) and ``order`` (the largest total degree)
+        follow."""
         mi = np.array(np.atleast_2d(np.asarray(multi_indices, np.int64)), copy=True)
-        fact = np.array([math.factorial(n) for n in range(int(mi.max(initial=0)) + 1)],
-                        dtype=np.float64)
-        norms = np.prod(fact[mi], axis=1) if mi.shape[1] > 0 else np.ones(mi.shape[0])
+        fam = _families(families, mi.shape[1])
+        top = int(mi.max(initial=0))
+        norms = np.ones(mi.shape[0])
+        for m, f in enumerate(fam):
+            norms = norms * family_norms(f, top)[mi[:, m]]
         mi.setflags(write=False)
         norms.setflags(write=False)
-        return cls(int(mi.shape[1]), int(mi.sum(axis=1).max(initial=0)), mi, norms)
+        keep = None if all(f == "hermite" for f in fam) else fam
+        return cls(int(mi.shape[1]), int(mi.sum(axis=1).max(initial=0)), mi, norms, keep)
 
     @classmethod
-    def from_indices(cls, multi_indices: ArrayLike) -> ChaosBasis:
+    def from_indices(cls, multi_indices: ArrayLike,
+                     families: tuple[str, ...] | None = None) -> ChaosBasis:
         """The basis of a downward-closed index set (e.g. anisotropic), in graded order;
         ``order`` is its largest total degree."""
         mi = graded(multi_indices)
         if not is_downward_closed(mi):
             raise ValueError("the chaos index set is not downward closed (it must hold "
                              "every alpha - e_m of its members)")
-        return cls.of(mi)
+        return cls.of(mi, families)
+
+    @property
+    def family(self) -> tuple[str, ...]:
+        """The polynomial family of each variable (``"hermite"`` or ``"legendre"``)."""
+        return _families(self.families, self.dim)
+
+    def from_normal(self, z: ArrayLike) -> NDArray[np.float64]:
+        r"""Germs ξ (n, M) from standard normal draws z (n, M): ξ = z for a Hermite
+        variable, :math:`\xi = 2\Phi(z) - 1` (uniform on [−1, 1]) for a Legendre one,
+        so that one normal stream samples every basis (and an all-Hermite basis draws
+        exactly what it always drew)."""
+        x = np.array(z, dtype=np.float64, copy=True)
+        if self.families is None:
+            return x
+        from scipy.special import ndtr
+
+        for m, f in enumerate(self.family):
+            if f == "legendre":
+                x[..., m] = 2.0 * ndtr(x[..., m]) - 1.0
+        return x
 
     @property
     def size(self) -> int:
@@ -241,12 +329,16 @@ class ChaosBasis:
         if x2.ndim != 2 or x2.shape[1] != self.dim:
             raise ValueError(f"xi must have shape (n, {self.dim}), got {x.shape}")
         table = hermite_he(x2, self.order)  # (n, M, p+1)
+        if self.families is not None:
+            for m, f in enumerate(self.family):
+                if f == "legendre":
+                    table[:, m, :] = legendre_p(x2[:, m], self.order)
         out = np.ones((x2.shape[0], self.size))
         for m in range(self.dim):
             out *= table[:, m, :][:, self.multi_indices[:, m]]
         return out[0] if single else out
 
 
-def make_basis(dim: int, order: int) -> ChaosBasis:
+def make_basis(dim: int, order: int, families: tuple[str, ...] | None = None) -> ChaosBasis:
     """Same as :meth:`ChaosBasis.create`."""
-    return ChaosBasis.create(dim, order)
+    return ChaosBasis.create(dim, order, families)

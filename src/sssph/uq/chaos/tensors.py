@@ -169,24 +169,35 @@ def lookup_indices(multi_indices: NDArray[np.int64],
     return where[inverse[p:]]
 
 
-def linear_tensor(basis: ChaosBasis) -> SparseTensor3:
-    r""":math:`c_{k\alpha\beta} = E[\xi_k \Psi_\alpha \Psi_\beta]`, k = 0..M, :math:`\xi_0 = 1`.
+def linear_tensor(basis: ChaosBasis, variables: int | None = None) -> SparseTensor3:
+    r""":math:`c_{k\alpha\beta} = E[\xi_k \Psi_\alpha \Psi_\beta]`, k = 0..K, :math:`\xi_0 = 1`.
 
-    :math:`c_0 = \mathrm{diag}(\alpha!)`. For k >= 1, by independence and
-    :math:`\xi He_n = He_{n+1} + n He_{n-1}`, the entry is non-zero only when
-    :math:`\beta = \alpha \pm e_k`, and :math:`E[\xi He_n He_{n+1}] = (n+1)!` gives
-    :math:`c_{k,\alpha,\alpha+e_k} = c_{k,\alpha+e_k,\alpha} = (\alpha+e_k)!`
-    (the norm of the higher one).
+    :math:`c_0 = \mathrm{diag}(E[\Psi_\alpha^2])`. For k >= 1, by independence and the
+    three-term recurrence of variable k's family, the entry is non-zero only when
+    :math:`\beta = \alpha \pm e_k`: with :math:`a = \alpha_k`,
+    :math:`c_{k,\alpha,\alpha+e_k} = c_{k,\alpha+e_k,\alpha} = E[\Psi_{\alpha+e_k}^2]\,r(a)`,
+    r = 1 for Hermite (:math:`\xi He_a = He_{a+1} + a He_{a-1}`, so
+    :math:`E[\xi He_a He_{a+1}] = (a+1)!`) and r = (a+1)/(2a+1) for Legendre
+    (:math:`\xi P_a = ((a+1) P_{a+1} + a P_{a-1})/(2a+1)`).
 
     Any index set works (total degree or anisotropic): the pairs are those with both
     α and α + e_k in the basis.
 
+    Parameters
+    ----------
+    basis : ChaosBasis
+    variables : int, optional
+        Only the first ``variables`` germs multiply (default all): the KL terms of the
+        conductivity, when the basis also holds other random inputs.
+
     Returns
     -------
-    SparseTensor3 of shape (M+1, P, P), symmetric in (alpha, beta) for every k.
+    SparseTensor3 of shape (K+1, P, P), symmetric in (alpha, beta) for every k.
     """
     mi = basis.multi_indices
-    p, m = basis.size, basis.dim
+    p = basis.size
+    m = basis.dim if variables is None else int(variables)
+    fam = basis.family
     ks, al, be, va = [np.zeros(p, np.int64)], [np.arange(p)], [np.arange(p)], [basis.norms]
     for k in range(m):
         up = mi.copy()
@@ -195,6 +206,9 @@ def linear_tensor(basis: ChaosBasis) -> SparseTensor3:
         low = np.flatnonzero(found >= 0)           # alpha + e_k is in the basis
         hi = found[low]
         vals = basis.norms[hi]
+        if fam[k] == "legendre":
+            a = mi[low, k].astype(np.float64)
+            vals = vals * (a + 1.0) / (2.0 * a + 1.0)
         kk = np.full(low.size, k + 1, np.int64)
         ks += [kk, kk]
         al += [low, hi]
@@ -205,9 +219,24 @@ def linear_tensor(basis: ChaosBasis) -> SparseTensor3:
                          np.concatenate(va).astype(np.float64), (m + 1, p, p))
 
 
+@lru_cache(maxsize=16)
+def _legendre_table(order: int) -> NDArray[np.float64]:
+    """E[P_a P_b P_c] for a uniform germ on [−1, 1], a, b, c <= order (Gauss–Legendre,
+    exact for the degree 3·order integrand)."""
+    from sssph.uq.chaos.basis import legendre_p
+
+    x, w = np.polynomial.legendre.leggauss(3 * order // 2 + 2)
+    v = legendre_p(x, order)                                 # (q, order+1)
+    t = np.einsum("q,qa,qb,qc->abc", w / 2.0, v, v, v)
+    t[np.abs(t) < 1e-15] = 0.0
+    t.setflags(write=False)
+    return t
+
+
 def triple_tensor(basis: ChaosBasis, input_basis: ChaosBasis | None = None) -> SparseTensor3:
     r""":math:`t_{a\alpha\beta} = E[\Psi_a \Psi_\alpha \Psi_\beta]
-    = \prod_m E[He_{a_m} He_{\alpha_m} He_{\beta_m}]` (:func:`hermite_triple`).
+    = \prod_m E[\psi_{a_m} \psi_{\alpha_m} \psi_{\beta_m}]`: :func:`hermite_triple` for
+    a Hermite variable, Gauss–Legendre quadrature (exact) for a Legendre one.
 
     Parameters
     ----------
@@ -235,7 +264,8 @@ def triple_tensor(basis: ChaosBasis, input_basis: ChaosBasis | None = None) -> S
         raise ValueError(f"input_basis has dim {inp.dim}, basis has dim {basis.dim}")
     mi, ai = basis.multi_indices, inp.multi_indices
     p, m = basis.size, basis.dim
-    table = hermite_triple_table(max(basis.order, inp.order))
+    top = max(basis.order, inp.order)
+    tables = {"hermite": hermite_triple_table(top), "legendre": _legendre_table(top)}
     alpha0 = np.repeat(np.arange(p), p)
     beta0 = np.tile(np.arange(p), p)
     ks, al, be, va = [], [], [], []
@@ -243,7 +273,7 @@ def triple_tensor(basis: ChaosBasis, input_basis: ChaosBasis | None = None) -> S
         alpha, beta = alpha0, beta0
         val = np.ones(alpha.size)
         for d in range(m):
-            f = table[ai[a, d], mi[alpha, d], mi[beta, d]]
+            f = tables[basis.family[d]][ai[a, d], mi[alpha, d], mi[beta, d]]
             keep = f != 0
             alpha, beta, val = alpha[keep], beta[keep], val[keep] * f[keep]
         ks.append(np.full(alpha.size, a, np.int64))
