@@ -287,7 +287,8 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
         where = (f" at ({x_mm[0]:.3g}, {x_mm[1]:.3g}) mm" if float(std.max()) > 0 else "")
         print(f"  t = {t:g} s: mean T in [{float(mean.min()):.3f}, {float(mean.max()):.3f}] °C, "
               f"max std {float(std.max()):.4f} °C{where}")
-        if "sobol_total" in ds and float(std.max()) > 0:
+        grouped = "sobol_total_group" in ds and ds.sizes.get("group", 0) > 1
+        if "sobol_total" in ds and float(std.max()) > 0 and not grouped:
             # the input with the largest share of the variance, summed over the particles
             total = np.nan_to_num(ds["sobol_total"].isel(time=-1).values)   # (particle, kl)
             var = np.nan_to_num(std.values) ** 2
@@ -297,6 +298,24 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
             print(f"  dominant input: {name} (KL variable {int(ds['kl'].values[k])}; total "
                   f"Sobol index {total[worst, k]:.2f} where the std is largest, "
                   f"{share[k]:.2f} of the variance summed over the particles)")
+        elif grouped and float(std.max()) > 0:
+            total = np.nan_to_num(ds["sobol_total_group"].isel(time=-1).values)  # (particle, group)
+            var = np.nan_to_num(std.values) ** 2
+            share = var @ total / max(float(var.sum()), 1e-300)
+            k = int(np.argmax(share))
+            print(f"  dominant input: {ds['group'].values[k]} (total Sobol index "
+                  f"{total[worst, k]:.2f} where the std is largest, {share[k]:.2f} of the "
+                  f"variance summed over the particles)")
+        if grouped and float(std.max()) > 0:
+            from sssph.uq.statistics import dominant_shares
+
+            shares = dominant_shares(ds["sobol_total_group"].isel(time=-1).values,
+                                     ds["volume"].values)
+            parts = ", ".join(f"{g} {100 * a:.0f} %" for g, a in
+                              sorted(zip(ds["group"].values.tolist(), shares),
+                                     key=lambda x: -x[1]) if a > 0)
+            print(f"  inputs: share of the domain where each has the largest total Sobol "
+                  f"index: {parts}")
         if "chaos_error_estimate_max" in ds:
             print(f"  chaos truncation: estimated std error at most "
                   f"{float(ds['chaos_error_estimate_max'].max()):.3g} °C (order "

@@ -311,12 +311,12 @@ def _uncertain(v: Mapping[str, Any], f: dataclasses.Field[Any], key: str) -> Any
 def _check_value(tp: Any, f: dataclasses.Field[Any], v: Any, key: str) -> Any:
     """``v`` checked against the type and the allowed values of field ``f``."""
     if typing.get_origin(tp) in (typing.Union, types.UnionType):       # X | None
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        if Uncertain in args:                     # float | Uncertain: a number or a table
+        members = [a for a in typing.get_args(tp) if a is not type(None)]
+        if Uncertain in members:                  # float | Uncertain: a number or a table
             if isinstance(v, Mapping):
                 return _uncertain(v, f, key)
-            args = [a for a in args if a is not Uncertain]
-        (tp,) = args
+            members = [a for a in members if a is not Uncertain]
+        (tp,) = members
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return validate_table(tp, v, key)
     allowed = f.metadata.get("allowed")
@@ -632,9 +632,10 @@ def _analytic_kl_clusters(case: Case) -> None:
 
 def _sampling_needs_random(case: Case) -> None:
     c = case.conductivity
-    if case.method.name != "galerkin" and c.std <= 0:
+    if case.method.name != "galerkin" and c.std <= 0 and not case.random_inputs():
         raise CaseError("conductivity.std", f"method '{case.method.name}' needs a random "
-                        f"conductivity (conductivity.std > 0), got {c.std:g}")
+                        f"input: a random conductivity (conductivity.std > 0, got {c.std:g}) "
+                        f"or an uncertain scalar ({{mean, std, distribution}} table)")
 
 
 def _material_scales(case: Case) -> None:

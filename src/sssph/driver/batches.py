@@ -26,7 +26,7 @@ from sssph.operator.galerkin import GalerkinOperator
 from sssph.solvers.timestepping import get_integrator, step_counts
 from sssph.uq.statistics import BatchStats, batch_statistics
 
-__all__ = ["SampleBatch", "batch_operator", "sample_dt", "solve_samples",
+__all__ = ["SampleBatch", "batch_operator", "sample_dt", "solve_samples", "sample_inputs",
            "sample_conductivity_range", "SamplingSetup", "solve_batch", "default_batch_size",
            "sampling_dt"]
 
@@ -67,24 +67,50 @@ def sample_dt(op: GalerkinOperator, xi: FloatArray, h: float, courant: float,
     return courant * float(op.rho_c.min()) * h * h / kmax
 
 
+def sample_inputs(scalars: tuple[Any, ...], xi: FloatArray
+                  ) -> tuple[FloatArray | None, FloatArray | None]:
+    """The random scalar inputs at the samples: ``(input_modes, initial)``, the
+    fluctuations X_r(ξ_s) − μ_r (R, S) of the source inputs (wall temperatures, fluxes,
+    the heat source, in ``scalars`` order; None without) and the initial temperature
+    per sample (S,) (None when it is not random). ``xi`` (S, len(scalars)) are the
+    scalars' germs."""
+    xi = np.atleast_2d(np.asarray(xi, np.float64))
+    rows, initial = [], None
+    for j, sc in enumerate(scalars):
+        v = np.asarray(sc.value(xi[:, j]), np.float64)
+        if sc.name == "initial.temperature":
+            initial = v
+        else:
+            rows.append(v - sc.mean)
+    return (np.array(rows) if rows else None), initial
+
+
 def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: float,
                   initial: float, integrator: str = "predictor-corrector",
                   tolerance: float = 1e-10, startup_steps: int = 4,
                   progress: Callable[[int], None] | None = None,
-                  guard: Any = None) -> SampleBatch:
-    """Integrate the deterministic runs at ``xi`` (S, M) together.
+                  guard: Any = None, scalars: tuple[Any, ...] = ()) -> SampleBatch:
+    """Integrate the deterministic runs at ``xi`` (S, M + len(scalars)) together: the
+    first M columns the KL germs, then those of the random ``scalars``
+    (:class:`~sssph.uq.variables.RandomScalar`, :func:`sample_inputs`).
 
     Raises ValueError if a sample's conductivity is not positive at every pair, and
     (with a :class:`~sssph.driver.guard.TemperatureGuard`) RunError if a sample's
     temperature at an output time is not finite or breaks the maximum principle.
     """
-    bop = batch_operator(op, xi)
+    xi = np.atleast_2d(np.asarray(xi, np.float64))
+    M = xi.shape[1] - len(scalars)
+    modes, t_init = sample_inputs(scalars, xi[:, M:])
+    bop = op.with_coupling(ModeCoupling.batch(xi[:, :M]).with_inputs(modes)) if scalars \
+        else batch_operator(op, xi)
     wp = bop.well_posedness()
     if wp.minimum <= 0.0:
         raise ValueError(f"a sample has a non-positive conductivity ({wp.minimum:.4g} W/(m K) "
                          f"at particle {wp.argmin}); the Gaussian field is too wide for this "
                          f"sample")
     T0 = np.full((bop.n, bop.P), float(initial))
+    if t_init is not None:
+        T0[:] = t_init[None, :]
     out = get_integrator(integrator).integrate(bop, T0, times, dt, tolerance=tolerance,
                                                startup_steps=startup_steps, progress=progress)
     if guard is not None:
@@ -116,7 +142,8 @@ class SamplingSetup:
     times : (n_out,) output times [s]; dt : time step [s]; initial : [°C];
     integrator, tolerance, startup_steps : as ``time.*``; kind : ``monte-carlo``
     (equal weights, moment sums) or ``collocation`` (quadrature weights);
-    threshold : [°C] or None, for exceedance counts (Monte Carlo).
+    threshold : [°C] or None, for exceedance counts (Monte Carlo); guard : the
+    temperature guard; scalars : the random scalar inputs (germs after the M KL ones).
     """
 
     operator: GalerkinOperator
@@ -130,6 +157,7 @@ class SamplingSetup:
     kind: str
     threshold: float | None = None
     guard: Any = None
+    scalars: tuple[Any, ...] = ()
 
 
 def solve_batch(setup: SamplingSetup, xi: FloatArray,
@@ -139,7 +167,8 @@ def solve_batch(setup: SamplingSetup, xi: FloatArray,
     t0 = _time.perf_counter()
     batch = solve_samples(setup.operator, xi, setup.times, setup.dt, setup.initial,
                           integrator=setup.integrator, tolerance=setup.tolerance,
-                          startup_steps=setup.startup_steps, guard=setup.guard)
+                          startup_steps=setup.startup_steps, guard=setup.guard,
+                          scalars=setup.scalars)
     seconds = _time.perf_counter() - t0
     stats = batch_statistics(batch.values, batch.xi, weights, setup.basis, setup.kind,
                              shift=setup.initial, threshold=setup.threshold)

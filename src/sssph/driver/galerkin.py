@@ -446,7 +446,7 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
         extra["chaos_error_estimate_max"] = (
             "time", rec.max(axis=1),
             {"units": "degC", "long_name": "largest chaos_error_estimate over the particles"})
-        extra["margin_index"] = (("margin", "kl"), estimate.margin, {
+        extra["margin_index"] = (("margin", "variable"), estimate.margin, {
             "long_name": "the reduced margin of the chaos index set (the terms one "
             "enrichment may add)"})
         extra["margin_energy"] = (("time", "margin"), estimate.energy, {

@@ -222,7 +222,7 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     from sssph.config.schema import mean_of
 
     # edge fluxes (levers) and the uniform volumetric source at their means [W/m^3]
-    flux = neumann_source(pattern) + mean_of(case.source.power_density)
+    flux = neumann_source(pattern) + float(mean_of(case.source.power_density) or 0.0)
     scalars = tuple(RandomScalar(key, u.mean, u.std, u.distribution)
                     for key, u in case.random_inputs()) if case.stochastic else ()
     inputs = tuple(_input_source(case, particles, ghosts, pattern, s.name,

@@ -30,11 +30,14 @@ __all__ = ["run_sampling"]
 FloatArray = NDArray[np.float64]
 
 
-def _points(case: Any, dim: int) -> tuple[FloatArray, FloatArray | None]:
+def _points(case: Any, basis: Any) -> tuple[FloatArray, FloatArray | None]:
+    """Sample points of the germs (normal for Hermite variables, uniform on [−1, 1] for
+    Legendre ones) and the collocation weights (None for Monte Carlo)."""
     m = case.method
     if m.name == "monte-carlo":
-        return sample_points(m.samples, dim, m.sampling, m.seed), None
-    return collocation_rule(dim, m.level, m.grid)
+        z = sample_points(m.samples, basis.dim, m.sampling, m.seed)
+        return basis.from_normal(z), None
+    return collocation_rule(basis.dim, m.level, m.grid, basis.families)
 
 
 def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, *,
@@ -87,6 +90,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     from sssph.driver import distributed as dist
     from sssph._version import __version__
     from sssph.config import ChaosSpec, load_case
+    from sssph.config.schema import mean_of
     from sssph.uq.chaos.basis import ChaosBasis
     from sssph.errors import CaseError, IllPosedError
     from sssph.operator.coupling import deterministic_coupling
@@ -99,18 +103,18 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     if kind not in ("monte-carlo", "collocation"):
         raise CaseError("method.name", f"run_sampling runs 'monte-carlo' or 'collocation', "
                         f"not {kind!r}")
-    if case.conductivity.std <= 0.0:
-        raise CaseError("conductivity.std", f"method '{kind}' needs a random conductivity "
-                        f"(conductivity.std > 0)")
+    if case.conductivity.std <= 0.0 and not case.random_inputs():
+        raise CaseError("conductivity.std", f"method '{kind}' needs a random input "
+                        f"(conductivity.std > 0 or a random scalar)")
     wall0 = _time.perf_counter()
     timings: dict[str, float] = {}
     build = case if case.chaos.order >= 1 else case.replace(chaos=ChaosSpec(1))
     problem = build_problem(build)
     M = problem.n_kl
-    basis = ChaosBasis.create(M, case.chaos.order)
+    basis = ChaosBasis.create(problem.n_variables, case.chaos.order, problem.basis.families)
     op = problem.operator.with_coupling(deterministic_coupling())
-    xi, weights = _points(case, M)
-    lo, hi = sample_conductivity_range(op, xi)
+    xi, weights = _points(case, basis)
+    lo, hi = sample_conductivity_range(op, xi[:, :M])
     if lo <= 0.0:
         other = (f", or lower method.level (now {case.method.level})"
                  if kind == "collocation" else
@@ -120,16 +124,17 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
             f"field of std {case.conductivity.std:g} is too wide for these points: reduce "
             f"conductivity.std{other}")
     warn_negative_conductivity(problem)
-    dt = sampling_dt(problem, op, xi)
+    dt = sampling_dt(problem, op, xi[:, :M])
     times = output_times(case)
     from sssph.driver.guard import TemperatureGuard
 
     # the flux bound's conductivity is set per batch (solve_samples: its smallest one)
     guard = TemperatureGuard.from_parts(case, problem.particles.positions, problem.particles.h,
                                         case.material.conductivity, dt)
-    setup = SamplingSetup(op, basis, times, dt, case.initial.temperature, case.time.integrator,
-                          case.time.tolerance, case.time.startup_steps, kind,
-                          case.output.threshold if kind == "monte-carlo" else None, guard)
+    setup = SamplingSetup(op, basis, times, dt, float(mean_of(case.initial.temperature) or 0.0),
+                          case.time.integrator, case.time.tolerance, case.time.startup_steps,
+                          kind, case.output.threshold if kind == "monte-carlo" else None,
+                          guard, problem.scalars)
     n = xi.shape[0]
     workers = case.method.workers or (os.cpu_count() or 1)
     bs = case.method.batch_size or default_batch_size(n, workers)
@@ -162,10 +167,11 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
         "cached_batches": int(report.cached), "workers": int(report.workers),
         "scheduler": report.scheduler, "solve_time_s": float(stats.seconds),
         "coefficients_method": how,
-        "kl_captured_fraction": float(problem.kl.captured_fraction),
-        "kl_method": case.conductivity.kl_method,
-        "kl_truncation": problem.kl.truncation,
     }
+    if problem.kl is not None:
+        attrs.update(kl_captured_fraction=float(problem.kl.captured_fraction),
+                     kl_method=case.conductivity.kl_method,
+                     kl_truncation=problem.kl.truncation)
     if kind == "monte-carlo":
         attrs.update(sampling=m.sampling, seed=int(m.seed))
     else:
@@ -199,8 +205,9 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
             how_p = "fraction of the Monte Carlo samples"
             samples = n
         else:
-            p, err = exceedance_probability(coef, basis.evaluate, M, thr,
-                                            case.output.exceedance_samples, case.output.seed)
+            p, err = exceedance_probability(coef, lambda z: basis.evaluate(basis.from_normal(z)),
+                                            basis.dim, thr, case.output.exceedance_samples,
+                                            case.output.seed)
             how_p = "sampling of the chaos surrogate"
             samples = case.output.exceedance_samples
         extra.update(exceedance_variables(p, err, threshold=thr, samples=samples,
@@ -209,8 +216,10 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
                        volumes=problem.particles.volumes, times=times, coefficients=coef,
                        multi_index=np.asarray(basis.multi_indices, np.int64),
                        norms=np.asarray(basis.norms, np.float64),
-                       kl_eigenvalues=problem.kl.eigenvalues, kl_terms=problem.kappa[:, 1:],
-                       conductivity_mean=problem.kappa[:, 0], attrs=attrs, extra=extra)
+                       kl_eigenvalues=(problem.kl.eigenvalues if problem.kl is not None
+                                       else np.zeros(0)), kl_terms=problem.kappa[:, 1:],
+                       conductivity_mean=problem.kappa[:, 0], attrs=attrs, extra=extra,
+                       variables=problem.variables)
     ds["coefficients"].attrs["projection"] = how
     if moments is not None:
         ds["mean"] = (("time", "particle"), moments.mean, {

@@ -1,7 +1,8 @@
 r"""A spot-check of a run's chaos surrogate against deterministic solves.
 
-At n seeded germ values :math:`\xi_s \sim N(0, I_M)` the deterministic problem with the
-conductivity :math:`k(x, \xi_s)` of the same truncated KL field is solved on the same
+At n seeded germ values ξ_s (standard normal, uniform on [−1, 1] for a Legendre
+variable) the deterministic problem with the conductivity :math:`k(x, \xi_s)` of the same
+truncated KL field and the random inputs' values at ξ_s is solved on the same
 particles with the same scheme and step, and compared with the surrogate
 :math:`\sum_\alpha T_\alpha \Psi_\alpha(\xi_s)` at every output time and particle. The
 difference is the chaos truncation error at those points (the space and time
@@ -63,7 +64,7 @@ class Verification:
         return self.relative_max <= self.tolerance
 
 
-def _solve_task(setup: tuple[Any, Any, float, float, str, float, int], xi: np.ndarray
+def _solve_task(setup: tuple[Any, ...], xi: np.ndarray
                 ) -> np.ndarray:
     """:func:`_solve` as a Dask task: single-threaded (one task per worker thread)."""
     import numba
@@ -72,14 +73,14 @@ def _solve_task(setup: tuple[Any, Any, float, float, str, float, int], xi: np.nd
     return _solve(setup, xi)
 
 
-def _solve(setup: tuple[Any, Any, float, float, str, float, int], xi: np.ndarray
-           ) -> np.ndarray:
-    """One batch of deterministic solves: (n_out, N, S) temperatures."""
+def _solve(setup: tuple[Any, ...], xi: np.ndarray) -> np.ndarray:
+    """One batch of deterministic solves: (n_out, N, S) temperatures; ``setup`` is
+    (operator, times, dt, initial, integrator, tolerance, startup steps, scalars)."""
     from sssph.driver.batches import solve_samples
 
-    op, times, dt, initial, integrator, tolerance, startup = setup
+    op, times, dt, initial, integrator, tolerance, startup, scalars = setup
     return solve_samples(op, xi, times, dt, initial, integrator=integrator,
-                         tolerance=tolerance, startup_steps=startup).values
+                         tolerance=tolerance, startup_steps=startup, scalars=scalars).values
 
 
 def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
@@ -96,6 +97,7 @@ def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
     """
     from sssph.config import load_case
     from sssph.driver.problem import build_problem
+    from sssph.operator.coupling import deterministic_coupling
     from sssph.output.surrogate import Surrogate
 
     if int(samples) < 1:
@@ -117,12 +119,16 @@ def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
                                                            atol=1e-12):
         raise SssphError(f"{path}: its case does not rebuild the particles of the results "
                          f"(written by sssph {ds.attrs.get('sssph_version', '?')})")
-    if problem.n_kl != sur.dim:
-        raise SssphError(f"{path}: the rebuilt conductivity has {problem.n_kl} KL terms, "
-                         f"the results {sur.dim}")
-    xi = np.random.default_rng(seed).standard_normal((int(samples), sur.dim))
-    setup = (problem.operator, sur.times, float(ds.attrs["dt"]), case.initial.temperature,
-             case.time.integrator, case.time.tolerance, case.time.startup_steps)
+    if problem.n_variables != sur.dim:
+        raise SssphError(f"{path}: the rebuilt case has {problem.n_variables} random "
+                         f"variables, the results {sur.dim}")
+    from sssph.config.schema import mean_of
+
+    xi = sur.draw(int(samples), seed)
+    setup = (problem.operator.with_coupling(deterministic_coupling()), sur.times,
+             float(ds.attrs["dt"]), float(mean_of(case.initial.temperature) or 0.0),
+             case.time.integrator, case.time.tolerance, case.time.startup_steps,
+             problem.scalars)
     chunks = [xi[a:a + batch] for a in range(0, xi.shape[0], batch)]
     if scheduler is None and workers <= 1:
         parts = [_solve(setup, c) for c in chunks]

@@ -155,7 +155,8 @@ class OperatorData:
         n_ = pattern.n
         terms = []
         for inp in inputs:
-            b = vol = None
+            b: FloatArray | None = None
+            vol: FloatArray | None = None
             if inp.offset is not None:
                 off = np.ascontiguousarray(inp.offset, np.float64)
                 b = np.empty((n, K))
@@ -163,7 +164,8 @@ class OperatorData:
                           form == "arithmetic", np.empty((n, K)), b)
                 if diffusion > 0.0:
                     vol = np.bincount(pattern.rows(), weights=diffusion *
-                                      pattern.diffusion_weight * off, minlength=n)
+                                      pattern.diffusion_weight * off,
+                                      minlength=n).astype(np.float64)
             if inp.volume is not None:
                 v = np.broadcast_to(np.asarray(inp.volume, np.float64), (n,))
                 vol = v.copy() if vol is None else vol + v

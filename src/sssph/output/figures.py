@@ -52,6 +52,7 @@ __all__ = [
     "plot_frames",
     "frame_modes",
     "plot_std_sobol",
+    "plot_input_sobol",
     "plot_exceedance",
     "plot_probe",
     "probe_figure_names",
@@ -655,6 +656,45 @@ def plot_std_sobol(
     return fig
 
 
+def plot_input_sobol(
+    ds: xr.Dataset,
+    time: int | float | None = None,
+    *,
+    triangulation: Triangulation | None = None,
+) -> Figure | None:
+    """Maps of the total Sobol index of each uncertain input (``sobol_total_group``: the
+    conductivity's KL terms together, each random scalar alone) at one output time,
+    with the std: which input drives the variance where.
+
+    Returns None unless the dataset has at least two input groups.
+    """
+    if "sobol_total_group" not in ds or ds.sizes.get("group", 0) < 2 or "std" not in ds:
+        return None
+    index = _time_index(ds, time)
+    sobol = ds["sobol_total_group"].isel(time=index)
+    groups = [str(g) for g in ds["group"].values]
+    count = len(groups)
+    grid = _grid(_aspect(ds), 1, 1 + count, [(0, 1), (1, 1 + count)],
+                 panel=2.5 if count < 5 else 2.2, bar_labels=True, suptitle=True)
+    tri = triangulation if triangulation is not None else particle_triangulation(ds)
+    xy = _positions_mm(ds)
+    std = np.asarray(ds["std"].isel(time=index).transpose("particle").values, dtype=np.float64)
+    low, high = _limits(std, "zero")
+    fig, axes = grid.figure, grid.axes[0]
+    mappable = _draw(axes[0], tri, xy, std, _STYLES["std"].cmap, low, high)
+    _colorbar(fig, mappable, grid.bars[0], low, high, f"std{_bracket(ds['std'].attrs.get('units'))}")
+    axes[0].set_title("standard deviation", fontsize=10)
+    for j, g in enumerate(groups):
+        values = np.asarray(sobol.isel(group=j).transpose("particle").values, dtype=np.float64)
+        mappable = _draw(axes[1 + j], tri, xy, values, _STYLES["sobol_first"].cmap, 0.0, 1.0)
+        label = g.replace("boundary.", "").replace(".", " ")
+        axes[1 + j].set_title(label, fontsize=9)
+    _colorbar(fig, mappable, grid.bars[1], 0.0, 1.0, "total Sobol index")
+    fig.suptitle(f"std and total Sobol index of each uncertain input, {_time_label(ds, index)}",
+                 y=1 - 0.08 / fig.get_figheight(), va="top", fontsize=11)
+    return fig
+
+
 def plot_exceedance(
     ds: xr.Dataset,
     time: int | float | None = None,
@@ -821,6 +861,7 @@ def write_figures(
                                         times (more decimals if times would collide)
     ``frames.png``                      :func:`plot_frames`
     ``std_sobol.png``                   :func:`plot_std_sobol`, if Sobol indices exist
+    ``input_sobol.png``                 :func:`plot_input_sobol`, with two uncertain inputs or more
     ``exceedance.png``                  :func:`plot_exceedance`, if it exists
     ``probe_{name}.png``                :func:`plot_probe`, one per probe
     ==================================  =============================================
@@ -854,6 +895,9 @@ def write_figures(
     sobol = plot_std_sobol(ds, triangulation=tri)
     if sobol is not None:
         written.append(_save(sobol, out_dir / "std_sobol.png", dpi))
+    inputs = plot_input_sobol(ds, triangulation=tri)
+    if inputs is not None:
+        written.append(_save(inputs, out_dir / "input_sobol.png", dpi))
     exceedance = plot_exceedance(ds, triangulation=tri)
     if exceedance is not None:
         written.append(_save(exceedance, out_dir / "exceedance.png", dpi))

@@ -196,6 +196,10 @@ class Surrogate:
         xi = self._draw(int(n), seed)
         return xi, self.evaluate(xi, time)
 
+    def draw(self, n: int, seed: int = 0) -> FloatArray:
+        """``n`` seeded germ values (n, M), as :meth:`sample` draws them."""
+        return self._draw(int(n), seed)
+
     def _draw(self, n: int, seed: int) -> FloatArray:
         z = np.random.default_rng(seed).standard_normal((n, self.dim))
         return self._basis.from_normal(z)

@@ -19,7 +19,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["tensor_gauss_hermite", "smolyak_gauss_hermite", "collocation_rule", "SAMPLINGS",
+__all__ = ["tensor_gauss_hermite", "smolyak_gauss_hermite", "tensor_gauss", "smolyak_gauss",
+           "collocation_rule", "SAMPLINGS",
            "GRIDS", "CLIP", "sample_points", "pseudo_spectral"]
 
 FloatArray = NDArray[np.float64]
@@ -65,16 +66,65 @@ def smolyak_gauss_hermite(dim: int, level: int) -> tuple[FloatArray, FloatArray]
     return np.ascontiguousarray(x), np.asarray(w, np.float64)
 
 
-def collocation_rule(dim: int, level: int, grid: str = "tensor") -> tuple[FloatArray, FloatArray]:
+def _gauss_1d(family: str, points: int) -> tuple[FloatArray, FloatArray]:
+    """The ``points``-point Gauss rule of one germ: Gauss–Hermite (standard normal) or
+    Gauss–Legendre (uniform on [−1, 1]), weights summing to 1."""
+    if family == "legendre":
+        x, w = np.polynomial.legendre.leggauss(points)
+        return x, w / 2.0
+    x, w = np.polynomial.hermite_e.hermegauss(points)
+    return x, w / np.sqrt(2.0 * np.pi)
+
+
+def tensor_gauss(families: tuple[str, ...], points: int) -> tuple[FloatArray, FloatArray]:
+    """Tensor Gauss rule of mixed germs (one family per variable, :func:`_gauss_1d`),
+    ``points`` nodes per variable; exact for degree <= 2 points − 1 in each.
+
+    >>> x, w = tensor_gauss(("hermite", "legendre"), 3)
+    >>> round(float(w @ x[:, 1] ** 2), 12), round(float(w @ x[:, 0] ** 2), 12)
+    (0.333333333333, 1.0)
+    """
+    rules = [_gauss_1d(f, points) for f in families]
+    nodes = np.array(list(itertools.product(*[r[0] for r in rules]))).reshape(-1, len(rules))
+    weights = np.array([np.prod(c) for c in itertools.product(*[r[1] for r in rules])])
+    return nodes, weights
+
+
+def smolyak_gauss(families: tuple[str, ...], level: int) -> tuple[FloatArray, FloatArray]:
+    """Smolyak sparse grid of Gauss rules of mixed germs (chaospy's
+    ``generate_quadrature(L - 1, J(Normal(0, 1) | Uniform(-1, 1), ...), rule="gaussian",
+    sparse=True)``): exact for total degree <= 2L − 1."""
+    import chaospy
+
+    if level < 1:
+        raise ValueError(f"level must be >= 1, got {level}")
+    dist = chaospy.J(*[chaospy.Uniform(-1.0, 1.0) if f == "legendre" else
+                       chaospy.Normal(0.0, 1.0) for f in families])
+    x, w = chaospy.generate_quadrature(level - 1, dist, rule="gaussian", sparse=True)
+    x = np.asarray(x, np.float64).reshape(len(families), -1).T
+    return np.ascontiguousarray(x), np.asarray(w, np.float64)
+
+
+def collocation_rule(dim: int, level: int, grid: str = "tensor",
+                     families: tuple[str, ...] | None = None) -> tuple[FloatArray, FloatArray]:
     """Nodes (Q, dim) and weights (Q,) of a collocation ``grid`` at ``level``:
     ``tensor`` — L Gauss–Hermite points per variable (Q = L**dim,
-    :func:`tensor_gauss_hermite`); ``smolyak`` — :func:`smolyak_gauss_hermite`.
+    :func:`tensor_gauss_hermite`); ``smolyak`` — :func:`smolyak_gauss_hermite`. With
+    ``families`` (one per variable; ``legendre`` for a uniform germ on [−1, 1]) the
+    rules of mixed germs (:func:`tensor_gauss`, :func:`smolyak_gauss`).
 
     >>> [collocation_rule(4, L, "smolyak")[0].shape[0] for L in (1, 2, 3, 4)]
     [1, 9, 45, 165]
     >>> [collocation_rule(4, L, "tensor")[0].shape[0] for L in (1, 2, 3, 4)]
     [1, 16, 81, 256]
     """
+    if families is not None and any(f != "hermite" for f in families):
+        if len(families) != dim:
+            raise ValueError(f"{len(families)} families for {dim} variables")
+        if grid == "tensor":
+            return tensor_gauss(tuple(families), level)
+        if grid == "smolyak":
+            return smolyak_gauss(tuple(families), level)
     if grid == "tensor":
         return tensor_gauss_hermite(dim, level)
     if grid == "smolyak":

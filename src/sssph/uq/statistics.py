@@ -44,7 +44,7 @@ import numpy as np
 
 from sssph._typing import FloatArray, IntArray
 
-__all__ = ["moments", "sobol_indices", "exceedance_probability", "exceedance_chunk",
+__all__ = ["moments", "sobol_indices", "dominant_shares", "exceedance_probability", "exceedance_chunk",
            "exceedance_interval", "EXCEEDANCE_CHUNK_BYTES", "EXCEEDANCE_CONFIDENCE",
            "BatchStats", "batch_statistics", "merge_stats", "SampleMoments",
            "monte_carlo_moments", "projection_coefficients",
@@ -129,6 +129,23 @@ def sobol_indices(coefficients: FloatArray, multi_index: IntArray,
     if M == 0:
         return first[..., :0], total[..., :0]
     return first, total
+
+
+def dominant_shares(total: FloatArray, volumes: FloatArray) -> FloatArray:
+    """(G,) share of the domain (by particle volume) where each group's total Sobol index
+    (``total`` (N, G)) is the largest; particles without variance (NaN) are left out.
+
+    >>> dominant_shares(np.array([[0.9, 0.2], [0.1, 0.8], [0.6, 0.5]]), np.ones(3)).tolist()
+    [0.6666666666666666, 0.3333333333333333]
+    """
+    t = np.asarray(total, np.float64)
+    v = np.asarray(volumes, np.float64)
+    ok = np.isfinite(t).all(axis=1)
+    out = np.zeros(t.shape[1])
+    if not ok.any():
+        return out
+    np.add.at(out, np.argmax(t[ok], axis=1), v[ok])
+    return out / float(v[ok].sum())
 
 
 #: Working memory of one chunk of :func:`exceedance_probability` [bytes].

@@ -187,7 +187,7 @@ def legendre_p(x: ArrayLike, order: int) -> NDArray[np.float64]:
 
 
 def family_norms(family: str, order: int) -> NDArray[np.float64]:
-    """:math:`E[\psi_n^2]`, n = 0..order, of one family: n! (Hermite), 1/(2n+1) (Legendre).
+    r""":math:`E[\psi_n^2]`, n = 0..order, of one family: n! (Hermite), 1/(2n+1) (Legendre).
 
     >>> family_norms("legendre", 2).tolist()
     [1.0, 0.3333333333333333, 0.2]
@@ -196,7 +196,7 @@ def family_norms(family: str, order: int) -> NDArray[np.float64]:
     if family == "hermite":
         return np.array([math.factorial(int(k)) for k in n], dtype=np.float64)
     if family == "legendre":
-        return 1.0 / (2.0 * n + 1.0)
+        return np.asarray(1.0 / (2.0 * n + 1.0), np.float64)
     raise ValueError(f"unknown polynomial family {family!r}; allowed: {', '.join(FAMILIES)}")
 
 
