@@ -123,3 +123,16 @@ def test_monte_carlo_agrees_within_its_standard_error():
     z_mean = np.abs(mc["mean"] - g["mean"]) / mc["mean_stderr"]
     z_std = np.abs(mc["std"] - g["std"]) / mc["std_stderr"]
     assert float(z_mean.max()) < 4.5 and float(z_std.max()) < 4.5
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_the_truncation_estimate_sees_a_lognormal_wall(order):
+    """A lognormal wall's chaos reaches every degree: the margin modes get sources, and
+    the estimate must follow the change to order p + 2 (measured 0.89-0.96 of it)."""
+    wall = "boundary.left.temperature={mean=100.0,std=30.0,distribution='lognormal'}"
+    common = ["time.dt=0.5", wall]
+    ds = _run(f"chaos.order={order}", "chaos.error_estimate=true", *common)
+    ref = _run(f"chaos.order={order + 2}", *common)
+    true = float(np.abs(ref["std"] - ds["std"]).isel(time=-1).max())
+    est = float(ds["chaos_error_estimate_max"].isel(time=-1))
+    assert 0.7 < est / true < 1.3, (est, true)

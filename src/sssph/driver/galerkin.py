@@ -259,7 +259,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
             probes.record(start.step, start.T)
 
     estimate = None
-    if case.chaos.error_estimate and problem.basis is not None and problem.n_kl > 0:
+    if case.chaos.error_estimate and problem.basis is not None and problem.n_variables > 0:
         estimate = _TruncationRecords(problem, n_sub, h, counts.size + 1)
         if start is not None:
             ck_c, ck_r = ck_extra.get("chaos_correction"), ck_extra.get("chaos_error_records")

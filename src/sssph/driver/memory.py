@@ -72,9 +72,10 @@ def _n_modes(case: Case) -> tuple[int, int]:
     """(P, M); with an energy criterion instead of kl_terms, M = 10 is assumed."""
     if not case.stochastic:
         return 1, 0
-    m = case.conductivity.kl_terms or 10
+    m = (case.conductivity.kl_terms or 10) if case.random_conductivity else 0
+    v = m + len(case.random_inputs())
     p = case.chaos.order
-    return math.comb(m + p, p), m
+    return math.comb(v + p, p), m
 
 
 def _ceil_div(a: int, b: int) -> int:
@@ -122,10 +123,11 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     sampling = case.method.name != "galerkin"
     if sampling:
         # the problem is built as a Galerkin one of order >= 1, then solved sample by sample
-        M = case.conductivity.kl_terms or 10
-        P = math.comb(M + case.chaos.order, M)
+        M = (case.conductivity.kl_terms or 10) if case.random_conductivity else 0
+        V = M + len(case.random_inputs())
+        P = math.comb(V + case.chaos.order, V)
         p_build = max(1, case.chaos.order)
-        P_build = math.comb(M + p_build, M)
+        P_build = math.comb(V + p_build, V)
     else:
         P, M = _n_modes(case)
         P_build = P

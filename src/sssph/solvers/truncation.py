@@ -8,12 +8,13 @@ problem is linear in T the correction c satisfies
 .. math::
 
     M' \dot c = G' c + r(t), \qquad
-    r_\beta = \bigl(G' (u_p, 0)\bigr)_\beta \ \text{for margin } \beta, \quad
+    r_\beta = \bigl(G' (u_p, 0)\bigr)_\beta + s'_\beta \ \text{for margin } \beta, \quad
     r_\alpha = 0 \ \text{for } |\alpha| \le p,
 
 with c(0) = 0: r is the Galerkin residual of :math:`u_p` in the order-(p+1) space. Its
 order-p part vanishes (Galerkin orthogonality); the margin part is one operator pass,
-because the conductivity is linear in ξ. :class:`TruncationEstimator` integrates this
+because the conductivity is linear in ξ, plus the margin modes' sources s' (a random
+input whose chaos reaches degree p + 1, such as a lognormal wall temperature). :class:`TruncationEstimator` integrates this
 correction with implicit-Euler steps much longer than the run's (a few per output
 interval, each one preconditioned CG solve of the order-(p+1) system, forced by the
 residual of the run's state at that step), and estimates the error of the std as
@@ -71,6 +72,9 @@ class TruncationEstimator:
         self._b = np.zeros((n, self.Pp))
         self._u = np.zeros((n, self.P1))
         self._mass = (op_next.volumes * op_next.rho_c)[:, None] * op_next.norms[None, :]
+        #: the sources of the margin modes (random inputs whose chaos reaches degree
+        #: p + 1, e.g. a lognormal wall; zero for a conductivity linear in ξ)
+        self._margin_source = np.ascontiguousarray(op_next.source[:, self.P:])
 
     def prime(self, *steps: float) -> None:
         """Set up the solvers of the step lengths ``steps`` and compile (or load from
@@ -93,6 +97,7 @@ class TruncationEstimator:
         self._u[:, :P] = T[:, :P]
         r = op.apply(self._u)
         r[:, :P] = 0.0
+        r[:, P:] += self._margin_source
         b = self._b
         b[:, :P1] = self._mass * self.c[:, :P1]
         b[:, :P1] += (dt * op.volumes)[:, None] * r
