@@ -163,7 +163,7 @@ def monte_carlo_error_spread(coefficients: FloatArray, basis: Any, ref_std: Floa
     c = np.asarray(coefficients, np.float64)                  # (N, P)
     out = []
     for seed in seeds:
-        xi = sample_points(n, basis.dim, "random", int(seed))
+        xi = basis.from_normal(sample_points(n, basis.dim, "random", int(seed)))
         s1 = np.zeros(c.shape[0])
         s2 = np.zeros(c.shape[0])
         for a in range(0, n, chunk):
@@ -275,7 +275,10 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
                else np.full(ds.sizes["particle"], np.nan)}
         if keep_coefficients:
             rec["coefficients"] = ds["coefficients"].values[-1]
-            rec["multi_index"] = ds["multi_index"].values
+            from sssph.output.modes import families_of, multi_index_of
+
+            rec["multi_index"] = multi_index_of(ds)
+            rec["families"] = np.array(families_of(ds) or ("hermite",) * rec["multi_index"].shape[1])
         np.savez(path, meta=json.dumps(meta), **rec)
         rec["meta"] = meta
         say(f"{label:>24s}: {wall:8.2f} s  (n_solves {meta['n_solves']:g}, P {meta['n_modes']})")
@@ -310,7 +313,8 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
     vol = ref["volume"]
     from sssph.uq.chaos.basis import ChaosBasis
 
-    ref_basis = ChaosBasis.create(ref["multi_index"].shape[1], int(ref["multi_index"].sum(1).max()))
+    ref_families = tuple(str(f) for f in ref["families"]) if "families" in ref else None
+    ref_basis = ChaosBasis.of(ref["multi_index"], ref_families)
     spread = {n: monte_carlo_error_spread(ref["coefficients"], ref_basis, ref["std"], n,
                                           range(10_000, 10_000 + mc_seeds))
               for n in plan.get("monte-carlo", [])}
