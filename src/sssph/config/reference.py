@@ -29,7 +29,8 @@ import typing
 from dataclasses import dataclass
 from typing import Any, Iterator
 
-from sssph.config.schema import Bounds, Case, Registry, Text, registry
+from sssph.config.schema import (RANDOM_INPUT_KEYS, SIDES, Bounds, Case, Registry, Text, Uncertain,
+                                 registry)
 
 __all__ = [
     "KeyInfo",
@@ -243,7 +244,19 @@ def case_reference_markdown() -> str:
     for name, doc in sections():
         parts.append(f"\n## `[{name}]`\n\n{doc}\n\n")
         parts.append(_table([r for r in rows if r.section == name]))
+    def side(key: str) -> str:
+        parts = key.split(".")
+        return ".".join([parts[0], "<side>", *parts[2:]]) if parts[1] in SIDES else key
+
+    keys = ", ".join(f"`{k}`" for k in dict.fromkeys(side(k) for k in RANDOM_INPUT_KEYS))
+    parts.append(f"\n## Uncertain inputs: `{{mean, std, distribution}}`\n\n"
+                 f"{_doc_line(Uncertain)} The keys that take such a table: {keys}.\n\n")
+    parts.append(_table(list(_walk(Uncertain, "<key>.", "uncertain"))))
     return "".join(parts)
+
+
+def _doc_line(cls: type) -> str:
+    return " ".join(str(cls.__doc__ or "").split())
 
 
 def replace_generated(text: str, generated: str | None = None) -> str:
