@@ -119,16 +119,7 @@ class Problem:
     def input_modes(self, basis: Any = None) -> NDArray[np.float64] | None:
         """(R, P) chaos coefficients of each source input's fluctuation X_r − μ_r in
         ``basis`` (default the problem's); None without source inputs."""
-        basis = self.basis if basis is None else basis
-        rows = [self._scalar_modes(basis, j) for j, s in enumerate(self.scalars)
-                if s.name != "initial.temperature"]
-        return np.array(rows) if rows else None
-
-    def _scalar_modes(self, basis: Any, j: int) -> NDArray[np.float64]:
-        s = self.scalars[j]
-        c = s.coefficients(basis.order)
-        c[0] = 0.0
-        return univariate_modes(basis.multi_indices, self.n_kl + j, c)
+        return _input_modes(self.basis if basis is None else basis, self.scalars, self.n_kl)
 
     def initial_state(self, basis: Any = None) -> NDArray[np.float64]:
         """(N, P) initial chaos coefficients: the initial temperature's expansion
@@ -276,10 +267,8 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
         kappa = kbar[:, None]
     t0 = _time.perf_counter()
     rho_c = case.material.density * case.material.specific_heat
-    problem = Problem(case, particles, ghosts, pattern, kl, basis, coupling, kappa, flux,
-                      None, timings, scalars, inputs)       # type: ignore[arg-type]
     if basis is not None:
-        coupling = coupling.with_inputs(problem.input_modes())
+        coupling = coupling.with_inputs(_input_modes(basis, scalars, kappa.shape[1] - 1))
     op = GalerkinOperator(pattern, kappa, coupling, rho_c, particles.volumes, flux,
                           form=case.sph.conductivity_mean,
                           diffusion=_diffusion(case, particles.h), backend=case.sph.operator,
@@ -288,6 +277,20 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     timings["operator"] = _time.perf_counter() - t0
     return Problem(case, particles, ghosts, pattern, kl, basis, coupling, kappa, flux, op,
                    timings, scalars, inputs)
+
+
+def _input_modes(basis: Any, scalars: tuple[RandomScalar, ...], n_kl: int
+                 ) -> NDArray[np.float64] | None:
+    """(R, P) chaos coefficients of the fluctuations X_r − μ_r of the source inputs
+    (every scalar but the initial temperature; scalar j is germ n_kl + j)."""
+    rows = []
+    for j, s in enumerate(scalars):
+        if s.name == "initial.temperature":
+            continue
+        c = s.coefficients(basis.order)
+        c[0] = 0.0
+        rows.append(univariate_modes(basis.multi_indices, n_kl + j, c))
+    return np.array(rows) if rows else None
 
 
 def _mean_tensor(basis: Any) -> Any:
