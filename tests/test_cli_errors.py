@@ -117,6 +117,10 @@ BAD_SETS = {
         (["--set", "boundary.left.temperature={mean=1e13,std=1.0}"],
          "boundary.left.temperature.mean", "got 1e+13"),
     ],
+    "unknown boundary type": [
+        (["--set", 'boundary.left={type="convection",heat_transfer_coefficient=10.0}'],
+         "boundary.left.type", "'convection'; allowed: dirichlet, neumann"),
+    ],
     "unknown method or integrator": [
         (["--set", "method.name=montecarlo"], "method.name", "did you mean 'monte-carlo'"),
         (["--set", "time.integrator=crank-nicholson"], "time.integrator",

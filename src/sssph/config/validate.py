@@ -403,6 +403,9 @@ def validate_table(cls: type[T], raw: Any, prefix: str) -> T:
     dc: Any = cls                                 # a dataclass of the schema
     fields = dataclasses.fields(dc)
     names = [f.name for f in fields]
+    if cls is BoundarySpec and isinstance(raw, Mapping) and "type" in raw:
+        # an unknown boundary type is the error, not the keys that type would take
+        _check_value(_hints(dc)["type"], fields[0], raw["type"], f"{prefix}.type")
     table = _check_keys(raw, prefix, names)
     hints = _hints(dc)
     rules = TABLE_RULES.get(cls, {})
