@@ -288,24 +288,21 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
         print(f"  t = {t:g} s: mean T in [{float(mean.min()):.3f}, {float(mean.max()):.3f}] °C, "
               f"max std {float(std.max()):.4f} °C{where}")
         grouped = "sobol_total_group" in ds and ds.sizes.get("group", 0) > 1
-        if "sobol_total" in ds and float(std.max()) > 0 and not grouped:
+        if ("sobol_total" in ds or grouped) and float(std.max()) > 0:
             # the input with the largest share of the variance, summed over the particles
-            total = np.nan_to_num(ds["sobol_total"].isel(time=-1).values)   # (particle, kl)
+            sobol = ds["sobol_total_group" if grouped else "sobol_total"]
+            total = np.nan_to_num(sobol.isel(time=-1).values)   # (particle, kl or group)
             var = np.nan_to_num(std.values) ** 2
             share = var @ total / max(float(var.sum()), 1e-300)
             k = int(np.argmax(share))
-            name = f"xi_{int(ds['kl'].values[k])}"
-            print(f"  dominant input: {name} (KL variable {int(ds['kl'].values[k])}; total "
-                  f"Sobol index {total[worst, k]:.2f} where the std is largest, "
-                  f"{share[k]:.2f} of the variance summed over the particles)")
-        elif grouped and float(std.max()) > 0:
-            total = np.nan_to_num(ds["sobol_total_group"].isel(time=-1).values)  # (particle, group)
-            var = np.nan_to_num(std.values) ** 2
-            share = var @ total / max(float(var.sum()), 1e-300)
-            k = int(np.argmax(share))
-            print(f"  dominant input: {ds['group'].values[k]} (total Sobol index "
-                  f"{total[worst, k]:.2f} where the std is largest, {share[k]:.2f} of the "
-                  f"variance summed over the particles)")
+            if grouped:
+                label = f"{ds['group'].values[k]} ("
+            else:
+                m = int(ds["kl"].values[k])
+                label = f"xi_{m} (KL variable {m}; "
+            print(f"  dominant input: {label}total Sobol index {total[worst, k]:.2f} where "
+                  f"the std is largest, {share[k]:.2f} of the variance summed over the "
+                  f"particles)")
         if grouped and float(std.max()) > 0:
             from sssph.uq.statistics import dominant_shares
 

@@ -352,6 +352,10 @@ def _check_value(tp: Any, f: dataclasses.Field[Any], v: Any, key: str) -> Any:
     raise TypeError(f"{key}: the schema has no validation for the type {tp!r}")  # pragma: no cover
 
 
+#: The key of a table that decides which other keys it takes (checked before them).
+DISCRIMINATORS: dict[type, str] = {BoundarySpec: "type"}
+
+
 # --------------------------------------------------------------------------- one table
 @functools.cache
 def _hints(cls: Any) -> dict[str, Any]:
@@ -403,9 +407,11 @@ def validate_table(cls: type[T], raw: Any, prefix: str) -> T:
     dc: Any = cls                                 # a dataclass of the schema
     fields = dataclasses.fields(dc)
     names = [f.name for f in fields]
-    if cls is BoundarySpec and isinstance(raw, Mapping) and "type" in raw:
-        # an unknown boundary type is the error, not the keys that type would take
-        _check_value(_hints(dc)["type"], fields[0], raw["type"], f"{prefix}.type")
+    kind = DISCRIMINATORS.get(cls)
+    if kind is not None and isinstance(raw, Mapping) and kind in raw:
+        # a bad kind is the error, not the keys that such a kind would take
+        f = fields[names.index(kind)]
+        _check_value(_hints(dc)[kind], f, raw[kind], f"{prefix}.{kind}")
     table = _check_keys(raw, prefix, names)
     hints = _hints(dc)
     rules = TABLE_RULES.get(cls, {})

@@ -46,14 +46,16 @@ class SampleBatch:
     iterations: NDArray[np.int64]
 
 
-def batch_operator(op: GalerkinOperator, xi: FloatArray) -> GalerkinOperator:
-    """The operator of S deterministic runs at the sample points ``xi`` (S, M), sharing
-    the pair data of ``op`` (whose conductivity terms are (N, M+1))."""
+def batch_operator(op: GalerkinOperator, xi: FloatArray,
+                   modes: FloatArray | None = None) -> GalerkinOperator:
+    """The operator of S deterministic runs at the KL germs ``xi`` (S, M), sharing
+    the pair data of ``op`` (whose conductivity terms are (N, M+1)), with the random
+    source inputs' values ``modes`` (R, S) (:func:`sample_inputs`; None: at their means)."""
     xi = np.atleast_2d(np.asarray(xi, np.float64))
     if xi.shape[1] != op.kappa.shape[1] - 1:
         raise ValueError(f"samples have {xi.shape[1]} variables, the conductivity has "
                          f"{op.kappa.shape[1] - 1} KL terms")
-    return op.with_coupling(ModeCoupling.batch(xi))
+    return op.with_coupling(ModeCoupling.batch(xi).with_inputs(modes))
 
 
 def sample_dt(op: GalerkinOperator, xi: FloatArray, h: float, courant: float,
@@ -101,8 +103,7 @@ def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: f
     xi = np.atleast_2d(np.asarray(xi, np.float64))
     M = xi.shape[1] - len(scalars)
     modes, t_init = sample_inputs(scalars, xi[:, M:])
-    bop = op.with_coupling(ModeCoupling.batch(xi[:, :M]).with_inputs(modes)) if scalars \
-        else batch_operator(op, xi)
+    bop = batch_operator(op, xi[:, :M], modes)
     wp = bop.well_posedness()
     if wp.minimum <= 0.0:
         raise ValueError(f"a sample has a non-positive conductivity ({wp.minimum:.4g} W/(m K) "

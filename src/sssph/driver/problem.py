@@ -226,11 +226,13 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     kl = basis = None
     if case.stochastic and not case.random_conductivity:
         from sssph.uq.chaos.basis import ChaosBasis
+        from sssph.uq.chaos.tensors import linear_tensor
 
         families = tuple(s.family for s in scalars)
         basis = (ChaosBasis.create(len(scalars), case.chaos.order, families)
                  if multi_indices is None else ChaosBasis.from_indices(multi_indices, families))
-        coupling = ModeCoupling.from_tensor(_mean_tensor(basis), basis.norms, 0.0)
+        # the conductivity is deterministic: its coupling is c_0 = diag(E[Ψ²]) alone
+        coupling = ModeCoupling.from_tensor(linear_tensor(basis, 0), basis.norms, 0.0)
         kappa = kbar[:, None]
         timings["tensors"] = _time.perf_counter() - t0
     elif case.stochastic:
@@ -291,13 +293,6 @@ def _input_modes(basis: Any, scalars: tuple[RandomScalar, ...], n_kl: int
         c[0] = 0.0
         rows.append(univariate_modes(basis.multi_indices, n_kl + j, c))
     return np.array(rows) if rows else None
-
-
-def _mean_tensor(basis: Any) -> Any:
-    """c_0 = diag(E[Ψ²]) alone: the coupling of a deterministic conductivity."""
-    from sssph.uq.chaos.tensors import linear_tensor
-
-    return linear_tensor(basis, 0)
 
 
 def _input_source(case: Case, particles: Particles, ghosts: GhostLayer,

@@ -635,6 +635,18 @@ def plot_std_sobol(
     sobol = ds["sobol_first"].isel(time=index)
     labels = ds["kl"].values if "kl" in ds.coords else np.arange(1, sobol.sizes["kl"] + 1)
     count = min(int(sobol.sizes["kl"]), max(1, max_variables))
+    maps = [(sobol.isel(kl=j), f"$S_{{{int(labels[j])}}}$ (ξ{int(labels[j])})", 10)
+            for j in range(count)]
+    return _std_and_indices(ds, index, maps, "first-order Sobol index",
+                            f"std and first-order Sobol indices, {_time_label(ds, index)}",
+                            triangulation)
+
+
+def _std_and_indices(ds: xr.Dataset, index: int, maps: list[tuple[xr.DataArray, str, int]],
+                     bar: str, title: str, triangulation: Triangulation | None) -> Figure:
+    """The std map at output ``index`` next to maps of indices in [0, 1] (``maps``:
+    (particle values, panel title, title font size)), with one colour bar each."""
+    count = len(maps)
     grid = _grid(_aspect(ds), 1, 1 + count, [(0, 1), (1, 1 + count)],
                  panel=2.5 if count < 5 else 2.2, bar_labels=True, suptitle=True)
     tri = triangulation if triangulation is not None else particle_triangulation(ds)
@@ -645,14 +657,12 @@ def plot_std_sobol(
     mappable = _draw(axes[0], tri, xy, std, _STYLES["std"].cmap, low, high)
     _colorbar(fig, mappable, grid.bars[0], low, high, f"std{_bracket(ds['std'].attrs.get('units'))}")
     axes[0].set_title("standard deviation", fontsize=10)
-    for j in range(count):
-        values = np.asarray(sobol.isel(kl=j).transpose("particle").values, dtype=np.float64)
+    for j, (da, label, size) in enumerate(maps):
+        values = np.asarray(da.transpose("particle").values, dtype=np.float64)
         mappable = _draw(axes[1 + j], tri, xy, values, _STYLES["sobol_first"].cmap, 0.0, 1.0)
-        kl = int(labels[j])
-        axes[1 + j].set_title(f"$S_{{{kl}}}$ (ξ{kl})", fontsize=10)
-    _colorbar(fig, mappable, grid.bars[1], 0.0, 1.0, "first-order Sobol index")
-    fig.suptitle(f"std and first-order Sobol indices, {_time_label(ds, index)}",
-                 y=1 - 0.08 / fig.get_figheight(), va="top", fontsize=11)
+        axes[1 + j].set_title(label, fontsize=size)
+    _colorbar(fig, mappable, grid.bars[1], 0.0, 1.0, bar)
+    fig.suptitle(title, y=1 - 0.08 / fig.get_figheight(), va="top", fontsize=11)
     return fig
 
 
@@ -673,26 +683,10 @@ def plot_input_sobol(
     index = _time_index(ds, time)
     sobol = ds["sobol_total_group"].isel(time=index)
     groups = [str(g) for g in ds["group"].values]
-    count = len(groups)
-    grid = _grid(_aspect(ds), 1, 1 + count, [(0, 1), (1, 1 + count)],
-                 panel=2.5 if count < 5 else 2.2, bar_labels=True, suptitle=True)
-    tri = triangulation if triangulation is not None else particle_triangulation(ds)
-    xy = _positions_mm(ds)
-    std = np.asarray(ds["std"].isel(time=index).transpose("particle").values, dtype=np.float64)
-    low, high = _limits(std, "zero")
-    fig, axes = grid.figure, grid.axes[0]
-    mappable = _draw(axes[0], tri, xy, std, _STYLES["std"].cmap, low, high)
-    _colorbar(fig, mappable, grid.bars[0], low, high, f"std{_bracket(ds['std'].attrs.get('units'))}")
-    axes[0].set_title("standard deviation", fontsize=10)
-    for j, g in enumerate(groups):
-        values = np.asarray(sobol.isel(group=j).transpose("particle").values, dtype=np.float64)
-        mappable = _draw(axes[1 + j], tri, xy, values, _STYLES["sobol_first"].cmap, 0.0, 1.0)
-        label = g.replace("boundary.", "").replace(".", " ")
-        axes[1 + j].set_title(label, fontsize=9)
-    _colorbar(fig, mappable, grid.bars[1], 0.0, 1.0, "total Sobol index")
-    fig.suptitle(f"std and total Sobol index of each uncertain input, {_time_label(ds, index)}",
-                 y=1 - 0.08 / fig.get_figheight(), va="top", fontsize=11)
-    return fig
+    maps = [(sobol.isel(group=j), g.replace("boundary.", "").replace(".", " "), 9)
+            for j, g in enumerate(groups)]
+    return _std_and_indices(ds, index, maps, "total Sobol index", "std and total Sobol index "
+                            f"of each uncertain input, {_time_label(ds, index)}", triangulation)
 
 
 def plot_exceedance(

@@ -74,7 +74,8 @@ class TruncationEstimator:
         self._mass = (op_next.volumes * op_next.rho_c)[:, None] * op_next.norms[None, :]
         #: the sources of the margin modes (random inputs whose chaos reaches degree
         #: p + 1, e.g. a lognormal wall; zero for a conductivity linear in ξ)
-        self._margin_source = np.ascontiguousarray(op_next.source[:, self.P:])
+        margin = op_next.source[:, self.P:]
+        self._margin_source = np.ascontiguousarray(margin) if np.any(margin) else None
 
     def prime(self, *steps: float) -> None:
         """Set up the solvers of the step lengths ``steps`` and compile (or load from
@@ -97,7 +98,8 @@ class TruncationEstimator:
         self._u[:, :P] = T[:, :P]
         r = op.apply(self._u)
         r[:, :P] = 0.0
-        r[:, P:] += self._margin_source
+        if self._margin_source is not None:
+            r[:, P:] += self._margin_source
         b = self._b
         b[:, :P1] = self._mass * self.c[:, :P1]
         b[:, :P1] += (dt * op.volumes)[:, None] * r

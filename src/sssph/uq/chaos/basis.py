@@ -28,6 +28,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -151,13 +152,18 @@ def hermite_he(x: ArrayLike, order: int) -> NDArray[np.float64]:
     >>> hermite_he(2.0, 3).tolist()
     [1.0, 2.0, 3.0, 2.0]
     """
+    return _three_term(x, order, lambda n: 1.0, lambda n: float(n))
+
+
+def _three_term(x: ArrayLike, order: int, a: Any, b: Any) -> NDArray[np.float64]:
+    """ψ_0 = 1, ψ_1 = x, ψ_{n+1} = a(n) x ψ_n − b(n) ψ_{n−1}: (x.shape + (order+1,))."""
     xa = np.asarray(x, dtype=np.float64)
     out = np.empty(xa.shape + (order + 1,))
     out[..., 0] = 1.0
     if order >= 1:
         out[..., 1] = xa
     for n in range(1, order):
-        out[..., n + 1] = xa * out[..., n] - n * out[..., n - 1]
+        out[..., n + 1] = a(n) * xa * out[..., n] - b(n) * out[..., n - 1]
     return out
 
 
@@ -176,14 +182,7 @@ def legendre_p(x: ArrayLike, order: int) -> NDArray[np.float64]:
     >>> legendre_p(0.5, 2).tolist()
     [1.0, 0.5, -0.125]
     """
-    xa = np.asarray(x, dtype=np.float64)
-    out = np.empty(xa.shape + (order + 1,))
-    out[..., 0] = 1.0
-    if order >= 1:
-        out[..., 1] = xa
-    for n in range(1, order):
-        out[..., n + 1] = ((2 * n + 1) * xa * out[..., n] - n * out[..., n - 1]) / (n + 1)
-    return out
+    return _three_term(x, order, lambda n: (2 * n + 1) / (n + 1), lambda n: n / (n + 1))
 
 
 def family_norms(family: str, order: int) -> NDArray[np.float64]:
@@ -328,14 +327,10 @@ class ChaosBasis:
         x2 = x.reshape(1, -1) if single else x
         if x2.ndim != 2 or x2.shape[1] != self.dim:
             raise ValueError(f"xi must have shape (n, {self.dim}), got {x.shape}")
-        table = hermite_he(x2, self.order)  # (n, M, p+1)
-        if self.families is not None:
-            for m, f in enumerate(self.family):
-                if f == "legendre":
-                    table[:, m, :] = legendre_p(x2[:, m], self.order)
         out = np.ones((x2.shape[0], self.size))
-        for m in range(self.dim):
-            out *= table[:, m, :][:, self.multi_indices[:, m]]
+        for m, f in enumerate(self.family):
+            poly = legendre_p if f == "legendre" else hermite_he
+            out *= poly(x2[:, m], self.order)[:, self.multi_indices[:, m]]
         return out[0] if single else out
 
 
