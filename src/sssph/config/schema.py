@@ -72,7 +72,7 @@ CONDUCTIVITY_MEANS = CONDUCTIVITY_FORMS
 METHODS = ("galerkin", "monte-carlo", "collocation")
 SAMPLINGS = QUADRATURE_SAMPLINGS
 GRIDS = QUADRATURE_GRIDS
-DISTRIBUTIONS = ("gaussian",)
+DISTRIBUTIONS = ("gaussian", "lognormal")
 #: Distributions of a random scalar input (:class:`Uncertain`).
 SCALAR_DISTRIBUTIONS = ("gaussian", "uniform", "lognormal")
 BOUNDARY_TYPES = ("dirichlet", "neumann")
@@ -271,7 +271,7 @@ class ConductivitySpec:
     # rule: validate._std_below_mean
     std: float = field(default=0.0, metadata=_meta(
         "W/(m K)", "standard deviation σ of the conductivity field; 0 = deterministic",
-        _NONNEG, rule="smaller than `material.conductivity`"))
+        _NONNEG, rule="smaller than `material.conductivity` for a `gaussian` field"))
     correlation_length: tuple[float, float] = field(default=(0.1, 0.1), metadata=_meta(
         "m", "correlation lengths `[bx, by]` of the covariance; a single number means both",
         _POSITIVE))
@@ -310,8 +310,16 @@ class ConductivitySpec:
         "are tied (one cluster, e.g. λ(i, j) = λ(j, i) on a square with bx = by); the "
         "truncation never splits a cluster, since only the whole eigenspace is defined; "
         "0 turns the rule off", Bounds(0.0, 0.1)))
+    # rule: validate._lognormal_field
     distribution: str = field(default="gaussian", metadata=_meta(
-        "-", "marginal distribution of the field", DISTRIBUTIONS))
+        "-", "marginal distribution of the field: `gaussian` (k̄ + Σ √λ_m φ_m ξ_m), or "
+        "`lognormal` (k = exp g with g a Gaussian field of this covariance and correlation "
+        "lengths; `material.conductivity` and `std` are the mean and std of the "
+        "untruncated k, so g has variance ln(1 + std²/k̄²) and mean ln k̄ − ln(1 + "
+        "std²/k̄²)/2; the KL truncates g, which lowers the variance of k and, slightly, its "
+        "mean; the Galerkin matrices are exact and positive definite at any std)",
+        DISTRIBUTIONS, rule="`lognormal`: the Galerkin method, without "
+        "`chaos.error_estimate` or `chaos.adaptive`"))
 
 
 @dataclass(frozen=True)

@@ -569,9 +569,25 @@ def _lattice(case: Case) -> tuple[int, float, float, float]:
 
 def _std_below_mean(case: Case) -> None:
     c, mat = case.conductivity, case.material
-    if c.std >= mat.conductivity:
+    if c.std >= mat.conductivity and c.distribution == "gaussian":
         raise CaseError("conductivity.std", f"({c.std:g}) must be smaller than the mean "
                         f"material.conductivity ({mat.conductivity:g})")
+
+
+def _lognormal_field(case: Case) -> None:
+    """A lognormal conductivity field is solved by the Galerkin method, without the
+    truncation estimate (its order p + 1 operator needs the expansion to order 2p + 2)."""
+    c = case.conductivity
+    if c.distribution != "lognormal" or c.std <= 0:
+        return
+    if case.method.name != "galerkin":
+        raise CaseError("conductivity.distribution", f"\"lognormal\" is solved by "
+                        f"method.name = \"galerkin\" only for now, not "
+                        f"{case.method.name!r}")
+    for key in ("error_estimate", "adaptive"):
+        if getattr(case.chaos, key):
+            raise CaseError(f"chaos.{key}", "is not available with conductivity.distribution "
+                            "= \"lognormal\" yet; set it to false")
 
 
 def _support_fits_domain(case: Case) -> None:
@@ -785,6 +801,7 @@ def _error_estimate(case: Case) -> None:
 #: The rules between tables, in the order they are checked (each table is valid).
 CASE_RULES: tuple[Callable[[Case], None], ...] = (
     _std_below_mean,
+    _lognormal_field,
     _support_fits_domain,
     _numerical_kl_quadrature,
     _kl_scales,

@@ -9,6 +9,7 @@ step) and post-processes the coefficients into an
 
 from __future__ import annotations
 
+import math
 import sys
 import time as _time
 from pathlib import Path
@@ -342,8 +343,10 @@ def _kl_truncation_variables(case: Case, problem: Problem, snapshots: FloatArray
     from sssph.uq.statistics import kl_dropped_std
 
     assert problem.kl is not None and problem.basis is not None
-    sigma2 = case.conductivity.std ** 2
-    captured = np.sum(problem.kappa[:, 1:] ** 2, axis=1) / sigma2 if sigma2 > 0 else \
+    # the Gaussian field's variance (ln k's for a lognormal field)
+    sigma2 = (math.log1p((case.conductivity.std / case.material.conductivity) ** 2)
+              if problem.lognormal else case.conductivity.std ** 2)
+    captured = np.sum(problem.kl_terms ** 2, axis=1) / sigma2 if sigma2 > 0 else \
         np.ones(problem.operator.n)
     lost = kl_dropped_std(snapshots, norms, problem.basis.first_order_modes()[:problem.n_kl],
                           problem.kl.eigenvalues, sigma2 * float(problem.particles.volumes.sum()),
@@ -473,7 +476,8 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
             seed=case.output.seed, method="sampling of the chaos surrogate",
             exact=problem.basis is None))
     kl_eig = problem.kl.eigenvalues if problem.kl is not None else np.zeros(0)
-    kl_terms = problem.kappa[:, 1:]
+    kl_terms = problem.kl_terms
+    k_mean, k_std = problem.conductivity_moments()
     timings["postprocess"] = _time.perf_counter() - t0
     timings["total"] = _time.perf_counter() - wall0
     attrs["wall_time_s"] = timings["total"]
@@ -483,6 +487,12 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
                        volumes=problem.particles.volumes, times=out.times,
                        coefficients=out.snapshots, multi_index=problem.multi_index,
                        norms=op.norms, kl_eigenvalues=kl_eig, kl_terms=kl_terms,
-                       conductivity_mean=problem.kappa[:, 0], attrs=attrs, extra=extra,
-                       variables=problem.variables or None)
+                       conductivity_mean=k_mean, attrs=attrs, extra=extra,
+                       variables=problem.variables or None, conductivity_std=k_std)
+    if problem.lognormal:
+        ds.attrs["conductivity_distribution"] = "lognormal"
+        ds["kl_terms"].attrs.update(units="1", long_name="sqrt(lambda_m) phi_m of ln k at "
+                                    "particles")
+        ds["kl_eigenvalues"].attrs.update(units="m2", long_name="KL eigenvalues lambda_m of "
+                                          "ln k")
     return Result(ds, case, timings)

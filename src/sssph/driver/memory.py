@@ -3,7 +3,8 @@ measured peak afterwards.
 
 The estimate counts the arrays that dominate at 10^5-10^6 particles, in bytes, from the
 numbers the case fixes: N particles, G ghosts, about :math:`\pi (2h)^2/(dx\,dy)` pairs
-per particle, P chaos terms, K = M + 1 conductivity terms, the number of output times
+per particle, P chaos terms, K = M + 1 conductivity terms (a lognormal field's chaos to
+order 2p: (M + 2p)!/(M! (2p)!)), the number of output times
 and the integrator. It is an estimate (the Python interpreter and its libraries, about
 0.3 GiB, are a fixed term; allocator slack is not modelled); ``benchmarks/bench_memory.py``
 compares it with the measured peak.
@@ -131,7 +132,9 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     else:
         P, M = _n_modes(case)
         P_build = P
-    K = M + 1
+    # conductivity terms: M + 1 for a Gaussian field, the chaos to order 2p of a lognormal
+    lognormal = case.conductivity.distribution == "lognormal" and M > 0 and not sampling
+    K = math.comb(M + 2 * case.chaos.order, M) if lognormal else M + 1
     Pp = 8 * _ceil_div(P, 8)
     n_out = int(round(case.time.end / case.time.output_interval)) + 1
     f8 = 8

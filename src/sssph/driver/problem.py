@@ -99,7 +99,30 @@ class Problem:
     @property
     def n_kl(self) -> int:
         """Number of KL variables M."""
-        return int(self.kappa.shape[1] - 1)
+        return int(self.kl.n_terms) if self.kl is not None else 0
+
+    @property
+    def lognormal(self) -> bool:
+        """True for a lognormal conductivity field (``kappa`` holds its chaos terms)."""
+        return bool(self.coupling.expansion)
+
+    @property
+    def kl_terms(self) -> NDArray[np.float64]:
+        """(N, M) √λ_m φ_m of the Gaussian field's KL: the conductivity's for a Gaussian
+        field, ln k's for a lognormal one [W/(m K), or 1]."""
+        if self.kl is None:
+            return np.zeros((self.particles.n, 0))
+        return np.asarray(self.kl.terms, np.float64).reshape(self.particles.n, -1)
+
+    def conductivity_moments(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Mean and std (N,) of the truncated conductivity field at the particles [W/(m K)]."""
+        if self.lognormal:
+            from sssph.uq.randomfield.lognormal import lognormal_moments
+
+            mu, _ = _log_parameters(self.case)
+            return lognormal_moments(self.kl_terms, mu)
+        terms = self.kl_terms
+        return self.kappa[:, 0].copy(), np.sqrt(np.sum(terms * terms, axis=1))
 
     @property
     def n_variables(self) -> int:
@@ -154,6 +177,12 @@ class Problem:
                                 spacing=self.particles.spacing, inputs=self.inputs)
 
 
+def _log_parameters(case: Case) -> tuple[float, float]:
+    from sssph.uq.randomfield.lognormal import lognormal_parameters
+
+    return lognormal_parameters(case.material.conductivity, case.conductivity.std)
+
+
 def _diffusion(case: Case, h: float) -> float:
     """ρc α_u v_sig of the case's artificial diffusion (:func:`sssph.sph.conduction.artificial_diffusion`)."""
     m = case.material
@@ -174,7 +203,7 @@ def warn_negative_conductivity(problem: Problem) -> float:
 
     from sssph.errors import SssphWarning
 
-    if problem.kl is None:
+    if problem.kl is None or problem.lognormal:
         return 0.0
     case, positions = problem.case, problem.particles.positions
     kbar, terms = problem.kappa[:, 0], problem.kappa[:, 1:]
@@ -241,9 +270,14 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
         from sssph.uq.chaos.tensors import linear_tensor
         from sssph.uq.randomfield.kl import compute_kl
 
+        c = case.conductivity
+        lognormal = c.distribution == "lognormal"
+        if lognormal:
+            mu_g, field_std = _log_parameters(case)
+        else:
+            field_std = c.std
         try:
-            c = case.conductivity
-            kl = compute_kl(c.kl_method, covariance=c.covariance, std=c.std,
+            kl = compute_kl(c.kl_method, covariance=c.covariance, std=field_std,
                             correlation_length=c.correlation_length, nu=c.nu,
                             positions=particles.positions, volumes=particles.volumes,
                             size=d.size, n_terms=c.kl_terms, energy=c.kl_energy,
@@ -259,10 +293,13 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
             basis = ChaosBasis.create(dim, case.chaos.order, families)
         else:
             basis = ChaosBasis.from_indices(multi_indices, families)
-        # a subset of the total-degree set of order p: the same (conservative) radius
-        coupling = ModeCoupling.from_tensor(linear_tensor(basis, kl.n_terms), basis.norms,
-                                            galerkin_radius(basis.order))
-        kappa = np.column_stack([kbar, kl.terms])
+        if lognormal:
+            coupling, kappa = _lognormal_coupling(basis, kl.terms, mu_g)
+        else:
+            # a subset of the total-degree set of order p: the same (conservative) radius
+            coupling = ModeCoupling.from_tensor(linear_tensor(basis, kl.n_terms),
+                                                basis.norms, galerkin_radius(basis.order))
+            kappa = np.column_stack([kbar, kl.terms])
         timings["tensors"] = _time.perf_counter() - t0
     else:
         coupling = deterministic_coupling()
@@ -270,7 +307,8 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     t0 = _time.perf_counter()
     rho_c = case.material.density * case.material.specific_heat
     if basis is not None:
-        coupling = coupling.with_inputs(_input_modes(basis, scalars, kappa.shape[1] - 1))
+        coupling = coupling.with_inputs(_input_modes(basis, scalars,
+                                                     kl.n_terms if kl is not None else 0))
     op = GalerkinOperator(pattern, kappa, coupling, rho_c, particles.volumes, flux,
                           form=case.sph.conductivity_mean,
                           diffusion=_diffusion(case, particles.h), backend=case.sph.operator,
@@ -279,6 +317,24 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     timings["operator"] = _time.perf_counter() - t0
     return Problem(case, particles, ghosts, pattern, kl, basis, coupling, kappa, flux, op,
                    timings, scalars, inputs)
+
+
+def _lognormal_coupling(basis: Any, log_terms: FloatArray, mu: float
+                        ) -> tuple[ModeCoupling, FloatArray]:
+    """The coupling E[Ψ_γ Ψ_α Ψ_β] and the terms κ_γ (N, K) of a lognormal field's chaos
+    to total degree 2p in its M KL variables (:mod:`sssph.uq.randomfield.lognormal`):
+    exact Galerkin matrices E[k Ψ_α Ψ_β]."""
+    from sssph.uq.chaos.basis import ChaosBasis, total_degree_indices
+    from sssph.uq.chaos.tensors import triple_tensor
+    from sssph.uq.randomfield.lognormal import lognormal_terms
+
+    M = log_terms.shape[1]
+    gamma = total_degree_indices(M, 2 * basis.order)
+    padded = np.zeros((gamma.shape[0], basis.dim), np.int64)
+    padded[:, :M] = gamma
+    tensor = triple_tensor(basis, ChaosBasis.of(padded, basis.families))
+    kappa = np.ascontiguousarray(lognormal_terms(log_terms, mu, gamma))
+    return ModeCoupling.from_tensor(tensor, basis.norms, 0.0, expansion=True), kappa
 
 
 def _input_modes(basis: Any, scalars: tuple[RandomScalar, ...], n_kl: int

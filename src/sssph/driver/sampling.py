@@ -217,7 +217,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
                        multi_index=np.asarray(basis.multi_indices, np.int64),
                        norms=np.asarray(basis.norms, np.float64),
                        kl_eigenvalues=(problem.kl.eigenvalues if problem.kl is not None
-                                       else np.zeros(0)), kl_terms=problem.kappa[:, 1:],
+                                       else np.zeros(0)), kl_terms=problem.kl_terms,
                        conductivity_mean=problem.kappa[:, 0], attrs=attrs, extra=extra,
                        variables=problem.variables)
     ds["coefficients"].attrs["projection"] = how

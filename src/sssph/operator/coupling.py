@@ -42,6 +42,10 @@ class ModeCoupling:
         data enter through it.
     samples : (S, M) float64 or None
         For a batch of deterministic samples (:meth:`batch`), their ξ.
+    expansion : bool
+        True when the conductivity terms are the chaos modes of an input that is not
+        linear in ξ (a lognormal field: c[k, α, β] = E[Ψ_k Ψ_α Ψ_β]); its bounds are
+        then exact eigenvalues, not the linear radius.
     input_modes : (R, P) float64 or None
         For each random scalar input (after the conductivity), the chaos coefficients
         of its fluctuation X_r − E[X_r] in these modes (for a batch: its value minus
@@ -58,6 +62,7 @@ class ModeCoupling:
     unit: FloatArray | None = None
     samples: FloatArray | None = None
     input_modes: FloatArray | None = None
+    expansion: bool = False
 
     def with_inputs(self, input_modes: FloatArray | None) -> "ModeCoupling":
         """The same coupling with these random inputs' coefficients (R, P)."""
@@ -97,12 +102,14 @@ class ModeCoupling:
         return int(self.norms.size)
 
     @classmethod
-    def from_tensor(cls, tensor: Any, norms: FloatArray, radius: float) -> "ModeCoupling":
+    def from_tensor(cls, tensor: Any, norms: FloatArray, radius: float,
+                    expansion: bool = False) -> "ModeCoupling":
         """From a :class:`sssph.uq.chaos.tensors.SparseTensor3` (fields k, alpha, beta,
         value, shape)."""
         return cls(np.asarray(tensor.k, np.int64), np.asarray(tensor.alpha, np.int64),
                    np.asarray(tensor.beta, np.int64), np.asarray(tensor.value, np.float64),
-                   np.asarray(norms, np.float64), int(tensor.shape[0]), float(radius))
+                   np.asarray(norms, np.float64), int(tensor.shape[0]), float(radius),
+                   expansion=bool(expansion))
 
     def dense(self) -> FloatArray:
         """(K, P, P) dense tensor."""

@@ -73,6 +73,7 @@ from sssph.operator.choices import OPERATOR_BACKEND_NAMES
 from sssph.operator.coupling import CouplingEntries, ModeCoupling
 from sssph.operator.data import CouplingData, InputSource, OperatorData
 from sssph.sph.conduction import ConductionPattern
+from sssph.uq.chaos.bounds import expansion_bounds
 
 __all__ = ["GalerkinOperator", "WellPosedness", "MeanBlock", "Backend", "OPERATOR_BACKENDS"]
 
@@ -686,6 +687,11 @@ class GalerkinOperator:
         r = self.coupling.radius
         pat = self.pattern
         arith = self.form == "arithmetic"
+        if self.coupling.expansion:
+            # exact eigenvalue bounds per particle; a pair's lies within its two particles'
+            lo, hi = expansion_bounds(self.kappa, self.cdata.dense, self.norms)
+            p = int(np.argmin(lo))
+            return WellPosedness(float(lo[p]), float(hi.max()), p, 0.0, float(np.inf))
         if self.coupling.samples is not None:
             # a batch of deterministic samples: the extreme sampled pair conductivities
             xi = self.coupling.samples

@@ -74,14 +74,17 @@ def build_dataset(*, case: Case, positions: FloatArray, volumes: FloatArray, tim
                   coefficients: FloatArray, multi_index: IntArray, norms: FloatArray,
                   kl_eigenvalues: FloatArray, kl_terms: FloatArray, conductivity_mean: FloatArray,
                   attrs: dict[str, Any], extra: dict[str, Any] | None = None,
-                  variables: Any = None) -> xr.Dataset:
+                  variables: Any = None, conductivity_std: FloatArray | None = None
+                  ) -> xr.Dataset:
     """Assemble the labelled results (the layout of ``results.nc``, a public contract).
 
     ``variables``: the :class:`~sssph.uq.variables.RandomVariable` of every germ (the
     columns of ``multi_index``; default: every column a KL variable). They label the
     ``variable`` coordinate (with ``variable_distribution``, ``variable_family`` and
     ``variable_group``), and give the Sobol indices per variable and per input group
-    (``group``: all KL terms are ``conductivity``)."""
+    (``group``: all KL terms are ``conductivity``). ``conductivity_std``: the truncated
+    field's std per particle (default the root sum of squares of ``kl_terms``, a
+    Gaussian field's)."""
     from sssph.uq.variables import RandomVariable
 
     P = coefficients.shape[-1]
@@ -119,7 +122,8 @@ def build_dataset(*, case: Case, positions: FloatArray, volumes: FloatArray, tim
             "conductivity_mean": ("particle", conductivity_mean,
                                   {"units": "W m-1 K-1", "long_name": "mean conductivity"}),
             "conductivity_std": ("particle",
-                                 np.sqrt(np.sum(np.asarray(kl_terms).reshape(positions.shape[0], M) ** 2, axis=1)),
+                                 np.sqrt(np.sum(np.asarray(kl_terms).reshape(positions.shape[0], M) ** 2, axis=1))
+                                 if conductivity_std is None else np.asarray(conductivity_std),
                                  {"units": "W m-1 K-1",
                                   "long_name": "std of the truncated conductivity field"}),
         },

@@ -28,11 +28,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from sssph.uq.chaos.tensors import hermite_max_root
 
-__all__ = ["ConductivityBounds", "galerkin_radius", "galerkin_conductivity_bounds"]
+__all__ = ["ConductivityBounds", "galerkin_radius", "galerkin_conductivity_bounds",
+           "expansion_bounds"]
 
 
 def galerkin_radius(order: int) -> float:
@@ -106,3 +107,38 @@ def galerkin_conductivity_bounds(mean: float | ArrayLike, terms: ArrayLike,
     low, high = kbar - r * sigma, kbar + r * sigma
     i, j = int(np.argmin(low)), int(np.argmax(high))
     return ConductivityBounds(float(low[i]), i, float(high[j]), j, r)
+
+
+def expansion_bounds(kappa: ArrayLike, tensor: ArrayLike, norms: ArrayLike,
+                     chunk: int = 4096) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    r"""Smallest and largest eigenvalue at each point of the Galerkin conductivity of an
+    input expanded in chaos, :math:`D^{-1/2} \big(\sum_k \kappa_{k,i} C_k\big) D^{-1/2}`
+    (C_k = E[Ψ_k Ψ_α Ψ_β], D = diag E[Ψ²]): exact bounds, e.g. for a lognormal field
+    whose expansion to order 2p makes it E[k Ψ Ψ] (positive definite). A pair's Galerkin
+    conductivity, the mean of its two points' (or its neighbour's), lies within their
+    bounds (Weyl).
+
+    Parameters
+    ----------
+    kappa : (N, K) array
+        The input's chaos coefficients at the points.
+    tensor : (K, P, P) array
+        C_k, dense.
+    norms : (P,) array
+        E[Ψ_β²].
+    chunk : int
+        Points per batched eigenvalue solve.
+
+    Returns
+    -------
+    lo, hi : (N,) arrays
+    """
+    k = np.asarray(kappa, np.float64)
+    c = np.asarray(tensor, np.float64)
+    d = 1.0 / np.sqrt(np.asarray(norms, np.float64))
+    c = c * d[None, :, None] * d[None, None, :]
+    lo, hi = np.empty(k.shape[0]), np.empty(k.shape[0])
+    for a in range(0, k.shape[0], chunk):
+        ev = np.linalg.eigvalsh(np.einsum("ik,kab->iab", k[a:a + chunk], c))
+        lo[a:a + chunk], hi[a:a + chunk] = ev[:, 0], ev[:, -1]
+    return lo, hi
