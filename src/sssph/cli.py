@@ -251,11 +251,12 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
 
     import time
 
-    if not quiet:
-        print(f"{case.name}: writing {', '.join(case.output.formats)} to {out}{os.sep}",
-              flush=True)
     t_write = time.perf_counter()
+    # the handler is in place before the line says so: a Ctrl-C after it is held
     with catch_interrupts(after="the results are written first") as flag:
+        if not quiet:
+            print(f"{case.name}: writing {', '.join(case.output.formats)} to {out}{os.sep}",
+                  flush=True)
         paths = result.write(str(out))
         if ckpt.exists():
             ckpt.unlink()
