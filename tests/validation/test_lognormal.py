@@ -97,9 +97,31 @@ def test_the_truncated_field_moments_are_written():
     assert ds.attrs["conductivity_distribution"] == "lognormal"
 
 
+def test_collocation_samples_the_exact_field():
+    """Collocation's direct quadrature of 12 Gauss–Hermite nodes is the reference's with
+    the same nodes (independent solves with the exact field, not the sampling path)."""
+    mean_ref, std_ref = _reference(12)
+    ds = sssph.run("paper-dirichlet", FIELD + ["chaos.order=3", "method.name=collocation",
+                                               "method.level=12", "method.workers=1",
+                                               "time.tolerance=1e-12"], progress=False).dataset
+    scale = std_ref[-1].max()
+    assert np.abs(ds["quadrature_std"].values[-1] - std_ref[-1]).max() < 1e-8 * scale
+    assert np.abs(ds["quadrature_mean"].values[-1] - mean_ref[-1]).max() < 1e-8 * scale
+
+
+def test_monte_carlo_agrees_with_galerkin_within_its_standard_error():
+    g = sssph.run("paper-dirichlet", FIELD + ["chaos.order=3"], progress=False).dataset
+    mc = sssph.run("paper-dirichlet", FIELD + ["chaos.order=3", "method.name=monte-carlo",
+                                               "method.samples=400", "method.seed=3",
+                                               "method.workers=1"], progress=False).dataset
+    g, mc = g.isel(time=-1), mc.isel(time=-1)
+    assert float((np.abs(mc["std"] - g["std"]) / mc["std_stderr"]).max()) < 4.5
+    assert float((np.abs(mc["mean"] - g["mean"]) / mc["mean_stderr"]).max()) < 4.5
+
+
 @pytest.mark.parametrize("bad,key", [
-    (["method.name=collocation"], "conductivity.distribution"),
     (["chaos.error_estimate=true"], "chaos.error_estimate"),
+    (["chaos.adaptive=true", "chaos.tolerance=0.1"], "chaos.adaptive"),
 ])
 def test_what_a_lognormal_field_does_not_take_yet_is_refused_naming_the_key(bad, key):
     from sssph.config import load_case

@@ -318,8 +318,8 @@ class ConductivitySpec:
         "untruncated k, so g has variance ln(1 + std²/k̄²) and mean ln k̄ − ln(1 + "
         "std²/k̄²)/2; the KL truncates g, which lowers the variance of k and, slightly, its "
         "mean; the Galerkin matrices are exact and positive definite at any std)",
-        DISTRIBUTIONS, rule="`lognormal`: the Galerkin method, without "
-        "`chaos.error_estimate` or `chaos.adaptive`"))
+        DISTRIBUTIONS, rule="`lognormal`: without `chaos.error_estimate` or "
+        "`chaos.adaptive`"))
 
 
 @dataclass(frozen=True)

@@ -575,15 +575,11 @@ def _std_below_mean(case: Case) -> None:
 
 
 def _lognormal_field(case: Case) -> None:
-    """A lognormal conductivity field is solved by the Galerkin method, without the
-    truncation estimate (its order p + 1 operator needs the expansion to order 2p + 2)."""
+    """A lognormal conductivity field takes no truncation estimate yet (its order p + 1
+    operator needs the expansion to order 2p + 2)."""
     c = case.conductivity
     if c.distribution != "lognormal" or c.std <= 0:
         return
-    if case.method.name != "galerkin":
-        raise CaseError("conductivity.distribution", f"\"lognormal\" is solved by "
-                        f"method.name = \"galerkin\" only for now, not "
-                        f"{case.method.name!r}")
     for key in ("error_estimate", "adaptive"):
         if getattr(case.chaos, key):
             raise CaseError(f"chaos.{key}", "is not available with conductivity.distribution "

@@ -26,7 +26,8 @@ from sssph.operator.galerkin import GalerkinOperator
 from sssph.solvers.timestepping import get_integrator, step_counts
 from sssph.uq.statistics import BatchStats, batch_statistics
 
-__all__ = ["SampleBatch", "batch_operator", "sample_dt", "solve_samples", "sample_inputs",
+__all__ = ["SampleBatch", "batch_operator", "field_operator", "sample_fields", "sample_dt",
+           "solve_samples", "sample_inputs",
            "sample_conductivity_range", "SamplingSetup", "solve_batch", "default_batch_size",
            "sampling_dt"]
 
@@ -56,6 +57,39 @@ def batch_operator(op: GalerkinOperator, xi: FloatArray,
         raise ValueError(f"samples have {xi.shape[1]} variables, the conductivity has "
                          f"{op.kappa.shape[1] - 1} KL terms")
     return op.with_coupling(ModeCoupling.batch(xi).with_inputs(modes))
+
+
+def sample_fields(log_kappa: FloatArray, xi: FloatArray) -> FloatArray:
+    r"""(N, S) lognormal conductivities :math:`k_s = \exp(\mu_g + \sum_m a_m \xi_{s,m})`
+    at the particles, from ``log_kappa`` (N, M+1) = [μ_g, a_1, …, a_M] of ln k and the
+    KL germs ``xi`` (S, M)."""
+    xi = np.atleast_2d(np.asarray(xi, np.float64))
+    full = np.column_stack([np.ones(xi.shape[0]), xi])
+    return np.exp(np.asarray(log_kappa, np.float64) @ full.T)
+
+
+def field_operator(op: GalerkinOperator, fields: FloatArray,
+                   modes: FloatArray | None = None) -> GalerkinOperator:
+    """The operator of S deterministic runs with the conductivity fields ``fields``
+    (N, S) (e.g. :func:`sample_fields`), on the pair pattern and sources of ``op``: a
+    sample batch (:meth:`ModeCoupling.batch` of the identity) over the terms [0, k_1, …,
+    k_S], so its bounds and step limits are the batch's own."""
+    S = fields.shape[1]
+    kappa = np.column_stack([np.zeros(fields.shape[0]), fields])
+    return op.with_conductivity(kappa, ModeCoupling.batch(np.eye(S)).with_inputs(modes))
+
+
+def _lognormal_range(log_kappa: FloatArray, xi: FloatArray, chunk: int = 256
+                     ) -> tuple[float, float, int]:
+    """Smallest and largest particle conductivity over the samples, and the sample of
+    the largest (a pair's, the mean of two particles' or its neighbour's, lies within)."""
+    lo, hi, worst = np.inf, -np.inf, 0
+    for s in range(0, xi.shape[0], chunk):
+        k = sample_fields(log_kappa, xi[s:s + chunk])
+        lo = min(lo, float(k.min()))
+        if float(k.max()) > hi:
+            hi, worst = float(k.max()), s + int(np.argmax(k.max(axis=0)))
+    return lo, hi, worst
 
 
 def sample_dt(op: GalerkinOperator, xi: FloatArray, h: float, courant: float,
@@ -91,10 +125,13 @@ def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: f
                   initial: float, integrator: str = "predictor-corrector",
                   tolerance: float = 1e-10, startup_steps: int = 4,
                   progress: Callable[[int], None] | None = None,
-                  guard: Any = None, scalars: tuple[Any, ...] = ()) -> SampleBatch:
+                  guard: Any = None, scalars: tuple[Any, ...] = (),
+                  log_kappa: FloatArray | None = None) -> SampleBatch:
     """Integrate the deterministic runs at ``xi`` (S, M + len(scalars)) together: the
     first M columns the KL germs, then those of the random ``scalars``
-    (:class:`~sssph.uq.variables.RandomScalar`, :func:`sample_inputs`).
+    (:class:`~sssph.uq.variables.RandomScalar`, :func:`sample_inputs`). With
+    ``log_kappa`` (N, M+1), the conductivity is lognormal, exp of that Gaussian field
+    (:func:`sample_fields`).
 
     Raises ValueError if a sample's conductivity is not positive at every pair, and
     (with a :class:`~sssph.driver.guard.TemperatureGuard`) RunError if a sample's
@@ -103,7 +140,8 @@ def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: f
     xi = np.atleast_2d(np.asarray(xi, np.float64))
     M = xi.shape[1] - len(scalars)
     modes, t_init = sample_inputs(scalars, xi[:, M:])
-    bop = batch_operator(op, xi[:, :M], modes)
+    bop = (field_operator(op, sample_fields(log_kappa, xi[:, :M]), modes)
+           if log_kappa is not None else batch_operator(op, xi[:, :M], modes))
     wp = bop.well_posedness()
     if wp.minimum <= 0.0:
         raise ValueError(f"a sample has a non-positive conductivity ({wp.minimum:.4g} W/(m K) "
@@ -122,8 +160,14 @@ def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: f
 
 
 def sample_conductivity_range(op: GalerkinOperator, xi: FloatArray,
-                              chunk: int = 256) -> tuple[float, float]:
-    """Smallest and largest pair conductivity [W/(m K)] over the samples ``xi`` (S, M)."""
+                              chunk: int = 256, log_kappa: FloatArray | None = None
+                              ) -> tuple[float, float]:
+    """Smallest and largest pair conductivity [W/(m K)] over the samples ``xi`` (S, M)
+    (of a lognormal field with ``log_kappa``: the particles' extremes, which bound the
+    pairs')."""
+    if log_kappa is not None:
+        lo_, hi_, _ = _lognormal_range(log_kappa, xi, chunk)
+        return lo_, hi_
     lo, hi = np.inf, -np.inf
     kp = op.pair_conductivities()
     for s in range(0, xi.shape[0], chunk):
@@ -144,7 +188,8 @@ class SamplingSetup:
     integrator, tolerance, startup_steps : as ``time.*``; kind : ``monte-carlo``
     (equal weights, moment sums) or ``collocation`` (quadrature weights);
     threshold : [°C] or None, for exceedance counts (Monte Carlo); guard : the
-    temperature guard; scalars : the random scalar inputs (germs after the M KL ones).
+    temperature guard; scalars : the random scalar inputs (germs after the M KL ones);
+    log_kappa : (N, M+1) [μ_g, a_m] of ln k for a lognormal conductivity, else None.
     """
 
     operator: GalerkinOperator
@@ -159,6 +204,7 @@ class SamplingSetup:
     threshold: float | None = None
     guard: Any = None
     scalars: tuple[Any, ...] = ()
+    log_kappa: FloatArray | None = None
 
 
 def solve_batch(setup: SamplingSetup, xi: FloatArray,
@@ -169,7 +215,7 @@ def solve_batch(setup: SamplingSetup, xi: FloatArray,
     batch = solve_samples(setup.operator, xi, setup.times, setup.dt, setup.initial,
                           integrator=setup.integrator, tolerance=setup.tolerance,
                           startup_steps=setup.startup_steps, guard=setup.guard,
-                          scalars=setup.scalars)
+                          scalars=setup.scalars, log_kappa=setup.log_kappa)
     seconds = _time.perf_counter() - t0
     stats = batch_statistics(batch.values, batch.xi, weights, setup.basis, setup.kind,
                              shift=setup.initial, threshold=setup.threshold)
@@ -185,7 +231,8 @@ def default_batch_size(n: int, workers: int) -> int:
     return int(max(1, min(64, math.ceil(n / (3 * max(1, workers))))))
 
 
-def sampling_dt(problem: Any, op: GalerkinOperator, xi: FloatArray) -> float:
+def sampling_dt(problem: Any, op: GalerkinOperator, xi: FloatArray,
+                log_kappa: FloatArray | None = None) -> float:
     r"""The time step [s] of a sampling run, one for all samples (so that it does not
     depend on the batches): ``time.dt`` if given (refused for an explicit scheme above
     the stability limit 2/ρ of the stiffest sample); else for explicit schemes
@@ -197,17 +244,23 @@ def sampling_dt(problem: Any, op: GalerkinOperator, xi: FloatArray) -> float:
     case = problem.case
     if not get_integrator(case.time.integrator).explicit:
         return float(case.time.dt or case.time.output_interval / 30.0)
-    full = np.column_stack([np.ones(xi.shape[0]), xi])
-    kmax_s = np.concatenate([(op.pair_conductivities() @ full[s:s + 256].T).max(axis=0)
-                             for s in range(0, xi.shape[0], 256)])
-    worst = int(np.argmax(kmax_s))
+    if log_kappa is not None:
+        _, kmax, worst = _lognormal_range(log_kappa, xi)
+    else:
+        full = np.column_stack([np.ones(xi.shape[0]), xi])
+        kmax_s = np.concatenate([(op.pair_conductivities() @ full[s:s + 256].T).max(axis=0)
+                                 for s in range(0, xi.shape[0], 256)])
+        worst = int(np.argmax(kmax_s))
+        kmax = float(kmax_s[worst])
     extra = op.max_conductivity() - op.well_posedness().maximum     # artificial diffusion
     rho_c = float(op.rho_c.min())
     h = problem.particles.h
-    default = case.time.courant * rho_c * h * h / (float(kmax_s[worst]) + extra)
+    default = case.time.courant * rho_c * h * h / (kmax + extra)
     if case.time.dt is None:
         return float(default)
-    limit = 2.0 / batch_operator(op, xi[worst:worst + 1]).spectral_radius()
+    stiffest = (field_operator(op, sample_fields(log_kappa, xi[worst:worst + 1]))
+                if log_kappa is not None else batch_operator(op, xi[worst:worst + 1]))
+    limit = 2.0 / stiffest.spectral_radius()
     if case.time.dt > limit:
         raise CaseError("time.dt", f"{case.time.dt:g} s is above the stability limit "
                         f"{limit:.4g} s of the explicit '{case.time.integrator}' scheme for "

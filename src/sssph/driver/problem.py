@@ -114,6 +114,15 @@ class Problem:
             return np.zeros((self.particles.n, 0))
         return np.asarray(self.kl.terms, np.float64).reshape(self.particles.n, -1)
 
+    @property
+    def log_kappa(self) -> NDArray[np.float64] | None:
+        """(N, M+1) [μ_g, a_1, …, a_M] of ln k for a lognormal field (what a sample needs:
+        k = exp(μ_g + Σ a_m ξ_m)); None for a Gaussian one."""
+        if not self.lognormal:
+            return None
+        mu, _ = _log_parameters(self.case)
+        return np.column_stack([np.full(self.particles.n, mu), self.kl_terms])
+
     def conductivity_moments(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Mean and std (N,) of the truncated conductivity field at the particles [W/(m K)]."""
         if self.lognormal:

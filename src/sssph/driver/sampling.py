@@ -114,7 +114,8 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     basis = ChaosBasis.create(problem.n_variables, case.chaos.order, problem.basis.families)
     op = problem.operator.with_coupling(deterministic_coupling())
     xi, weights = _points(case, basis)
-    lo, hi = sample_conductivity_range(op, xi[:, :M])
+    log_kappa = problem.log_kappa
+    lo, hi = sample_conductivity_range(op, xi[:, :M], log_kappa=log_kappa)
     if lo <= 0.0:
         other = (f", or lower method.level (now {case.method.level})"
                  if kind == "collocation" else
@@ -124,7 +125,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
             f"field of std {case.conductivity.std:g} is too wide for these points: reduce "
             f"conductivity.std{other}")
     warn_negative_conductivity(problem)
-    dt = sampling_dt(problem, op, xi[:, :M])
+    dt = sampling_dt(problem, op, xi[:, :M], log_kappa)
     times = output_times(case)
     from sssph.driver.guard import TemperatureGuard
 
@@ -134,7 +135,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     setup = SamplingSetup(op, basis, times, dt, float(mean_of(case.initial.temperature) or 0.0),
                           case.time.integrator, case.time.tolerance, case.time.startup_steps,
                           kind, case.output.threshold if kind == "monte-carlo" else None,
-                          guard, problem.scalars)
+                          guard, problem.scalars, log_kappa)
     n = xi.shape[0]
     workers = case.method.workers or (os.cpu_count() or 1)
     bs = case.method.batch_size or default_batch_size(n, workers)
@@ -218,8 +219,9 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
                        norms=np.asarray(basis.norms, np.float64),
                        kl_eigenvalues=(problem.kl.eigenvalues if problem.kl is not None
                                        else np.zeros(0)), kl_terms=problem.kl_terms,
-                       conductivity_mean=problem.kappa[:, 0], attrs=attrs, extra=extra,
-                       variables=problem.variables)
+                       conductivity_mean=problem.conductivity_moments()[0], attrs=attrs,
+                       extra=extra, variables=problem.variables,
+                       conductivity_std=problem.conductivity_moments()[1])
     ds["coefficients"].attrs["projection"] = how
     if moments is not None:
         ds["mean"] = (("time", "particle"), moments.mean, {

@@ -75,12 +75,14 @@ def _solve_task(setup: tuple[Any, ...], xi: np.ndarray
 
 def _solve(setup: tuple[Any, ...], xi: np.ndarray) -> np.ndarray:
     """One batch of deterministic solves: (n_out, N, S) temperatures; ``setup`` is
-    (operator, times, dt, initial, integrator, tolerance, startup steps, scalars)."""
+    (operator, times, dt, initial, integrator, tolerance, startup steps, scalars,
+    ln k's terms of a lognormal field or None)."""
     from sssph.driver.batches import solve_samples
 
-    op, times, dt, initial, integrator, tolerance, startup, scalars = setup
+    op, times, dt, initial, integrator, tolerance, startup, scalars, log_kappa = setup
     return solve_samples(op, xi, times, dt, initial, integrator=integrator,
-                         tolerance=tolerance, startup_steps=startup, scalars=scalars).values
+                         tolerance=tolerance, startup_steps=startup, scalars=scalars,
+                         log_kappa=log_kappa).values
 
 
 def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
@@ -128,7 +130,7 @@ def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
     setup = (problem.operator.with_coupling(deterministic_coupling()), sur.times,
              float(ds.attrs["dt"]), float(mean_of(case.initial.temperature) or 0.0),
              case.time.integrator, case.time.tolerance, case.time.startup_steps,
-             problem.scalars)
+             problem.scalars, problem.log_kappa)
     chunks = [xi[a:a + batch] for a in range(0, xi.shape[0], batch)]
     if scheduler is None and workers <= 1:
         parts = [_solve(setup, c) for c in chunks]

@@ -104,6 +104,9 @@ class OperatorData:
     inputs : tuple of InputTerm
         The random scalar inputs' sources per unit value (their chaos coefficients come
         with the coupling: :attr:`ModeCoupling.input_modes`).
+    sources : tuple of InputSource
+        The same inputs as given (to rebuild the data with other conductivity terms:
+        :meth:`with_kappa`).
     """
 
     pattern: ConductionPattern
@@ -122,6 +125,7 @@ class OperatorData:
     half: tuple[float, float]
     artificial: ArtificialDiffusion | None
     inputs: tuple[InputTerm, ...] = ()
+    sources: tuple[InputSource, ...] = ()
     _tiles: dict[int, TileArrays] = field(default_factory=dict, repr=False)
     _lattice_tiles: dict[tuple[int, int], LatticeTiles] = field(default_factory=dict,
                                                                  repr=False)
@@ -177,7 +181,15 @@ class OperatorData:
                    float(diffusion), positions, spacing,
                    np.ascontiguousarray(pattern.weight * pattern.sign), dcoef, bk,
                    np.ascontiguousarray(np.vstack([kappa.T, dcoef.T])),
-                   (0.5, 0.5) if form == "arithmetic" else (0.0, 1.0), art, tuple(terms))
+                   (0.5, 0.5) if form == "arithmetic" else (0.0, 1.0), art, tuple(terms),
+                   tuple(inputs))
+
+    def with_kappa(self, kappa: FloatArray) -> "OperatorData":
+        """The data of the same particles, sources and options with other conductivity
+        terms κ (N, K')."""
+        return OperatorData.build(self.pattern, kappa, self.rho_c, self.volumes,
+                                  self.flux_source, self.form, self.diffusion, self.positions,
+                                  self.spacing, self.sources)
 
     @property
     def n(self) -> int:

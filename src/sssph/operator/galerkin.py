@@ -405,6 +405,13 @@ class GalerkinOperator:
         """(N, P) boundary and flux sources s [W/m^3]."""
         return self.cdata.source
 
+    def with_conductivity(self, kappa: FloatArray, coupling: ModeCoupling) -> "GalerkinOperator":
+        """The same particles and sources with other conductivity terms κ (N, K) and
+        their coupling (e.g. sampled fields of a non-linear conductivity law); the pair
+        pattern is shared, the pair sums are rebuilt."""
+        kappa = np.ascontiguousarray(np.atleast_2d(np.asarray(kappa, np.float64).T).T)
+        return GalerkinOperator.from_data(self.data.with_kappa(kappa), coupling, self.backend)
+
     def with_coupling(self, coupling: ModeCoupling) -> "GalerkinOperator":
         """The same particles and conductivity terms with another coupling (e.g. a batch
         of deterministic samples, :meth:`ModeCoupling.batch`); pair data are shared,
