@@ -118,8 +118,8 @@ BAD_SETS = {
          "boundary.left.temperature.mean", "got 1e+13"),
     ],
     "unknown boundary type": [
-        (["--set", 'boundary.left={type="convection",heat_transfer_coefficient=10.0}'],
-         "boundary.left.type", "'convection'; allowed: dirichlet, neumann"),
+        (["--set", 'boundary.left={type="radiation",emissivity=0.8}'],
+         "boundary.left.type", "'radiation'; allowed: convection, dirichlet, neumann"),
     ],
     "unknown method or integrator": [
         (["--set", "method.name=montecarlo"], "method.name", "did you mean 'monte-carlo'"),

@@ -81,8 +81,14 @@ def _context(key: str, value: object) -> dict[str, object]:
         return {"type": "dirichlet"}
     if key == "boundary.<side>.heat_flux":
         return {"type": "neumann"}
+    if key == "boundary.<side>.heat_transfer_coefficient":
+        return {"type": "convection", "ambient_temperature": 20.0}
+    if key == "boundary.<side>.ambient_temperature":
+        return {"type": "convection", "heat_transfer_coefficient": 10.0}
     if key == "boundary.<side>.type" and value == "dirichlet":
         return {"temperature": 20.0}
+    if key == "boundary.<side>.type" and value == "convection":
+        return {"heat_transfer_coefficient": 10.0, "ambient_temperature": 20.0}
     if key == "time.end" and isinstance(value, float) and value > 0:
         return {"output_interval": value}
     # a tiny interval or step needs a short end time (at most 10^6 outputs, 10^9 steps)

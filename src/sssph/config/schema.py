@@ -75,13 +75,14 @@ GRIDS = QUADRATURE_GRIDS
 DISTRIBUTIONS = ("gaussian", "lognormal")
 #: Distributions of a random scalar input (:class:`Uncertain`).
 SCALAR_DISTRIBUTIONS = ("gaussian", "uniform", "lognormal")
-BOUNDARY_TYPES = ("dirichlet", "neumann")
+BOUNDARY_TYPES = ("dirichlet", "neumann", "convection")
 
 #: The keys that may hold a random scalar (:class:`Uncertain`), in variable order: each
-#: edge's ``temperature`` and ``heat_flux`` (edges in :data:`SIDES` order), then
+#: edge's ``temperature``, ``heat_flux`` and ``ambient_temperature`` (edges in
+#: :data:`SIDES` order), then
 #: ``initial.temperature`` and ``source.power_density``.
 RANDOM_INPUT_KEYS = tuple([f"boundary.{s}.{k}" for s in SIDES
-                           for k in ("temperature", "heat_flux")]
+                           for k in ("temperature", "heat_flux", "ambient_temperature")]
                           + ["initial.temperature", "source.power_density"])
 
 #: Highest temperature [°C] accepted (its square, in the moments, stays finite).
@@ -370,12 +371,15 @@ class SourceSpec:
 
 @dataclass(frozen=True)
 class BoundarySpec:
-    """One edge: ``dirichlet`` with a temperature [°C] or ``neumann`` with a heat flux
-    [W/m^2], positive into the plate (0 = insulated)."""
+    """One edge: ``dirichlet`` with a temperature [°C], ``neumann`` with a heat flux
+    [W/m^2], positive into the plate (0 = insulated), or ``convection`` with a film
+    coefficient [W/(m^2 K)] and an ambient temperature [°C]."""
 
     # rule (type, temperature, heat_flux): validate._boundary_kind
     type: str = field(default="neumann", metadata=_meta(
-        "-", "`dirichlet` (a fixed wall temperature) or `neumann` (a given heat flux)",
+        "-", "`dirichlet` (a fixed wall temperature), `neumann` (a given heat flux) or "
+        "`convection` (−k ∂T/∂n = h (T − T∞), a film coefficient and an ambient "
+        "temperature)",
         BOUNDARY_TYPES,
         rule="required in every `[boundary.<side>]` table; a side without a table is "
         "insulated (`neumann` with `heat_flux = 0`)"))
@@ -386,6 +390,14 @@ class BoundarySpec:
         "W/m²", "heat flux into the plate through a `neumann` edge; 0 = insulated"
         + _UNCERTAIN,
         Bounds(), rule="refused on `dirichlet`", shown="`0.0` on neumann"))
+    heat_transfer_coefficient: float | None = field(default=None, metadata=_meta(
+        "W/(m² K)", "film coefficient h of a `convection` edge: −k ∂T/∂n = h (T − T∞)",
+        _POSITIVE, rule="required on `convection`, refused on the other types",
+        shown="– (required on convection)"))
+    ambient_temperature: float | Uncertain | None = field(default=None, metadata=_meta(
+        "°C", "ambient temperature T∞ of a `convection` edge" + _UNCERTAIN, _TEMPERATURE,
+        rule="required on `convection`, refused on the other types",
+        shown="– (required on convection)"))
 
 
 #: An edge without a table: no heat flux through it.
@@ -416,6 +428,10 @@ class BoundarySet:
         for name in SIDES:
             b = self.side(name)
             t, q = mean_of(b.temperature), mean_of(b.heat_flux)
+            if b.type == "convection" and b.heat_transfer_coefficient is not None:
+                out[name] = Wall.convection(b.heat_transfer_coefficient,
+                                            mean_of(b.ambient_temperature) or 0.0)
+                continue
             out[name] = (Wall.dirichlet(t) if b.type == "dirichlet" and t is not None
                          else Wall.neumann(q or 0.0))
         return out

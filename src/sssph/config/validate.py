@@ -486,25 +486,37 @@ def _analytic_kl_method(v: dict[str, Any], table: Mapping[str, Any], prefix: str
                         "give kl_energy < 1, kl_terms, or kl_method = \"numerical\"")
 
 
+#: The value keys each boundary type takes (all required).
+BOUNDARY_KEYS = {"dirichlet": ("temperature",), "neumann": ("heat_flux",),
+                 "convection": ("heat_transfer_coefficient", "ambient_temperature")}
+
+
 def _boundary_kind(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
     """A side table names its type; a dirichlet edge takes a temperature, a neumann edge
-    a heat flux (default :data:`~sssph.config.schema.INSULATED`)."""
+    a heat flux (default :data:`~sssph.config.schema.INSULATED`), a convection edge a
+    film coefficient and an ambient temperature (:data:`BOUNDARY_KEYS`)."""
     if "type" not in table:
         raise CaseError(f"{prefix}.type", "missing; allowed: dirichlet (with temperature), "
-                        "neumann (with heat_flux)")
-    given = {k for k in ("temperature", "heat_flux") if table.get(k) is not None}
-    if v["type"] == "dirichlet":
-        if "heat_flux" in given:
-            raise CaseError(f"{prefix}.heat_flux", "not allowed on a dirichlet boundary; "
-                            "set type = \"neumann\" or give only temperature")
-        if "temperature" not in given:
-            raise CaseError(f"{prefix}.temperature", "missing; a dirichlet boundary needs a "
-                            "temperature [°C]")
+                        "neumann (with heat_flux), convection (with heat_transfer_coefficient "
+                        "and ambient_temperature)")
+    kind = v["type"]
+    own = BOUNDARY_KEYS[kind]
+    given = [k for keys in BOUNDARY_KEYS.values() for k in keys if table.get(k) is not None]
+    for k in given:
+        if k not in own:
+            raise CaseError(f"{prefix}.{k}", f"not allowed on a {kind} boundary; give "
+                            f"{' and '.join(own)}, or set the type that takes {k}")
+    if kind == "neumann":
+        if "heat_flux" not in given:
+            v["heat_flux"] = INSULATED.heat_flux
         return
-    if "temperature" in given:
-        raise CaseError(f"{prefix}.temperature", "not allowed on a neumann boundary; "
-                        "set type = \"dirichlet\" or give only heat_flux")
-    v["heat_flux"] = INSULATED.heat_flux
+    units = {"temperature": "a temperature [°C]",
+             "heat_transfer_coefficient": "a heat_transfer_coefficient [W/(m² K)]",
+             "ambient_temperature": "an ambient_temperature [°C]"}
+    for k in own:
+        if k not in given:
+            raise CaseError(f"{prefix}.{k}", f"missing; a {kind} boundary needs "
+                            f"{' and '.join(units[o] for o in own)}")
 
 
 def _output_times(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:

@@ -100,6 +100,9 @@ class TemperatureGuard:
             if b.type == "dirichlet":
                 temps.extend(_extent(b.temperature))
                 continue
+            if b.type == "convection":           # the ambient bounds like a wall value
+                temps.extend(_extent(b.ambient_temperature))
+                continue
             q_lo, q_hi = _extent(b.heat_flux or 0.0)
             if q_hi > 0:
                 heating.append(q_hi)

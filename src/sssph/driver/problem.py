@@ -246,7 +246,8 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     kernel = get_kernel(d.kernel)
     particles = lattice(d.size, d.resolution, d.smoothing_ratio)
     ghosts = mirror_ghosts(particles, d.size, case.boundary.walls(),
-                           depth=kernel.support * particles.h * (1 + 1e-9))
+                           depth=kernel.support * particles.h * (1 + 1e-9),
+                           conductivity=case.material.conductivity)
     pattern = build_pattern(particles, ghosts, kernel, correction=case.sph.laplacian_correction)
     from sssph.config.schema import mean_of
 
@@ -364,20 +365,28 @@ def _input_source(case: Case, particles: Particles, ghosts: GhostLayer,
                   pattern: ConductionPattern, key: str, depth: float) -> InputSource:
     """Where the random scalar ``key`` acts per unit value: a wall temperature through the
     offsets of ghosts whose walls are all 0 but this one at 1 °C, a heat flux through its
-    levers at 1 W/m², a heat source as 1 W/m³ everywhere."""
+    levers at 1 W/m², an ambient temperature through the convection levers' constant
+    part at T∞ = 1 °C, a heat source as 1 W/m³ everywhere."""
     if key == "source.power_density":
         return InputSource(volume=np.ones(particles.n))
     _, side, what = key.split(".")
-    walls = case.boundary.walls()
-    unit = {name: (Wall.dirichlet(1.0 if name == side else 0.0) if w.kind == "dirichlet"
-                   else Wall.neumann(1.0 if name == side else 0.0))
-            for name, w in walls.items()}
-    g = mirror_ghosts(particles, case.domain.size, unit, depth)
+    def unit(name: str, w: Wall) -> Wall:
+        one = 1.0 if name == side else 0.0
+        if w.kind == "dirichlet":
+            return Wall.dirichlet(one)
+        if w.kind == "convection":
+            return Wall.convection(w.heat_transfer_coefficient, one)
+        return Wall.neumann(one)
+
+    walls = {name: unit(name, w) for name, w in case.boundary.walls().items()}
+    g = mirror_ghosts(particles, case.domain.size, walls, depth,
+                      conductivity=case.material.conductivity)
     if g.n != ghosts.n or not np.array_equal(g.source, ghosts.source):
         raise AssertionError("the unit-wall ghosts differ from the run's")  # pragma: no cover
     if what == "temperature":
         return InputSource(offset=pattern.ghost_pair_values(g.offset))
-    return InputSource(volume=pair_flux_source(pattern, pattern.ghost_pair_values(g.flux)))
+    lever = g.robin_offset if what == "ambient_temperature" else g.flux
+    return InputSource(volume=pair_flux_source(pattern, pattern.ghost_pair_values(lever)))
 
 
 def next_order_operator(problem: Problem) -> tuple[GalerkinOperator, NDArray[np.int64]]:

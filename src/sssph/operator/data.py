@@ -23,7 +23,7 @@ from sssph.operator.backends.lattice import LatticePlan, LatticeTiles, build_lat
     plan_lattice
 from sssph.operator.coupling import CouplingEntries, ModeCoupling, coupling_entries
 from sssph.operator.choices import CONDUCTIVITY_FORMS
-from sssph.sph.conduction import ConductionPattern, laplacian_matrix
+from sssph.sph.conduction import ConductionPattern, laplacian_matrix, robin_matrix
 
 __all__ = ["OperatorData", "CouplingData", "ArtificialDiffusion", "InputSource", "InputTerm",
            "CONDUCTIVITY_FORMS"]
@@ -56,7 +56,9 @@ class InputTerm:
 @dataclass(frozen=True, eq=False)
 class ArtificialDiffusion:
     r"""The artificial diffusion of the paper's eq. (18) as a matrix acting on every mode:
-    :math:`\sum_j V_j |W'_{ij}|\, \rho c\,\alpha_u v_{sig} (T_j - T_i)`.
+    :math:`\sum_j V_j |W'_{ij}|\, \rho c\,\alpha_u v_{sig} (T_j - T_i)`, plus the
+    convection walls' levers (:func:`sssph.sph.conduction.robin_matrix`), which act on
+    every mode alike too.
 
     indptr, indices, data : its off-diagonal part in CSR; diagonal : (N,); matrix : the
     whole (N, N) csr_matrix [W/(m^3 K)]; source : (N,) its boundary source [W/m^3].
@@ -148,9 +150,15 @@ class OperatorData:
         pair_sums(pattern.indptr, pattern.col, pattern.weight, pattern.offset, kappa,
                   form == "arithmetic", dcoef, bk)
         art = None
-        if diffusion > 0.0:
-            La, ba = laplacian_matrix(pattern, np.full(pattern.nnz, diffusion),
-                                      weight=pattern.diffusion_weight)
+        robin = robin_matrix(pattern)
+        if diffusion > 0.0 or robin is not None:
+            if diffusion > 0.0:
+                La, ba = laplacian_matrix(pattern, np.full(pattern.nnz, diffusion),
+                                          weight=pattern.diffusion_weight)
+            else:
+                La, ba = sp.csr_matrix((pattern.n, pattern.n)), np.zeros(pattern.n)
+            if robin is not None:       # the convection walls: the same in every mode
+                La, ba = (La + robin[0]).tocsr(), ba + robin[1]
             off = La.copy()
             off.setdiag(0.0)
             off.eliminate_zeros()

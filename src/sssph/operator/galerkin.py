@@ -719,6 +719,9 @@ class GalerkinOperator:
             pw = self.pattern.weight
             ratio = np.where(pw > 0, self.pattern.diffusion_weight / np.maximum(pw, 1e-300), 0)
             k += float(np.max(ratio)) * self.diffusion
+        if self.pattern.robin is not None:
+            # a convection lever w_p c_p on the pair weights: c_p adds to k_p
+            k += float(np.max(np.abs(self.pattern.robin)))
         return k
 
     def spectral_radius(self, iterations: int = 60, seed: int = 0) -> float:

@@ -44,6 +44,7 @@ from sssph.sph.particles import GhostLayer, Particles
 __all__ = [
     "ConductionPattern",
     "pair_flux_source",
+    "robin_matrix",
     "pair_geometry",
     "correction_tensors",
     "lattice_conduction_rates",
@@ -82,6 +83,9 @@ class ConductionPattern:
     ghost : (nnz,) int64 or None
         The ghost of each pair (its index in the :class:`~sssph.sph.particles.GhostLayer`),
         -1 for a real pair; None when not recorded.
+    robin, robin_offset : (nnz,) float64 or None
+        Convection coefficient c_p [W/(m K)] and c_p T∞ [W/m] of a pair with a ghost
+        beyond a convection wall (:func:`robin_matrix`); None: no convection wall.
     """
 
     indptr: NDArray[np.int64]
@@ -92,6 +96,8 @@ class ConductionPattern:
     diffusion_weight: FloatArray
     flux: FloatArray = None  # type: ignore[assignment]  # None: no flux walls
     ghost: NDArray[np.int64] | None = None
+    robin: FloatArray | None = None
+    robin_offset: FloatArray | None = None
 
     def __post_init__(self) -> None:
         if self.flux is None:
@@ -316,8 +322,40 @@ def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cub
     dweight = vj * np.abs(kernel.dwdr(nbrs.r, h, dim))
     ghost = np.full(j.size, -1, np.int64)
     ghost[is_ghost] = gidx
+    robin = robin_off = None
+    if np.any(ghosts.robin != 0.0):
+        robin, robin_off = np.zeros(j.size), np.zeros(j.size)
+        robin[is_ghost] = ghosts.robin[gidx]
+        robin_off[is_ghost] = ghosts.robin_offset[gidx]
     return ConductionPattern(nbrs.indptr, col.astype(np.int64), weight, sign, offset, dweight,
-                             flux, ghost)
+                             flux, ghost, robin, robin_off)
+
+
+def robin_matrix(pattern: ConductionPattern) -> tuple[sp.csr_matrix, FloatArray] | None:
+    r"""The convection walls' part of the operator, the same for every chaos mode:
+    matrix R and source r of :math:`(RT)_i + r_i = \sum_p w_p c_p (T_\infty - T_{j_p})`.
+
+    A ghost beyond a wall with −k ∂T/∂n = h (T − T∞) continues the temperature so that
+    the wall condition holds to second order: with d the source's distance to the wall,
+    :math:`T_g = ((1 - \beta) T_{src} + 2\beta T_\infty)/(1 + \beta)`, β = h d / k, so
+    the pair term :math:`w_p k_p (T_g - T_i)` is the even-mirror part
+    :math:`w_p k_p (T_{src} - T_i)` plus the lever :math:`w_p c_p (T_\infty - T_{src})`
+    with :math:`c_p = k_p \cdot 2\beta/(1+\beta) = 2 h d/(1 + h d/k)`. The lever is taken
+    with the mean conductivity k̄ in β (so it does not depend on ξ and acts on every mode
+    alike): exact for a deterministic k, and for a random one off by a relative
+    O(β σ/k̄) in the wall flux (β ~ 10⁻⁴ for h = 10 W/(m² K), d = 1 mm, k = 50). A
+    linear profile that satisfies the wall condition is continued exactly, so it is an
+    exact discrete steady state (tested). None without convection walls.
+    """
+    if pattern.robin is None or pattern.robin_offset is None:
+        return None
+    rows = pattern.rows()
+    w = pattern.weight * pattern.robin
+    R = sp.csr_matrix((-w, (rows, pattern.col)), shape=(pattern.n, pattern.n))
+    R.sum_duplicates()
+    r = np.bincount(rows, weights=pattern.weight * pattern.robin_offset,
+                    minlength=pattern.n).astype(np.float64)
+    return R, r
 
 
 def laplacian_matrix(pattern: ConductionPattern, pair_k: FloatArray,

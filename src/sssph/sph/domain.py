@@ -28,17 +28,24 @@ class Wall:
 
     Attributes
     ----------
-    kind : {"dirichlet", "neumann"}
-        A fixed temperature, or a heat flux (0: insulated).
+    kind : {"dirichlet", "neumann", "convection"}
+        A fixed temperature, a heat flux (0: insulated), or convection to an ambient,
+        −k ∂T/∂n = h (T − T∞).
     temperature : float or None
         Wall temperature [°C] (Dirichlet).
     heat_flux : float
         Heat flux into the plate [W/m²] (Neumann; 0 for a Dirichlet wall).
+    heat_transfer_coefficient : float
+        h [W/(m² K)] (convection; 0 otherwise).
+    ambient_temperature : float
+        T∞ [°C] (convection).
     """
 
     kind: str
     temperature: float | None = None
     heat_flux: float = 0.0
+    heat_transfer_coefficient: float = 0.0
+    ambient_temperature: float = 0.0
 
     @classmethod
     def dirichlet(cls, temperature: float) -> "Wall":
@@ -50,9 +57,16 @@ class Wall:
         """A wall with ``heat_flux`` [W/m²] into the plate (0: insulated)."""
         return cls("neumann", None, float(heat_flux))
 
+    @classmethod
+    def convection(cls, heat_transfer_coefficient: float, ambient_temperature: float) -> "Wall":
+        """A wall losing h (T − T∞) [W/m²] to an ambient at T∞ [°C]."""
+        return cls("convection", None, 0.0, float(heat_transfer_coefficient),
+                   float(ambient_temperature))
+
     def ghost_map(self) -> tuple[float, float, float]:
         r"""(s, a, q) of the mirror across this wall: :math:`T_g = a + s T_{src}` plus, for a
-        flux wall, the lever 2 d q (:mod:`sssph.sph.particles`)."""
+        flux wall, the lever 2 d q (:mod:`sssph.sph.particles`); a convection wall is an
+        even mirror whose lever depends on the temperature (``robin`` ghosts)."""
         if self.kind == "dirichlet":
             assert self.temperature is not None
             return -1.0, 2.0 * self.temperature, 0.0

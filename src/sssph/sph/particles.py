@@ -107,6 +107,12 @@ class GhostLayer:
         Flux lever f_g = k (T_g - a_g - s_g T_src) = 2 d q [W/m] of a ghost beyond a
         wall with heat flux q into the plate (d: the source's distance to that wall);
         0 elsewhere.
+    robin : (G,) float64
+        Convection coefficient c_g [W/(m K)] of a ghost beyond a convection wall: its
+        lever is c_g (T∞ − T_src), c_g = 2 h d / (1 + h d / k̄) (module docstring); 0
+        elsewhere.
+    robin_offset : (G,) float64
+        c_g T∞ [W/m], the lever's constant part.
     """
 
     positions: NDArray[np.float64]
@@ -115,10 +121,13 @@ class GhostLayer:
     sign: NDArray[np.float64]
     offset: NDArray[np.float64]
     flux: NDArray[np.float64] = None  # type: ignore[assignment]  # None: no flux levers
+    robin: NDArray[np.float64] = None  # type: ignore[assignment]  # None: no convection
+    robin_offset: NDArray[np.float64] = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        if self.flux is None:
-            object.__setattr__(self, "flux", np.zeros(self.source.shape[0]))
+        for name in ("flux", "robin", "robin_offset"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.zeros(self.source.shape[0]))
 
     @property
     def n(self) -> int:
@@ -235,7 +244,8 @@ _AXIS = {"left": (0, -1.0), "right": (0, 1.0), "bottom": (1, -1.0), "top": (1, 1
 
 
 def mirror_ghosts(particles: Particles, size: tuple[float, float],
-                  walls: Mapping[str, Wall], depth: float) -> GhostLayer:
+                  walls: Mapping[str, Wall], depth: float,
+                  conductivity: float | None = None) -> GhostLayer:
     """Mirror images of the particles within ``depth`` of each edge (and corner).
 
     Parameters
@@ -249,6 +259,8 @@ def mirror_ghosts(particles: Particles, size: tuple[float, float],
         ghost its affine temperature map.
     depth : float
         Layer depth [m]; use at least the kernel support (2h).
+    conductivity : float, optional
+        k̄ [W/(m K)] of the convection coefficients (needed with a convection wall).
     """
     pos = particles.positions
     half = np.array([size[0] / 2.0, size[1] / 2.0])
@@ -266,6 +278,18 @@ def mirror_ghosts(particles: Particles, size: tuple[float, float],
         y[:, axis] = 2.0 * direction * half[axis] - x[:, axis]
         return y
 
+    parts_rob, parts_rob_off = [], []
+
+    def robin(side: str, d: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+        """c = 2 h d / (1 + h d / k̄) of ghosts at distance d beyond ``side``, and T∞."""
+        w = walls[side]
+        if w.kind != "convection":
+            return np.zeros(d.size), 0.0
+        if conductivity is None:
+            raise ValueError("a convection wall needs the conductivity k")
+        h = w.heat_transfer_coefficient
+        return 2.0 * h * d / (1.0 + h * d / float(conductivity)), w.ambient_temperature
+
     for side in SIDES:
         idx = np.flatnonzero(dist(side) < depth - tol)
         s, a, q = maps[side]
@@ -274,6 +298,9 @@ def mirror_ghosts(particles: Particles, size: tuple[float, float],
         parts_sign.append(np.full(idx.size, s))
         parts_off.append(np.full(idx.size, a))
         parts_flux.append(2.0 * q * dist(side)[idx])
+        c, t_inf = robin(side, dist(side)[idx])
+        parts_rob.append(c)
+        parts_rob_off.append(c * t_inf)
     for sx in ("left", "right"):
         for sy in ("bottom", "top"):
             idx = np.flatnonzero((dist(sx) < depth - tol) & (dist(sy) < depth - tol))
@@ -287,6 +314,11 @@ def mirror_ghosts(particles: Particles, size: tuple[float, float],
             # each edge's lever seen through the other edge's mirror (method of images):
             # across an insulated or flux edge it stays, across a Dirichlet edge it flips
             parts_flux.append(2.0 * (s2 * q1 * dist(sx)[idx] + s1 * q2 * dist(sy)[idx]))
+            # a convection edge's lever likewise, seen through the other edge's mirror
+            cx, tx = robin(sx, dist(sx)[idx])
+            cy, ty = robin(sy, dist(sy)[idx])
+            parts_rob.append(s2 * cx + s1 * cy)
+            parts_rob_off.append(s2 * cx * tx + s1 * cy * ty)
     src = np.concatenate(parts_src).astype(np.int64)
     return GhostLayer(
         positions=np.concatenate(parts_pos).reshape(-1, pos.shape[1]),
@@ -295,4 +327,6 @@ def mirror_ghosts(particles: Particles, size: tuple[float, float],
         sign=np.concatenate(parts_sign),
         offset=np.concatenate(parts_off),
         flux=np.concatenate(parts_flux),
+        robin=np.concatenate(parts_rob),
+        robin_offset=np.concatenate(parts_rob_off),
     )
