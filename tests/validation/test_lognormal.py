@@ -130,3 +130,36 @@ def test_what_a_lognormal_field_does_not_take_yet_is_refused_naming_the_key(bad,
     with pytest.raises(CaseError) as err:
         load_case("paper-dirichlet", FIELD + bad)
     assert err.value.key == key
+
+
+# a lognormal field with a uniform random heat flux: the combined case (without
+# the random heat capacity, which is not built)
+COMBINED = ["domain.resolution=8", "time.end=30", "time.output_interval=15", "time.dt=0.5",
+            "method.workers=1", "conductivity.distribution=lognormal",
+            "conductivity.std=20.0", "conductivity.kl_terms=1",
+            "boundary.left={type='neumann',heat_flux={mean=5e4,std=1e4,distribution='uniform'}}"]
+
+
+def test_combined_galerkin_and_collocation_approach_each_other_geometrically():
+    gaps = []
+    for p in (1, 2, 3, 4):
+        g = sssph.run("paper-dirichlet", COMBINED + [f"chaos.order={p}"],
+                      progress=False).dataset
+        c = sssph.run("paper-dirichlet", COMBINED + [f"chaos.order={p}",
+                                                     "method.name=collocation",
+                                                     f"method.level={p + 3}"],
+                      progress=False).dataset
+        gaps.append(float(np.abs(g["std"].values[-1] - c["std"].values[-1]).max()
+                          / c["std"].values[-1].max()))
+    # measured 1.4e-2, 1.9e-4, 3.0e-5, 3.8e-6
+    assert all(b < a / 5 for a, b in zip(gaps, gaps[1:])), gaps
+
+
+def test_combined_monte_carlo_agrees_within_its_standard_error():
+    g = sssph.run("paper-dirichlet", COMBINED + ["chaos.order=3"], progress=False).dataset
+    mc = sssph.run("paper-dirichlet", COMBINED + ["chaos.order=3", "method.name=monte-carlo",
+                                                  "method.samples=400", "method.seed=7"],
+                   progress=False).dataset
+    g, mc = g.isel(time=-1), mc.isel(time=-1)
+    assert float((np.abs(mc["std"] - g["std"]) / mc["std_stderr"]).max()) < 4.5
+    assert float((np.abs(mc["mean"] - g["mean"]) / mc["mean_stderr"]).max()) < 4.5
