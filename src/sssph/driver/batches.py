@@ -26,7 +26,8 @@ from sssph.operator.galerkin import GalerkinOperator
 from sssph.solvers.timestepping import get_integrator, step_counts
 from sssph.uq.statistics import BatchStats, batch_statistics
 
-__all__ = ["SampleBatch", "batch_operator", "field_operator", "sample_fields", "sample_dt",
+__all__ = ["SampleBatch", "batch_operator", "field_operator", "sample_fields",
+           "sample_operator", "sample_dt",
            "solve_samples", "sample_inputs",
            "sample_conductivity_range", "SamplingSetup", "solve_batch", "default_batch_size",
            "sampling_dt"]
@@ -77,6 +78,16 @@ def field_operator(op: GalerkinOperator, fields: FloatArray,
     S = fields.shape[1]
     kappa = np.column_stack([np.zeros(fields.shape[0]), fields])
     return op.with_conductivity(kappa, ModeCoupling.batch(np.eye(S)).with_inputs(modes))
+
+
+def sample_operator(op: GalerkinOperator, xi: FloatArray, modes: FloatArray | None = None,
+                    log_kappa: FloatArray | None = None) -> GalerkinOperator:
+    """The operator of the samples at the KL germs ``xi`` (S, M): the linear law
+    (:func:`batch_operator`), or with ``log_kappa`` the lognormal one
+    (:func:`field_operator` of :func:`sample_fields`)."""
+    if log_kappa is None:
+        return batch_operator(op, xi, modes)
+    return field_operator(op, sample_fields(log_kappa, xi), modes)
 
 
 def _lognormal_range(log_kappa: FloatArray, xi: FloatArray, chunk: int = 256
@@ -140,8 +151,7 @@ def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: f
     xi = np.atleast_2d(np.asarray(xi, np.float64))
     M = xi.shape[1] - len(scalars)
     modes, t_init = sample_inputs(scalars, xi[:, M:])
-    bop = (field_operator(op, sample_fields(log_kappa, xi[:, :M]), modes)
-           if log_kappa is not None else batch_operator(op, xi[:, :M], modes))
+    bop = sample_operator(op, xi[:, :M], modes, log_kappa)
     wp = bop.well_posedness()
     if wp.minimum <= 0.0:
         raise ValueError(f"a sample has a non-positive conductivity ({wp.minimum:.4g} W/(m K) "
@@ -258,8 +268,7 @@ def sampling_dt(problem: Any, op: GalerkinOperator, xi: FloatArray,
     default = case.time.courant * rho_c * h * h / (kmax + extra)
     if case.time.dt is None:
         return float(default)
-    stiffest = (field_operator(op, sample_fields(log_kappa, xi[worst:worst + 1]))
-                if log_kappa is not None else batch_operator(op, xi[worst:worst + 1]))
+    stiffest = sample_operator(op, xi[worst:worst + 1], log_kappa=log_kappa)
     limit = 2.0 / stiffest.spectral_radius()
     if case.time.dt > limit:
         raise CaseError("time.dt", f"{case.time.dt:g} s is above the stability limit "

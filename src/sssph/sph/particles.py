@@ -18,6 +18,12 @@ T_g = a_g + s_g T_src, which is how boundary conditions enter:
   in a pair term :math:`k_p (T_g - T_i)` the part :math:`k_p (T_g - T_{src})` is taken
   as :math:`f_g`, which makes the flux a deterministic source
   (:func:`sssph.sph.conduction.neumann_source`) of exactly the prescribed power.
+- Convection wall, −k ∂T/∂n = h (T − T∞): the continuation that holds the condition
+  to second order, :math:`T_g = ((1-\beta) T_{src} + 2\beta T_\infty)/(1+\beta)`,
+  β = h d / k̄, stored as an even mirror plus the lever
+  :math:`c_g (T_\infty - T_{src})`, :math:`c_g = 2 h d/(1 + \beta)` [W/(m K)] (``robin``,
+  ``robin_offset``; :func:`sssph.sph.conduction.robin_matrix`), with the mean
+  conductivity k̄ in β.
 
 Corner ghosts (beyond two edges) are point reflections. Their temperature map is the
 average of the two orders of composing the two edge maps, which is exact when both
@@ -109,7 +115,8 @@ class GhostLayer:
         0 elsewhere.
     robin : (G,) float64
         Convection coefficient c_g [W/(m K)] of a ghost beyond a convection wall: its
-        lever is c_g (T∞ − T_src), c_g = 2 h d / (1 + h d / k̄) (module docstring); 0
+        lever is c_g (T∞ − T_src), c_g = 2 h d / (1 + h d / k̄) (module docstring;
+        corner ghosts: the edges' coefficients seen through each other's mirror); 0
         elsewhere.
     robin_offset : (G,) float64
         c_g T∞ [W/m], the lever's constant part.
