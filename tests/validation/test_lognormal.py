@@ -132,12 +132,13 @@ def test_what_a_lognormal_field_does_not_take_yet_is_refused_naming_the_key(bad,
     assert err.value.key == key
 
 
-# a lognormal field with a uniform random heat flux: the combined case (without
-# the random heat capacity, which is not built)
+# the combined case: a lognormal field, a uniform random heat flux and a Gaussian
+# heat capacity (its non-diagonal mass)
 COMBINED = ["domain.resolution=8", "time.end=30", "time.output_interval=15", "time.dt=0.5",
             "method.workers=1", "conductivity.distribution=lognormal",
             "conductivity.std=20.0", "conductivity.kl_terms=1",
-            "boundary.left={type='neumann',heat_flux={mean=5e4,std=1e4,distribution='uniform'}}"]
+            "boundary.left={type='neumann',heat_flux={mean=5e4,std=1e4,distribution='uniform'}}",
+            "material.specific_heat={mean=490.0,std=49.0}"]
 
 
 def test_combined_galerkin_and_collocation_approach_each_other_geometrically():
@@ -151,7 +152,7 @@ def test_combined_galerkin_and_collocation_approach_each_other_geometrically():
                       progress=False).dataset
         gaps.append(float(np.abs(g["std"].values[-1] - c["std"].values[-1]).max()
                           / c["std"].values[-1].max()))
-    # measured 1.4e-2, 1.9e-4, 3.0e-5, 3.8e-6
+    # measured 1.7e-2, 5.0e-4, 2.8e-5, 3.7e-6
     assert all(b < a / 5 for a, b in zip(gaps, gaps[1:])), gaps
 
 

@@ -80,10 +80,12 @@ BOUNDARY_TYPES = ("dirichlet", "neumann", "convection")
 #: The keys that may hold a random scalar (:class:`Uncertain`), in variable order: each
 #: edge's ``temperature``, ``heat_flux`` and ``ambient_temperature`` (edges in
 #: :data:`SIDES` order), then
-#: ``initial.temperature`` and ``source.power_density``.
+#: ``initial.temperature``, ``source.power_density``, ``material.density`` and
+#: ``material.specific_heat``.
 RANDOM_INPUT_KEYS = tuple([f"boundary.{s}.{k}" for s in SIDES
                            for k in ("temperature", "heat_flux", "ambient_temperature")]
-                          + ["initial.temperature", "source.power_density"])
+                          + ["initial.temperature", "source.power_density",
+                             "material.density", "material.specific_heat"])
 
 #: Highest temperature [°C] accepted (its square, in the moments, stays finite).
 MAX_TEMPERATURE = 1e12
@@ -251,11 +253,18 @@ class DomainSpec:
 class MaterialSpec:
     """Density rho [kg/m^3], specific heat c [J/(kg K)], mean conductivity k [W/(m K)]."""
 
-    density: float = field(default=7850.0, metadata=_meta("kg/m³", "density ρ", _POSITIVE))
-    specific_heat: float = field(default=490.0, metadata=_meta(
-        "J/(kg K)", "specific heat c", _POSITIVE))
+    density: float | Uncertain = field(default=7850.0, metadata=_meta(
+        "kg/m³", "density ρ" + _UNCERTAIN + " (uniform over the plate)", _POSITIVE))
+    specific_heat: float | Uncertain = field(default=490.0, metadata=_meta(
+        "J/(kg K)", "specific heat c" + _UNCERTAIN + " (uniform over the plate)",
+        _POSITIVE))
     conductivity: float = field(default=50.0, metadata=_meta(
         "W/(m K)", "mean thermal conductivity k̄", _POSITIVE))
+
+    @property
+    def rho_c(self) -> float:
+        """The mean volumetric heat capacity E[ρ] E[c] [J/(m³ K)] (ρ and c independent)."""
+        return float(mean_of(self.density) or 0.0) * float(mean_of(self.specific_heat) or 0.0)
 
 
 @dataclass(frozen=True)

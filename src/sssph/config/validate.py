@@ -55,6 +55,7 @@ from sssph.config.schema import (
     Text,
     TimeSpec,
     Uncertain,
+    mean_of,
     registry,
 )
 from sssph.errors import CaseError
@@ -598,6 +599,18 @@ def _lognormal_field(case: Case) -> None:
                             "= \"lognormal\" yet; set it to false")
 
 
+def _random_heat_capacity(case: Case) -> None:
+    """A random density or specific heat takes no truncation estimate yet (its
+    correction would need the order p + 1 mass matrix)."""
+    keys = [k for k, _ in case.random_inputs() if k.startswith("material.")]
+    if not keys or not case.chaos.order:
+        return
+    for key in ("error_estimate", "adaptive"):
+        if getattr(case.chaos, key):
+            raise CaseError(f"chaos.{key}", f"is not available with a random {keys[0]} yet; "
+                            f"set it to false")
+
+
 def _support_fits_domain(case: Case) -> None:
     """The kernel support 2h along x is at most half the shorter side."""
     d = case.domain
@@ -676,10 +689,11 @@ def _material_scales(case: Case) -> None:
     and the time step are made of, are finite and positive (units that overflow or
     underflow them are refused)."""
     mat = case.material
-    rho_c = mat.density * mat.specific_heat
+    rho_c = mat.rho_c
     if not (math.isfinite(rho_c) and rho_c > 0):
-        raise CaseError("material.density", f"({mat.density:g}) × material.specific_heat "
-                        f"({mat.specific_heat:g}) = {rho_c:g} J/(m^3 K) is not a finite "
+        raise CaseError("material.density", f"({mean_of(mat.density):g}) × "
+                        f"material.specific_heat ({mean_of(mat.specific_heat):g}) = "
+                        f"{rho_c:g} J/(m^3 K) is not a finite "
                         f"positive number; check the units (SI: kg/m^3 and J/(kg K))")
     h = _lattice(case)[3]
     rate = mat.conductivity / rho_c / h / h if h > 0 else math.inf
@@ -720,7 +734,7 @@ def _artificial_conductivity(case: Case) -> tuple[float, str]:
         return 0.0, ""
     from sssph.sph.conduction import artificial_diffusion
 
-    rho_c = mat.density * mat.specific_heat
+    rho_c = mat.rho_c
     k_art = 0.5 * artificial_diffusion(sph.artificial_diffusion, rho_c, mat.conductivity,
                                        case.domain.size, sph.signal_velocity) * _lattice(case)[3]
     return k_art, "sph.signal_velocity" if sph.signal_velocity else "sph.artificial_diffusion"
@@ -744,7 +758,7 @@ def _explicit_steps(case: Case) -> None:
     t, mat = case.time, case.material
     if t.dt is not None or not get_integrator(t.integrator).explicit:
         return
-    rho_c = mat.density * mat.specific_heat
+    rho_c = mat.rho_c
     h = _lattice(case)[3]
     k_art, key = _artificial_conductivity(case)
     rate = mat.conductivity / rho_c / h / h
@@ -810,6 +824,7 @@ def _error_estimate(case: Case) -> None:
 CASE_RULES: tuple[Callable[[Case], None], ...] = (
     _std_below_mean,
     _lognormal_field,
+    _random_heat_capacity,
     _support_fits_domain,
     _numerical_kl_quadrature,
     _kl_scales,

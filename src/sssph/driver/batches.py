@@ -27,6 +27,7 @@ from sssph.solvers.timestepping import get_integrator, step_counts
 from sssph.uq.statistics import BatchStats, batch_statistics
 
 __all__ = ["SampleBatch", "batch_operator", "field_operator", "sample_fields",
+           "sample_heat_capacity",
            "sample_operator", "sample_dt",
            "solve_samples", "sample_inputs",
            "sample_conductivity_range", "SamplingSetup", "solve_batch", "default_batch_size",
@@ -127,9 +128,23 @@ def sample_inputs(scalars: tuple[Any, ...], xi: FloatArray
         v = np.asarray(sc.value(xi[:, j]), np.float64)
         if sc.name == "initial.temperature":
             initial = v
-        else:
+        elif not sc.name.startswith("material."):
             rows.append(v - sc.mean)
     return (np.array(rows) if rows else None), initial
+
+
+def sample_heat_capacity(scalars: tuple[Any, ...], xi: FloatArray, rho_c: float
+                         ) -> FloatArray | None:
+    """ρc(ξ_s) / ρc̄ (S,) of the samples' random density and specific heat (``xi`` their
+    scalars' germs, ``rho_c`` the mean ρc̄), None when neither is random."""
+    xi = np.atleast_2d(np.asarray(xi, np.float64))
+    ratio = np.ones(xi.shape[0])
+    found = False
+    for j, sc in enumerate(scalars):
+        if sc.name.startswith("material."):
+            ratio = ratio * np.asarray(sc.value(xi[:, j]), np.float64) / sc.mean
+            found = True
+    return ratio if found else None
 
 
 def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: float,
@@ -152,6 +167,13 @@ def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: f
     M = xi.shape[1] - len(scalars)
     modes, t_init = sample_inputs(scalars, xi[:, M:])
     bop = sample_operator(op, xi[:, :M], modes, log_kappa)
+    ratio = sample_heat_capacity(scalars, xi[:, M:], float(op.rho_c.mean()))
+    q = None
+    if ratio is not None:
+        # each sample's own ρc through the change of variables T = U Qᵀ, Q = diag(q):
+        # Qᵀ diag(ρc_s) Q = ρc̄ (:func:`sssph.driver.problem.heat_capacity_transform`)
+        q = 1.0 / np.sqrt(ratio)
+        bop = bop.with_coupling(bop.coupling.transformed(np.diag(q)))
     wp = bop.well_posedness()
     if wp.minimum <= 0.0:
         raise ValueError(f"a sample has a non-positive conductivity ({wp.minimum:.4g} W/(m K) "
@@ -160,8 +182,12 @@ def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: f
     T0 = np.full((bop.n, bop.P), float(initial))
     if t_init is not None:
         T0[:] = t_init[None, :]
+    if q is not None:
+        T0 /= q[None, :]
     out = get_integrator(integrator).integrate(bop, T0, times, dt, tolerance=tolerance,
                                                startup_steps=startup_steps, progress=progress)
+    if q is not None:
+        out = dataclasses.replace(out, snapshots=out.snapshots * q)
     if guard is not None:
         g = guard.with_conductivity(wp.minimum)
         for t, values in zip(out.times, out.snapshots):
@@ -242,7 +268,7 @@ def default_batch_size(n: int, workers: int) -> int:
 
 
 def sampling_dt(problem: Any, op: GalerkinOperator, xi: FloatArray,
-                log_kappa: FloatArray | None = None) -> float:
+                log_kappa: FloatArray | None = None, rho_c_min: float | None = None) -> float:
     r"""The time step [s] of a sampling run, one for all samples (so that it does not
     depend on the batches): ``time.dt`` if given (refused for an explicit scheme above
     the stability limit 2/ρ of the stiffest sample); else for explicit schemes
@@ -263,7 +289,7 @@ def sampling_dt(problem: Any, op: GalerkinOperator, xi: FloatArray,
         worst = int(np.argmax(kmax_s))
         kmax = float(kmax_s[worst])
     extra = op.max_conductivity() - op.well_posedness().maximum     # artificial diffusion
-    rho_c = float(op.rho_c.min())
+    rho_c = float(op.rho_c.min()) if rho_c_min is None else float(rho_c_min)
     h = problem.particles.h
     default = case.time.courant * rho_c * h * h / (kmax + extra)
     if case.time.dt is None:

@@ -236,7 +236,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     dt = time_step(problem)
     times = output_times(case)
     op = problem.operator
-    T0 = problem.initial_state()
+    T0 = problem.to_state(problem.initial_state())
     integ = get_integrator(case.time.integrator)
     counts, h = step_counts(times, dt)
     n_sub = int(counts[0]) if counts.size else 1
@@ -309,7 +309,10 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     t0 = _time.perf_counter()
     try:
         with catch_interrupts(catch) as flag:
-            control = _RunControl(TemperatureGuard(case, problem, h), n_sub, save=save,
+            guard = TemperatureGuard(case, problem, h)
+            if problem.transform is not None:
+                guard.mean_weights = problem.transform[0]      # E[T] = U Q[0]
+            control = _RunControl(guard, n_sub, save=save,
                                   checkpoint_every=every, interrupt=flag, probes=probes,
                                   estimate=estimate)
             out = integ.integrate(op, T0, times, dt, tolerance=case.time.tolerance,
@@ -394,6 +397,12 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
     from sssph.driver.memory import peak_rss
 
     op = problem.operator
+    if problem.transform is not None:       # a random heat capacity: T = U Qᵀ
+        import dataclasses
+
+        out = dataclasses.replace(out, snapshots=problem.from_state(out.snapshots))
+        if probes is not None:
+            probes.coefficients[...] = problem.from_state(probes.coefficients)
 
     t0 = _time.perf_counter()
     extra: dict[str, Any] = {}

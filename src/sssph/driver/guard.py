@@ -62,6 +62,10 @@ class TemperatureGuard:
         Time step [s].
     """
 
+    #: With a random heat capacity, the mean is U @ mean_weights of the integrated state
+    #: U (the first row of its change of variables); None: column 0.
+    mean_weights: FloatArray | None = None
+
     def __init__(self, case: Case, problem: Problem, dt: float) -> None:
         self._setup(case, problem.particles.positions, problem.particles.h,
                     problem.operator.well_posedness().minimum, dt)
@@ -88,7 +92,7 @@ class TemperatureGuard:
                dt: float) -> None:
         self.positions = positions
         self.explicit = get_integrator(case.time.integrator).explicit
-        self._rho_c = rho_c = case.material.density * case.material.specific_heat
+        self._rho_c = rho_c = case.material.rho_c
         lx, ly = case.domain.size
         length = {"left": ly, "right": ly, "bottom": lx, "top": lx}
         temps = list(_extent(case.initial.temperature))
@@ -138,7 +142,8 @@ class TemperatureGuard:
     def check(self, step: int, t: float, T: FloatArray, full: bool = False) -> None:
         """Raise :class:`~sssph.errors.RunError` if the mean (column 0 of T, or every
         column with ``full``) is not finite or is out of bounds."""
-        mean = T[:, 0]
+        w = self.mean_weights
+        mean = T[:, 0] if w is None else T[:, :w.size] @ w
         lo, hi = self.bounds(t)
         if not (float(mean.min()) >= lo and float(mean.max()) <= hi):
             i = self._worst(mean, lo, hi)

@@ -115,6 +115,22 @@ class Problem:
         return np.asarray(self.kl.terms, np.float64).reshape(self.particles.n, -1)
 
     @property
+    def transform(self) -> NDArray[np.float64] | None:
+        """Q of a random heat capacity's change of variables T = U Qᵀ
+        (:func:`heat_capacity_transform`), None without one."""
+        return self.coupling.transform
+
+    def to_state(self, T: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The integrated state U = T Q^{-T} of chaos coefficients T (…, P)."""
+        Q = self.transform
+        return T if Q is None else np.ascontiguousarray(T @ np.linalg.inv(Q).T)
+
+    def from_state(self, U: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The chaos coefficients T = U Qᵀ of an integrated state U (…, P)."""
+        Q = self.transform
+        return U if Q is None else U @ Q.T
+
+    @property
     def log_kappa(self) -> NDArray[np.float64] | None:
         """(N, M+1) [μ_g, a_1, …, a_M] of ln k for a lognormal field (what a sample needs:
         k = exp(μ_g + Σ a_m ξ_m)); None for a Gaussian one."""
@@ -176,7 +192,7 @@ class Problem:
         """A Galerkin operator on the same particles with other conductivity terms
         (a deterministic sample: kappa (N, 1), the default coupling)."""
         case = self.case
-        rho_c = case.material.density * case.material.specific_heat
+        rho_c = case.material.rho_c
         return GalerkinOperator(self.pattern, kappa, coupling or deterministic_coupling(),
                                 rho_c, self.particles.volumes, self.flux_source,
                                 form=case.sph.conductivity_mean,
@@ -195,7 +211,7 @@ def _log_parameters(case: Case) -> tuple[float, float]:
 def _diffusion(case: Case, h: float) -> float:
     """ρc α_u v_sig of the case's artificial diffusion (:func:`sssph.sph.conduction.artificial_diffusion`)."""
     m = case.material
-    return artificial_diffusion(case.sph.artificial_diffusion, m.density * m.specific_heat,
+    return artificial_diffusion(case.sph.artificial_diffusion, m.rho_c,
                                 m.conductivity, case.domain.size, case.sph.signal_velocity)
 
 
@@ -257,7 +273,7 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
                     for key, u in case.random_inputs()) if case.stochastic else ()
     inputs = tuple(_input_source(case, particles, ghosts, pattern, s.name,
                                  kernel.support * particles.h * (1 + 1e-9))
-                   for s in scalars if s.name != "initial.temperature")
+                   for s in scalars if _is_source(s.name))
     timings["neighbours"] = _time.perf_counter() - t0
 
     t0 = _time.perf_counter()
@@ -315,10 +331,17 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
         coupling = deterministic_coupling()
         kappa = kbar[:, None]
     t0 = _time.perf_counter()
-    rho_c = case.material.density * case.material.specific_heat
+    rho_c = case.material.rho_c
+    transform = None
     if basis is not None:
-        coupling = coupling.with_inputs(_input_modes(basis, scalars,
-                                                     kl.n_terms if kl is not None else 0))
+        n_kl = kl.n_terms if kl is not None else 0
+        coupling = coupling.with_inputs(_input_modes(basis, scalars, n_kl))
+        m = case.material
+        transform = heat_capacity_transform(basis, scalars, n_kl,
+                                            float(mean_of(m.density) or 0.0),
+                                            float(mean_of(m.specific_heat) or 0.0))
+        if transform is not None:
+            coupling = coupling.transformed(transform[0])
     op = GalerkinOperator(pattern, kappa, coupling, rho_c, particles.volumes, flux,
                           form=case.sph.conductivity_mean,
                           diffusion=_diffusion(case, particles.h), backend=case.sph.operator,
@@ -347,13 +370,81 @@ def _lognormal_coupling(basis: Any, log_terms: FloatArray, mu: float
     return ModeCoupling.from_tensor(tensor, basis.norms, 0.0, expansion=True), kappa
 
 
+#: Random scalars that are not sources: the initial state (initial modes) and the heat
+#: capacity (the mass matrix, :func:`heat_capacity_transform`).
+NOT_SOURCES = ("initial.temperature", "material.density", "material.specific_heat")
+
+
+def _is_source(name: str) -> bool:
+    return name not in NOT_SOURCES
+
+
+def heat_capacity_transform(basis: Any, scalars: tuple[RandomScalar, ...], n_kl: int,
+                            rho: float, c: float) -> tuple[FloatArray, float] | None:
+    r"""The change of chaos variables of a random heat capacity ρc(ξ) = ρ(ξ_a) c(ξ_b).
+
+    The Galerkin mass is :math:`V_i B` with :math:`B_{\alpha\beta} = E[\rho c\,
+    \Psi_\alpha \Psi_\beta]` (exact from the inputs' chaos to order 2p: the same at
+    every particle). With :math:`W = \overline{\rho c}\, D`, D = diag E[Ψ²],
+    :math:`K = W^{-1/2} B W^{-1/2}` and :math:`Q = W^{-1/2} K^{-1/2} W^{1/2}`,
+    :math:`Q^T B Q = W`: the state U of T = U Qᵀ obeys the Galerkin equations with the
+    coupling :math:`Q^T C_k Q`, the sources S Q and the diagonal mass W, so every
+    integrator and solver carries over, symmetric where they were (Q → I as the spread
+    vanishes). Returns (Q, smallest eigenvalue of K) or None without a random ρ or c.
+
+    Raises
+    ------
+    CaseError
+        When B is not positive definite (a Gaussian ρ or c too wide for the order).
+    """
+    from sssph.uq.chaos.basis import ChaosBasis
+    from sssph.uq.chaos.tensors import triple_tensor
+
+    names = [s.name for s in scalars]
+    parts = []
+    for key, mean in (("material.density", rho), ("material.specific_heat", c)):
+        if key in names:
+            j = names.index(key)
+            parts.append((n_kl + j, scalars[j].coefficients(2 * basis.order)))
+        else:
+            parts.append((-1, np.array([mean])))
+    if parts[0][0] < 0 and parts[1][0] < 0:
+        return None
+    rows, vals = [], []
+    for n, x in enumerate(parts[0][1]):
+        for m, y in enumerate(parts[1][1]):
+            if x * y == 0.0 or n + m > 2 * basis.order:
+                continue
+            g = np.zeros(basis.dim, np.int64)
+            if parts[0][0] >= 0:
+                g[parts[0][0]] += n
+            if parts[1][0] >= 0:
+                g[parts[1][0]] += m
+            rows.append(g)
+            vals.append(x * y)
+    t = triple_tensor(basis, ChaosBasis.of(np.array(rows), basis.families)).to_dense()
+    B = np.einsum("g,gab->ab", np.array(vals), t)
+    w = parts[0][1][0] * parts[1][1][0] * np.asarray(basis.norms)      # W = E[ρc] D
+    K = B / np.sqrt(np.outer(w, w))
+    lam, V = np.linalg.eigh(0.5 * (K + K.T))
+    if lam.min() <= 0.0:
+        key = "material.density" if parts[0][0] >= 0 else "material.specific_heat"
+        raise CaseError(key, f"the Galerkin heat capacity is not positive definite at this "
+                        f"std and chaos order (smallest relative eigenvalue {lam.min():.3g}); "
+                        f"lower the std, lower chaos.order, or use distribution = "
+                        f"\"lognormal\"")
+    k_inv_half = (V / np.sqrt(lam)) @ V.T
+    Q = (k_inv_half * np.sqrt(w)[None, :]) / np.sqrt(w)[:, None]
+    return Q, float(lam.min())
+
+
 def _input_modes(basis: Any, scalars: tuple[RandomScalar, ...], n_kl: int
                  ) -> NDArray[np.float64] | None:
     """(R, P) chaos coefficients of the fluctuations X_r − μ_r of the source inputs
     (every scalar but the initial temperature; scalar j is germ n_kl + j)."""
     rows = []
     for j, s in enumerate(scalars):
-        if s.name == "initial.temperature":
+        if not _is_source(s.name):
             continue
         c = s.coefficients(basis.order)
         c[0] = 0.0
@@ -471,7 +562,7 @@ def time_step(problem: Problem) -> float:
     case = problem.case
     op = problem.operator
     integ = get_integrator(case.time.integrator)
-    rho_c = case.material.density * case.material.specific_heat
+    rho_c = case.material.rho_c
     if not integ.explicit:
         return case.time.dt or case.time.output_interval / 30.0
     h = problem.particles.h

@@ -125,7 +125,11 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
             f"field of std {case.conductivity.std:g} is too wide for these points: reduce "
             f"conductivity.std{other}")
     warn_negative_conductivity(problem)
-    dt = sampling_dt(problem, op, xi[:, :M], log_kappa)
+    from sssph.driver.batches import sample_heat_capacity
+
+    ratio = sample_heat_capacity(problem.scalars, xi[:, M:], case.material.rho_c)
+    dt = sampling_dt(problem, op, xi[:, :M], log_kappa,
+                     None if ratio is None else case.material.rho_c * float(ratio.min()))
     times = output_times(case)
     from sssph.driver.guard import TemperatureGuard
 

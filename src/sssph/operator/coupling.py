@@ -42,6 +42,12 @@ class ModeCoupling:
         data enter through it.
     samples : (S, M) float64 or None
         For a batch of deterministic samples (:meth:`batch`), their ξ.
+    transform : (P, P) float64 or None
+        A change of chaos variables T = U Qᵀ that turns a non-diagonal mass (a random
+        heat capacity) into E[Ψ²] ρc̄ (:meth:`transformed`): the entries are then those of
+        Qᵀ C_k Q, and the sources are those of ``source_coupling`` times Q.
+    source_coupling : ModeCoupling or None
+        With a transform: the untransformed coupling the sources are computed from.
     expansion : bool
         True when the conductivity terms are the chaos modes of an input that is not
         linear in ξ (a lognormal field: c[k, α, β] = E[Ψ_k Ψ_α Ψ_β]); its bounds are
@@ -63,6 +69,23 @@ class ModeCoupling:
     samples: FloatArray | None = None
     input_modes: FloatArray | None = None
     expansion: bool = False
+    transform: FloatArray | None = None
+    source_coupling: "ModeCoupling | None" = None
+
+    def transformed(self, Q: FloatArray) -> "ModeCoupling":
+        r"""The coupling of the state U with T = U Qᵀ: entries :math:`Q^T C_k Q` (dense
+        within the chains Q mixes; values below 1e-14 of the largest dropped), sources
+        (computed from this coupling) times Q. With :math:`Q^T B Q = \rho\bar c\, D` for
+        a mass B, the equations of U have the diagonal mass the integrators use."""
+        import dataclasses
+
+        Q = np.asarray(Q, np.float64)
+        dense = np.einsum("ap,kab,bq->kpq", Q, self.dense(), Q)
+        keep = np.abs(dense) > 1e-14 * max(float(np.abs(dense).max()), 1e-300)
+        k, a, b = np.nonzero(keep)
+        return dataclasses.replace(self, k=k.astype(np.int64), alpha=a.astype(np.int64),
+                                   beta=b.astype(np.int64), value=dense[keep],
+                                   transform=Q, source_coupling=self)
 
     def with_inputs(self, input_modes: FloatArray | None) -> "ModeCoupling":
         """The same coupling with these random inputs' coefficients (R, P)."""

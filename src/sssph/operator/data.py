@@ -322,6 +322,8 @@ class CouplingData:
         """
         P = coupling.size
         source = np.zeros((data.n, P))
+        target = coupling                       # whose entries the kernels use
+        coupling = coupling.source_coupling or coupling
 
         def offsets(u: FloatArray, bk: FloatArray) -> None:
             m = u[coupling.alpha] != 0.0
@@ -345,6 +347,9 @@ class CouplingData:
                     offsets(ur, term.boundary)
                 if term.volume is not None:
                     source += term.volume[:, None] * (ur * coupling.norms)[None, :]
+        if target.transform is not None:        # T = U Qᵀ: the sources of U are S Q
+            source = source @ target.transform
+        coupling = target
         rows = np.flatnonzero(np.any(source != 0.0, axis=1))
         srow = np.full(data.n, rows.size, np.int64)
         srow[rows] = np.arange(rows.size)

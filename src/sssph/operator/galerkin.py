@@ -694,8 +694,11 @@ class GalerkinOperator:
         r = self.coupling.radius
         pat = self.pattern
         arith = self.form == "arithmetic"
-        if self.coupling.expansion:
-            # exact eigenvalue bounds per particle; a pair's lies within its two particles'
+        if self.coupling.expansion or (self.coupling.transform is not None
+                                       and self.coupling.samples is None):
+            # exact eigenvalue bounds per particle (with a random heat capacity, of the
+            # transformed coupling: relative to the mean ρc); a pair's lies within its
+            # two particles'
             lo, hi = expansion_bounds(self.kappa, self.cdata.dense, self.norms)
             p = int(np.argmin(lo))
             return WellPosedness(float(lo[p]), float(hi.max()), p, 0.0, float(np.inf))
@@ -704,6 +707,11 @@ class GalerkinOperator:
             xi = self.coupling.samples
             full = np.ascontiguousarray(np.column_stack([np.ones(xi.shape[0]), xi]))
             lo, hi = pair_range_samples(pat.indptr, pat.col, self.kappa, arith, full)
+            Q = self.coupling.transform
+            if Q is not None:
+                # each sample's own ρc, relative to the mean (Q = diag(√(ρc̄/ρc_s)))
+                q2 = np.diag(Q) ** 2
+                lo, hi = lo * float(q2.min()), hi * float(q2.max())
             p = int(np.argmin(lo))
             return WellPosedness(float(lo[p]), float(hi.max()), p, 0.0, float(np.inf))
         lo, hi, fac = pair_range(pat.indptr, pat.col, self.kappa, arith, float(r))
