@@ -203,8 +203,9 @@ def test_none_is_unset_only_where_the_default_is_unset():
     ("x" * 200, "..."),
 ])
 def test_messages_show_the_bad_value_on_one_short_line(value, shown):
+    # material.conductivity takes a number only (density takes an uncertain table too)
     with pytest.raises(CaseError) as info:
-        load_case({"material": {"density": value}})
+        load_case({"material": {"conductivity": value}})
     msg = str(info.value)
     assert shown in msg and "\n" not in msg and len(msg) < 200, msg
 

@@ -59,7 +59,7 @@ from sssph.config.schema import (
     registry,
 )
 from sssph.errors import CaseError
-from sssph.sph.domain import lattice_shape, smoothing_length
+from sssph.sph.domain import SIDES, lattice_shape, smoothing_length
 
 __all__ = [
     "validate_case",
@@ -814,6 +814,10 @@ def _error_estimate(case: Case) -> None:
     if case.method.name != "galerkin":
         raise CaseError(key, f"is made by the galerkin method only, not "
                         f"method.name = {case.method.name!r}")
+    convection = [n for n in SIDES if case.boundary.side(n).type == "convection"]
+    if convection:
+        raise CaseError(key, f"is not available with a convection wall yet (boundary."
+                        f"{convection[0]}): its CG solves need a symmetric operator")
     if case.sph.conductivity_mean != "arithmetic":
         raise CaseError(key, f"needs sph.conductivity_mean = "
                         f"\"arithmetic\" (its CG solves need the symmetric form), not "

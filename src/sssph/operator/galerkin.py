@@ -684,8 +684,10 @@ class GalerkinOperator:
 
     @property
     def symmetric(self) -> bool:
-        """True when V·G is symmetric (arithmetic form), so CG applies."""
-        return self.form == "arithmetic"
+        """True when V·G is symmetric (arithmetic form, no convection wall: a convection
+        ghost's lever depends on its own source's distance to the wall), so CG applies;
+        else the implicit solves use GMRES."""
+        return self.form == "arithmetic" and self.pattern.robin is None
 
     # ------------------------------------------------------------------ bounds
     def well_posedness(self) -> WellPosedness:
