@@ -99,3 +99,13 @@ def test_bad_convection_tables_name_the_key(table, key):
     with pytest.raises(CaseError) as err:
         load_case("paper-dirichlet", [f"boundary.right={table}"])
     assert err.value.key == key
+
+
+def test_the_truncation_estimate_is_refused_with_a_convection_wall_naming_it():
+    from sssph.config import load_case
+    from sssph.errors import CaseError
+
+    with pytest.raises(CaseError, match="boundary.right") as err:
+        load_case("paper-dirichlet", ["conductivity.std=5.0", "chaos.error_estimate=true",
+                                      f"boundary.right={_convection(10.0, 20.0)}"])
+    assert err.value.key == "chaos.error_estimate"

@@ -82,3 +82,13 @@ def test_a_too_wide_gaussian_heat_capacity_is_refused_naming_the_key():
         build_problem("paper-dirichlet", BASE + [
             "chaos.order=4", "material.density={mean=7850.0,std=4000.0}"])
     assert err.value.key == "material.density"
+
+
+def test_the_truncation_estimate_is_refused_with_a_random_heat_capacity():
+    from sssph.config import load_case
+    from sssph.errors import CaseError
+
+    with pytest.raises(CaseError, match="material.specific_heat") as err:
+        load_case("paper-dirichlet", ["chaos.error_estimate=true",
+                                      "material.specific_heat={mean=490.0,std=49.0}"])
+    assert err.value.key == "chaos.error_estimate"

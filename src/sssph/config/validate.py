@@ -587,30 +587,6 @@ def _std_below_mean(case: Case) -> None:
                         f"material.conductivity ({mat.conductivity:g})")
 
 
-def _lognormal_field(case: Case) -> None:
-    """A lognormal conductivity field takes no truncation estimate yet (its order p + 1
-    operator needs the expansion to order 2p + 2)."""
-    c = case.conductivity
-    if c.distribution != "lognormal" or c.std <= 0:
-        return
-    for key in ("error_estimate", "adaptive"):
-        if getattr(case.chaos, key):
-            raise CaseError(f"chaos.{key}", "is not available with conductivity.distribution "
-                            "= \"lognormal\" yet; set it to false")
-
-
-def _random_heat_capacity(case: Case) -> None:
-    """A random density or specific heat takes no truncation estimate yet (its
-    correction would need the order p + 1 mass matrix)."""
-    keys = [k for k, _ in case.random_inputs() if k.startswith("material.")]
-    if not keys or not case.chaos.order:
-        return
-    for key in ("error_estimate", "adaptive"):
-        if getattr(case.chaos, key):
-            raise CaseError(f"chaos.{key}", f"is not available with a random {keys[0]} yet; "
-                            f"set it to false")
-
-
 def _support_fits_domain(case: Case) -> None:
     """The kernel support 2h along x is at most half the shorter side."""
     d = case.domain
@@ -814,10 +790,17 @@ def _error_estimate(case: Case) -> None:
     if case.method.name != "galerkin":
         raise CaseError(key, f"is made by the galerkin method only, not "
                         f"method.name = {case.method.name!r}")
+    # what the order p + 1 correction does not take yet
     convection = [n for n in SIDES if case.boundary.side(n).type == "convection"]
-    if convection:
-        raise CaseError(key, f"is not available with a convection wall yet (boundary."
-                        f"{convection[0]}): its CG solves need a symmetric operator")
+    material = [k for k, _ in case.random_inputs() if k.startswith("material.")]
+    why = (f"a convection wall (boundary.{convection[0]}: its CG solves need a symmetric "
+           f"operator)" if convection else
+           "conductivity.distribution = \"lognormal\" (the correction needs the field's "
+           "chaos to order 2p + 2)" if case.conductivity.distribution == "lognormal" else
+           f"a random {material[0]} (the correction needs the order p + 1 mass matrix)"
+           if material else "")
+    if why:
+        raise CaseError(key, f"is not available with {why} yet; set it to false")
     if case.sph.conductivity_mean != "arithmetic":
         raise CaseError(key, f"needs sph.conductivity_mean = "
                         f"\"arithmetic\" (its CG solves need the symmetric form), not "
@@ -827,8 +810,6 @@ def _error_estimate(case: Case) -> None:
 #: The rules between tables, in the order they are checked (each table is valid).
 CASE_RULES: tuple[Callable[[Case], None], ...] = (
     _std_below_mean,
-    _lognormal_field,
-    _random_heat_capacity,
     _support_fits_domain,
     _numerical_kl_quadrature,
     _kl_scales,

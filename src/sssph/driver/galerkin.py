@@ -9,7 +9,6 @@ step) and post-processes the coefficients into an
 
 from __future__ import annotations
 
-import math
 import sys
 import time as _time
 from pathlib import Path
@@ -347,8 +346,7 @@ def _kl_truncation_variables(case: Case, problem: Problem, snapshots: FloatArray
 
     assert problem.kl is not None and problem.basis is not None
     # the Gaussian field's variance (ln k's for a lognormal field)
-    sigma2 = (math.log1p((case.conductivity.std / case.material.conductivity) ** 2)
-              if problem.lognormal else case.conductivity.std ** 2)
+    sigma2 = problem.field_std ** 2
     captured = np.sum(problem.kl_terms ** 2, axis=1) / sigma2 if sigma2 > 0 else \
         np.ones(problem.operator.n)
     lost = kl_dropped_std(snapshots, norms, problem.basis.first_order_modes()[:problem.n_kl],

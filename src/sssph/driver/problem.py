@@ -115,6 +115,12 @@ class Problem:
         return np.asarray(self.kl.terms, np.float64).reshape(self.particles.n, -1)
 
     @property
+    def field_std(self) -> float:
+        """σ of the Gaussian field the KL expands: the conductivity's std, or ln k's
+        σ_g for a lognormal field."""
+        return _log_parameters(self.case)[1] if self.lognormal else self.case.conductivity.std
+
+    @property
     def transform(self) -> NDArray[np.float64] | None:
         """Q of a random heat capacity's change of variables T = U Qᵀ
         (:func:`heat_capacity_transform`), None without one."""
