@@ -109,3 +109,38 @@ def test_the_truncation_estimate_is_refused_with_a_convection_wall_naming_it():
         load_case("paper-dirichlet", ["conductivity.std=5.0", "chaos.error_estimate=true",
                                       f"boundary.right={_convection(10.0, 20.0)}"])
     assert err.value.key == "chaos.error_estimate"
+
+
+@pytest.mark.parametrize("distribution", ["uniform", "lognormal"])
+def test_a_random_film_coefficient_matches_quadrature_of_exact_solves(distribution):
+    """The film coefficient enters the lever c(h) = 2hd/(1 + hd/k̄) non-linearly: its
+    projection on the germ's polynomials makes the Galerkin run converge to Gauss
+    quadrature of deterministic runs, each with its own plain h (measured, uniform:
+    5.1e-4, 8.9e-7 at p = 1, 2, then a floor 1.2e-6 of the lever's 17-term expansion;
+    lognormal: 3.4e-3, 1.1e-5, 1.2e-6, 9.0e-7 at p = 1..4)."""
+    from sssph.uq.variables import RandomScalar, germ_rule
+
+    h, sd = 500.0, 100.0
+    common = ["domain.resolution=10", "time.end=60", "time.output_interval=30",
+              "conductivity.std=0", "time.dt=0.5", "method.workers=1", *INSULATED_Y]
+    table = (f"{{type='convection',heat_transfer_coefficient={{mean={h},std={sd},"
+             f"distribution='{distribution}'}},ambient_temperature=20.0}}")
+    x, w = germ_rule(RandomScalar("h", h, sd, distribution).family, 12)
+    hs = RandomScalar("h", h, sd, distribution).value(x)
+    runs = np.array([sssph.run("paper-dirichlet", common + [
+        "chaos.order=0", f"boundary.right={_convection(float(v), 20.0)}"],
+        progress=False).dataset["mean"].values for v in hs])
+    mean_ref = np.einsum("q,qtn->tn", w, runs)
+    std_ref = np.sqrt(np.einsum("q,qtn->tn", w, (runs - mean_ref) ** 2))[-1]
+    gaps = []
+    for p in (1, 2, 3):
+        ds = sssph.run("paper-dirichlet", common + [f"chaos.order={p}",
+                                                    f"boundary.right={table}"],
+                       progress=False).dataset
+        gaps.append(float(np.abs(ds["std"].values[-1] - std_ref).max() / std_ref.max()))
+    assert gaps[0] > 10 * gaps[1] and gaps[2] < 1e-5, gaps
+    # collocation's samples see the same lever: its direct quadrature is the reference
+    c = sssph.run("paper-dirichlet", common + ["chaos.order=3", "method.name=collocation",
+                                               "method.level=12", f"boundary.right={table}"],
+                  progress=False).dataset
+    assert np.abs(c["quadrature_std"].values[-1] - std_ref).max() < 1e-5 * std_ref.max()

@@ -78,12 +78,14 @@ SCALAR_DISTRIBUTIONS = ("gaussian", "uniform", "lognormal")
 BOUNDARY_TYPES = ("dirichlet", "neumann", "convection")
 
 #: The keys that may hold a random scalar (:class:`Uncertain`), in variable order: each
-#: edge's ``temperature``, ``heat_flux`` and ``ambient_temperature`` (edges in
+#: edge's ``temperature``, ``heat_flux``, ``ambient_temperature`` and
+#: ``heat_transfer_coefficient`` (edges in
 #: :data:`SIDES` order), then
 #: ``initial.temperature``, ``source.power_density``, ``material.density`` and
 #: ``material.specific_heat``.
 RANDOM_INPUT_KEYS = tuple([f"boundary.{s}.{k}" for s in SIDES
-                           for k in ("temperature", "heat_flux", "ambient_temperature")]
+                           for k in ("temperature", "heat_flux", "ambient_temperature",
+                                     "heat_transfer_coefficient")]
                           + ["initial.temperature", "source.power_density",
                              "material.density", "material.specific_heat"])
 
@@ -399,9 +401,9 @@ class BoundarySpec:
         "W/m²", "heat flux into the plate through a `neumann` edge; 0 = insulated"
         + _UNCERTAIN,
         Bounds(), rule="refused on `dirichlet`", shown="`0.0` on neumann"))
-    heat_transfer_coefficient: float | None = field(default=None, metadata=_meta(
-        "W/(m² K)", "film coefficient h of a `convection` edge: −k ∂T/∂n = h (T − T∞)",
-        _POSITIVE, rule="required on `convection`, refused on the other types",
+    heat_transfer_coefficient: float | Uncertain | None = field(default=None, metadata=_meta(
+        "W/(m² K)", "film coefficient h of a `convection` edge: −k ∂T/∂n = h (T − T∞)"
+        + _UNCERTAIN, _POSITIVE, rule="required on `convection`, refused on the other types",
         shown="– (required on convection)"))
     ambient_temperature: float | Uncertain | None = field(default=None, metadata=_meta(
         "°C", "ambient temperature T∞ of a `convection` edge" + _UNCERTAIN, _TEMPERATURE,
@@ -438,7 +440,7 @@ class BoundarySet:
             b = self.side(name)
             t, q = mean_of(b.temperature), mean_of(b.heat_flux)
             if b.type == "convection" and b.heat_transfer_coefficient is not None:
-                out[name] = Wall.convection(b.heat_transfer_coefficient,
+                out[name] = Wall.convection(mean_of(b.heat_transfer_coefficient) or 0.0,
                                             mean_of(b.ambient_temperature) or 0.0)
                 continue
             out[name] = (Wall.dirichlet(t) if b.type == "dirichlet" and t is not None

@@ -520,6 +520,24 @@ def _boundary_kind(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> 
                             f"{' and '.join(units[o] for o in own)}")
 
 
+#: A Gaussian film coefficient must stay this many standard deviations above 0 (its
+#: lever is projected with Gauss points up to |ξ| ≈ 5.5).
+FILM_SIGMAS = 6.0
+
+
+def _film_spread(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
+    """A Gaussian film coefficient h stays positive where its lever is projected:
+    std ≤ mean / :data:`FILM_SIGMAS`."""
+    h = v.get("heat_transfer_coefficient")
+    if isinstance(h, Uncertain) and h.distribution == "gaussian" \
+            and h.std * FILM_SIGMAS > h.mean:
+        raise CaseError(f"{prefix}.heat_transfer_coefficient.std", f"a Gaussian film "
+                        f"coefficient needs std <= mean / {FILM_SIGMAS:g} = "
+                        f"{h.mean / FILM_SIGMAS:.4g} (it must stay positive), got "
+                        f"{h.std:g}; use distribution = \"lognormal\" or \"uniform\" for a "
+                        f"wider spread")
+
+
 def _output_times(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
     """``time.output_interval`` divides ``time.end`` into at most :data:`MAX_OUTPUTS`."""
     end, interval = v["end"], v["output_interval"]
@@ -565,7 +583,7 @@ TABLE_RULES: dict[type, dict[str, tuple[_Rule, ...]]] = {
     Case: {"name": (_directory_name,)},
     DomainSpec: {"smoothing_ratio": (_lattice_rows,)},
     ConductivitySpec: {"kl_energy": (_kl_truncation,), "kl_method": (_analytic_kl_method,)},
-    BoundarySpec: {"type": (_boundary_kind,)},
+    BoundarySpec: {"type": (_boundary_kind,), "heat_transfer_coefficient": (_film_spread,)},
     TimeSpec: {"output_interval": (_output_times,), "dt": (_step_size,),
                "startup_steps": (_startup_pairs,)},
 }

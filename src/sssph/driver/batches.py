@@ -25,9 +25,10 @@ from sssph.operator.coupling import ModeCoupling
 from sssph.operator.galerkin import GalerkinOperator
 from sssph.solvers.timestepping import get_integrator, step_counts
 from sssph.uq.statistics import BatchStats, batch_statistics
+from sssph.uq.variables import FILM_TERMS, germ_polynomials
 
 __all__ = ["SampleBatch", "batch_operator", "field_operator", "sample_fields",
-           "sample_heat_capacity",
+           "sample_heat_capacity", "sample_input_couplings",
            "sample_operator", "sample_dt",
            "solve_samples", "sample_inputs",
            "sample_conductivity_range", "SamplingSetup", "solve_batch", "default_batch_size",
@@ -115,7 +116,8 @@ def sample_dt(op: GalerkinOperator, xi: FloatArray, h: float, courant: float,
     return courant * float(op.rho_c.min()) * h * h / kmax
 
 
-def sample_inputs(scalars: tuple[Any, ...], xi: FloatArray
+def sample_inputs(scalars: tuple[Any, ...], xi: FloatArray,
+                  ambient: dict[str, float] | None = None
                   ) -> tuple[FloatArray | None, FloatArray | None]:
     """The random scalar inputs at the samples: ``(input_modes, initial)``, the
     fluctuations X_r(ξ_s) − μ_r (R, S) of the source inputs (wall temperatures, fluxes,
@@ -123,14 +125,43 @@ def sample_inputs(scalars: tuple[Any, ...], xi: FloatArray
     per sample (S,) (None when it is not random). ``xi`` (S, len(scalars)) are the
     scalars' germs."""
     xi = np.atleast_2d(np.asarray(xi, np.float64))
-    rows, initial = [], None
+    names = [sc.name for sc in scalars]
+    rows: list[Any] = []
+    initial = None
     for j, sc in enumerate(scalars):
         v = np.asarray(sc.value(xi[:, j]), np.float64)
         if sc.name == "initial.temperature":
             initial = v
+        elif sc.name.endswith(".heat_transfer_coefficient"):
+            # the FILM_TERMS sub-inputs ψ_n(ξ_h) T∞ (:func:`sssph.driver.problem._input_modes`)
+            t_key = sc.name.replace("heat_transfer_coefficient", "ambient_temperature")
+            t_inf = (scalars[names.index(t_key)].value(xi[:, names.index(t_key)])
+                     if t_key in names else float((ambient or {}).get(t_key, 0.0)))
+            psi = germ_polynomials(sc.family, xi[:, j], FILM_TERMS - 1)      # (S, n)
+            rows.extend(psi.T * t_inf)
         elif not sc.name.startswith("material."):
             rows.append(v - sc.mean)
     return (np.array(rows) if rows else None), initial
+
+
+def sample_input_couplings(scalars: tuple[Any, ...], xi: FloatArray) -> FloatArray | None:
+    """(R, S, S) mode couplings of the source inputs' matrices at the samples: for a film
+    coefficient's sub-input n, diag(ψ_n(ξ_s)) (its lever's expansion evaluated at the
+    sample), zeros for the other inputs; None without a random film coefficient."""
+    xi = np.atleast_2d(np.asarray(xi, np.float64))
+    sources = [(j, sc) for j, sc in enumerate(scalars) if sc.name != "initial.temperature"
+               and not sc.name.startswith("material.")]
+    if not any(sc.name.endswith(".heat_transfer_coefficient") for _, sc in sources):
+        return None
+    S = xi.shape[0]
+    blocks = []
+    for j, sc in sources:
+        if not sc.name.endswith(".heat_transfer_coefficient"):
+            blocks.append(np.zeros((1, S, S)))
+            continue
+        psi = germ_polynomials(sc.family, xi[:, j], FILM_TERMS - 1)          # (S, n)
+        blocks.append(np.einsum("sn,st->nst", psi, np.eye(S)))
+    return np.concatenate(blocks)
 
 
 def sample_heat_capacity(scalars: tuple[Any, ...], xi: FloatArray, rho_c: float
@@ -152,7 +183,8 @@ def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: f
                   tolerance: float = 1e-10, startup_steps: int = 4,
                   progress: Callable[[int], None] | None = None,
                   guard: Any = None, scalars: tuple[Any, ...] = (),
-                  log_kappa: FloatArray | None = None) -> SampleBatch:
+                  log_kappa: FloatArray | None = None,
+                  ambient: dict[str, float] | None = None) -> SampleBatch:
     """Integrate the deterministic runs at ``xi`` (S, M + len(scalars)) together: the
     first M columns the KL germs, then those of the random ``scalars``
     (:class:`~sssph.uq.variables.RandomScalar`, :func:`sample_inputs`). With
@@ -165,8 +197,11 @@ def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: f
     """
     xi = np.atleast_2d(np.asarray(xi, np.float64))
     M = xi.shape[1] - len(scalars)
-    modes, t_init = sample_inputs(scalars, xi[:, M:])
+    modes, t_init = sample_inputs(scalars, xi[:, M:], ambient)
     bop = sample_operator(op, xi[:, :M], modes, log_kappa)
+    couplings = sample_input_couplings(scalars, xi[:, M:])
+    if couplings is not None:
+        bop = bop.with_coupling(bop.coupling.with_inputs(modes, couplings))
     ratio = sample_heat_capacity(scalars, xi[:, M:], float(op.rho_c.mean()))
     q = None
     if ratio is not None:
@@ -225,7 +260,9 @@ class SamplingSetup:
     (equal weights, moment sums) or ``collocation`` (quadrature weights);
     threshold : [°C] or None, for exceedance counts (Monte Carlo); guard : the
     temperature guard; scalars : the random scalar inputs (germs after the M KL ones);
-    log_kappa : (N, M+1) [μ_g, a_m] of ln k for a lognormal conductivity, else None.
+    log_kappa : (N, M+1) [μ_g, a_m] of ln k for a lognormal conductivity, else None;
+    ambient : the convection walls' mean ambient temperatures (a random film
+    coefficient's source).
     """
 
     operator: GalerkinOperator
@@ -241,6 +278,7 @@ class SamplingSetup:
     guard: Any = None
     scalars: tuple[Any, ...] = ()
     log_kappa: FloatArray | None = None
+    ambient: dict[str, float] | None = None
 
 
 def solve_batch(setup: SamplingSetup, xi: FloatArray,
@@ -251,7 +289,8 @@ def solve_batch(setup: SamplingSetup, xi: FloatArray,
     batch = solve_samples(setup.operator, xi, setup.times, setup.dt, setup.initial,
                           integrator=setup.integrator, tolerance=setup.tolerance,
                           startup_steps=setup.startup_steps, guard=setup.guard,
-                          scalars=setup.scalars, log_kappa=setup.log_kappa)
+                          scalars=setup.scalars, log_kappa=setup.log_kappa,
+                          ambient=setup.ambient)
     seconds = _time.perf_counter() - t0
     stats = batch_statistics(batch.values, batch.xi, weights, setup.basis, setup.kind,
                              shift=setup.initial, threshold=setup.threshold)

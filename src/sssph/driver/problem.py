@@ -20,9 +20,11 @@ from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from sssph.config import Case, load_case
+from sssph.config.schema import mean_of
 from sssph.errors import CaseError, IllPosedError
 from sssph.operator.coupling import ModeCoupling, deterministic_coupling
 from sssph.operator.galerkin import GalerkinOperator, WellPosedness
@@ -33,7 +35,7 @@ from sssph.sph.conduction import ConductionPattern, artificial_diffusion, build_
 from sssph.sph.domain import Wall
 from sssph.sph.particles import GhostLayer, Particles, lattice, mirror_ghosts
 from sssph.sph.smoothing import get_kernel
-from sssph.uq.variables import RandomScalar, RandomVariable, univariate_modes
+from sssph.uq.variables import RandomScalar, RandomVariable, product_modes, univariate_modes
 
 __all__ = ["Problem", "build_problem", "check_well_posed", "output_times", "time_step",
            "warn_negative_conductivity",
@@ -173,7 +175,8 @@ class Problem:
     def input_modes(self, basis: Any = None) -> NDArray[np.float64] | None:
         """(R, P) chaos coefficients of each source input's fluctuation X_r − μ_r in
         ``basis`` (default the problem's); None without source inputs."""
-        return _input_modes(self.basis if basis is None else basis, self.scalars, self.n_kl)
+        return _input_modes(self.basis if basis is None else basis, self.scalars, self.n_kl,
+                            ambient_means(self.case))
 
     def initial_state(self, basis: Any = None) -> NDArray[np.float64]:
         """(N, P) initial chaos coefficients: the initial temperature's expansion
@@ -277,9 +280,12 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     flux = neumann_source(pattern) + float(mean_of(case.source.power_density) or 0.0)
     scalars = tuple(RandomScalar(key, u.mean, u.std, u.distribution)
                     for key, u in case.random_inputs()) if case.stochastic else ()
-    inputs = tuple(_input_source(case, particles, ghosts, pattern, s.name,
-                                 kernel.support * particles.h * (1 + 1e-9))
-                   for s in scalars if _is_source(s.name))
+    depth = kernel.support * particles.h * (1 + 1e-9)
+    inputs = tuple(inp for s in scalars if _is_source(s.name)
+                   for inp in (_film_sources(case, particles, ghosts, pattern, s, depth)
+                               if _is_film(s.name) else
+                               (_input_source(case, particles, ghosts, pattern, s.name,
+                                              depth),)))
     timings["neighbours"] = _time.perf_counter() - t0
 
     t0 = _time.perf_counter()
@@ -341,7 +347,9 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     transform = None
     if basis is not None:
         n_kl = kl.n_terms if kl is not None else 0
-        coupling = coupling.with_inputs(_input_modes(basis, scalars, n_kl))
+        coupling = coupling.with_inputs(_input_modes(basis, scalars, n_kl,
+                                                     ambient_means(case)),
+                                        _input_couplings(basis, scalars, n_kl))
         m = case.material
         transform = heat_capacity_transform(basis, scalars, n_kl,
                                             float(mean_of(m.density) or 0.0),
@@ -379,6 +387,19 @@ def _lognormal_coupling(basis: Any, log_terms: FloatArray, mu: float
 #: Random scalars that are not sources: the initial state (initial modes) and the heat
 #: capacity (the mass matrix, :func:`heat_capacity_transform`).
 NOT_SOURCES = ("initial.temperature", "material.density", "material.specific_heat")
+
+
+def ambient_means(case: Case) -> dict[str, float]:
+    """``boundary.<side>.ambient_temperature`` → its mean, for every convection wall."""
+    from sssph.config.schema import SIDES
+
+    out = {}
+    for side in SIDES:
+        b = case.boundary.side(side)
+        if b.type == "convection":
+            out[f"boundary.{side}.ambient_temperature"] = float(
+                mean_of(b.ambient_temperature) or 0.0)
+    return out
 
 
 def _is_source(name: str) -> bool:
@@ -444,18 +465,115 @@ def heat_capacity_transform(basis: Any, scalars: tuple[RandomScalar, ...], n_kl:
     return Q, float(lam.min())
 
 
-def _input_modes(basis: Any, scalars: tuple[RandomScalar, ...], n_kl: int
-                 ) -> NDArray[np.float64] | None:
-    """(R, P) chaos coefficients of the fluctuations X_r − μ_r of the source inputs
-    (every scalar but the initial temperature; scalar j is germ n_kl + j)."""
+def _is_film(name: str) -> bool:
+    return name.endswith(".heat_transfer_coefficient")
+
+
+def _ambient_factor(scalars: tuple[RandomScalar, ...], n_kl: int, key: str,
+                    order: int, ambient: dict[str, float] | None) -> list[tuple[int, Any]]:
+    """A film coefficient's T∞ as a product factor: its own expansion when it is random,
+    else no factor (the caller scales by the mean)."""
+    names = [s.name for s in scalars]
+    t_key = key.replace("heat_transfer_coefficient", "ambient_temperature")
+    if t_key in names:
+        jt = names.index(t_key)
+        return [(n_kl + jt, scalars[jt].coefficients(order))]
+    return []
+
+
+def _input_modes(basis: Any, scalars: tuple[RandomScalar, ...], n_kl: int,
+                 ambient: dict[str, float] | None = None) -> NDArray[np.float64] | None:
+    """(R, P) chaos coefficients of the source inputs (every scalar but the initial
+    temperature and the heat capacity; scalar j is germ n_kl + j): of its fluctuation
+    X_r − μ_r, or for a film coefficient's FILM_TERMS sub-inputs n, of ψ_n(ξ_h) T∞ (the
+    lever's n-th expansion term per unit T∞ is the sub-input's volume; T∞'s own
+    expansion when it is random, else its mean ``ambient[key]``)."""
+    from sssph.uq.variables import FILM_TERMS
+
     rows = []
     for j, s in enumerate(scalars):
         if not _is_source(s.name):
             continue
-        c = s.coefficients(basis.order)
-        c[0] = 0.0
-        rows.append(univariate_modes(basis.multi_indices, n_kl + j, c))
+        if not _is_film(s.name):
+            c = s.coefficients(basis.order)
+            c[0] = 0.0
+            rows.append(univariate_modes(basis.multi_indices, n_kl + j, c))
+            continue
+        t_key = s.name.replace("heat_transfer_coefficient", "ambient_temperature")
+        factor = _ambient_factor(scalars, n_kl, s.name, basis.order, ambient)
+        scale = 1.0 if factor else float((ambient or {}).get(t_key, 0.0))
+        for n in range(FILM_TERMS):
+            e = np.zeros(n + 1)
+            e[n] = 1.0
+            rows.append(scale * product_modes(basis.multi_indices, [(n_kl + j, e), *factor]))
     return np.array(rows) if rows else None
+
+
+def _input_couplings(basis: Any, scalars: tuple[RandomScalar, ...], n_kl: int
+                     ) -> NDArray[np.float64] | None:
+    r"""(R, P, P) mode couplings of the source inputs' matrices: for the n-th sub-input
+    of a film coefficient :math:`E[\psi_n(\xi_h) \Psi_\alpha \Psi_\beta]` (zero for
+    n > 2p: the Galerkin projection of the lever is exact), zeros for the other inputs;
+    None without a random film coefficient."""
+    from sssph.uq.chaos.basis import ChaosBasis
+    from sssph.uq.chaos.tensors import triple_tensor
+    from sssph.uq.variables import FILM_TERMS
+
+    if not any(_is_film(s.name) for s in scalars):
+        return None
+    blocks = []
+    for j, s in enumerate(scalars):
+        if not _is_source(s.name):
+            continue
+        if not _is_film(s.name):
+            blocks.append(np.zeros((1, basis.size, basis.size)))
+            continue
+        gamma = np.zeros((FILM_TERMS, basis.dim), np.int64)
+        gamma[:, n_kl + j] = np.arange(FILM_TERMS)
+        blocks.append(triple_tensor(basis, ChaosBasis.of(gamma, basis.families)).to_dense())
+    return np.concatenate(blocks)
+
+
+#: Gauss points of the projection of a film coefficient's lever on its germ polynomials.
+FILM_POINTS = 24
+
+
+def _film_sources(case: Case, particles: Particles, ghosts: GhostLayer,
+                  pattern: ConductionPattern, scalar: RandomScalar, depth: float
+                  ) -> tuple[InputSource, ...]:
+    r"""The FILM_TERMS sub-inputs of a random film coefficient h of one wall: its lever
+    :math:`c_p(h) = 2 h d/(1 + h d/\bar k)` projected per pair on the germ's
+    polynomials, :math:`c_{p,n} = E[c_p(h(\xi)) \psi_n]/E[\psi_n^2]` (Gauss quadrature),
+    less, for n = 0, the lever at the mean h that the run's pattern holds; each as a
+    matrix (−w_p c_{p,n} at (i, j_p)) and a volume per unit T∞ (Σ_p w_p c_{p,n})."""
+    from sssph.uq.variables import FILM_TERMS, germ_polynomials, germ_rule
+
+    side = scalar.name.split(".")[1]
+    walls = case.boundary.walls()
+
+    def levers(h: float) -> NDArray[np.float64]:
+        one = {name: (Wall.convection(h if name == side else 0.0, 0.0)
+                      if w.kind == "convection" else w) for name, w in walls.items()}
+        g = mirror_ghosts(particles, case.domain.size, one, depth,
+                          conductivity=case.material.conductivity)
+        if g.n != ghosts.n or not np.array_equal(g.source, ghosts.source):
+            raise AssertionError("the film ghosts differ from the run's")  # pragma: no cover
+        return pattern.ghost_pair_values(g.robin)
+
+    x, w = germ_rule(scalar.family, FILM_POINTS)
+    psi = germ_polynomials(scalar.family, x, FILM_TERMS - 1)              # (Q, n)
+    norms = np.einsum("q,qn->n", w, psi * psi)
+    lev = np.array([levers(float(h)) for h in scalar.value(x)])           # (Q, nnz)
+    coef = np.einsum("q,qn,qp->np", w, psi, lev) / norms[:, None]         # (n, nnz)
+    coef[0] -= levers(scalar.mean)
+    rows = pattern.rows()
+    out = []
+    for c in coef:
+        R = sp.csr_matrix((-pattern.weight * c, (rows, pattern.col)),
+                          shape=(pattern.n, pattern.n))
+        R.sum_duplicates()
+        out.append(InputSource(volume=pair_flux_source(pattern, c), matrix=R))
+    return tuple(out)
 
 
 def _input_source(case: Case, particles: Particles, ghosts: GhostLayer,

@@ -96,7 +96,8 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     from sssph.operator.coupling import deterministic_coupling
     from sssph.output.dataset import Result, build_dataset, exceedance_variables
     from sssph.uq.statistics import exceedance_probability
-    from sssph.driver.problem import build_problem, output_times, warn_negative_conductivity
+    from sssph.driver.problem import (ambient_means, build_problem, output_times,
+                                      warn_negative_conductivity)
 
     case = load_case(case)
     kind = case.method.name
@@ -139,7 +140,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     setup = SamplingSetup(op, basis, times, dt, float(mean_of(case.initial.temperature) or 0.0),
                           case.time.integrator, case.time.tolerance, case.time.startup_steps,
                           kind, case.output.threshold if kind == "monte-carlo" else None,
-                          guard, problem.scalars, log_kappa)
+                          guard, problem.scalars, log_kappa, ambient_means(case))
     n = xi.shape[0]
     workers = case.method.workers or (os.cpu_count() or 1)
     bs = case.method.batch_size or default_batch_size(n, workers)

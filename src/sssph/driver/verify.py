@@ -76,13 +76,13 @@ def _solve_task(setup: tuple[Any, ...], xi: np.ndarray
 def _solve(setup: tuple[Any, ...], xi: np.ndarray) -> np.ndarray:
     """One batch of deterministic solves: (n_out, N, S) temperatures; ``setup`` is
     (operator, times, dt, initial, integrator, tolerance, startup steps, scalars,
-    ln k's terms of a lognormal field or None)."""
+    ln k's terms of a lognormal field or None, the mean ambient temperatures)."""
     from sssph.driver.batches import solve_samples
 
-    op, times, dt, initial, integrator, tolerance, startup, scalars, log_kappa = setup
+    op, times, dt, initial, integrator, tolerance, startup, scalars, log_kappa, ambient = setup
     return solve_samples(op, xi, times, dt, initial, integrator=integrator,
                          tolerance=tolerance, startup_steps=startup, scalars=scalars,
-                         log_kappa=log_kappa).values
+                         log_kappa=log_kappa, ambient=ambient).values
 
 
 def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
@@ -98,7 +98,7 @@ def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
         rebuilds the same particles.
     """
     from sssph.config import load_case
-    from sssph.driver.problem import build_problem
+    from sssph.driver.problem import ambient_means, build_problem
     from sssph.operator.coupling import deterministic_coupling
     from sssph.output.surrogate import Surrogate
 
@@ -130,7 +130,7 @@ def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
     setup = (problem.operator.with_coupling(deterministic_coupling()), sur.times,
              float(ds.attrs["dt"]), float(mean_of(case.initial.temperature) or 0.0),
              case.time.integrator, case.time.tolerance, case.time.startup_steps,
-             problem.scalars, problem.log_kappa)
+             problem.scalars, problem.log_kappa, ambient_means(case))
     chunks = [xi[a:a + batch] for a in range(0, xi.shape[0], batch)]
     if scheduler is None and workers <= 1:
         parts = [_solve(setup, c) for c in chunks]

@@ -42,6 +42,9 @@ class ModeCoupling:
         data enter through it.
     samples : (S, M) float64 or None
         For a batch of deterministic samples (:meth:`batch`), their ξ.
+    input_couplings : (R, P, P) float64 or None
+        For the inputs with a matrix (a random film coefficient), the mode coupling C of
+        their fluctuation: G T gains (A T) C (zeros for the other inputs).
     transform : (P, P) float64 or None
         A change of chaos variables T = U Qᵀ that turns a non-diagonal mass (a random
         heat capacity) into E[Ψ²] ρc̄ (:meth:`transformed`): the entries are then those of
@@ -69,6 +72,7 @@ class ModeCoupling:
     samples: FloatArray | None = None
     input_modes: FloatArray | None = None
     expansion: bool = False
+    input_couplings: FloatArray | None = None
     transform: FloatArray | None = None
     source_coupling: "ModeCoupling | None" = None
 
@@ -87,14 +91,17 @@ class ModeCoupling:
                                    beta=b.astype(np.int64), value=dense[keep],
                                    transform=Q, source_coupling=self)
 
-    def with_inputs(self, input_modes: FloatArray | None) -> "ModeCoupling":
-        """The same coupling with these random inputs' coefficients (R, P)."""
+    def with_inputs(self, input_modes: FloatArray | None,
+                    input_couplings: FloatArray | None = None) -> "ModeCoupling":
+        """The same coupling with these random inputs' coefficients (R, P) and, for the
+        inputs with a matrix, their mode couplings (R, P, P)."""
         import dataclasses
 
         im = None if input_modes is None else np.asarray(input_modes, np.float64)
         if im is not None and (im.ndim != 2 or im.shape[1] != self.size):
             raise ValueError(f"input_modes must be (R, {self.size}), got {im.shape}")
-        return dataclasses.replace(self, input_modes=im)
+        ic = None if input_couplings is None else np.asarray(input_couplings, np.float64)
+        return dataclasses.replace(self, input_modes=im, input_couplings=ic)
 
     @property
     def constant(self) -> FloatArray:

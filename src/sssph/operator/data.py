@@ -36,10 +36,13 @@ class InputSource:
     """Where a random scalar input acts, per unit of its value: through ghost offsets
     (a wall temperature: ``offset`` (nnz,) [1], the pairs' a_p for a unit value) and/or
     as a volumetric source (a heat flux's levers, a heat source: ``volume`` (N,)
-    [W/m^3 per unit])."""
+    [W/m^3 per unit]); an input that multiplies the temperature (a film coefficient)
+    also has a ``matrix`` (N, N) [W/(m^3 K)], applied to the state and coupled across
+    the modes by the coupling's ``input_couplings``."""
 
     offset: FloatArray | None = None
     volume: FloatArray | None = None
+    matrix: sp.csr_matrix | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,6 +54,7 @@ class InputTerm:
 
     boundary: FloatArray | None
     volume: FloatArray | None
+    matrix: sp.csr_matrix | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,7 +185,7 @@ class OperatorData:
             if inp.volume is not None:
                 v = np.broadcast_to(np.asarray(inp.volume, np.float64), (n,))
                 vol = v.copy() if vol is None else vol + v
-            terms.append(InputTerm(b, vol))
+            terms.append(InputTerm(b, vol, inp.matrix))
         return cls(pattern, kappa, form,
                    np.broadcast_to(np.asarray(rho_c, np.float64), (n_,)).copy(),
                    np.asarray(volumes, np.float64),
@@ -288,6 +292,8 @@ class CouplingData:
         The source rows and a zero row [W/m^3].
     svf : ((R+1) Pp,) float64
         ``sval`` padded to Pp lanes, flat.
+    extras : tuple of (csr_matrix, (P, P) array)
+        The inputs' matrices A and their mode couplings C: G T gains Σ (A T) C.
     """
 
     coupling: ModeCoupling
@@ -297,6 +303,7 @@ class CouplingData:
     srow: NDArray[np.int64]
     sval: FloatArray
     svf: FloatArray
+    extras: tuple[tuple[sp.csr_matrix, FloatArray], ...] = ()
 
     @property
     def P(self) -> int:
@@ -361,7 +368,17 @@ class CouplingData:
         a_half, b_half = data.half
         kern = KernelCoupling(entries.k, entries.alpha, entries.beta, entries.value,
                               float(a_half), float(b_half), int(P), int(Pp))
-        return cls(coupling, entries, kern, rows, srow, sval, svf)
+        extras = []
+        couplings = (coupling.source_coupling or coupling).input_couplings
+        if couplings is not None:
+            for term, C in zip(data.inputs, couplings):
+                if term.matrix is None or not np.any(C):
+                    continue
+                if coupling.transform is not None:
+                    Q = coupling.transform
+                    C = Q.T @ C @ Q
+                extras.append((term.matrix, np.ascontiguousarray(C)))
+        return cls(coupling, entries, kern, rows, srow, sval, svf, tuple(extras))
 
     @cached_property
     def source(self) -> FloatArray:

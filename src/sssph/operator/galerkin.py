@@ -233,7 +233,7 @@ class ReferenceBackend:
     def plan(self, data: OperatorData, coupling: CouplingData) -> ReferencePlan:
         art = data.artificial.matrix if data.artificial is not None else None
         return ReferencePlan(data.matrices, coupling.dense, art, coupling.coupling.norms,
-                             coupling.source)
+                             coupling.source, coupling.extras)
 
     def apply(self, plan: ReferencePlan, epilogue: Epilogue) -> float:
         n, P = plan.source.shape
@@ -582,14 +582,17 @@ class GalerkinOperator:
                 raise ValueError(f"{name} must be a C-contiguous float64 array of shape "
                                  f"({n}, >= {P}), got {arr.shape}")
         art = self.data.artificial
-        if art is not None and self.backend != "scipy":
-            # the compiled pass without epilogue, the artificial diffusion, then the
-            # epilogue in numpy
+        if (art is not None or self.cdata.extras) and self.backend != "scipy":
+            # the compiled pass without epilogue, the artificial diffusion and the
+            # inputs' matrices, then the epilogue in numpy
             g = np.empty((n, P))
             self._pass(T, g, 0.0, g, self._ones_n, self._ones_p, self._ones_n,
                        self._ones_p, 0.0)
-            spmm_add(art.indptr, art.indices, art.data, art.diagonal, self.norms,
-                     np.ascontiguousarray(T[:, :P]), g)
+            Tc = np.ascontiguousarray(T[:, :P])
+            if art is not None:
+                spmm_add(art.indptr, art.indices, art.data, art.diagonal, self.norms, Tc, g)
+            for A, C in self.cdata.extras:
+                g += (A @ Tc) @ C
             return epilogue_numpy(g, self.source, self._epilogue(T, out, cx, X, xs, xp, gs,
                                                                   gp, cs))
         return self._pass(T, out, cx, X, xs, xp, gs, gp, cs)
@@ -673,6 +676,8 @@ class GalerkinOperator:
         A = sum(sp.kron(L, sp.csr_matrix(C[k].T)) for k, L in enumerate(self.matrices()))
         if self.data.artificial is not None:
             A = A + sp.kron(self.data.artificial.matrix, sp.diags(self.norms))
+        for R, C in self.cdata.extras:
+            A = A + sp.kron(R, sp.csr_matrix(C.T))
         return sp.csr_matrix(A)
 
     def steady_state(self) -> FloatArray:
@@ -730,8 +735,13 @@ class GalerkinOperator:
             ratio = np.where(pw > 0, self.pattern.diffusion_weight / np.maximum(pw, 1e-300), 0)
             k += float(np.max(ratio)) * self.diffusion
         if self.pattern.robin is not None:
-            # a convection lever w_p c_p on the pair weights: c_p adds to k_p
-            k += float(np.max(np.abs(self.pattern.robin)))
+            # a convection lever w_p c_p on the pair weights: c_p adds to k_p, times the
+            # largest relative spread of a random film coefficient (its mode coupling)
+            d = 1.0 / np.sqrt(self.norms)
+            spread = max((float(np.abs(np.linalg.eigvalsh(0.5 * (C + C.T) * d[:, None]
+                                                          * d[None, :])).max())
+                          for _, C in self.cdata.extras), default=0.0)
+            k += float(np.max(np.abs(self.pattern.robin))) * (1.0 + spread)
         return k
 
     def spectral_radius(self, iterations: int = 60, seed: int = 0) -> float:

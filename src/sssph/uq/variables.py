@@ -35,7 +35,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["RandomScalar", "RandomVariable", "FAMILY_OF", "univariate_modes"]
+__all__ = ["RandomScalar", "RandomVariable", "FAMILY_OF", "univariate_modes", "product_modes",
+           "FILM_TERMS", "germ_polynomials", "germ_rule"]
+
+#: A random film coefficient's lever c(h) = 2hd/(1 + hd/k̄) is expanded in its germ's
+#: polynomials ψ_0 … ψ_{FILM_TERMS−1} (Galerkin needs degree ≤ 2p; the samples of Monte
+#: Carlo and collocation use all of them, an expansion accurate to round-off for this
+#: smooth lever).
+FILM_TERMS = 17
 
 FloatArray = NDArray[np.float64]
 
@@ -153,3 +160,43 @@ def univariate_modes(multi_indices: ArrayLike, variable: int,
     sel = (others == 0) & (n < x.size)
     out[sel] = x[n[sel]]
     return out
+
+
+def product_modes(multi_indices: ArrayLike, factors: list[tuple[int, ArrayLike]]
+                  ) -> FloatArray:
+    r"""(P,) chaos coefficients of a product of functions of distinct germs,
+    :math:`\prod_r \sum_n x^{(r)}_n \psi_n(\xi_{j_r})` (``factors``: (j_r, x^{(r)})): the
+    product of the factors' coefficients at the mode whose multi-index is
+    :math:`\sum_r n_r e_{j_r}`, 0 elsewhere (degrees the basis lacks are dropped).
+
+    >>> product_modes([[0, 0], [1, 0], [0, 1], [1, 1]], [(0, [0.0, 2.0]), (1, [3.0, 1.0])]).tolist()
+    [0.0, 6.0, 0.0, 2.0]
+    """
+    mi = np.atleast_2d(np.asarray(multi_indices, np.int64))
+    js = [int(j) for j, _ in factors]
+    xs = [np.asarray(x, np.float64) for _, x in factors]
+    others = np.delete(mi, js, axis=1).sum(axis=1) if mi.shape[1] > len(js) else \
+        np.zeros(mi.shape[0], np.int64)
+    out = np.where(others == 0, 1.0, 0.0)
+    for j, x in zip(js, xs):
+        n = mi[:, j]
+        ok = n < x.size
+        out = out * np.where(ok, x[np.minimum(n, x.size - 1)], 0.0)
+    return out
+
+
+def germ_polynomials(family: str, xi: ArrayLike, order: int) -> FloatArray:
+    """ψ_0 … ψ_order of a germ family at ``xi``: shape ``xi.shape + (order + 1,)``."""
+    from sssph.uq.chaos.basis import hermite_he, legendre_p
+
+    return (legendre_p if family == "legendre" else hermite_he)(xi, order)
+
+
+def germ_rule(family: str, points: int) -> tuple[FloatArray, FloatArray]:
+    """Gauss nodes and weights (summing to 1) of a germ: Gauss–Hermite for the standard
+    normal, Gauss–Legendre for the uniform on [−1, 1]."""
+    if family == "legendre":
+        x, w = np.polynomial.legendre.leggauss(points)
+        return x, w / 2.0
+    x, w = np.polynomial.hermite_e.hermegauss(points)
+    return x, w / math.sqrt(2.0 * math.pi)

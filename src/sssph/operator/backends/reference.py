@@ -26,13 +26,15 @@ FloatArray = NDArray[np.float64]
 @dataclass(frozen=True, eq=False)
 class ReferencePlan:
     """matrices : the L_k; dense : (K, P, P) coupling; artificial : the artificial
-    diffusion's matrix or None; norms : (P,) E[Ψ²]; source : (N, P) sources."""
+    diffusion's matrix or None; norms : (P,) E[Ψ²]; source : (N, P) sources; extras :
+    the inputs' matrices and mode couplings (Σ (A T) C)."""
 
     matrices: list[sp.csr_matrix]
     dense: FloatArray
     artificial: sp.csr_matrix | None
     norms: FloatArray
     source: FloatArray
+    extras: tuple[tuple[sp.csr_matrix, FloatArray], ...] = ()
 
 
 def apply_reference(plan: ReferencePlan, T: FloatArray) -> FloatArray:
@@ -42,6 +44,8 @@ def apply_reference(plan: ReferencePlan, T: FloatArray) -> FloatArray:
         out += (L @ T) @ plan.dense[k]
     if plan.artificial is not None:
         out += (plan.artificial @ T) * plan.norms
+    for A, C in plan.extras:
+        out += (A @ T) @ C
     return out
 
 
