@@ -191,8 +191,6 @@ class Problem:
             c = self.scalars[j].coefficients(basis.order)
             T0[:] = univariate_modes(basis.multi_indices, self.n_kl + j, c)[None, :]
         else:
-            from sssph.config.schema import mean_of
-
             T0[:, 0] = mean_of(t0)
         return T0
 
@@ -274,8 +272,6 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
                            depth=kernel.support * particles.h * (1 + 1e-9),
                            conductivity=case.material.conductivity)
     pattern = build_pattern(particles, ghosts, kernel, correction=case.sph.laplacian_correction)
-    from sssph.config.schema import mean_of
-
     # edge fluxes (levers) and the uniform volumetric source at their means [W/m^3]
     flux = neumann_source(pattern) + float(mean_of(case.source.power_density) or 0.0)
     scalars = tuple(RandomScalar(key, u.mean, u.std, u.distribution)
@@ -470,7 +466,7 @@ def _is_film(name: str) -> bool:
 
 
 def _ambient_factor(scalars: tuple[RandomScalar, ...], n_kl: int, key: str,
-                    order: int, ambient: dict[str, float] | None) -> list[tuple[int, Any]]:
+                    order: int) -> list[tuple[int, Any]]:
     """A film coefficient's T∞ as a product factor: its own expansion when it is random,
     else no factor (the caller scales by the mean)."""
     names = [s.name for s in scalars]
@@ -500,7 +496,7 @@ def _input_modes(basis: Any, scalars: tuple[RandomScalar, ...], n_kl: int,
             rows.append(univariate_modes(basis.multi_indices, n_kl + j, c))
             continue
         t_key = s.name.replace("heat_transfer_coefficient", "ambient_temperature")
-        factor = _ambient_factor(scalars, n_kl, s.name, basis.order, ambient)
+        factor = _ambient_factor(scalars, n_kl, s.name, basis.order)
         scale = 1.0 if factor else float((ambient or {}).get(t_key, 0.0))
         for n in range(FILM_TERMS):
             e = np.zeros(n + 1)
