@@ -690,9 +690,11 @@ class GalerkinOperator:
     @property
     def symmetric(self) -> bool:
         """True when V·G is symmetric (arithmetic form, no convection wall: a convection
-        ghost's lever depends on its own source's distance to the wall), so CG applies;
+        ghost's lever depends on its own source's distance to the wall; mirror ghosts, not
+        a shape's interpolated ones), so CG applies;
         else the implicit solves use GMRES."""
-        return self.form == "arithmetic" and self.pattern.robin is None
+        return (self.form == "arithmetic" and self.pattern.robin is None
+                and self.pattern.symmetric)
 
     # ------------------------------------------------------------------ bounds
     def well_posedness(self) -> WellPosedness:

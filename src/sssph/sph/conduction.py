@@ -86,6 +86,10 @@ class ConductionPattern:
     robin, robin_offset : (nnz,) float64 or None
         Convection coefficient c_p [W/(m K)] and c_p T∞ [W/m] of a pair with a ghost
         beyond a convection wall (:func:`robin_matrix`); None: no convection wall.
+    symmetric : bool
+        True when the folded pairs are symmetric, V_i w_p s_p the same from i to j as from j
+        to i (the rectangle's mirror ghosts); False for a shape's interpolated ghosts
+        (:func:`sssph.sph.particles.shape_ghosts`), whose operator is not self-adjoint.
     """
 
     indptr: NDArray[np.int64]
@@ -98,6 +102,7 @@ class ConductionPattern:
     ghost: NDArray[np.int64] | None = None
     robin: FloatArray | None = None
     robin_offset: FloatArray | None = None
+    symmetric: bool = True
 
     def __post_init__(self) -> None:
         if self.flux is None:
@@ -328,7 +333,7 @@ def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cub
         robin[is_ghost] = ghosts.robin[gidx]
         robin_off[is_ghost] = ghosts.robin_offset[gidx]
     return ConductionPattern(nbrs.indptr, col.astype(np.int64), weight, sign, offset, dweight,
-                             flux, ghost, robin, robin_off)
+                             flux, ghost, robin, robin_off, symmetric=ghosts.parent is None)
 
 
 def robin_matrix(pattern: ConductionPattern) -> tuple[sp.csr_matrix, FloatArray] | None:
@@ -449,3 +454,4 @@ def artificial_diffusion(alpha: float, rho_c: float, conductivity: float,
         return 0.0
     v = signal_velocity or conductivity / (rho_c * min(size))
     return float(rho_c * alpha * v)
+

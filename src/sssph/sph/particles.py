@@ -52,9 +52,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sssph.sph.domain import SIDES, Wall, lattice_shape, smoothing_length
+from sssph.sph.shapes import Shape
 
 __all__ = ["Particles", "GhostLayer", "lattice", "mirror_ghosts", "morton_order",
-           "hilbert_order", "ORDERINGS"]
+           "hilbert_order", "ORDERINGS", "shape_grid", "shape_particles",
+           "shape_ghosts", "mirror_interpolation", "wall_distance"]
 
 
 @dataclass(frozen=True)
@@ -120,6 +122,14 @@ class GhostLayer:
         elsewhere.
     robin_offset : (G,) float64
         c_g T∞ [W/m], the lever's constant part.
+    parent : (G,) int64 or None
+        For the ghosts of a shape (:func:`shape_ghosts`), stored as sub-ghosts (one per
+        interpolation particle, volume θ V): the ghost each belongs to; None for mirror
+        images (each ghost its own).
+    piece : (G,) int64 or None
+        The boundary piece beyond which the ghost lies (shapes only).
+    distance : (G,) float64 or None
+        The ghost's distance to that boundary [m] (shapes only).
     """
 
     positions: NDArray[np.float64]
@@ -130,6 +140,9 @@ class GhostLayer:
     flux: NDArray[np.float64] = None  # type: ignore[assignment]  # None: no flux levers
     robin: NDArray[np.float64] = None  # type: ignore[assignment]  # None: no convection
     robin_offset: NDArray[np.float64] = None  # type: ignore[assignment]
+    parent: NDArray[np.int64] | None = None
+    piece: NDArray[np.int64] | None = None
+    distance: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         for name in ("flux", "robin", "robin_offset"):
@@ -337,3 +350,189 @@ def mirror_ghosts(particles: Particles, size: tuple[float, float],
         robin=np.concatenate(parts_rob),
         robin_offset=np.concatenate(parts_rob_off),
     )
+
+
+# --------------------------------------------------------------------------- shapes
+def shape_grid(shape: Shape, resolution: int, margin: int = 0) -> tuple[NDArray[np.float64],
+                                                                          float]:
+    """Centres of the square lattice cells over the shape's bounding box, widened by
+    ``margin`` cells on every side: dx = width / ``resolution`` (cells of the box's
+    lower-left corner at (xmin + dx/2, ymin + dx/2)). Returns (points (n, 2), dx)."""
+    x0, y0, x1, y1 = shape.bounds
+    dx = (x1 - x0) / int(resolution)
+    nx = int(resolution)
+    ny = max(1, int(np.ceil((y1 - y0) / dx - 1e-9)))
+    ix = np.arange(-margin, nx + margin)
+    iy = np.arange(-margin, ny + margin)
+    xx, yy = np.meshgrid(x0 + (ix + 0.5) * dx, y0 + (iy + 0.5) * dx, indexing="ij")
+    return np.column_stack([xx.ravel(), yy.ravel()]), float(dx)
+
+
+def shape_particles(shape: Shape, resolution: int, smoothing_ratio: float = 1.3,
+                    order: str = "morton") -> Particles:
+    r"""The lattice cells whose centres lie inside ``shape`` (dx = width / resolution,
+    h = smoothing_ratio · dx), all with the volume :math:`V = |\Omega| / N`.
+
+    The particles hold the shape's exact area (Σ V = |Ω|). The cells that the boundary cuts
+    are neither dropped nor weighted by their cut area; every particle gets the same
+    volume, so the kernel sums stay those of a complete lattice. The Laplacian correction
+    takes out the uniform factor V/dx² (it renormalises the second moments), so the
+    operator is the lattice's, and heat content Σ ρc V T is consistent with the area.
+    """
+    grid, dx = shape_grid(shape, resolution)
+    inside = shape.contains(grid)
+    pos = grid[inside]
+    if pos.shape[0] == 0:
+        raise ValueError("no lattice cell centre lies inside the shape")
+    vol = np.full(pos.shape[0], shape.area / pos.shape[0])
+    p = Particles(pos, vol, smoothing_length(smoothing_ratio, dx, dx), (dx, dx))
+    return p.reordered(_ordering(pos, order))
+
+
+def _wendland(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Wendland C2 weight (1 − q)⁴ (1 + 4q) for q < 1, else 0."""
+    q = np.clip(q, 0.0, 1.0)
+    return np.asarray((1.0 - q) ** 4 * (1.0 + 4.0 * q))
+
+
+def mirror_interpolation(particles: Particles, points: NDArray[np.float64],
+                         radii: tuple[float, ...] = (2.1, 2.6, 3.2)
+                         ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64],
+                                    NDArray[np.bool_]]:
+    r"""Quadratic moving-least-squares weights of ``points`` on the particles.
+
+    For each point m the weights :math:`\theta_j = w_j\, p_j^T A^{-1} p(m)`,
+    :math:`A = \sum_j w_j p_j p_j^T`, with :math:`p = (1, u, v, u^2, uv, v^2)` in
+    coordinates scaled by dx around m and the Wendland C2 weight over a radius of
+    2.1 dx (widened to 2.6 and 3.2 dx where fewer than 9 particles or an ill-conditioned
+    A). Then :math:`\sum_j \theta_j f(x_j) = f(m)` for every quadratic f. The weights may
+    be negative.
+
+    Returns
+    -------
+    point, particle : (nnz,) int64
+        Which point and which particle each weight belongs to.
+    theta : (nnz,) float64
+    ok : (len(points),) bool
+        False where no radius gave a well-posed fit (the point has too few particles
+        around it).
+    """
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, np.float64)
+    dx = float(particles.spacing[0])
+    tree = cKDTree(particles.positions)
+    todo = np.arange(pts.shape[0])
+    out_p, out_j, out_t = [], [], []
+    ok = np.zeros(pts.shape[0], bool)
+    for rad in radii:
+        if todo.size == 0:
+            break
+        rho = rad * dx
+        lists = tree.query_ball_point(pts[todo], rho)
+        cnt = np.array([len(x) for x in lists], np.int64)
+        kmax = max(int(cnt.max()), 1) if cnt.size else 1
+        J = np.zeros((todo.size, kmax), np.int64)
+        mask = np.arange(kmax)[None, :] < cnt[:, None]
+        if cnt.sum():
+            J[mask] = np.concatenate([np.asarray(x, np.int64) for x in lists if len(x)])
+        rel = (particles.positions[J] - pts[todo][:, None, :]) / dx
+        u, v = rel[..., 0], rel[..., 1]
+        basis = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
+        w = _wendland(np.hypot(u, v) * dx / rho) * mask
+        A = np.einsum("gk,gka,gkb->gab", w, basis, basis)
+        good = cnt >= 9
+        cond = np.full(todo.size, np.inf)
+        if np.any(good):
+            cond[good] = np.linalg.cond(A[good])
+        good &= cond < 1e9
+        if np.any(good):
+            c = np.linalg.solve(A[good], np.broadcast_to(np.eye(6)[0], (int(good.sum()), 6))
+                                [..., None])[..., 0]
+            theta = w[good] * np.einsum("gka,ga->gk", basis[good], c)
+            keep = mask[good] & (np.abs(theta) > 1e-14)
+            out_p.append(np.broadcast_to(todo[good][:, None], keep.shape)[keep])
+            out_j.append(J[good][keep])
+            out_t.append(theta[keep])
+            ok[todo[good]] = True
+        todo = todo[~good]
+    if not out_p:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), ok
+    return (np.concatenate(out_p).astype(np.int64), np.concatenate(out_j).astype(np.int64),
+            np.concatenate(out_t), ok)
+
+
+def shape_ghosts(particles: Particles, shape: Shape, resolution: int,
+                 walls: Mapping[str, Wall], depth: float,
+                 conductivity: float | None = None) -> GhostLayer:
+    r"""Ghosts of a shape: the lattice continued outside it within ``depth`` of the
+    boundary, each valued through its mirror point across the closest boundary point.
+
+    A ghost g at distance d outside, with closest boundary point y (on piece b), has the
+    mirror point :math:`m = 2y - x_g` at the same distance inside, and the quadratic MLS
+    value :math:`T(m) = \sum_j \theta_{gj} T_j` (:func:`mirror_interpolation`). Its value
+    is then that of the rectangle's ghosts with T(m) for the source's temperature
+    (odd for Dirichlet: :math:`2T_w - T(m)`; even plus the lever 2dq for a flux; even plus
+    the convection lever): :math:`T_g = a_g + s_g \sum_j \theta_{gj} T_j`, affine in the
+    particles.
+
+    The ghost is stored as sub-ghosts at its position, one per j, with the volume
+    :math:`\theta_{gj} V` and source j, so that a pair i–g sums to
+    :math:`w_{ig}(\sum_j \theta_{gj} (s T_j) + a - T_i)` with the pair conductivity of
+    each (i, j): the ghost's conductivity is the same interpolation of the field. A
+    mirror point outside the shape, or one with too few particles around it, means the
+    shape is thinner there than the lattice resolves: a ValueError names the place.
+    """
+    pos = particles.positions
+    dx = float(particles.spacing[0])
+    margin = int(np.ceil(depth / dx)) + 1
+    grid, _ = shape_grid(shape, resolution, margin)
+    out = ~shape.contains(grid)
+    foot, dist, piece = shape.closest(grid)
+    cand = out & (dist < depth)
+    grid, foot, dist, piece = grid[cand], foot[cand], dist[cand], piece[cand]
+    from scipy.spatial import cKDTree
+    near = cKDTree(pos).query(grid, k=1, distance_upper_bound=depth)[0] < depth
+    grid, foot, dist, piece = grid[near], foot[near], dist[near], piece[near]
+    mirror = 2.0 * foot - grid
+    inside = shape.contains(mirror)
+    gi, pj, theta, ok = mirror_interpolation(particles, mirror)
+    bad = ~(inside & ok)
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"the shape is thinner than the lattice resolves near "
+                         f"({foot[k, 0]:.4g}, {foot[k, 1]:.4g}) m (boundary "
+                         f"{shape.names[int(piece[k])]!r}): a ghost's mirror point has too "
+                         f"few particles around it")
+    vol = float(particles.volumes.mean())
+    n_sub = gi.size
+    sign = np.empty(n_sub)
+    offset = np.zeros(n_sub)
+    flux = np.zeros(n_sub)
+    rob = np.zeros(n_sub)
+    rob_off = np.zeros(n_sub)
+    d = dist[gi]
+    for b, name in enumerate(shape.names):
+        on = piece[gi] == b
+        if not np.any(on):
+            continue
+        w = walls[name]
+        s, a, q = w.ghost_map()
+        sign[on] = s
+        offset[on] = a
+        flux[on] = 2.0 * q * d[on]
+        if w.kind == "convection":
+            if conductivity is None:
+                raise ValueError("a convection wall needs the conductivity k")
+            h = w.heat_transfer_coefficient
+            c = 2.0 * h * d[on] / (1.0 + h * d[on] / float(conductivity))
+            rob[on] = c
+            rob_off[on] = c * w.ambient_temperature
+    return GhostLayer(positions=grid[gi], volumes=vol * theta, source=pj, sign=sign,
+                      offset=offset, flux=flux, robin=rob, robin_offset=rob_off,
+                      parent=gi, piece=piece[gi], distance=d)
+
+
+def wall_distance(shape: Shape, positions: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance of each point to the shape's boundary [m]."""
+    return shape.closest(positions)[1]
