@@ -24,12 +24,14 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 import tomli_w
 
 from sssph.operator.choices import CONDUCTIVITY_FORMS
 from sssph.sph.domain import SIDES, Wall
+from sssph.config.geometry import domain_shape
+from sssph.sph.shapes import SHAPES, Shape
 from sssph.uq.quadrature import GRIDS as QUADRATURE_GRIDS
 from sssph.uq.quadrature import SAMPLINGS as QUADRATURE_SAMPLINGS
 
@@ -83,9 +85,9 @@ BOUNDARY_TYPES = ("dirichlet", "neumann", "convection")
 #: :data:`SIDES` order), then
 #: ``initial.temperature``, ``source.power_density``, ``material.density`` and
 #: ``material.specific_heat``.
-RANDOM_INPUT_KEYS = tuple([f"boundary.{s}.{k}" for s in SIDES
-                           for k in ("temperature", "heat_flux", "ambient_temperature",
-                                     "heat_transfer_coefficient")]
+_BOUNDARY_RANDOM = ("temperature", "heat_flux", "ambient_temperature",
+                    "heat_transfer_coefficient")
+RANDOM_INPUT_KEYS = tuple([f"boundary.{s}.{k}" for s in SIDES for k in _BOUNDARY_RANDOM]
                           + ["initial.temperature", "source.power_density",
                              "material.density", "material.specific_heat"])
 
@@ -169,9 +171,11 @@ def registry(kind: str) -> list[Any]:
 
 
 def _meta(unit: str, doc: str, allowed: Any = None, *, rule: str | None = None,
-          shown: str | None = None) -> dict[str, Any]:
-    """Metadata of one case key (see the comment above)."""
-    return {"unit": unit, "doc": doc, "allowed": allowed, "rule": rule, "shown": shown}
+          shown: str | None = None, hidden: bool = False) -> dict[str, Any]:
+    """Metadata of one case key (see the comment above; ``hidden``: not a key of its own,
+    left out of the case reference)."""
+    return {"unit": unit, "doc": doc, "allowed": allowed, "rule": rule, "shown": shown,
+            "hidden": hidden}
 
 
 _POSITIVE = Bounds(0.0, lo_open=True)
@@ -223,13 +227,35 @@ _UNCERTAIN = ("; or a table `{mean, std, distribution}` (`gaussian`, `uniform`, 
 
 # --------------------------------------------------------------------------- sections
 @dataclass(frozen=True)
-class DomainSpec:
-    """Rectangle [-Lx/2, Lx/2] x [-Ly/2, Ly/2] filled with a particle lattice.
+class HoleSpec:
+    """A hole of a polygon: a circle ``{center, radius}`` or a polygon ``{vertices}``."""
 
-    size : (Lx, Ly) [m]; resolution : particles along x (dx = Lx / resolution);
+    center: tuple[float, float] | None = field(default=None, metadata=_meta(
+        "m", "centre of a circular hole"))
+    radius: float | None = field(default=None, metadata=_meta(
+        "m", "radius of a circular hole", _POSITIVE))
+    vertices: tuple[tuple[float, float], ...] | None = field(default=None, metadata=_meta(
+        "m", "vertices of a polygonal hole, in order"))
+
+
+@dataclass(frozen=True)
+class DomainSpec:
+    """The shape (a rectangle by default) filled with a particle lattice.
+
+    shape : one of :data:`~sssph.sph.shapes.SHAPES`; size : (Lx, Ly) [m] of the rectangle;
+    radius, inner_radius, center : disk and annulus; vertices, holes : polygon; file : a
+    mesh; resolution : particles across the x extent (dx = width / resolution);
     smoothing_ratio : h / dx; kernel : smoothing kernel name (registry in
     :mod:`sssph.sph.smoothing`).
     """
+
+    shape: str = field(default="rectangle", metadata=_meta(
+        "-", "`rectangle` (`size`), `disk` (`radius`), `annulus` (`radius`, `inner_radius`), "
+        "`polygon` (`vertices`, `holes`) or `mesh` (`file`); boundary names: rectangle "
+        "`left`/`right`/`bottom`/`top`, disk `outer`, annulus `inner`/`outer`, polygon "
+        "`edge0`, `edge1`, … (edge k from vertex k to k + 1) and `hole0`, …, mesh its "
+        "physical names", SHAPES,
+        rule="each shape takes only its own keys"))
 
     size: tuple[float, float] = field(default=(0.1, 0.1), metadata=_meta(
         "m", "rectangle `[Lx, Ly]`, centred at the origin; a single number means both",
@@ -249,6 +275,43 @@ class DomainSpec:
              "(h/dx ≳ 0.88 for the cubic spline)"))
     kernel: str = field(default="cubic_spline", metadata=_meta(
         "-", "smoothing kernel (`cubic_spline`: the paper's eq. 4)", Registry("kernel")))
+    radius: float | None = field(default=None, metadata=_meta(
+        "m", "radius of a `disk`, outer radius of an `annulus`", _POSITIVE,
+        shown="– (required on disk and annulus)"))
+    inner_radius: float | None = field(default=None, metadata=_meta(
+        "m", "inner radius of an `annulus`", _POSITIVE,
+        rule="smaller than `radius`", shown="– (required on annulus)"))
+    center: tuple[float, float] | None = field(default=None, metadata=_meta(
+        "m", "centre `[x, y]` of a `disk` or `annulus`", shown="`[0.0, 0.0]`"))
+    vertices: tuple[tuple[float, float], ...] | None = field(default=None, metadata=_meta(
+        "m", "outer boundary `[[x, y], ...]` of a `polygon`, in order along it",
+        rule="a simple polygon: at least 3 vertices, no edge crossing another",
+        shown="– (required on polygon)"))
+    holes: tuple[HoleSpec, ...] = field(default=(), metadata=_meta(
+        "m", "holes of a `polygon`: `[{center = [x, y], radius = r}, {vertices = [[x, y], "
+        "...]}, ...]`, named `hole0`, `hole1`, …",
+        rule="each strictly inside the polygon, none touching another"))
+    file: str | None = field(default=None, metadata=_meta(
+        "-", "a 2-D mesh that meshio reads (gmsh `.msh` first), for `shape = \"mesh\"`: its "
+        "boundary line elements, grouped by physical name, bound the domain (a relative "
+        "path is taken from the case file's folder)",
+        Text("a file path", "a file path", printable=True),
+        # rule: validate._domain_shape (the keys of each shape, the geometry)
+        rule="must exist, be 2-D and have named boundary lines",
+        shown="– (required on mesh)"))
+
+    def geometry(self) -> Shape:
+        """The :class:`~sssph.sph.shapes.Shape` of these keys (built once)."""
+        return domain_shape(self.shape, tuple(self.size), self.radius,  # type: ignore[arg-type]
+                            self.inner_radius, self.center, self.vertices, tuple(self.holes),
+                            self.file)
+
+    @property
+    def extent(self) -> tuple[float, float]:
+        """(width, height) of the shape's bounding box [m] (``size`` for the rectangle)."""
+        if self.shape == "rectangle":
+            return (float(self.size[0]), float(self.size[1]))
+        return self.geometry().extent
 
 
 @dataclass(frozen=True)
@@ -409,6 +472,11 @@ class BoundarySpec:
         "°C", "ambient temperature T∞ of a `convection` edge" + _UNCERTAIN, _TEMPERATURE,
         rule="required on `convection`, refused on the other types",
         shown="– (required on convection)"))
+    edges: tuple[float, ...] | None = field(default=None, metadata=_meta(
+        "-", "polygon edges this table applies to (`edges = [0, 3]`: `edge0` and `edge3`); "
+        "the table's own name is then a free label", _NONNEG,
+        rule="only with `domain.shape = \"polygon\"`; whole numbers below the number of "
+        "vertices, each edge in one table at most"))
 
 
 #: An edge without a table: no heat flux through it.
@@ -428,16 +496,40 @@ class BoundarySet:
         "-", "the edge y = −Ly/2"))
     top: BoundarySpec = field(default=INSULATED, metadata=_meta(
         "-", "the edge y = +Ly/2"))
+    named: tuple[tuple[str, BoundarySpec], ...] = field(default=(), metadata=_meta(
+        "-", "the tables of a shape other than the rectangle, by name", hidden=True))
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """The names of the tables given (a shape's), or the four edges (rectangle)."""
+        return tuple(n for n, _ in self.named) if self.named else SIDES
+
+    def pieces(self, label: str) -> tuple[str, ...]:
+        """The boundary pieces that the table ``label`` applies to (its ``edges``, or
+        itself)."""
+        b = self.side(label)
+        if b.edges is not None:
+            return tuple(f"edge{int(k)}" for k in b.edges)
+        return (label,)
 
     def side(self, name: str) -> BoundarySpec:
-        """The boundary on side ``name`` (one of :data:`SIDES`)."""
+        """The table ``name`` (one of :data:`SIDES`, or of a shape's tables: insulated
+        when not given)."""
+        for n, b in self.named:
+            if n == name:
+                return b
+        if self.named or name not in SIDES:
+            return INSULATED
         return getattr(self, name)  # type: ignore[no-any-return]
 
-    def walls(self) -> dict[str, Wall]:
-        """The four edges as the numerics' plain :class:`~sssph.sph.domain.Wall` data."""
+    def walls(self, names: Sequence[str] = SIDES) -> dict[str, Wall]:
+        """The boundary pieces ``names`` (default the rectangle's four edges) as the
+        numerics' plain :class:`~sssph.sph.domain.Wall` data; a piece without a table
+        is insulated."""
+        label_of = {p: label for label in self.labels for p in self.pieces(label)}
         out = {}
-        for name in SIDES:
-            b = self.side(name)
+        for name in names:
+            b = self.side(label_of.get(name, name))
             t, q = mean_of(b.temperature), mean_of(b.heat_flux)
             if b.type == "convection" and b.heat_transfer_coefficient is not None:
                 out[name] = Wall.convection(mean_of(b.heat_transfer_coefficient) or 0.0,
@@ -641,7 +733,16 @@ class Case:
     # ------------------------------------------------------------------ conversions
     def to_dict(self) -> dict[str, Any]:
         """Nested plain dict of every key (None values left out, as TOML has no null)."""
-        return _strip_none(dataclasses.asdict(self))
+        out = _strip_none(dataclasses.asdict(self))
+        if self.domain.shape != "rectangle":      # each shape writes its own keys only
+            out["domain"].pop("size", None)
+        if self.domain.shape != "polygon" and not self.domain.holes:
+            out["domain"].pop("holes", None)
+        named = out["boundary"].pop("named", [])
+        if named:
+            out["boundary"] = {n: _strip_none(dataclasses.asdict(b))
+                               for n, b in self.boundary.named}
+        return out  # type: ignore[no-any-return]
 
     def to_toml(self) -> str:
         """The resolved case as TOML text; :func:`load_case` reads it back unchanged."""
@@ -663,7 +764,7 @@ class Case:
         """The random scalar inputs as ``(key, Uncertain)`` in the order of
         :data:`RANDOM_INPUT_KEYS` (each one random variable, after the KL terms)."""
         out = []
-        for key in RANDOM_INPUT_KEYS:
+        for key in self.random_input_keys():
             table, *rest = key.split(".")
             obj: Any = getattr(self, table)
             for part in rest:
@@ -671,6 +772,15 @@ class Case:
             if isinstance(obj, Uncertain) and obj.random:
                 out.append((key, obj))
         return out
+
+    def random_input_keys(self) -> tuple[str, ...]:
+        """The keys that may hold a random scalar, in variable order:
+        :data:`RANDOM_INPUT_KEYS` for the rectangle, the same with the shape's boundary
+        tables (in the order given) for another shape."""
+        if not self.boundary.named:
+            return RANDOM_INPUT_KEYS
+        return tuple([f"boundary.{s}.{k}" for s in self.boundary.labels
+                      for k in _BOUNDARY_RANDOM] + list(RANDOM_INPUT_KEYS[-4:]))
 
     def replace(self, **sections: Any) -> "Case":
         """A copy with whole sections replaced (``case.replace(chaos=ChaosSpec(3))``)."""

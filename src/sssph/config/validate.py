@@ -46,6 +46,7 @@ from typing import Any, Callable, Iterable, Mapping, TypeVar
 from sssph.config.schema import (
     EXCLUSIVE_KEYS,
     INSULATED,
+    BoundarySet,
     BoundarySpec,
     Bounds,
     Case,
@@ -58,6 +59,7 @@ from sssph.config.schema import (
     mean_of,
     registry,
 )
+from sssph.config.geometry import SHAPE_KEYS, domain_shape
 from sssph.errors import CaseError
 from sssph.sph.domain import SIDES, lattice_shape, smoothing_length
 
@@ -350,6 +352,11 @@ def _check_value(tp: Any, f: dataclasses.Field[Any], v: Any, key: str) -> Any:
         return _numbers(v, bounds, key)
     if typing.get_origin(tp) is tuple and args == (tuple[float, float], Ellipsis):
         return _points(v, key)
+    if (typing.get_origin(tp) is tuple and len(args) == 2 and args[1] is Ellipsis
+            and dataclasses.is_dataclass(args[0])):
+        if not isinstance(v, list):
+            raise CaseError(key, f"expected a list of tables, got {format_value(v)}")
+        return tuple(validate_table(args[0], x, f"{key}[{k}]") for k, x in enumerate(v))
     raise TypeError(f"{key}: the schema has no validation for the type {tp!r}")  # pragma: no cover
 
 
@@ -421,7 +428,10 @@ def validate_table(cls: type[T], raw: Any, prefix: str) -> T:
     for f in fields:
         key = f"{prefix}.{f.name}" if prefix else f.name
         # None is "not set" (TOML has no null) for a key whose default is unset
-        if f.name in table and not (table[f.name] is None and f.default is None):
+        if (cls is Case and f.name == "boundary"
+                and values["domain"].shape != "rectangle"):
+            values[f.name] = _named_boundaries(table.get("boundary", {}), values["domain"])
+        elif f.name in table and not (table[f.name] is None and f.default is None):
             values[f.name] = _check_value(hints[f.name], f, table[f.name], key)
         else:
             values.setdefault(f.name, f.default)    # a rule may have set the default
@@ -448,7 +458,10 @@ def _directory_name(v: dict[str, Any], table: Mapping[str, Any], prefix: str) ->
 
 def _lattice_rows(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
     """``domain.size`` and ``domain.resolution`` give 2 to :data:`MAX_ROWS` rows along y
-    (:func:`~sssph.sph.domain.lattice_shape`)."""
+    (:func:`~sssph.sph.domain.lattice_shape`; the rectangle's, other shapes are checked
+    by :func:`_domain_shape`)."""
+    if v["shape"] != "rectangle":
+        return
     size, res = v["size"], v["resolution"]
     try:
         ny: float = lattice_shape(size, res)[1]
@@ -485,6 +498,83 @@ def _analytic_kl_method(v: dict[str, Any], table: Mapping[str, Any], prefix: str
     if v["kl_energy"] is not None and v["kl_energy"] >= 1.0:
         raise CaseError("conductivity.kl_energy", "1 needs infinitely many analytic KL terms; "
                         "give kl_energy < 1, kl_terms, or kl_method = \"numerical\"")
+
+
+def _domain_shape(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
+    """Each shape takes its own keys (:data:`~sssph.config.geometry.SHAPE_KEYS`), the
+    required ones given; the shape is then built (its geometry errors name the key) and
+    the resolution must put particles across it."""
+    shape = v["shape"]
+    own = SHAPE_KEYS[shape]
+    required = {"disk": ("radius",), "annulus": ("radius", "inner_radius"),
+                "polygon": ("vertices",), "mesh": ("file",)}.get(shape, ())
+    for k in ("size",) + tuple(k for ks in SHAPE_KEYS.values() for k in ks if k != "size"):
+        if k in table and table[k] is not None and k not in own:
+            takes = ", ".join(f"domain.{x}" for x in own)
+            raise CaseError(f"{prefix}.{k}", f"not allowed with domain.shape = {shape!r}, "
+                            f"which takes {takes}")
+    for k in required:
+        if v.get(k) is None:
+            raise CaseError(f"{prefix}.{k}", f"missing; domain.shape = {shape!r} needs "
+                            f"{' and '.join(f'domain.{x}' for x in required)}")
+    if shape == "rectangle":
+        return
+    if shape == "polygon":
+        holes = v.get("holes") or ()
+        for k, h in enumerate(holes):
+            if (h.vertices is None) == (h.radius is None and h.center is None):
+                raise CaseError(f"{prefix}.holes[{k}]", "must be a table {center = [x, y], "
+                                "radius = r} or {vertices = [[x, y], ...]}")
+    geo = domain_shape(shape, tuple(v["size"]), v.get("radius"), v.get("inner_radius"),
+                       v.get("center"), v.get("vertices"), tuple(v.get("holes") or ()),
+                       v.get("file"))
+    dx = geo.width / v["resolution"]
+    if geo.area / (dx * dx) < 4:
+        raise CaseError(f"{prefix}.resolution", f"({v['resolution']}) puts fewer than 4 "
+                        f"particles in the shape (area {geo.area:.3g} m², dx = {dx:.3g} m); "
+                        "raise domain.resolution")
+
+
+def _named_boundaries(raw: Any, domain: Any) -> BoundarySet:
+    """The ``[boundary.NAME]`` tables of a shape other than the rectangle: NAME one of the
+    shape's boundary names, or (polygon) a label with ``edges``."""
+    if not isinstance(raw, Mapping):
+        raise CaseError("boundary", f"expected a table, got {format_value(raw)}")
+    geo = domain.geometry()
+    names = geo.names
+    out = []
+    taken: dict[str, str] = {}
+    for label, tab in raw.items():
+        key = f"boundary.{format_key(label)}"
+        b = validate_table(BoundarySpec, tab, key)
+        if b.edges is not None:
+            if domain.shape != "polygon":
+                raise CaseError(f"{key}.edges", f"only a polygon's tables group edges "
+                                f"(domain.shape = {domain.shape!r})")
+            n_edges = sum(1 for n in names if n.startswith("edge"))
+            for e in b.edges:
+                if e != int(e) or not 0 <= e < n_edges:
+                    raise CaseError(f"{key}.edges", f"{format_value(e)} is not an edge: "
+                                    f"allowed 0 to {n_edges - 1} (the polygon has {n_edges} "
+                                    f"edges)")
+            pieces = [f"edge{int(e)}" for e in b.edges]
+        else:
+            if label not in names:
+                close = difflib.get_close_matches(str(label), list(names), n=1)
+                hint = f" (did you mean 'boundary.{close[0]}'?)" if close else ""
+                raise CaseError(key, f"unknown boundary{hint}; the {domain.shape}'s "
+                                f"boundaries are: {', '.join(names)}"
+                                + ("; a table with `edges = [...]` may group polygon edges "
+                                   "under a label of its own" if domain.shape == "polygon"
+                                   else ""))
+            pieces = [str(label)]
+        for p in pieces:
+            if p in taken:
+                raise CaseError(key, f"boundary {p!r} is already given by "
+                                f"[boundary.{taken[p]}]")
+            taken[p] = str(label)
+        out.append((str(label), b))
+    return BoundarySet(named=tuple(out))
 
 
 #: The value keys each boundary type takes (all required).
@@ -581,7 +671,7 @@ _Rule = Callable[[dict[str, Any], Mapping[str, Any], str], None]
 #: reads, where the hand-written parsers checked it).
 TABLE_RULES: dict[type, dict[str, tuple[_Rule, ...]]] = {
     Case: {"name": (_directory_name,)},
-    DomainSpec: {"smoothing_ratio": (_lattice_rows,)},
+    DomainSpec: {"smoothing_ratio": (_lattice_rows,), "file": (_domain_shape,)},
     ConductivitySpec: {"kl_energy": (_kl_truncation,), "kl_method": (_analytic_kl_method,)},
     BoundarySpec: {"type": (_boundary_kind,), "heat_transfer_coefficient": (_film_spread,)},
     TimeSpec: {"output_interval": (_output_times,), "dt": (_step_size,),
@@ -594,6 +684,11 @@ def _lattice(case: Case) -> tuple[int, float, float, float]:
     """(particles, dx, dy, h) of the case's lattice (:func:`~sssph.sph.domain.lattice_shape`;
     h = smoothing_ratio * max(dx, dy), as :func:`sssph.sph.particles.lattice` builds it)."""
     d = case.domain
+    if d.shape != "rectangle":
+        geo = d.geometry()
+        dx = geo.width / d.resolution
+        return max(1, int(round(geo.area / (dx * dx)))), dx, dx, \
+            smoothing_length(d.smoothing_ratio, dx, dx)
     nx, ny, dx, dy = lattice_shape(d.size, d.resolution)
     return nx * ny, dx, dy, smoothing_length(d.smoothing_ratio, dx, dy)
 
@@ -609,7 +704,7 @@ def _support_fits_domain(case: Case) -> None:
     """The kernel support 2h along x is at most half the shorter side."""
     d = case.domain
     _, dx, _, _ = _lattice(case)
-    support, half = 2 * d.smoothing_ratio * dx, min(d.size) / 2
+    support, half = 2 * d.smoothing_ratio * dx, min(d.extent) / 2
     if support > half:
         raise CaseError("domain.resolution", f"({d.resolution}) is too coarse: the kernel "
                         f"support 2h = {support:.3g} m is larger than half the domain "
@@ -634,11 +729,13 @@ def _kl_scales(case: Case) -> None:
     c, d = case.conductivity, case.domain
     if c.std <= 0:
         return
-    ratios = [b / s for b, s in zip(c.correlation_length, d.size)]
+    ext = d.extent
+    ratios = [b / s for b, s in zip(c.correlation_length, ext)]
     if not all(1e-6 <= r <= 1e6 for r in ratios):
         raise CaseError("conductivity.correlation_length", f"{list(c.correlation_length)} "
-                        f"must be between 1e-6 and 1e6 times domain.size {list(d.size)}")
-    var_area = c.std * c.std * d.size[0] * d.size[1]
+                        f"must be between 1e-6 and 1e6 times the domain's extent "
+                        f"{[round(x, 12) for x in ext]}")
+    var_area = c.std * c.std * ext[0] * ext[1]
     if not 1e-250 < var_area < 1e250:
         raise CaseError("conductivity.std", f"({c.std:g}) is out of the range of the KL "
                         f"expansion: std^2 × Lx × Ly = {var_area:g} (between 1e-250 and "
@@ -653,6 +750,10 @@ def _analytic_kl_clusters(case: Case) -> None:
     numerical KL checks the same rule in :func:`sssph.uq.randomfield.kl.numerical_kl`.
     """
     c = case.conductivity
+    if c.std > 0 and c.kl_method == "analytic" and case.domain.shape != "rectangle":
+        raise CaseError("conductivity.kl_method", f"'analytic' exists only on the rectangle "
+                        f"(domain.shape = {case.domain.shape!r}); use kl_method = "
+                        f"\"numerical\" (Nyström on the particles)")
     if not (c.std > 0 and c.kl_method == "analytic" and c.kl_terms is not None):
         return
     from sssph.uq.randomfield.kl import (
@@ -809,7 +910,8 @@ def _error_estimate(case: Case) -> None:
         raise CaseError(key, f"is made by the galerkin method only, not "
                         f"method.name = {case.method.name!r}")
     # what the order p + 1 correction does not take yet
-    convection = [n for n in SIDES if case.boundary.side(n).type == "convection"]
+    convection = [n for n in case.boundary.labels
+                  if case.boundary.side(n).type == "convection"]
     material = [k for k, _ in case.random_inputs() if k.startswith("material.")]
     why = (f"a convection wall (boundary.{convection[0]}: its CG solves need a symmetric "
            f"operator)" if convection else

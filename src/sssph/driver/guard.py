@@ -93,13 +93,22 @@ class TemperatureGuard:
         self.positions = positions
         self.explicit = get_integrator(case.time.integrator).explicit
         self._rho_c = rho_c = case.material.rho_c
-        lx, ly = case.domain.size
-        length = {"left": ly, "right": ly, "bottom": lx, "top": lx}
+        if case.domain.shape == "rectangle":
+            lx, ly = case.domain.size
+            length = {"left": ly, "right": ly, "bottom": lx, "top": lx}
+            labels: tuple[str, ...] = SIDES
+            area = lx * ly
+        else:
+            geo = case.domain.geometry()
+            labels = case.boundary.labels
+            length = {lab: float(sum(geo.lengths[geo.piece(p)]
+                                     for p in case.boundary.pieces(lab))) for lab in labels}
+            area = geo.area
         temps = list(_extent(case.initial.temperature))
         heating: list[float] = []     # edge fluxes into the plate [W/m^2]
         cooling: list[float] = []     # edge fluxes out of it
         power_in = power_out = 0.0    # [W/m]
-        for side in SIDES:
+        for side in labels:
             b = case.boundary.side(side)
             if b.type == "dirichlet":
                 temps.extend(_extent(b.temperature))
@@ -117,14 +126,14 @@ class TemperatureGuard:
         # a uniform source q heats (or cools) the plate by q/ρc per second at most:
         # T - t q/ρc is bounded by the maximum principle
         q_lo, q_hi = _extent(case.source.power_density)
-        power_in += max(q_hi, 0.0) * lx * ly
-        power_out += max(-q_lo, 0.0) * lx * ly
+        power_in += max(q_hi, 0.0) * area
+        power_out += max(-q_lo, 0.0) * area
         # at most two edges meet at a point
         self.q_in = sum(sorted(heating, reverse=True)[:2])
         self.q_out = sum(sorted(cooling, reverse=True)[:2])
         # mean rise of an insulated plate per second [K/s]
-        self._gain_in = power_in / (rho_c * lx * ly)
-        self._gain_out = power_out / (rho_c * lx * ly)
+        self._gain_in = power_in / (rho_c * area)
+        self._gain_out = power_out / (rho_c * area)
         self._rise = self._half_space_rise(k_min)
         self.lo0, self.hi0 = float(min(temps)), float(max(temps))
         slack = 0.05 * (self.hi0 - self.lo0) + 1e-6 * max(1.0, abs(self.hi0), abs(self.lo0))

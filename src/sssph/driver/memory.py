@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+
+import numpy as np
 import resource
 import sys
 from dataclasses import dataclass, field
@@ -114,12 +116,21 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     any resolution and order (the sizes are exact integers, a tensor collocation grid
     of L**M nodes included).
     """
-    nx, ny, dx, dy = lattice_shape(case.domain.size, case.domain.resolution)
-    n = nx * ny
+    if case.domain.shape == "rectangle":
+        nx, ny, dx, dy = lattice_shape(case.domain.size, case.domain.resolution)
+        n = nx * ny
+    else:
+        geo = case.domain.geometry()
+        dx = dy = geo.width / case.domain.resolution
+        n = max(1, int(round(geo.area / (dx * dx))))
     h = smoothing_length(case.domain.smoothing_ratio, dx, dy)
     support = 2.0 * h                                   # cubic spline
     per = max(1.0, math.pi * support * support / (dx * dy) - 1.0)
-    ghosts = 2 * (nx + ny) * math.ceil(support / min(dx, dy)) + 4 * math.ceil(support / dx) ** 2
+    if case.domain.shape == "rectangle":
+        ghosts = 2 * (nx + ny) * math.ceil(support / min(dx, dy)) + \
+            4 * math.ceil(support / dx) ** 2
+    else:   # a shape's ghosts are stored once per interpolation particle (about 15)
+        ghosts = int(15 * float(np.sum(geo.lengths)) / dx * math.ceil(support / dx))
     nnz = int(per * n)
     sampling = case.method.name != "galerkin"
     if sampling:

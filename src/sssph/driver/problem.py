@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import time as _time
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -32,8 +32,9 @@ from sssph.solvers.timestepping import get_integrator, step_counts
 from sssph.operator.data import InputSource
 from sssph.sph.conduction import ConductionPattern, artificial_diffusion, build_pattern, \
     neumann_source, pair_flux_source
-from sssph.sph.domain import Wall
-from sssph.sph.particles import GhostLayer, Particles, lattice, mirror_ghosts
+from sssph.sph.domain import SIDES, Wall
+from sssph.sph.particles import GhostLayer, Particles, lattice, mirror_ghosts, shape_ghosts, \
+    shape_particles
 from sssph.sph.smoothing import get_kernel
 from sssph.uq.variables import RandomScalar, RandomVariable, product_modes, univariate_modes
 
@@ -219,7 +220,7 @@ def _diffusion(case: Case, h: float) -> float:
     """ρc α_u v_sig of the case's artificial diffusion (:func:`sssph.sph.conduction.artificial_diffusion`)."""
     m = case.material
     return artificial_diffusion(case.sph.artificial_diffusion, m.rho_c,
-                                m.conductivity, case.domain.size, case.sph.signal_velocity)
+                                m.conductivity, case.domain.extent, case.sph.signal_velocity)
 
 
 #: A Gaussian conductivity negative with a larger probability than this at some particle
@@ -264,13 +265,16 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     if not isinstance(case, Case) or overrides:
         case = load_case(case, overrides)
     timings: dict[str, float] = {}
+
     t0 = _time.perf_counter()
     d = case.domain
     kernel = get_kernel(d.kernel)
-    particles = lattice(d.size, d.resolution, d.smoothing_ratio)
-    ghosts = mirror_ghosts(particles, d.size, case.boundary.walls(),
-                           depth=kernel.support * particles.h * (1 + 1e-9),
-                           conductivity=case.material.conductivity)
+    if d.shape == "rectangle":
+        particles = lattice(d.size, d.resolution, d.smoothing_ratio)
+    else:
+        particles = shape_particles(d.geometry(), d.resolution, d.smoothing_ratio)
+    ghosts = make_ghosts(case, particles, domain_walls(case),
+                         kernel.support * particles.h * (1 + 1e-9))
     pattern = build_pattern(particles, ghosts, kernel, correction=case.sph.laplacian_correction)
     # edge fluxes (levers) and the uniform volumetric source at their means [W/m^3]
     flux = neumann_source(pattern) + float(mean_of(case.source.power_density) or 0.0)
@@ -362,6 +366,32 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
                    timings, scalars, inputs)
 
 
+def domain_walls(case: Case) -> dict[str, Wall]:
+    """Every boundary piece of the case's shape (the rectangle's four edges, a shape's
+    names) → its :class:`~sssph.sph.domain.Wall` at the means."""
+    d = case.domain
+    names = SIDES if d.shape == "rectangle" else d.geometry().names
+    return case.boundary.walls(names)
+
+
+def make_ghosts(case: Case, particles: Particles, walls: Mapping[str, Wall],
+                depth: float) -> GhostLayer:
+    """The ghost layer of the case's shape with the walls ``walls`` (piece → Wall): the
+    rectangle's mirror images, or a shape's interpolated ghosts
+    (:func:`sssph.sph.particles.shape_ghosts`; a shape thinner than the lattice resolves
+    is a :class:`~sssph.errors.CaseError` on ``domain.resolution``)."""
+    d = case.domain
+    if d.shape == "rectangle":
+        return mirror_ghosts(particles, d.size, walls, depth,
+                             conductivity=case.material.conductivity)
+    try:
+        return shape_ghosts(particles, d.geometry(), d.resolution, walls, depth,
+                            conductivity=case.material.conductivity)
+    except ValueError as err:
+        raise CaseError("domain.resolution", f"({d.resolution}) is too coarse: {err}; raise "
+                        "domain.resolution") from None
+
+
 def _lognormal_coupling(basis: Any, log_terms: FloatArray, mu: float
                         ) -> tuple[ModeCoupling, FloatArray]:
     """The coupling E[Ψ_γ Ψ_α Ψ_β] and the terms κ_γ (N, K) of a lognormal field's chaos
@@ -387,10 +417,8 @@ NOT_SOURCES = ("initial.temperature", "material.density", "material.specific_hea
 
 def ambient_means(case: Case) -> dict[str, float]:
     """``boundary.<side>.ambient_temperature`` → its mean, for every convection wall."""
-    from sssph.config.schema import SIDES
-
     out = {}
-    for side in SIDES:
+    for side in (case.boundary.labels if case.domain.shape != "rectangle" else SIDES):
         b = case.boundary.side(side)
         if b.type == "convection":
             out[f"boundary.{side}.ambient_temperature"] = float(
@@ -545,13 +573,13 @@ def _film_sources(case: Case, particles: Particles, ghosts: GhostLayer,
     from sssph.uq.variables import FILM_TERMS, germ_polynomials, germ_rule
 
     side = scalar.name.split(".")[1]
-    walls = case.boundary.walls()
+    walls = domain_walls(case)
+    mine = set(case.boundary.pieces(side)) if case.domain.shape != "rectangle" else {side}
 
     def levers(h: float) -> NDArray[np.float64]:
-        one = {name: (Wall.convection(h if name == side else 0.0, 0.0)
+        one = {name: (Wall.convection(h if name in mine else 0.0, 0.0)
                       if w.kind == "convection" else w) for name, w in walls.items()}
-        g = mirror_ghosts(particles, case.domain.size, one, depth,
-                          conductivity=case.material.conductivity)
+        g = make_ghosts(case, particles, one, depth)
         if g.n != ghosts.n or not np.array_equal(g.source, ghosts.source):
             raise AssertionError("the film ghosts differ from the run's")  # pragma: no cover
         return pattern.ghost_pair_values(g.robin)
@@ -581,17 +609,18 @@ def _input_source(case: Case, particles: Particles, ghosts: GhostLayer,
     if key == "source.power_density":
         return InputSource(volume=np.ones(particles.n))
     _, side, what = key.split(".")
+    mine = set(case.boundary.pieces(side)) if case.domain.shape != "rectangle" else {side}
+
     def unit(name: str, w: Wall) -> Wall:
-        one = 1.0 if name == side else 0.0
+        one = 1.0 if name in mine else 0.0
         if w.kind == "dirichlet":
             return Wall.dirichlet(one)
         if w.kind == "convection":
             return Wall.convection(w.heat_transfer_coefficient, one)
         return Wall.neumann(one)
 
-    walls = {name: unit(name, w) for name, w in case.boundary.walls().items()}
-    g = mirror_ghosts(particles, case.domain.size, walls, depth,
-                      conductivity=case.material.conductivity)
+    walls = {name: unit(name, w) for name, w in domain_walls(case).items()}
+    g = make_ghosts(case, particles, walls, depth)
     if g.n != ghosts.n or not np.array_equal(g.source, ghosts.source):
         raise AssertionError("the unit-wall ghosts differ from the run's")  # pragma: no cover
     if what == "temperature":
