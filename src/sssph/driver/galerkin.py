@@ -22,7 +22,8 @@ from numpy.typing import NDArray
 from sssph._version import __version__
 from sssph.config import Case
 from sssph.driver.guard import TemperatureGuard
-from sssph.driver.problem import (Problem, build_problem, check_well_posed, output_times,
+from sssph.driver.problem import (Problem, build_problem, check_well_posed, geometry_variables,
+                                  output_times,
                                   time_step, warn_negative_conductivity)
 from sssph.errors import RunError, RunInterrupted
 from sssph.output.dataset import Result, build_dataset, exceedance_variables
@@ -490,6 +491,7 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
     attrs["wall_time_s"] = timings["total"]
     attrs["memory_estimate_bytes"] = memory_estimate
     attrs["peak_rss_bytes"] = peak_rss()
+    extra = {**(extra or {}), **geometry_variables(problem)}
     ds = build_dataset(case=case, positions=problem.particles.positions,
                        volumes=problem.particles.volumes, times=out.times,
                        coefficients=out.snapshots, multi_index=problem.multi_index,

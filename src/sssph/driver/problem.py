@@ -366,6 +366,34 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
                    timings, scalars, inputs)
 
 
+def geometry_variables(problem: "Problem") -> dict[str, Any]:
+    """The shape's variables of ``results.nc``: ``wall_distance`` (particle) [m], the
+    distance of each particle to the boundary; ``wall_piece`` (particle), the index of
+    the closest boundary in the ``boundary`` coordinate (the shape's boundary names); and
+    ``boundary_outline`` (outline, dim) [m], the boundary's closed loops and circles
+    (circles sampled at about dx/2), a row of NaN after each (for figures)."""
+    import xarray as xr
+
+    d = problem.case.domain
+    geo = d.geometry()
+    _, dist, piece = geo.closest(problem.particles.positions)
+    rows = []
+    for loop in geo.outlines(0.5 * problem.particles.spacing[0]):
+        rows.extend([loop, np.full((1, 2), np.nan)])
+    outline = np.vstack(rows) if rows else np.zeros((0, 2))
+    names = np.array(geo.names, dtype=object)
+    return {
+        "wall_distance": xr.DataArray(dist, dims=("particle",), attrs={
+            "units": "m", "long_name": "distance to the boundary"}),
+        "wall_piece": xr.DataArray(piece.astype(np.int64), dims=("particle",), attrs={
+            "long_name": "index of the closest boundary (coordinate boundary)"}),
+        "boundary_outline": xr.DataArray(outline, dims=("outline", "dim"), attrs={
+            "units": "m", "long_name": "boundary points, NaN after each piece"}),
+        "boundary": xr.DataArray(names, dims=("boundary",), attrs={
+            "long_name": "boundary names of the shape"}),
+    }
+
+
 def domain_walls(case: Case) -> dict[str, Wall]:
     """Every boundary piece of the case's shape (the rectangle's four edges, a shape's
     names) → its :class:`~sssph.sph.domain.Wall` at the means."""

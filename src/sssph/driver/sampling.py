@@ -96,7 +96,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     from sssph.operator.coupling import deterministic_coupling
     from sssph.output.dataset import Result, build_dataset, exceedance_variables
     from sssph.uq.statistics import exceedance_probability
-    from sssph.driver.problem import (ambient_means, build_problem, output_times,
+    from sssph.driver.problem import (ambient_means, build_problem, geometry_variables, output_times,
                                       warn_negative_conductivity)
 
     case = load_case(case)
@@ -218,6 +218,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
             samples = case.output.exceedance_samples
         extra.update(exceedance_variables(p, err, threshold=thr, samples=samples,
                                           method=how_p))
+    extra = {**(extra or {}), **geometry_variables(problem)}
     ds = build_dataset(case=case, positions=problem.particles.positions,
                        volumes=problem.particles.volumes, times=times, coefficients=coef,
                        multi_index=np.asarray(basis.multi_indices, np.int64),

@@ -41,6 +41,7 @@ from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
+from matplotlib.path import Path as MplPath
 from matplotlib.tri import Triangulation
 
 from sssph.output.files import atomic_path
@@ -188,7 +189,22 @@ def particle_triangulation(ds: xr.Dataset, max_edge_ratio: float = 3.0) -> Trian
     for a, b in ((0, 1), (1, 2), (2, 0)):
         i, j = corners[:, a], corners[:, b]
         longest = np.maximum(longest, np.hypot(x[i] - x[j], y[i] - y[j]))
-    tri.set_mask(longest > max_edge_ratio * median)
+    mask = longest > max_edge_ratio * median
+    if "boundary_outline" in ds:
+        # a shape's results: triangles whose centre lies outside the shape are empty
+        # (holes, notches), and the figures outline the boundary
+        outline = np.asarray(ds["boundary_outline"].values, np.float64) * _MM
+        cx = x[corners].mean(axis=1)
+        cy = y[corners].mean(axis=1)
+        inside = np.zeros(len(corners), dtype=np.int64)
+        loops = np.split(outline, np.flatnonzero(np.isnan(outline[:, 0])))
+        for loop in loops:
+            loop = loop[np.isfinite(loop[:, 0])]
+            if loop.shape[0] >= 3:
+                inside += MplPath(loop).contains_points(np.column_stack([cx, cy]))
+        mask |= inside % 2 == 0
+        tri.outline = outline  # type: ignore[attr-defined]
+    tri.set_mask(mask)
     return tri
 
 
@@ -240,6 +256,11 @@ def _draw(
             xy[0][finite], xy[1][finite], c=values[finite], cmap=cmap, vmin=vmin, vmax=vmax, s=12
         )
     x, y = xy
+    outline = getattr(tri, "outline", None)
+    if outline is not None:
+        ax.plot(outline[:, 0], outline[:, 1], color="0.2", linewidth=0.6)
+        x = np.concatenate([x, outline[np.isfinite(outline[:, 0]), 0]])
+        y = np.concatenate([y, outline[np.isfinite(outline[:, 1]), 1]])
     if x.size:
         pad_x = 0.0 if np.ptp(x) > 0 else 1.0
         pad_y = 0.0 if np.ptp(y) > 0 else 1.0

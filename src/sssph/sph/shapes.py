@@ -146,6 +146,22 @@ class Shape:
                 piece[better] = p
         return foot, dist, piece
 
+    def outlines(self, spacing: float) -> list[FloatArray]:
+        """The boundary as closed polylines (first point repeated at the end), one per
+        loop and circle, with points at most ``spacing`` apart along the circles [m]."""
+        out = []
+        a, b = self.seg_a, self.seg_b
+        if a.shape[0]:
+            jump = np.any(np.abs(a[1:] - b[:-1]) > 1e-12 * max(float(np.ptp(a)), 1e-300),
+                          axis=1)
+            for run in np.split(np.arange(a.shape[0]), np.flatnonzero(jump) + 1):
+                out.append(np.vstack([a[run], b[run[-1]][None, :]]))
+        for c, r in zip(self.circ_center, self.circ_radius):
+            m = max(16, int(math.ceil(2 * math.pi * r / spacing)))
+            t = 2 * math.pi * np.arange(m + 1) / m
+            out.append(c + r * np.column_stack([np.cos(t), np.sin(t)]))
+        return out
+
     def sample(self, spacing: float) -> tuple[FloatArray, NDArray[np.int64]]:
         """Points along the boundary at most ``spacing`` apart [m], with their pieces."""
         pts, pcs = [], []
