@@ -178,6 +178,11 @@ def _read_raw(case: str | Path) -> tuple[dict[str, Any], str]:
             raw = tomllib.loads(content)
         except ValueError as err:   # TOMLDecodeError, or an integer of > 4300 digits
             raise CaseFileError(f"{shown} is not valid TOML: {err}") from None
+        dom = raw.get("domain")
+        if isinstance(dom, dict) and isinstance(dom.get("file"), str) \
+                and not Path(dom["file"]).is_absolute():
+            # a mesh next to the case file: its path is taken from the case's folder
+            dom["file"] = str(path.parent / dom["file"])
         return raw, path.stem
     names = builtin_cases()
     if text not in names:

@@ -738,8 +738,8 @@ class Case:
             out["domain"].pop("size", None)
         if self.domain.shape != "polygon" and not self.domain.holes:
             out["domain"].pop("holes", None)
-        named = out["boundary"].pop("named", [])
-        if named:
+        out["boundary"].pop("named", None)
+        if self.domain.shape != "rectangle":
             out["boundary"] = {n: _strip_none(dataclasses.asdict(b))
                                for n, b in self.boundary.named}
         return out  # type: ignore[no-any-return]
@@ -773,13 +773,20 @@ class Case:
                 out.append((key, obj))
         return out
 
+    def boundary_labels(self) -> tuple[str, ...]:
+        """The boundary tables' names: the rectangle's four edges, or the tables given for
+        another shape (its other boundaries are insulated)."""
+        if self.domain.shape == "rectangle":
+            return SIDES
+        return tuple(n for n, _ in self.boundary.named)
+
     def random_input_keys(self) -> tuple[str, ...]:
         """The keys that may hold a random scalar, in variable order:
         :data:`RANDOM_INPUT_KEYS` for the rectangle, the same with the shape's boundary
         tables (in the order given) for another shape."""
-        if not self.boundary.named:
+        if self.domain.shape == "rectangle":
             return RANDOM_INPUT_KEYS
-        return tuple([f"boundary.{s}.{k}" for s in self.boundary.labels
+        return tuple([f"boundary.{s}.{k}" for s in self.boundary_labels()
                       for k in _BOUNDARY_RANDOM] + list(RANDOM_INPUT_KEYS[-4:]))
 
     def replace(self, **sections: Any) -> "Case":

@@ -910,7 +910,7 @@ def _error_estimate(case: Case) -> None:
         raise CaseError(key, f"is made by the galerkin method only, not "
                         f"method.name = {case.method.name!r}")
     # what the order p + 1 correction does not take yet
-    convection = [n for n in case.boundary.labels
+    convection = [n for n in case.boundary_labels()
                   if case.boundary.side(n).type == "convection"]
     material = [k for k, _ in case.random_inputs() if k.startswith("material.")]
     why = (f"a convection wall (boundary.{convection[0]}: its CG solves need a symmetric "

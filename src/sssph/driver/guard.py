@@ -100,7 +100,7 @@ class TemperatureGuard:
             area = lx * ly
         else:
             geo = case.domain.geometry()
-            labels = case.boundary.labels
+            labels = case.boundary_labels()
             length = {lab: float(sum(geo.lengths[geo.piece(p)]
                                      for p in case.boundary.pieces(lab))) for lab in labels}
             area = geo.area

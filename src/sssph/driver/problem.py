@@ -272,7 +272,11 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     if d.shape == "rectangle":
         particles = lattice(d.size, d.resolution, d.smoothing_ratio)
     else:
-        particles = shape_particles(d.geometry(), d.resolution, d.smoothing_ratio)
+        try:
+            particles = shape_particles(d.geometry(), d.resolution, d.smoothing_ratio)
+        except ValueError as err:
+            raise CaseError("domain.resolution", f"({d.resolution}) is too coarse: {err}; "
+                            "raise domain.resolution") from None
     ghosts = make_ghosts(case, particles, domain_walls(case),
                          kernel.support * particles.h * (1 + 1e-9))
     pattern = build_pattern(particles, ghosts, kernel, correction=case.sph.laplacian_correction)
@@ -446,7 +450,7 @@ NOT_SOURCES = ("initial.temperature", "material.density", "material.specific_hea
 def ambient_means(case: Case) -> dict[str, float]:
     """``boundary.<side>.ambient_temperature`` → its mean, for every convection wall."""
     out = {}
-    for side in (case.boundary.labels if case.domain.shape != "rectangle" else SIDES):
+    for side in case.boundary_labels():
         b = case.boundary.side(side)
         if b.type == "convection":
             out[f"boundary.{side}.ambient_temperature"] = float(

@@ -384,9 +384,37 @@ def shape_particles(shape: Shape, resolution: int, smoothing_ratio: float = 1.3,
     pos = grid[inside]
     if pos.shape[0] == 0:
         raise ValueError("no lattice cell centre lies inside the shape")
+    _check_resolved(shape, grid, inside, pos, dx, resolution)
     vol = np.full(pos.shape[0], shape.area / pos.shape[0])
     p = Particles(pos, vol, smoothing_length(smoothing_ratio, dx, dx), (dx, dx))
     return p.reordered(_ordering(pos, order))
+
+
+def _check_resolved(shape: Shape, grid: NDArray[np.float64], inside: NDArray[np.bool_],
+                    pos: NDArray[np.float64], dx: float, resolution: int) -> None:
+    """Every point of the shape lies within 1.5 dx of a particle (checked at four points
+    per cell in the cells within two of the boundary, where a part narrower than the
+    lattice leaves no particle); else a ValueError says where."""
+    from scipy import ndimage
+    from scipy.spatial import cKDTree
+
+    nx = int(resolution)
+    mask = inside.reshape(nx, -1)
+    band = ndimage.binary_dilation(~mask, np.ones((5, 5), bool), border_value=1)
+    cells = grid[band.ravel()]
+    if cells.size == 0:
+        return
+    q = np.array([[-0.25, -0.25], [-0.25, 0.25], [0.25, -0.25], [0.25, 0.25]]) * dx
+    pts = (cells[:, None, :] + q[None, :, :]).reshape(-1, 2)
+    pts = pts[shape.contains(pts)]
+    if pts.size == 0:
+        return
+    far, _ = cKDTree(pos).query(pts, k=1)
+    if np.any(far > 1.5 * dx):
+        k = int(np.argmax(far))
+        raise ValueError(f"the shape is narrower than the lattice resolves near "
+                         f"({pts[k, 0]:.4g}, {pts[k, 1]:.4g}) m: no particle within "
+                         f"{far[k] / dx:.1f} dx of it (dx = {dx:.3g} m)")
 
 
 def _wendland(q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -505,32 +533,54 @@ def shape_ghosts(particles: Particles, shape: Shape, resolution: int,
                          f"{shape.names[int(piece[k])]!r}): a ghost's mirror point has too "
                          f"few particles around it")
     vol = float(particles.volumes.mean())
-    n_sub = gi.size
-    sign = np.empty(n_sub)
-    offset = np.zeros(n_sub)
-    flux = np.zeros(n_sub)
-    rob = np.zeros(n_sub)
-    rob_off = np.zeros(n_sub)
-    d = dist[gi]
-    for b, name in enumerate(shape.names):
-        on = piece[gi] == b
-        if not np.any(on):
-            continue
+    # per ghost: the affine map of the wall beyond it, or at a sharp convex corner the
+    # composition of both edges' maps (the rectangle's corner rule, method of images)
+    G = grid.shape[0]
+    g_sign, g_off, g_flux = np.empty(G), np.zeros(G), np.zeros(G)
+    g_rob, g_rob_off = np.zeros(G), np.zeros(G)
+
+    def edge_map(name: str, d: NDArray[np.float64]) -> tuple[float, float, NDArray[np.float64],
+                                                               NDArray[np.float64], float]:
         w = walls[name]
-        s, a, q = w.ghost_map()
-        sign[on] = s
-        offset[on] = a
-        flux[on] = 2.0 * q * d[on]
+        s_, a_, q_ = w.ghost_map()
+        c = np.zeros(d.size)
         if w.kind == "convection":
             if conductivity is None:
                 raise ValueError("a convection wall needs the conductivity k")
             h = w.heat_transfer_coefficient
-            c = 2.0 * h * d[on] / (1.0 + h * d[on] / float(conductivity))
-            rob[on] = c
-            rob_off[on] = c * w.ambient_temperature
+            c = 2.0 * h * d / (1.0 + h * d / float(conductivity))
+        return s_, a_, 2.0 * q_ * d, c, w.ambient_temperature
+
+    for b, name in enumerate(shape.names):
+        on = piece == b
+        if np.any(on):
+            s_, a_, f_, c_, tinf = edge_map(name, dist[on])
+            g_sign[on], g_off[on], g_flux[on] = s_, a_, f_
+            g_rob[on], g_rob_off[on] = c_, c_ * tinf
+    c1, c2 = shape.corners(grid)
+    for k in np.flatnonzero(c1 >= 0):
+        (s1, a1, f1, r1, t1), (s2, a2, f2, r2, t2) = (
+            edge_map(shape.names[int(shape.seg_piece[sg])],
+                     np.array([_line_distance(grid[k], shape.seg_a[sg], shape.seg_b[sg])]))
+            for sg in (c1[k], c2[k]))
+        g_sign[k] = s1 * s2
+        g_off[k] = 0.5 * ((a1 + s1 * a2) + (a2 + s2 * a1))
+        g_flux[k] = float(s2 * f1[0] + s1 * f2[0])
+        g_rob[k] = float(s2 * r1[0] + s1 * r2[0])
+        g_rob_off[k] = float(s2 * r1[0] * t1 + s1 * r2[0] * t2)
+    sign, offset, flux = g_sign[gi], g_off[gi], g_flux[gi]
+    rob, rob_off = g_rob[gi], g_rob_off[gi]
+    d = dist[gi]
     return GhostLayer(positions=grid[gi], volumes=vol * theta, source=pj, sign=sign,
                       offset=offset, flux=flux, robin=rob, robin_offset=rob_off,
                       parent=gi, piece=piece[gi], distance=d)
+
+
+def _line_distance(x: NDArray[np.float64], a: NDArray[np.float64],
+                   b: NDArray[np.float64]) -> float:
+    """Distance of the point x to the line through a and b [m]."""
+    e = b - a
+    return float(abs(e[0] * (x[1] - a[1]) - e[1] * (x[0] - a[0])) / np.hypot(*e))
 
 
 def wall_distance(shape: Shape, positions: NDArray[np.float64]) -> NDArray[np.float64]:

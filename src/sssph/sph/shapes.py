@@ -125,14 +125,23 @@ class Shape:
         piece : (n,) int64
             Its boundary piece.
         """
+        return self._closest(points)[:3]
+
+    def _closest(self, points: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.int64],
+                                                    NDArray[np.int64], FloatArray]:
+        """:meth:`closest` with the closest segment (-1: a circle) and the position t in
+        [0, 1] of the foot along it."""
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
         n = pts.shape[0]
         foot = np.zeros((n, 2))
         dist = np.full(n, np.inf)
         piece = np.full(n, -1, np.int64)
+        seg = np.full(n, -1, np.int64)
+        t = np.zeros(n)
         if self.seg_a.size:
             _closest_segments(pts, np.ascontiguousarray(self.seg_a),
-                              np.ascontiguousarray(self.seg_b), self.seg_piece, foot, dist, piece)
+                              np.ascontiguousarray(self.seg_b), self.seg_piece, foot, dist, piece,
+                              seg, t)
         for c, r, p in zip(self.circ_center, self.circ_radius, self.circ_piece):
             v = pts - c
             rho = np.sqrt(np.sum(v * v, axis=1))
@@ -144,7 +153,45 @@ class Shape:
                 foot[better] = c + r * u[better]
                 dist[better] = d[better]
                 piece[better] = p
-        return foot, dist, piece
+                seg[better] = -1
+        return foot, dist, piece, seg, t
+
+    def corners(self, points: FloatArray, sharpest: float = 150.0
+                ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """For each point beyond a convex vertex of a loop, outside both of its edges'
+        lines, whose interior angle is below ``sharpest`` degrees: the two segments that
+        meet there (the point's own first); (-1, -1) elsewhere."""
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        n = pts.shape[0]
+        out1 = np.full(n, -1, np.int64)
+        out2 = np.full(n, -1, np.int64)
+        if not self.seg_a.size:
+            return out1, out2
+        _, _, _, seg, t = self._closest(pts)
+        at_end = (seg >= 0) & ((t <= 0.0) | (t >= 1.0))
+        if not np.any(at_end):
+            return out1, out2
+        nxt, prv = _neighbours(self.seg_a, self.seg_b)
+        k = np.flatnonzero(at_end)
+        s1 = seg[k]
+        s2 = np.where(t[k] >= 1.0, nxt[s1], prv[s1])
+        a, b = self.seg_a, self.seg_b
+        # the vertex, the directions away from it along both edges
+        v = np.where((t[k] >= 1.0)[:, None], b[s1], a[s1])
+        u1 = np.where((t[k] >= 1.0)[:, None], a[s1], b[s1]) - v
+        u2 = np.where((t[k] >= 1.0)[:, None], b[s2], a[s2]) - v
+        cosang = np.sum(u1 * u2, axis=1) / (np.hypot(*u1.T) * np.hypot(*u2.T))
+        sharp = np.degrees(np.arccos(np.clip(cosang, -1, 1))) < sharpest
+        # beyond both lines: on the far side of each edge from the other edge's direction
+        x = pts[k] - v
+
+        def side(u: FloatArray, w: FloatArray) -> FloatArray:
+            return u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]
+        beyond = (side(u1, x) * side(u1, u2) < 0) & (side(u2, x) * side(u2, u1) < 0)
+        convex = self.contains(v + 1e-6 * (u1 + u2))
+        ok = sharp & beyond & convex
+        out1[k[ok]], out2[k[ok]] = s1[ok], s2[ok]
+        return out1, out2
 
     def outlines(self, spacing: float) -> list[FloatArray]:
         """The boundary as closed polylines (first point repeated at the end), one per
@@ -197,13 +244,15 @@ def _crossings(pts, a, b):  # pragma: no cover - compiled
 
 
 @numba.njit(parallel=True, cache=True)
-def _closest_segments(pts, a, b, piece_of, foot, dist, piece):  # pragma: no cover
+def _closest_segments(pts, a, b, piece_of, foot, dist, piece, seg, tt):  # pragma: no cover
     n = pts.shape[0]
     for i in numba.prange(n):
         x, y = pts[i, 0], pts[i, 1]
         best = np.inf
         fx = fy = 0.0
         bp = -1
+        bs = -1
+        bt = 0.0
         for s in range(a.shape[0]):
             ex, ey = b[s, 0] - a[s, 0], b[s, 1] - a[s, 1]
             ll = ex * ex + ey * ey
@@ -212,10 +261,24 @@ def _closest_segments(pts, a, b, piece_of, foot, dist, piece):  # pragma: no cov
             px, py = a[s, 0] + t * ex, a[s, 1] + t * ey
             d = (x - px) ** 2 + (y - py) ** 2
             if d < best:
-                best, fx, fy, bp = d, px, py, piece_of[s]
+                best, fx, fy, bp, bs, bt = d, px, py, piece_of[s], s, t
         foot[i, 0], foot[i, 1] = fx, fy
         dist[i] = math.sqrt(best)
         piece[i] = bp
+        seg[i] = bs
+        tt[i] = bt
+
+
+def _neighbours(a: FloatArray, b: FloatArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Next and previous segment of each segment in its closed loop."""
+    S = a.shape[0]
+    jump = np.any(np.abs(a[1:] - b[:-1]) > 1e-12 * max(float(np.ptp(a)), 1e-300), axis=1)
+    nxt = np.arange(1, S + 1)
+    prv = np.arange(-1, S - 1)
+    for run in np.split(np.arange(S), np.flatnonzero(jump) + 1):
+        nxt[run[-1]] = run[0]
+        prv[run[0]] = run[-1]
+    return nxt.astype(np.int64), prv.astype(np.int64)
 
 
 def polygon_area(vertices: FloatArray) -> float:
