@@ -208,6 +208,35 @@ def fem_plate():
     return basis, u, s
 
 
+def _p2_values(basis, u, points):
+    """The P2 solution at points: the element found among the nearest centroids, the
+    value from the element's own basis functions at the reference coordinates."""
+    from scipy.spatial import cKDTree
+
+    mesh = basis.mesh
+    p, t = mesh.p, mesh.t
+    tree = cKDTree(p[:, t].mean(axis=1).T)
+    _, near = tree.query(points, k=12)
+    out = np.full(points.shape[0], np.nan)
+    for col in range(near.shape[1]):
+        todo = np.isnan(out)
+        if not todo.any():
+            break
+        e = near[todo, col]
+        p0, p1, p2 = p[:, t[0, e]], p[:, t[1, e]], p[:, t[2, e]]
+        J = np.stack([p1 - p0, p2 - p0], axis=-1).transpose(1, 0, 2)      # (n, 2, 2)
+        X = np.linalg.solve(J, (points[todo].T - p0).T[..., None])[..., 0]
+        inside = (X >= -1e-12).all(axis=1) & (X.sum(axis=1) <= 1 + 1e-12)
+        val = np.zeros(X.shape[0])
+        for i in range(basis.elem.doflocs.shape[0]):
+            phi = basis.elem.lbasis(X.T, i)[0]
+            val += u[basis.element_dofs[i, e]] * phi
+        idx = np.flatnonzero(todo)[inside]
+        out[idx] = val[inside]
+    assert not np.isnan(out).any()
+    return out
+
+
 def test_plate_with_a_hole_against_scikit_fem(fem_plate):
     basis, u, s = fem_plate
     shape = polygon([[-0.05, -0.03], [0.05, -0.03], [0.05, 0.03], [-0.05, 0.03]],
@@ -219,8 +248,27 @@ def test_plate_with_a_hole_against_scikit_fem(fem_plate):
     rms, mx = [], []
     for res in res_list:
         p, T = _steady(shape, res, walls, s)
-        ref = basis.interpolator(u)(p.positions.T)
+        ref = _p2_values(basis, u, p.positions)
         rms.append(_norms(T - ref)[0])
         mx.append(_norms(T - ref)[1])
-    print(rms, mx)
     assert _orders(res_list, rms) >= 1.5 and _orders(res_list, mx) >= 1.5, (rms, mx)
+
+
+def test_galerkin_on_a_plate_with_holes_matches_tensor_collocation():
+    """The built-in plate-holes case (numerical KL on the particles, a Dirichlet edge, a
+    cooled round hole, an insulated square hole): Galerkin at order p against tensor
+    collocation at level p + 1 on the same particles."""
+    import sssph
+
+    base = ["domain.resolution=24", "time.end=30", "time.output_interval=10",
+            "conductivity.kl_terms=2", "method.workers=1"]
+    gaps = []
+    for p in (1, 2, 3):
+        g = sssph.run("plate-holes", [*base, f"chaos.order={p}"], progress=False).dataset
+        c = sssph.run("plate-holes", [*base, f"chaos.order={p}", "method.name=collocation",
+                                      f"method.level={p + 1}"], progress=False).dataset
+        scale = float(c["std"].values[-1].max())
+        gaps.append(float(np.abs(g["std"].values[-1] - c["std"].values[-1]).max()) / scale)
+    # measured 3.3e-3, 1.0e-4, 2.6e-6
+    assert gaps[1] < gaps[0] / 10 and gaps[2] < gaps[1] / 10, gaps
+    assert gaps[2] < 1e-5, gaps

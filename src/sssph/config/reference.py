@@ -175,9 +175,12 @@ def _default_text(f: dataclasses.Field[Any]) -> str:
 def _walk(cls: type, prefix: str, section: str) -> Iterator[KeyInfo]:
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
+        if f.metadata.get("hidden"):
+            continue
         tp = hints[f.name]
         if isinstance(tp, type) and dataclasses.is_dataclass(tp):
-            inner = set(typing.get_type_hints(tp).values())
+            inner = {typing.get_type_hints(tp)[g.name] for g in dataclasses.fields(tp)
+                     if not g.metadata.get("hidden")}
             (only,) = inner if len(inner) == 1 else (None,)
             if isinstance(only, type) and dataclasses.is_dataclass(only):
                 # a table of like sub-tables ([boundary]): one set of keys for all of them
