@@ -243,6 +243,29 @@ class OperatorData:
         return self._lattice_tiles[key]
 
     @cached_property
+    def far_pairs(self) -> tuple[NDArray[np.int64], list[sp.csr_matrix]] | None:
+        r"""The lattice's far pairs (:attr:`LatticePlan.far`) as the rows R that hold them
+        and, per conductivity term k, the (R, N) matrix of their off-diagonal part
+        :math:`w_p s_p \kappa_{k,p}` (the diagonal is in the pair sums); None without.
+        The lattice kernel adds :math:`\sum_k (W_k T) C_k` to those rows."""
+        plan = self.lattice
+        if plan is None or plan.far is None:
+            return None
+        far = np.flatnonzero(plan.far)
+        r_all = self.pattern.rows()[far]
+        rows, local = np.unique(r_all, return_inverse=True)
+        col = self.pattern.col[far]
+        a_half, b_half = self.half
+        mats = []
+        for k in range(self.n_terms):
+            kp = a_half * self.kappa[r_all, k] + b_half * self.kappa[col, k]
+            W = sp.csr_matrix((self.signed_weights[far] * kp, (local, col)),
+                              shape=(rows.size, self.n))
+            W.sum_duplicates()
+            mats.append(W)
+        return rows.astype(np.int64), mats
+
+    @cached_property
     def pair_conductivities(self) -> FloatArray:
         """(nnz, K) pair conductivities κ_{k,p} (40 bytes per pair at K = 5; the compiled
         backends never form them)."""
@@ -357,7 +380,11 @@ class CouplingData:
         if target.transform is not None:        # T = U Qᵀ: the sources of U are S Q
             source = source @ target.transform
         coupling = target
-        rows = np.flatnonzero(np.any(source != 0.0, axis=1))
+        has = np.any(source != 0.0, axis=1)
+        far = data.far_pairs
+        if far is not None:                     # the lattice kernel adds them as sources
+            has[far[0]] = True
+        rows = np.flatnonzero(has)
         srow = np.full(data.n, rows.size, np.int64)
         srow[rows] = np.arange(rows.size)
         sval = np.ascontiguousarray(np.vstack([source[rows], np.zeros((1, P))]))

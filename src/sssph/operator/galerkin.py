@@ -175,6 +175,8 @@ class _LatticePlan:
     scratch: LatticeScratch
     coupling: Any
     kernel: Any
+    far: tuple[NDArray[np.int64], list[sp.csr_matrix], FloatArray, NDArray[np.int64],
+               int, int] | None = None
 
 
 class LatticeBackend:
@@ -216,11 +218,28 @@ class LatticeBackend:
         src = self.source(data, coupling)
         kernel = (load_lattice_kernel(src) if src is not None else None) \
             or lattice_kernel.run_lattice
+        far = None
+        if data.far_pairs is not None:
+            rows, mats = data.far_pairs
+            far = (rows, mats, np.ascontiguousarray(coupling.dense), coupling.srow[rows],
+                   coupling.P, coupling.Pp)
         return _LatticePlan(lattice_arrays(tiles, plan),
                             lattice_buffers(tiles, coupling.Pp, _threads()), coupling.kernel,
-                            kernel)
+                            kernel, far)
 
     def apply(self, plan: _LatticePlan, epilogue: Epilogue) -> float:
+        if plan.far is not None:
+            # the far pairs (a shape's interpolated ghosts), which the tiles do not reach:
+            # F = Σ_k (W_k T) C_k on their rows, given to the kernel as a source
+            rows, mats, dense, slots, P, Pp = plan.far
+            n = epilogue.srow.size
+            T = epilogue.Tf.reshape(n, epilogue.ldt)[:, :P]
+            F = np.zeros((rows.size, P))
+            for W, C in zip(mats, dense):
+                F += (W @ T) @ C
+            svf = epilogue.svf * epilogue.cs if epilogue.cs != 1.0 else epilogue.svf.copy()
+            svf.reshape(-1, Pp)[slots, :P] += F
+            epilogue = epilogue._replace(cs=1.0, svf=svf)
         with numba.parallel_chunksize(1):
             return float(plan.kernel(plan.arrays, plan.coupling, epilogue, plan.scratch))
 

@@ -71,6 +71,11 @@ class LatticePlan:
         w[|d_y|, |d_x|], the stencil's pair weight per offset class (0 where absent).
     is_stencil : (N,) bool
         Rows whose pairs are exactly the stencil (all others keep their CSR pairs).
+    far : (nnz,) bool or None
+        Pairs that reach beyond the tiles' halo (more than :data:`HALO` sites: a shape's
+        interpolated ghosts, :func:`sssph.sph.particles.shape_ghosts`); the kernel leaves
+        them out and the operator adds them itself
+        (:meth:`sssph.operator.data.OperatorData.far_pairs`). None: there are none.
     """
 
     ix: NDArray[np.int64]
@@ -79,6 +84,7 @@ class LatticePlan:
     ny: int
     weights: FloatArray
     is_stencil: NDArray[np.bool_]
+    far: NDArray[np.bool_] | None = None
 
     @property
     def stencil_fraction(self) -> float:
@@ -91,11 +97,13 @@ def plan_lattice(pattern: ConductionPattern, ws: FloatArray, positions: FloatArr
     """Recognise a 2-D lattice and its interior stencil, or return None.
 
     The particles must sit on the lattice of ``spacing`` (to 1e-6 of a spacing), one per
-    site; every pair must reach at most :data:`HALO` sites in each direction. The stencil
-    is read from the row nearest the lattice's centre: its offsets and signed weights
-    ``ws`` = w_p s_p, which must be mirror symmetric (to ``rtol``). A row is a stencil
-    row when it has exactly these offsets, each once, with these weights (to ``rtol``
-    of the largest).
+    site (a shape's lattice cells: the lattice may have empty sites, at most three per
+    particle). Pairs that reach more than :data:`HALO` sites in a direction are *far*
+    pairs (``LatticePlan.far``), which the kernel's tiles do not hold. The stencil is read
+    from a row of the commonest set of offsets among the rows without far pairs (nearest
+    the lattice's centre): its offsets and signed weights ``ws`` = w_p s_p, which must be
+    mirror symmetric (to ``rtol``). A row is a stencil row when it has exactly these
+    offsets, each once, with these weights (to ``rtol`` of the largest).
     """
     pos = np.asarray(positions, np.float64)
     n = pattern.n
@@ -118,12 +126,28 @@ def plan_lattice(pattern: ConductionPattern, ws: FloatArray, positions: FloatArr
     if np.unique(site).size != n:
         return None
     rows = pattern.rows()
+    if pattern.nnz == 0:
+        return None
     ox = ix[pattern.col] - ix[rows]
     oy = iy[pattern.col] - iy[rows]
-    if pattern.nnz == 0 or max(np.abs(ox).max(), np.abs(oy).max()) > HALO:
+    far = (np.abs(ox) > HALO) | (np.abs(oy) > HALO)
+    has_far = np.zeros(n, bool)
+    has_far[rows[far]] = True
+    code = np.where(far, 0, (oy + HALO) * (2 * HALO + 1) + (ox + HALO))
+    bits = np.where(far, 0, np.left_shift(np.int64(1), code.astype(np.int64)))
+    counts = np.diff(pattern.indptr)
+    nonempty = counts > 0
+    starts = pattern.indptr[:-1][nonempty]
+    mask = np.zeros(n, np.int64)
+    mask[nonempty] = np.bitwise_or.reduceat(bits, starts)
+    # the reference row: of the commonest offsets (without far pairs), nearest the centre
+    clean = nonempty & ~has_far
+    if not np.any(clean):
         return None
-    # the reference row: nearest the centre of the lattice
-    c = int(np.argmin((ix - (nx - 1) / 2) ** 2 + (iy - (ny - 1) / 2) ** 2))
+    values, freq = np.unique(mask[clean], return_counts=True)
+    common = values[np.argmax(freq)]
+    cand = np.flatnonzero(clean & (mask == common))
+    c = int(cand[np.argmin((ix[cand] - (nx - 1) / 2) ** 2 + (iy[cand] - (ny - 1) / 2) ** 2)])
     s, e = pattern.indptr[c], pattern.indptr[c + 1]
     table = np.zeros((HALO + 1, HALO + 1))
     count = np.zeros((HALO + 1, HALO + 1), np.int64)
@@ -138,23 +162,16 @@ def plan_lattice(pattern: ConductionPattern, ws: FloatArray, positions: FloatArr
     wmax = float(np.abs(table).max())
     if not wmax > 0.0:
         return None
-    code = (oy + HALO) * (2 * HALO + 1) + (ox + HALO)
     # every pair against its class weight; the reference row must match (mirror symmetry)
-    ok = present[np.abs(oy), np.abs(ox)] & (
-        np.abs(ws - table[np.abs(oy), np.abs(ox)]) <= rtol * wmax)
+    ay, ax = np.minimum(np.abs(oy), HALO), np.minimum(np.abs(ox), HALO)
+    ok = ~far & present[ay, ax] & (np.abs(ws - table[ay, ax]) <= rtol * wmax)
     if not np.all(ok[s:e]):
         return None
-    bits = np.left_shift(np.int64(1), code.astype(np.int64))
-    counts = np.diff(pattern.indptr)
-    nonempty = counts > 0
-    starts = pattern.indptr[:-1][nonempty]
-    mask = np.zeros(n, np.int64)
-    mask[nonempty] = np.bitwise_or.reduceat(bits, starts)
     good = np.ones(n, bool)
     bad_pairs = np.flatnonzero(~ok)
     good[rows[bad_pairs]] = False
     is_stencil = good & (counts == (e - s)) & (mask == mask[c])
-    return LatticePlan(ix, iy, nx, ny, table, is_stencil)
+    return LatticePlan(ix, iy, nx, ny, table, is_stencil, far if np.any(far) else None)
 
 
 @dataclass(frozen=True)
@@ -252,10 +269,16 @@ def build_lattice_tiles(plan: LatticePlan, pattern: ConductionPattern, ws: Float
     bsite = LOFF + (plan.iy[rows] - y0 + H) * nxl + (plan.ix[rows] - x0 + H)
     bptr = np.searchsorted(rt, np.arange(used.size + 1)).astype(np.int64)
     cnt = pattern.indptr[rows + 1] - pattern.indptr[rows]
+    start = np.zeros(rows.size + 1, np.int64)
+    np.cumsum(cnt, out=start[1:])
+    pidx = np.repeat(pattern.indptr[rows] - start[:-1], cnt) + np.arange(start[-1])
+    prow = np.repeat(np.arange(rows.size), cnt)
+    if plan.far is not None:                 # the far pairs are the operator's to add
+        near = ~plan.far[pidx]
+        pidx, prow = pidx[near], prow[near]
+        cnt = np.bincount(prow, minlength=rows.size)
     bpp = np.zeros(rows.size + 1, np.int64)
     np.cumsum(cnt, out=bpp[1:])
-    pidx = np.repeat(pattern.indptr[rows] - bpp[:-1], cnt) + np.arange(bpp[-1])
-    prow = np.repeat(np.arange(rows.size), cnt)
     j = pattern.col[pidx]
     bcol = (LOFF + (plan.iy[j] - y0[prow] + H) * nxl
             + (plan.ix[j] - x0[prow] + H)).astype(np.uint32)
