@@ -19,6 +19,7 @@ nav:
       - Install and first run: getting-started.md
       - Command line: cli.md
   - Case reference: case-reference.md
+  - Shapes: shapes.md
   - Theory: theory.md
   - Validation: validation.md
   - Results in ParaView and xarray: results.md

@@ -85,6 +85,17 @@ def _context(key: str, value: object) -> dict[str, object]:
         return {"type": "convection", "ambient_temperature": 20.0}
     if key == "boundary.<side>.ambient_temperature":
         return {"type": "convection", "heat_transfer_coefficient": 10.0}
+    if key == "boundary.<side>.edges":
+        return {"type": "neumann"}
+    if key == "domain.radius":
+        return {"shape": "disk"}
+    if key == "domain.inner_radius":
+        return {"shape": "annulus", "radius": 1e6}
+    if key == "domain.shape":
+        return {"disk": {"radius": 0.05}, "annulus": {"radius": 0.05, "inner_radius": 0.02},
+                "polygon": {"vertices": [[0.0, 0.0], [0.1, 0.0], [0.0, 0.1]]},
+                "mesh": {"file": str(ROOT / "tests" / "data" / "plate_hole.msh")}
+                }.get(value, {})  # type: ignore[call-overload]
     if key == "boundary.<side>.type" and value == "dirichlet":
         return {"temperature": 20.0}
     if key == "boundary.<side>.type" and value == "convection":

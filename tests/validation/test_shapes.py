@@ -24,16 +24,17 @@ K, RHO_C = 50.0, 3.85e6
 R = 0.05
 
 
-def _operator(shape, resolution, walls, smoothing_ratio=1.3):
+def _operator(shape, resolution, walls, smoothing_ratio=1.3, source=0.0):
     p = shape_particles(shape, resolution, smoothing_ratio)
-    g = shape_ghosts(p, shape, resolution, walls, 2 * p.h * (1 + 1e-9))
+    g = shape_ghosts(p, shape, resolution, walls, 2 * p.h * (1 + 1e-9), conductivity=K,
+                     source=source)
     pat = build_pattern(p, g)
     L, b = laplacian_matrix(pat, np.full(pat.nnz, K))
     return p, L, b + neumann_source(pat)
 
 
 def _steady(shape, resolution, walls, source=0.0):
-    p, L, b = _operator(shape, resolution, walls)
+    p, L, b = _operator(shape, resolution, walls, source=source)
     return p, spla.spsolve(L.tocsc(), -(b + source))
 
 

@@ -76,7 +76,7 @@ def read_mesh_boundary(path: str) -> Shape:
 
 
 def _holes(holes: Sequence[Any]) -> list[Mapping[str, Any]]:
-    out = []
+    out: list[Mapping[str, Any]] = []
     for h in holes:
         d = {k: getattr(h, k) for k in ("center", "radius", "vertices")
              if getattr(h, k, None) is not None}

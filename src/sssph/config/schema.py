@@ -14,7 +14,7 @@ Examples
 --------
 >>> DomainSpec().resolution
 50
->>> dataclasses.fields(DomainSpec)[1].metadata["allowed"]
+>>> {f.name: f for f in dataclasses.fields(DomainSpec)}["resolution"].metadata["allowed"]
 Bounds(lo=2, hi=20000, lo_open=False)
 >>> registry("kl_method")
 ['analytic', 'numerical']

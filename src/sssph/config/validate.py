@@ -356,7 +356,8 @@ def _check_value(tp: Any, f: dataclasses.Field[Any], v: Any, key: str) -> Any:
             and dataclasses.is_dataclass(args[0])):
         if not isinstance(v, list):
             raise CaseError(key, f"expected a list of tables, got {format_value(v)}")
-        return tuple(validate_table(args[0], x, f"{key}[{k}]") for k, x in enumerate(v))
+        item: Any = args[0]
+        return tuple(validate_table(item, x, f"{key}[{k}]") for k, x in enumerate(v))
     raise TypeError(f"{key}: the schema has no validation for the type {tp!r}")  # pragma: no cover
 
 
@@ -420,7 +421,7 @@ def validate_table(cls: type[T], raw: Any, prefix: str) -> T:
         # a bad kind is the error, not the keys that such a kind would take
         f = fields[names.index(kind)]
         _check_value(_hints(dc)[kind], f, raw[kind], f"{prefix}.{kind}")
-    table = _check_keys(raw, prefix, names)
+    table = _check_keys(raw, prefix, [f.name for f in fields if not f.metadata.get("hidden")])
     hints = _hints(dc)
     rules = TABLE_RULES.get(cls, {})
     groups = _exclusive(prefix, names)
@@ -433,6 +434,11 @@ def validate_table(cls: type[T], raw: Any, prefix: str) -> T:
             values[f.name] = _named_boundaries(table.get("boundary", {}), values["domain"])
         elif f.name in table and not (table[f.name] is None and f.default is None):
             values[f.name] = _check_value(hints[f.name], f, table[f.name], key)
+            if cls is Case and f.name == "boundary":
+                for side in SIDES:
+                    if values[f.name].side(side).edges is not None:
+                        raise CaseError(f"boundary.{side}.edges", "only a polygon's tables "
+                                        "group edges (domain.shape = 'rectangle')")
         else:
             values.setdefault(f.name, f.default)    # a rule may have set the default
         for group in groups:
@@ -521,9 +527,9 @@ def _domain_shape(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> N
         return
     if shape == "polygon":
         holes = v.get("holes") or ()
-        for k, h in enumerate(holes):
+        for i, h in enumerate(holes):
             if (h.vertices is None) == (h.radius is None and h.center is None):
-                raise CaseError(f"{prefix}.holes[{k}]", "must be a table {center = [x, y], "
+                raise CaseError(f"{prefix}.holes[{i}]", "must be a table {center = [x, y], "
                                 "radius = r} or {vertices = [[x, y], ...]}")
     geo = domain_shape(shape, tuple(v["size"]), v.get("radius"), v.get("inner_radius"),
                        v.get("center"), v.get("vertices"), tuple(v.get("holes") or ()),
@@ -533,6 +539,15 @@ def _domain_shape(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> N
         raise CaseError(f"{prefix}.resolution", f"({v['resolution']}) puts fewer than 4 "
                         f"particles in the shape (area {geo.area:.3g} m², dx = {dx:.3g} m); "
                         "raise domain.resolution")
+
+
+def _whole_edges(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
+    """``edges`` are whole, finite edge numbers (which edges the polygon has is checked
+    with the shape, :func:`_named_boundaries`)."""
+    for e in v.get("edges") or ():
+        if not (math.isfinite(e) and e == int(e)):
+            raise CaseError(f"{prefix}.edges", f"{format_value(e)} is not an edge number "
+                            "(whole numbers from 0)")
 
 
 def _named_boundaries(raw: Any, domain: Any) -> BoundarySet:
@@ -673,7 +688,8 @@ TABLE_RULES: dict[type, dict[str, tuple[_Rule, ...]]] = {
     Case: {"name": (_directory_name,)},
     DomainSpec: {"smoothing_ratio": (_lattice_rows,), "file": (_domain_shape,)},
     ConductivitySpec: {"kl_energy": (_kl_truncation,), "kl_method": (_analytic_kl_method,)},
-    BoundarySpec: {"type": (_boundary_kind,), "heat_transfer_coefficient": (_film_spread,)},
+    BoundarySpec: {"type": (_boundary_kind,), "heat_transfer_coefficient": (_film_spread,),
+                   "edges": (_whole_edges,)},
     TimeSpec: {"output_interval": (_output_times,), "dt": (_step_size,),
                "startup_steps": (_startup_pairs,)},
 }

@@ -278,7 +278,8 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
             raise CaseError("domain.resolution", f"({d.resolution}) is too coarse: {err}; "
                             "raise domain.resolution") from None
     ghosts = make_ghosts(case, particles, domain_walls(case),
-                         kernel.support * particles.h * (1 + 1e-9))
+                         kernel.support * particles.h * (1 + 1e-9),
+                         float(mean_of(case.source.power_density) or 0.0))
     pattern = build_pattern(particles, ghosts, kernel, correction=case.sph.laplacian_correction)
     # edge fluxes (levers) and the uniform volumetric source at their means [W/m^3]
     flux = neumann_source(pattern) + float(mean_of(case.source.power_density) or 0.0)
@@ -407,18 +408,19 @@ def domain_walls(case: Case) -> dict[str, Wall]:
 
 
 def make_ghosts(case: Case, particles: Particles, walls: Mapping[str, Wall],
-                depth: float) -> GhostLayer:
+                depth: float, source: float = 0.0) -> GhostLayer:
     """The ghost layer of the case's shape with the walls ``walls`` (piece → Wall): the
     rectangle's mirror images, or a shape's interpolated ghosts
-    (:func:`sssph.sph.particles.shape_ghosts`; a shape thinner than the lattice resolves
-    is a :class:`~sssph.errors.CaseError` on ``domain.resolution``)."""
+    (:func:`sssph.sph.particles.shape_ghosts`, whose Dirichlet ghosts see the uniform
+    heat ``source`` [W/m³]; a shape thinner than the lattice resolves is a
+    :class:`~sssph.errors.CaseError` on ``domain.resolution``)."""
     d = case.domain
     if d.shape == "rectangle":
         return mirror_ghosts(particles, d.size, walls, depth,
                              conductivity=case.material.conductivity)
     try:
         return shape_ghosts(particles, d.geometry(), d.resolution, walls, depth,
-                            conductivity=case.material.conductivity)
+                            conductivity=case.material.conductivity, source=source)
     except ValueError as err:
         raise CaseError("domain.resolution", f"({d.resolution}) is too coarse: {err}; raise "
                         "domain.resolution") from None
@@ -639,7 +641,17 @@ def _input_source(case: Case, particles: Particles, ghosts: GhostLayer,
     levers at 1 W/m², an ambient temperature through the convection levers' constant
     part at T∞ = 1 °C, a heat source as 1 W/m³ everywhere."""
     if key == "source.power_density":
-        return InputSource(volume=np.ones(particles.n))
+        if case.domain.shape == "rectangle":
+            return InputSource(volume=np.ones(particles.n))
+        # a shape's Dirichlet ghosts see the source too (shape_ghosts): per 1 W/m³, with
+        # every wall at 0
+        zero = {name: (Wall.dirichlet(0.0) if w.kind == "dirichlet" else
+                       Wall.convection(w.heat_transfer_coefficient, 0.0)
+                       if w.kind == "convection" else Wall.neumann(0.0))
+                for name, w in domain_walls(case).items()}
+        g = make_ghosts(case, particles, zero, depth, 1.0)
+        return InputSource(offset=pattern.ghost_pair_values(g.offset),
+                           volume=np.ones(particles.n))
     _, side, what = key.split(".")
     mine = set(case.boundary.pieces(side)) if case.domain.shape != "rectangle" else {side}
 

@@ -82,8 +82,8 @@ def _vtk_point_data(ds: xr.Dataset, step: int) -> dict[str, np.ndarray]:
         if name in ds:
             da = at(name)
             labels = ds["kl"].values if "kl" in ds.coords else np.arange(1, da.sizes["kl"] + 1)
-            for j, kl in enumerate(labels):
-                data[f"{name}_{int(kl)}"] = _particle_values(da.isel(kl=j))
+            for j, label in enumerate(labels):
+                data[f"{name}_{int(label)}"] = _particle_values(da.isel(kl=j))
     for name in _VTK_OPTIONAL_FIELDS:
         if name in ds:
             data[name] = _particle_values(at(name))

@@ -46,7 +46,7 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Any, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -492,7 +492,7 @@ def mirror_interpolation(particles: Particles, points: NDArray[np.float64],
 
 def shape_ghosts(particles: Particles, shape: Shape, resolution: int,
                  walls: Mapping[str, Wall], depth: float,
-                 conductivity: float | None = None) -> GhostLayer:
+                 conductivity: float | None = None, source: float = 0.0) -> GhostLayer:
     r"""Ghosts of a shape: the lattice continued outside it within ``depth`` of the
     boundary, each valued through its mirror point across the closest boundary point.
 
@@ -500,9 +500,13 @@ def shape_ghosts(particles: Particles, shape: Shape, resolution: int,
     mirror point :math:`m = 2y - x_g` at the same distance inside, and the quadratic MLS
     value :math:`T(m) = \sum_j \theta_{gj} T_j` (:func:`mirror_interpolation`). Its value
     is then that of the rectangle's ghosts with T(m) for the source's temperature
-    (odd for Dirichlet: :math:`2T_w - T(m)`; even plus the lever 2dq for a flux; even plus
-    the convection lever): :math:`T_g = a_g + s_g \sum_j \theta_{gj} T_j`, affine in the
-    particles.
+    (even plus the lever 2dq for a flux; even plus the convection lever; odd for
+    Dirichlet, corrected for the wall's curvature κ (:meth:`Shape.curvature`) and a
+    uniform heat source s: at a wall of constant temperature
+    :math:`\partial_{nn} T = -\kappa\, \partial_n T - s/k`, so
+    :math:`T_g = T_w (2 + \kappa d) - (1 + \kappa d)\, T(m) - d^2 s/k` to O(d³) where
+    the plain mirror :math:`2T_w - T(m)` is off by :math:`d^2 \partial_{nn} T`):
+    :math:`T_g = a_g + s_g \sum_j \theta_{gj} T_j`, affine in the particles.
 
     The ghost is stored as sub-ghosts at its position, one per j, with the volume
     :math:`\theta_{gj} V` and source j, so that a pair i–g sums to
@@ -539,10 +543,21 @@ def shape_ghosts(particles: Particles, shape: Shape, resolution: int,
     g_sign, g_off, g_flux = np.empty(G), np.zeros(G), np.zeros(G)
     g_rob, g_rob_off = np.zeros(G), np.zeros(G)
 
-    def edge_map(name: str, d: NDArray[np.float64]) -> tuple[float, float, NDArray[np.float64],
-                                                               NDArray[np.float64], float]:
+    def edge_map(name: str, d: NDArray[np.float64], kappa: NDArray[np.float64] | float = 0.0
+                 ) -> tuple[Any, Any, NDArray[np.float64], NDArray[np.float64], float]:
         w = walls[name]
         s_, a_, q_ = w.ghost_map()
+        if w.kind == "dirichlet":
+            # the odd mirror corrected for the wall's curvature: T_nn = −κ T_n at a wall
+            # of constant temperature, so T_g = T_w (2 + κd) − (1 + κd) T(m) to O(d³)
+            # (κd clipped to ±0.5 for walls curved on the scale of the ghost layer)
+            kd = np.clip(np.asarray(kappa) * d, -0.5, 0.5)
+            s_, a_ = s_ * (1.0 + kd), a_ * (1.0 + 0.5 * kd)
+            if source != 0.0:
+                if conductivity is None:
+                    raise ValueError("a heat source next to a Dirichlet wall needs the "
+                                     "conductivity k")
+                a_ = a_ - d * d * float(source) / float(conductivity)
         c = np.zeros(d.size)
         if w.kind == "convection":
             if conductivity is None:
@@ -551,18 +566,21 @@ def shape_ghosts(particles: Particles, shape: Shape, resolution: int,
             c = 2.0 * h * d / (1.0 + h * d / float(conductivity))
         return s_, a_, 2.0 * q_ * d, c, w.ambient_temperature
 
+    kappa = shape.curvature(piece)
     for b, name in enumerate(shape.names):
         on = piece == b
         if np.any(on):
-            s_, a_, f_, c_, tinf = edge_map(name, dist[on])
+            s_, a_, f_, c_, tinf = edge_map(name, dist[on], kappa[on])
             g_sign[on], g_off[on], g_flux[on] = s_, a_, f_
             g_rob[on], g_rob_off[on] = c_, c_ * tinf
     c1, c2 = shape.corners(grid)
-    for k in np.flatnonzero(c1 >= 0):
+    for kk in np.flatnonzero(c1 >= 0):
+        k = int(kk)
         (s1, a1, f1, r1, t1), (s2, a2, f2, r2, t2) = (
             edge_map(shape.names[int(shape.seg_piece[sg])],
                      np.array([_line_distance(grid[k], shape.seg_a[sg], shape.seg_b[sg])]))
             for sg in (c1[k], c2[k]))
+        s1, a1, s2, a2 = (float(np.ravel(x)[0]) for x in (s1, a1, s2, a2))
         g_sign[k] = s1 * s2
         g_off[k] = 0.5 * ((a1 + s1 * a2) + (a2 + s2 * a1))
         g_flux[k] = float(s2 * f1[0] + s1 * f2[0])

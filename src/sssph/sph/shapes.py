@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import sssph._kernels  # noqa: F401  (sets the OpenMP spin count before numba loads it)
 import numba
@@ -155,6 +155,21 @@ class Shape:
                 piece[better] = p
                 seg[better] = -1
         return foot, dist, piece, seg, t
+
+    def curvature(self, piece: NDArray[np.int64]) -> FloatArray:
+        """Signed curvature of each piece at its points [1/m]: 0 on straight segments,
+        −1/ρ on a circle that bounds the shape from outside (a disk, an annulus's outer
+        circle: convex), +1/ρ on one that bounds a hole (concave). With s the distance
+        into the shape along the normal, a field constant along the wall then has
+        ∇²T = T_ss − κ T_s there."""
+        piece = np.asarray(piece, np.int64)
+        out = np.zeros(piece.size)
+        for c, r, p in zip(self.circ_center, self.circ_radius, self.circ_piece):
+            # the shape lies on the centre's side of its outer circle
+            probe = c + np.array([r * (1 - 1e-6), 0.0])
+            convex = bool(self.contains(probe[None, :])[0])
+            out[piece == p] = (-1.0 if convex else 1.0) / r
+        return out
 
     def corners(self, points: FloatArray, sharpest: float = 150.0
                 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -445,7 +460,7 @@ def polygon(vertices: Sequence[Sequence[float]],
     circles: list[tuple[FloatArray, float, int]] = []
     ow = np.roll(outer, -1, axis=0)
     base = _shape("polygon", names[:n], [(outer, list(range(n)))], [])
-    kinds = []
+    kinds: list[tuple[str, Any]] = []
     for k, h in enumerate(holes):
         key = f"domain.holes[{k}]"
         if not isinstance(h, Mapping):
@@ -487,10 +502,10 @@ def polygon(vertices: Sequence[Sequence[float]],
     return _shape("polygon", names, loops, circles)
 
 
-def _overlap(p: tuple[str, object], q: tuple[str, object]) -> bool:
+def _overlap(p: tuple[str, Any], q: tuple[str, Any]) -> bool:
     """True when two holes (("circle", (c, r)) or ("poly", vertices)) share a point."""
     if p[0] == "circle" and q[0] == "circle":
-        (c1, r1), (c2, r2) = p[1], q[1]  # type: ignore[misc]
+        (c1, r1), (c2, r2) = p[1], q[1]
         return bool(np.hypot(*(c1 - c2)) <= r1 + r2)
     if p[0] == "poly" and q[0] == "poly":
         v, w = np.asarray(p[1]), np.asarray(q[1])
@@ -499,7 +514,7 @@ def _overlap(p: tuple[str, object], q: tuple[str, object]) -> bool:
         return bool(np.any(_segments_cross(v, np.roll(v, -1, axis=0), w, np.roll(w, -1, axis=0)))
                     or sv.contains(w[:1])[0] or sw.contains(v[:1])[0])
     circ, poly = (p, q) if p[0] == "circle" else (q, p)
-    (c, r), v = circ[1], np.asarray(poly[1])  # type: ignore[misc]
+    (c, r), v = circ[1], np.asarray(poly[1])
     sv = _shape("polygon", ("a",), [(v, [0] * len(v))], [])
     _, d, _ = sv.closest(np.asarray(c)[None, :])
     return bool(d[0] <= r or sv.contains(np.asarray(c)[None, :])[0]
