@@ -273,3 +273,63 @@ def test_galerkin_on_a_plate_with_holes_matches_tensor_collocation():
     # measured 3.3e-3, 1.0e-4, 2.6e-6
     assert gaps[1] < gaps[0] / 10 and gaps[2] < gaps[1] / 10, gaps
     assert gaps[2] < 1e-5, gaps
+
+
+def _plate_series(x, y, t, lx=0.1, ly=0.1, terms=99):
+    """(T − T_w)/(T0 − T_w) of a square plate at T0 whose four walls are held at T_w:
+    Σ_{m, n odd} 16/(π² m n) sin(mπξ) sin(nπη) exp(−aπ²(m²/Lx² + n²/Ly²) t)."""
+    a = K / RHO_C
+    m = np.arange(1, terms + 1, 2)
+    xi, eta = x / lx + 0.5, y / ly + 0.5
+    sx = np.sin(np.outer(xi, m) * np.pi) / m
+    sy = np.sin(np.outer(eta, m) * np.pi) / m
+    decay = np.exp(-a * np.pi ** 2 * t * (m[:, None] ** 2 / lx ** 2 + m[None, :] ** 2 / ly ** 2))
+    return 16 / np.pi ** 2 * np.einsum("pm,pn,mn->p", sx, sy, decay)
+
+
+@pytest.mark.parametrize("where", ["disk", "rectangle"])
+def test_jittered_particles_keep_second_order_with_the_consistent_laplacian(where):
+    """Particles moved by up to 0.2 dx (seeded): with the consistent weights (every row
+    exact for quadratics) the wall-held transient converges at second order; the SPH
+    weights alone stall (their first moment no longer vanishes)."""
+    from sssph.sph.particles import jittered, lattice, mirror_ghosts
+    from sssph.sph.shapes import rectangle
+
+    t0, tw, t = 20.0, 100.0, 30.0
+    lam = jn_zeros(0, 200)
+    a = K / RHO_C
+    orders = {}
+    for consistent in (False, True):
+        rms, mx = [], []
+        for res in RES:
+            if where == "disk":
+                shape = disk(R)
+                p = jittered(shape_particles(shape, res), 0.2, 0, shape.contains)
+                g = shape_ghosts(p, shape, res, {"outer": Wall.dirichlet(tw)},
+                                 2 * p.h * (1 + 1e-9), conductivity=K)
+            else:
+                shape = rectangle((0.1, 0.1))
+                p = jittered(lattice((0.1, 0.1), res), 0.2, 0, shape.contains)
+                g = mirror_ghosts(p, (0.1, 0.1), {s: Wall.dirichlet(tw) for s in
+                                                  ("left", "right", "bottom", "top")},
+                                  2 * p.h * (1 + 1e-9))
+            pat = build_pattern(p, g, consistent=consistent)
+            L, b = laplacian_matrix(pat, np.full(pat.nnz, K))
+            n = p.n
+            A = sp.bmat([[L / RHO_C, (b / RHO_C)[:, None]],
+                         [None, sp.csr_matrix((1, 1))]]).tocsc()
+            T = spla.expm_multiply(t * A, np.concatenate([np.full(n, t0), [1.0]]))[:n]
+            if where == "disk":
+                r = np.hypot(*p.positions.T) / R
+                ser = (2 * j0(np.outer(r, lam)) / (lam * j1(lam))
+                       * np.exp(-lam ** 2 * a * t / R ** 2)).sum(axis=1)
+            else:
+                ser = _plate_series(*p.positions.T, t)
+            e = T - (tw + (t0 - tw) * ser)
+            rms.append(_norms(e)[0])
+            mx.append(_norms(e)[1])
+        orders[consistent] = (_orders(RES, rms), _orders(RES, mx), rms, mx)
+    # measured on the disk: rms 0.266, 0.071, 0.0141 and max 0.378, 0.103, 0.0199 K
+    # (order 2.1) with the consistent weights; 0.75, 0.41, 0.30 (order 0.65) without
+    assert orders[True][0] >= 1.8 and orders[True][1] >= 1.5, orders
+    assert orders[False][0] < 1.2, orders

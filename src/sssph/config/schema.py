@@ -275,6 +275,16 @@ class DomainSpec:
              "(h/dx ≳ 0.88 for the cubic spline)"))
     kernel: str = field(default="cubic_spline", metadata=_meta(
         "-", "smoothing kernel (`cubic_spline`: the paper's eq. 4)", Registry("kernel")))
+    jitter: float = field(default=0.0, metadata=_meta(
+        "-", "disordered particles: each lattice particle moved by independent uniform "
+        "offsets in [−jitter·dx, jitter·dx] along x and y (seeded by `jitter_seed`; a "
+        "particle that would leave the shape stays); with jitter > 0 every row's pair "
+        "weights are made exact for quadratics (the consistent Laplacian, docs/theory.md), "
+        "the operator is then not symmetric (GMRES) and runs on CSR pairs",
+        Bounds(0.0, 0.45)))
+    jitter_seed: int = field(default=0, metadata=_meta(
+        "-", "seed of the jitter's random numbers (`numpy.random.default_rng`)",
+        Bounds(0, 2**63 - 1)))
     radius: float | None = field(default=None, metadata=_meta(
         "m", "radius of a `disk`, outer radius of an `annulus`", _POSITIVE,
         shown="– (required on disk and annulus)"))

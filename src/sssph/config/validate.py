@@ -929,7 +929,13 @@ def _error_estimate(case: Case) -> None:
     convection = [n for n in case.boundary_labels()
                   if case.boundary.side(n).type == "convection"]
     material = [k for k, _ in case.random_inputs() if k.startswith("material.")]
-    why = (f"a convection wall (boundary.{convection[0]}: its CG solves need a symmetric "
+    why = (f"domain.shape = {case.domain.shape!r} (its interpolated ghosts make the "
+           f"operator non-symmetric; the CG solves need a symmetric one)"
+           if case.domain.shape != "rectangle" else
+           "domain.jitter > 0 (the consistent Laplacian on disordered particles is not "
+           "symmetric; the CG solves need a symmetric operator)" if case.domain.jitter > 0
+           else
+           f"a convection wall (boundary.{convection[0]}: its CG solves need a symmetric "
            f"operator)" if convection else
            "conductivity.distribution = \"lognormal\" (the correction needs the field's "
            "chaos to order 2p + 2)" if case.conductivity.distribution == "lognormal" else

@@ -33,8 +33,8 @@ from sssph.operator.data import InputSource
 from sssph.sph.conduction import ConductionPattern, artificial_diffusion, build_pattern, \
     neumann_source, pair_flux_source
 from sssph.sph.domain import SIDES, Wall
-from sssph.sph.particles import GhostLayer, Particles, lattice, mirror_ghosts, shape_ghosts, \
-    shape_particles
+from sssph.sph.particles import GhostLayer, Particles, jittered, lattice, mirror_ghosts, \
+    shape_ghosts, shape_particles
 from sssph.sph.smoothing import get_kernel
 from sssph.uq.variables import RandomScalar, RandomVariable, product_modes, univariate_modes
 
@@ -271,16 +271,22 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     kernel = get_kernel(d.kernel)
     if d.shape == "rectangle":
         particles = lattice(d.size, d.resolution, d.smoothing_ratio)
+        if d.jitter > 0:
+            half = np.array(d.size) / 2
+            particles = jittered(particles, d.jitter, d.jitter_seed,
+                                 lambda x: np.all(np.abs(x) < half, axis=1))
     else:
         try:
             particles = shape_particles(d.geometry(), d.resolution, d.smoothing_ratio)
         except ValueError as err:
             raise CaseError("domain.resolution", f"({d.resolution}) is too coarse: {err}; "
                             "raise domain.resolution") from None
+        particles = jittered(particles, d.jitter, d.jitter_seed, d.geometry().contains)
     ghosts = make_ghosts(case, particles, domain_walls(case),
                          kernel.support * particles.h * (1 + 1e-9),
                          float(mean_of(case.source.power_density) or 0.0))
-    pattern = build_pattern(particles, ghosts, kernel, correction=case.sph.laplacian_correction)
+    pattern = build_pattern(particles, ghosts, kernel, correction=case.sph.laplacian_correction,
+                            consistent=d.jitter > 0)
     # edge fluxes (levers) and the uniform volumetric source at their means [W/m^3]
     flux = neumann_source(pattern) + float(mean_of(case.source.power_density) or 0.0)
     scalars = tuple(RandomScalar(key, u.mean, u.std, u.distribution)

@@ -53,6 +53,7 @@ __all__ = [
     "neumann_source",
     "artificial_diffusion",
     "laplacian_matrix",
+    "consistent_weights",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -288,7 +289,8 @@ def corrected_factors(nbrs: NeighborList, F: FloatArray, C: FloatArray,
 
 
 def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cubic_spline,
-                  *, correction: bool = True, eta_ratio: float = 0.1) -> ConductionPattern:
+                  *, correction: bool = True, eta_ratio: float = 0.1,
+                  consistent: bool = False) -> ConductionPattern:
     """Assemble the conduction pair pattern of interior particles and their ghosts.
 
     Parameters
@@ -303,6 +305,9 @@ def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cub
         Apply the symmetric Laplacian correction (default on).
     eta_ratio : float
         eta / h in F_ij.
+    consistent : bool
+        Make every row exact for quadratics on disordered particles
+        (:func:`consistent_weights`); the pattern is then not symmetric.
     """
     n, dim, h = particles.n, particles.dim, particles.h
     pos_all = np.vstack([particles.positions, ghosts.positions])
@@ -315,9 +320,17 @@ def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cub
     col = j.copy()
     col[is_ghost] = ghosts.source[gidx]
     if correction:
-        F = corrected_factors(nbrs, F, correction_tensors(nbrs, F, vol_all, dim), col)
+        # a shape's sub-ghosts (one ghost split over its interpolation particles) take the
+        # row's own tensor, so that they keep the ghost's split: Σ_q w θ_q (s T_q + a − T_i)
+        # is w (T_g − T_i) only if every sub-ghost of g has the same factor
+        tcol = col if ghosts.parent is None else np.where(is_ghost, nbrs.rows(), col)
+        F = corrected_factors(nbrs, F, correction_tensors(nbrs, F, vol_all, dim), tcol)
     vj = vol_all[j]
     weight = 2.0 * vj * np.abs(F)
+    if consistent:
+        # the particles' pairs take the change; the ghosts' (interpolated, some with
+        # negative weights) are kept
+        weight = consistent_weights(nbrs, weight, h, free=~is_ghost)
     sign = np.ones(j.size)
     sign[is_ghost] = ghosts.sign[gidx]
     offset = np.zeros(j.size)
@@ -333,7 +346,56 @@ def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cub
         robin[is_ghost] = ghosts.robin[gidx]
         robin_off[is_ghost] = ghosts.robin_offset[gidx]
     return ConductionPattern(nbrs.indptr, col.astype(np.int64), weight, sign, offset, dweight,
-                             flux, ghost, robin, robin_off, symmetric=ghosts.parent is None)
+                             flux, ghost, robin, robin_off,
+                             symmetric=ghosts.parent is None and not consistent)
+
+
+def consistent_weights(nbrs: NeighborList, weight: FloatArray, h: float,
+                       free: NDArray[np.bool_] | None = None) -> FloatArray:
+    r"""Pair weights made exact for every quadratic at every row, by the least change.
+
+    On disordered particles the first moment :math:`\sum_j w_{ij} x_{ji}` of the SPH
+    Laplacian's weights does not vanish, and the operator
+    :math:`\sum_j w_{ij} (T_j - T_i)` has an error :math:`\propto |\nabla T| / h` that
+    grows under refinement. The weights are replaced by
+    :math:`w'_{ij} = w_{ij} + |w_{ij}|\, a_{ij}^T \lambda_i`,
+    :math:`a = (u, v, u^2, uv, v^2)` with :math:`(u, v) = x_{ji}/h`, the least change in
+    the :math:`1/|w|`-weighted norm that satisfies the five moment conditions
+
+    .. math:: \sum_j w'_{ij}\, x_{ji} = 0, \qquad \sum_j w'_{ij}\, x_{ji} x_{ji}^T = 2 I,
+
+    so that :math:`\sum_j w'_{ij} (T_j - T_i) = \nabla^2 T_i` for every quadratic T
+    (2-D; a (5, 5) solve per row). On a complete lattice the weights satisfy them already
+    and do not change. The correction keeps the pattern (one more multiply-add per pair at
+    set-up, nothing per step) but not the symmetry: heat is no longer conserved to
+    round-off, and implicit solves use GMRES.
+
+    Returns
+    -------
+    (nnz,) float64, the new weights [1/m²].
+    """
+    if nbrs.xij.shape[1] != 2:
+        raise ValueError("consistent weights are implemented in 2-D")
+    rows = nbrs.rows()
+    n = nbrs.n
+    u, v = (-nbrs.xij / h).T                       # x_j - x_i, scaled by h
+    a = np.stack([u, v, u * u, u * v, v * v], axis=1)
+    target = np.array([0.0, 0.0, 2.0, 0.0, 2.0]) / (h * h)
+    got = np.zeros((n, 5))
+    for c in range(5):
+        got[:, c] = np.bincount(rows, weights=weight * a[:, c], minlength=n)
+    M = np.zeros((n, 5, 5))
+    aw = np.abs(weight) if free is None else np.where(free, np.abs(weight), 0.0)
+    for c in range(5):
+        for d in range(c, 5):
+            M[:, c, d] = M[:, d, c] = np.bincount(rows, weights=aw * a[:, c] * a[:, d],
+                                                  minlength=n)
+    resid = target[None, :] - got
+    lam = np.zeros((n, 5))
+    ok = np.linalg.cond(M) < 1e12
+    if np.any(ok):
+        lam[ok] = np.linalg.solve(M[ok], resid[ok][..., None])[..., 0]
+    return np.asarray(weight + aw * np.einsum("pc,pc->p", a, lam[rows]))
 
 
 def robin_matrix(pattern: ConductionPattern) -> tuple[sp.csr_matrix, FloatArray] | None:

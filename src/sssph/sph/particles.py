@@ -56,7 +56,7 @@ from sssph.sph.shapes import Shape
 
 __all__ = ["Particles", "GhostLayer", "lattice", "mirror_ghosts", "morton_order",
            "hilbert_order", "ORDERINGS", "shape_grid", "shape_particles",
-           "shape_ghosts", "mirror_interpolation", "wall_distance"]
+           "shape_ghosts", "mirror_interpolation", "wall_distance", "jittered"]
 
 
 @dataclass(frozen=True)
@@ -417,6 +417,24 @@ def _check_resolved(shape: Shape, grid: NDArray[np.float64], inside: NDArray[np.
                          f"{far[k] / dx:.1f} dx of it (dx = {dx:.3g} m)")
 
 
+def jittered(particles: Particles, jitter: float, seed: int = 0,
+             inside: Any = None) -> Particles:
+    """The particles displaced by independent uniform offsets in
+    [−jitter·dx, jitter·dx] per coordinate (``numpy.random.default_rng(seed)``), in the
+    particles' own order; a particle that would leave the shape (``inside``: a function
+    of points giving True inside) keeps its place. Volumes and h are unchanged."""
+    if jitter <= 0.0:
+        return particles
+    rng = np.random.default_rng(seed)
+    dx = np.asarray(particles.spacing, np.float64)
+    step = rng.uniform(-jitter, jitter, particles.positions.shape) * dx[None, :]
+    pos = particles.positions + step
+    if inside is not None:
+        out = ~np.asarray(inside(pos), bool)
+        pos[out] = particles.positions[out]
+    return Particles(pos, particles.volumes, particles.h, particles.spacing)
+
+
 def _wendland(q: NDArray[np.float64]) -> NDArray[np.float64]:
     """Wendland C2 weight (1 − q)⁴ (1 + 4q) for q < 1, else 0."""
     q = np.clip(q, 0.0, 1.0)
@@ -527,7 +545,8 @@ def shape_ghosts(particles: Particles, shape: Shape, resolution: int,
     near = cKDTree(pos).query(grid, k=1, distance_upper_bound=depth)[0] < depth
     grid, foot, dist, piece = grid[near], foot[near], dist[near], piece[near]
     mirror = 2.0 * foot - grid
-    inside = shape.contains(mirror)
+    # a ghost cell centred on the boundary itself (d = 0) is its own mirror point
+    inside = shape.contains(mirror) | (dist < 1e-9 * dx)
     gi, pj, theta, ok = mirror_interpolation(particles, mirror)
     bad = ~(inside & ok)
     if np.any(bad):
