@@ -24,10 +24,10 @@ integrator = "crank-nicolson"
 """
 
 
-def _run(capsys, tmp_path, domain, boundary="", conductivity="std = 0.0"):
+def _run(capsys, tmp_path, domain, boundary="", conductivity="std = 0.0", extra=""):
     case = tmp_path / "case.toml"
     case.write_text(f"[domain]\n{domain}\n{BASE}\n[conductivity]\n{conductivity}\n"
-                    f"{boundary}\n")
+                    f"{extra}\n{boundary}\n")
     out = tmp_path / "out"
     rc = main(["run", str(case), "--out", str(out), "--quiet"])
     return rc, capsys.readouterr().err.splitlines(), out
@@ -65,6 +65,10 @@ BAD = [
      '[boundary.hot]\ntype = "dirichlet"\ntemperature = 1.0\nedges = [1]\n'
      '[boundary.edge1]\ntype = "neumann"\nheat_flux = 1.0',
      "boundary.edge1", "already given by [boundary.hot]"),
+    # a hole smaller than a lattice cell: no ghost beyond its wall, which would be lost
+    ('shape = "annulus"\nradius = 0.05\ninner_radius = 0.0008\nresolution = 40', "",
+     "domain.resolution", "boundary 'inner'"),
+    ('shape = "disk"\nradius = 0.05', "", "output.probes", "outside the domain"),
     # two blocks joined by a 2 mm bridge, at dx = 5 mm: no particle in the bridge
     ('shape = "polygon"\nvertices = [[0, 0], [0.04, 0], [0.04, 0.049], [0.06, 0.049], '
      '[0.06, 0], [0.1, 0], [0.1, 0.1], [0.06, 0.1], [0.06, 0.051], [0.04, 0.051], '
@@ -72,10 +76,13 @@ BAD = [
 ]
 
 
+EXTRA = {"output.probes": "[output]\nprobes = [[0.0, 0.0], [0.04, 0.04]]"}
+
+
 @pytest.mark.parametrize("domain,boundary,key,needle", BAD)
 def test_bad_geometry_is_one_line_naming_the_key(capsys, tmp_path, domain, boundary, key,
                                                  needle):
-    rc, lines, out = _run(capsys, tmp_path, domain, boundary)
+    rc, lines, out = _run(capsys, tmp_path, domain, boundary, extra=EXTRA.get(key, ""))
     assert rc == 2 and len(lines) == 1, lines
     assert lines[0].startswith("sssph: error:") and f"'{key}'" in lines[0], lines
     assert needle in lines[0], lines
@@ -87,6 +94,27 @@ def test_the_analytic_kl_is_refused_off_the_rectangle(capsys, tmp_path):
                           conductivity='std = 5.0\nkl_method = "analytic"')
     assert rc == 2 and len(lines) == 1 and "'conductivity.kl_method'" in lines[0], lines
     assert "numerical" in lines[0] and not out.exists()
+
+
+def test_a_shape_needs_the_laplacian_correction(capsys, tmp_path):
+    rc, lines, out = _run(capsys, tmp_path, 'shape = "disk"\nradius = 0.05',
+                          extra="[sph]\nlaplacian_correction = false")
+    assert rc == 2 and len(lines) == 1 and "'sph.laplacian_correction'" in lines[0], lines
+
+
+def test_a_table_applies_to_its_own_edges_only(capsys, tmp_path):
+    """[boundary.edge0] with edges = [1] sets edge1; edge0 keeps no table (insulated)."""
+    from sssph.config import load_case
+
+    case = load_case({"domain": {"shape": "polygon", "vertices": [[0, 0], [0.1, 0],
+                                                                  [0.1, 0.1], [0, 0.1]]},
+                      "boundary": {"edge0": {"type": "dirichlet", "temperature": 50.0,
+                                             "edges": [1]}}})
+    walls = case.boundary.walls(case.domain.geometry().names)
+    assert walls["edge1"].kind == "dirichlet" and walls["edge0"].kind == "neumann"
+    assert walls["edge0"].heat_flux == 0.0
+    again = load_case(case.to_dict())
+    assert again.boundary == case.boundary and again.domain == case.domain
 
 
 def _mesh_errors(tmp_path):

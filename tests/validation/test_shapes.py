@@ -333,3 +333,23 @@ def test_jittered_particles_keep_second_order_with_the_consistent_laplacian(wher
     # (order 2.1) with the consistent weights; 0.75, 0.41, 0.30 (order 0.65) without
     assert orders[True][0] >= 1.8 and orders[True][1] >= 1.5, orders
     assert orders[False][0] < 1.2, orders
+
+
+@pytest.mark.parametrize("case", ["plate-holes", "pipe-wall"])
+def test_the_stencil_kernel_with_far_pairs_matches_the_sparse_reference(case):
+    """A shape's lattice keeps the stencil kernel; its interpolated ghosts' far pairs are
+    added outside it. One fused pass (every epilogue term) against the scipy matrices."""
+    from sssph.driver.problem import build_problem
+
+    op = build_problem(case, ["domain.resolution=40"]).operator
+    assert op.data.lattice is not None and op.data.lattice.far is not None
+    rng = np.random.default_rng(1)
+    T, X = rng.standard_normal((2, op.n, op.P))
+    xs, gs = rng.random((2, op.n))
+    xp, gp = rng.random((2, op.P))
+    for cs in (0.0, 0.7, 1.0):
+        out = np.empty_like(T)
+        op.fused(T, out, cx=0.3, X=X, xs=xs, xp=xp, gs=gs, gp=gp, cs=cs)
+        ref = 0.3 * xs[:, None] * xp[None, :] * X + gs[:, None] * gp[None, :] * (
+            op._apply_reference(T) + cs * op.source)
+        assert np.abs(out - ref).max() <= 1e-13 * np.abs(ref).max()

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import functools
 import os
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 
 from sssph.errors import CaseError
-from sssph.sph.shapes import Shape, annulus, disk, from_segments, polygon, rectangle
+
+if TYPE_CHECKING:     # the shapes load numba: imported where a shape is built
+    from sssph.sph.shapes import Shape
 
 __all__ = ["domain_shape", "read_mesh_boundary", "SHAPE_KEYS"]
 
@@ -30,8 +32,10 @@ SHAPE_KEYS: dict[str, tuple[str, ...]] = {
 
 
 @functools.lru_cache(maxsize=32)
-def _mesh_cached(path: str, mtime: float) -> Shape:
+def _mesh_cached(path: str, mtime: float, size: int) -> "Shape":
     import meshio
+
+    from sssph.sph.shapes import from_segments
 
     try:
         mesh = meshio.read(path)
@@ -68,11 +72,13 @@ def _mesh_cached(path: str, mtime: float) -> Shape:
     return from_segments(pts, np.asarray(lines, np.int64), line_names)
 
 
-def read_mesh_boundary(path: str) -> Shape:
-    """The shape bounded by the named boundary lines of the mesh file ``path``."""
+def read_mesh_boundary(path: str) -> "Shape":
+    """The shape bounded by the named boundary lines of the mesh file ``path`` (read
+    again when the file changes: keyed by its modification time and size)."""
     if not os.path.isfile(path):
         raise CaseError("domain.file", f"{path!r} does not exist")
-    return _mesh_cached(os.path.abspath(path), os.path.getmtime(path))
+    st = os.stat(path)
+    return _mesh_cached(os.path.abspath(path), st.st_mtime, st.st_size)
 
 
 def _holes(holes: Sequence[Any]) -> list[Mapping[str, Any]]:
@@ -84,14 +90,26 @@ def _holes(holes: Sequence[Any]) -> list[Mapping[str, Any]]:
     return out
 
 
-@functools.lru_cache(maxsize=64)
 def domain_shape(shape: str, size: tuple[float, float], radius: float | None,
                  inner_radius: float | None, center: tuple[float, float] | None,
                  vertices: tuple[tuple[float, float], ...] | None, holes: tuple[Any, ...],
-                 file: str | None) -> Shape:
+                 file: str | None) -> "Shape":
     """The :class:`~sssph.sph.shapes.Shape` of the ``[domain]`` keys (each shape takes
     its own, :data:`SHAPE_KEYS`; the validation has checked that the required ones are
-    given)."""
+    given); built once per set of keys, a mesh once per state of its file."""
+    if shape == "mesh":
+        assert file is not None
+        return read_mesh_boundary(file)
+    return _analytic_shape(shape, size, radius, inner_radius, center, vertices, holes)
+
+
+@functools.lru_cache(maxsize=64)
+def _analytic_shape(shape: str, size: tuple[float, float], radius: float | None,
+                    inner_radius: float | None, center: tuple[float, float] | None,
+                    vertices: tuple[tuple[float, float], ...] | None,
+                    holes: tuple[Any, ...]) -> "Shape":
+    from sssph.sph.shapes import annulus, disk, polygon, rectangle
+
     if shape == "rectangle":
         return rectangle(size)
     if shape == "disk":
@@ -103,7 +121,4 @@ def domain_shape(shape: str, size: tuple[float, float], radius: float | None,
     if shape == "polygon":
         assert vertices is not None
         return polygon(vertices, _holes(holes))
-    if shape == "mesh":
-        assert file is not None
-        return read_mesh_boundary(file)
     raise CaseError("domain.shape", f"unknown shape {shape!r}")  # pragma: no cover

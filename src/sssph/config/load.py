@@ -182,7 +182,7 @@ def _read_raw(case: str | Path) -> tuple[dict[str, Any], str]:
         if isinstance(dom, dict) and isinstance(dom.get("file"), str) \
                 and not Path(dom["file"]).is_absolute():
             # a mesh next to the case file: its path is taken from the case's folder
-            dom["file"] = str(path.parent / dom["file"])
+            dom["file"] = str((path.parent / dom["file"]).resolve())
         return raw, path.stem
     names = builtin_cases()
     if text not in names:

@@ -24,14 +24,16 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import tomli_w
 
 from sssph.operator.choices import CONDUCTIVITY_FORMS
-from sssph.sph.domain import SIDES, Wall
+from sssph.sph.domain import SHAPES, SIDES, Wall
 from sssph.config.geometry import domain_shape
-from sssph.sph.shapes import SHAPES, Shape
+
+if TYPE_CHECKING:
+    from sssph.sph.shapes import Shape
 from sssph.uq.quadrature import GRIDS as QUADRATURE_GRIDS
 from sssph.uq.quadrature import SAMPLINGS as QUADRATURE_SAMPLINGS
 
@@ -87,9 +89,10 @@ BOUNDARY_TYPES = ("dirichlet", "neumann", "convection")
 #: ``material.specific_heat``.
 _BOUNDARY_RANDOM = ("temperature", "heat_flux", "ambient_temperature",
                     "heat_transfer_coefficient")
+_OTHER_RANDOM = ("initial.temperature", "source.power_density", "material.density",
+                 "material.specific_heat")
 RANDOM_INPUT_KEYS = tuple([f"boundary.{s}.{k}" for s in SIDES for k in _BOUNDARY_RANDOM]
-                          + ["initial.temperature", "source.power_density",
-                             "material.density", "material.specific_heat"])
+                          + list(_OTHER_RANDOM))
 
 #: Highest temperature [°C] accepted (its square, in the moments, stays finite).
 MAX_TEMPERATURE = 1e12
@@ -310,9 +313,9 @@ class DomainSpec:
         rule="must exist, be 2-D and have named boundary lines",
         shown="– (required on mesh)"))
 
-    def geometry(self) -> Shape:
+    def geometry(self) -> "Shape":
         """The :class:`~sssph.sph.shapes.Shape` of these keys (built once)."""
-        return domain_shape(self.shape, tuple(self.size), self.radius,  # type: ignore[arg-type]
+        return domain_shape(self.shape, (self.size[0], self.size[1]), self.radius,
                             self.inner_radius, self.center, self.vertices, tuple(self.holes),
                             self.file)
 
@@ -539,7 +542,7 @@ class BoundarySet:
         label_of = {p: label for label in self.labels for p in self.pieces(label)}
         out = {}
         for name in names:
-            b = self.side(label_of.get(name, name))
+            b = self.side(label_of[name]) if name in label_of else INSULATED
             t, q = mean_of(b.temperature), mean_of(b.heat_flux)
             if b.type == "convection" and b.heat_transfer_coefficient is not None:
                 out[name] = Wall.convection(mean_of(b.heat_transfer_coefficient) or 0.0,
@@ -772,7 +775,7 @@ class Case:
 
     def random_inputs(self) -> list[tuple[str, Uncertain]]:
         """The random scalar inputs as ``(key, Uncertain)`` in the order of
-        :data:`RANDOM_INPUT_KEYS` (each one random variable, after the KL terms)."""
+        :meth:`random_input_keys` (each one random variable, after the KL terms)."""
         out = []
         for key in self.random_input_keys():
             table, *rest = key.split(".")
@@ -797,7 +800,7 @@ class Case:
         if self.domain.shape == "rectangle":
             return RANDOM_INPUT_KEYS
         return tuple([f"boundary.{s}.{k}" for s in self.boundary_labels()
-                      for k in _BOUNDARY_RANDOM] + list(RANDOM_INPUT_KEYS[-4:]))
+                      for k in _BOUNDARY_RANDOM] + list(_OTHER_RANDOM))
 
     def replace(self, **sections: Any) -> "Case":
         """A copy with whole sections replaced (``case.replace(chaos=ChaosSpec(3))``)."""

@@ -43,6 +43,8 @@ import types
 import typing
 from typing import Any, Callable, Iterable, Mapping, TypeVar
 
+import numpy as np
+
 from sssph.config.schema import (
     EXCLUSIVE_KEYS,
     INSULATED,
@@ -535,6 +537,10 @@ def _domain_shape(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> N
                        v.get("center"), v.get("vertices"), tuple(v.get("holes") or ()),
                        v.get("file"))
     dx = geo.width / v["resolution"]
+    rows = math.ceil(geo.extent[1] / dx)
+    if rows > MAX_ROWS:
+        raise CaseError(f"{prefix}.resolution", f"({v['resolution']}) gives {rows} lattice "
+                        f"rows across the shape's height; at most {MAX_ROWS}")
     if geo.area / (dx * dx) < 4:
         raise CaseError(f"{prefix}.resolution", f"({v['resolution']}) puts fewer than 4 "
                         f"particles in the shape (area {geo.area:.3g} m², dx = {dx:.3g} m); "
@@ -574,6 +580,9 @@ def _named_boundaries(raw: Any, domain: Any) -> BoundarySet:
                                     f"edges)")
             pieces = [f"edge{int(e)}" for e in b.edges]
         else:
+            if label in taken:
+                raise CaseError(key, f"boundary {label!r} is already given by "
+                                f"[boundary.{taken[label]}]")
             if label not in names:
                 close = difflib.get_close_matches(str(label), list(names), n=1)
                 hint = f" (did you mean 'boundary.{close[0]}'?)" if close else ""
@@ -817,9 +826,15 @@ def _material_scales(case: Case) -> None:
 
 def _uncorrected_laplacian(case: Case) -> None:
     """Without the Laplacian correction, the lattice Laplacian conducts within
-    :data:`UNCORRECTED_RATE_TOLERANCE` of the right rate."""
+    :data:`UNCORRECTED_RATE_TOLERANCE` of the right rate; a shape other than the
+    rectangle needs the correction (its particles' volume |Ω|/N is not dx², a factor
+    that the correction takes out)."""
     if case.sph.laplacian_correction:
         return
+    if case.domain.shape != "rectangle":
+        raise CaseError("sph.laplacian_correction", f"must be true with domain.shape = "
+                        f"{case.domain.shape!r}: the particles' volume |Ω|/N is not dx², "
+                        "and the correction is what takes that factor out")
     from sssph.sph.conduction import lattice_conduction_rates
     from sssph.sph.smoothing import get_kernel
 
@@ -847,7 +862,7 @@ def _artificial_conductivity(case: Case) -> tuple[float, str]:
 
     rho_c = mat.rho_c
     k_art = 0.5 * artificial_diffusion(sph.artificial_diffusion, rho_c, mat.conductivity,
-                                       case.domain.size, sph.signal_velocity) * _lattice(case)[3]
+                                       case.domain.extent, sph.signal_velocity) * _lattice(case)[3]
     return k_art, "sph.signal_velocity" if sph.signal_velocity else "sph.artificial_diffusion"
 
 
@@ -890,8 +905,17 @@ def _probes(case: Case) -> None:
     """Every probe lies in the domain (its closure), and names, if given, are one per
     probe; probes and the quantile map are made by the Galerkin method."""
     out = case.output
+    if case.domain.shape != "rectangle" and out.probes:
+        geo = case.domain.geometry()
+        pts = np.asarray(out.probes, np.float64)
+        tol = 1e-12 * max(geo.extent)
+        ok = geo.contains(pts) | (geo.closest(pts)[1] <= tol)
+        if not np.all(ok):
+            k = int(np.flatnonzero(~ok)[0])
+            raise CaseError("output.probes", f"probe {k} at ({pts[k, 0]:g}, {pts[k, 1]:g}) m "
+                            f"is outside the domain (domain.shape = {case.domain.shape!r})")
     lx, ly = case.domain.size
-    for k, (x, y) in enumerate(out.probes):
+    for k, (x, y) in enumerate(out.probes if case.domain.shape == "rectangle" else ()):
         if abs(x) > lx / 2 * (1 + 1e-12) or abs(y) > ly / 2 * (1 + 1e-12):
             raise CaseError("output.probes", f"probe {k} at ({x:g}, {y:g}) m is outside the "
                             f"domain [{-lx / 2:g}, {lx / 2:g}] x [{-ly / 2:g}, {ly / 2:g}] m")

@@ -279,8 +279,7 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
         try:
             particles = shape_particles(d.geometry(), d.resolution, d.smoothing_ratio)
         except ValueError as err:
-            raise CaseError("domain.resolution", f"({d.resolution}) is too coarse: {err}; "
-                            "raise domain.resolution") from None
+            raise _too_coarse(d.resolution, str(err)) from None
         particles = jittered(particles, d.jitter, d.jitter_seed, d.geometry().contains)
     ghosts = make_ghosts(case, particles, domain_walls(case),
                          kernel.support * particles.h * (1 + 1e-9),
@@ -428,8 +427,13 @@ def make_ghosts(case: Case, particles: Particles, walls: Mapping[str, Wall],
         return shape_ghosts(particles, d.geometry(), d.resolution, walls, depth,
                             conductivity=case.material.conductivity, source=source)
     except ValueError as err:
-        raise CaseError("domain.resolution", f"({d.resolution}) is too coarse: {err}; raise "
-                        "domain.resolution") from None
+        raise _too_coarse(d.resolution, str(err)) from None
+
+
+def _too_coarse(resolution: int, why: str) -> CaseError:
+    """The error of a shape that ``domain.resolution`` does not resolve."""
+    return CaseError("domain.resolution", f"({resolution}) is too coarse: {why}; raise "
+                     "domain.resolution")
 
 
 def _lognormal_coupling(basis: Any, log_terms: FloatArray, mu: float
@@ -614,7 +618,7 @@ def _film_sources(case: Case, particles: Particles, ghosts: GhostLayer,
 
     side = scalar.name.split(".")[1]
     walls = domain_walls(case)
-    mine = set(case.boundary.pieces(side)) if case.domain.shape != "rectangle" else {side}
+    mine = set(case.boundary.pieces(side))
 
     def levers(h: float) -> NDArray[np.float64]:
         one = {name: (Wall.convection(h if name in mine else 0.0, 0.0)
@@ -659,7 +663,7 @@ def _input_source(case: Case, particles: Particles, ghosts: GhostLayer,
         return InputSource(offset=pattern.ghost_pair_values(g.offset),
                            volume=np.ones(particles.n))
     _, side, what = key.split(".")
-    mine = set(case.boundary.pieces(side)) if case.domain.shape != "rectangle" else {side}
+    mine = set(case.boundary.pieces(side))
 
     def unit(name: str, w: Wall) -> Wall:
         one = 1.0 if name in mine else 0.0

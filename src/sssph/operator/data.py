@@ -380,11 +380,7 @@ class CouplingData:
         if target.transform is not None:        # T = U Qᵀ: the sources of U are S Q
             source = source @ target.transform
         coupling = target
-        has = np.any(source != 0.0, axis=1)
-        far = data.far_pairs
-        if far is not None:                     # the lattice kernel adds them as sources
-            has[far[0]] = True
-        rows = np.flatnonzero(has)
+        rows = np.flatnonzero(np.any(source != 0.0, axis=1))
         srow = np.full(data.n, rows.size, np.int64)
         srow[rows] = np.arange(rows.size)
         sval = np.ascontiguousarray(np.vstack([source[rows], np.zeros((1, P))]))

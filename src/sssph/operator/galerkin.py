@@ -49,7 +49,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, NamedTuple, Protocol
 
 import numba
 import numpy as np
@@ -169,14 +169,29 @@ class TiledBackend:
             return float(run_tiles(plan.tiles, plan.coupling, epilogue, plan.scratch))
 
 
+class _FarPairs(NamedTuple):
+    """The far pairs of a lattice plan (:attr:`OperatorData.far_pairs`) as the kernel's
+    per-pass source: their rows, the (R, N) matrices W_k, the dense coupling C (K, P, P),
+    the rows' source slots in ``svf`` (a copy of the coupling's with a slot for every far
+    row), that ``srow``, P and Pp."""
+
+    rows: NDArray[np.int64]
+    mats: list[sp.csr_matrix]
+    dense: FloatArray
+    slots: NDArray[np.int64]
+    srow: NDArray[np.int64]
+    svf: FloatArray
+    P: int
+    Pp: int
+
+
 @dataclass(frozen=True, eq=False)
 class _LatticePlan:
     arrays: LatticeArrays
     scratch: LatticeScratch
     coupling: Any
     kernel: Any
-    far: tuple[NDArray[np.int64], list[sp.csr_matrix], FloatArray, NDArray[np.int64],
-               int, int] | None = None
+    far: _FarPairs | None = None
 
 
 class LatticeBackend:
@@ -221,8 +236,18 @@ class LatticeBackend:
         far = None
         if data.far_pairs is not None:
             rows, mats = data.far_pairs
-            far = (rows, mats, np.ascontiguousarray(coupling.dense), coupling.srow[rows],
-                   coupling.P, coupling.Pp)
+            # a source slot for every far row (after the coupling's rows, before its
+            # zero row, which stays last)
+            srow = coupling.srow.copy()
+            nsrc = coupling.source_rows.size
+            new = rows[srow[rows] == nsrc]
+            srow[srow == nsrc] = nsrc + new.size
+            srow[new] = nsrc + np.arange(new.size)
+            Pp = coupling.Pp
+            svf = np.zeros((nsrc + new.size + 1) * Pp)
+            svf[:nsrc * Pp] = coupling.svf[:nsrc * Pp]
+            far = _FarPairs(rows, mats, np.ascontiguousarray(coupling.dense), srow[rows],
+                            srow, svf, coupling.P, Pp)
         return _LatticePlan(lattice_arrays(tiles, plan),
                             lattice_buffers(tiles, coupling.Pp, _threads()), coupling.kernel,
                             kernel, far)
@@ -231,15 +256,15 @@ class LatticeBackend:
         if plan.far is not None:
             # the far pairs (a shape's interpolated ghosts), which the tiles do not reach:
             # F = Σ_k (W_k T) C_k on their rows, given to the kernel as a source
-            rows, mats, dense, slots, P, Pp = plan.far
+            f = plan.far
             n = epilogue.srow.size
-            T = epilogue.Tf.reshape(n, epilogue.ldt)[:, :P]
-            F = np.zeros((rows.size, P))
-            for W, C in zip(mats, dense):
+            T = epilogue.Tf.reshape(n, epilogue.ldt)[:, :f.P]
+            F = np.zeros((f.rows.size, f.P))
+            for W, C in zip(f.mats, f.dense):
                 F += (W @ T) @ C
-            svf = epilogue.svf * epilogue.cs if epilogue.cs != 1.0 else epilogue.svf.copy()
-            svf.reshape(-1, Pp)[slots, :P] += F
-            epilogue = epilogue._replace(cs=1.0, svf=svf)
+            svf = f.svf * epilogue.cs
+            svf.reshape(-1, f.Pp)[f.slots, :f.P] += F
+            epilogue = epilogue._replace(cs=1.0, srow=f.srow, svf=svf)
         with numba.parallel_chunksize(1):
             return float(plan.kernel(plan.arrays, plan.coupling, epilogue, plan.scratch))
 

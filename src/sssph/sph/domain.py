@@ -16,10 +16,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["SIDES", "Wall", "lattice_shape", "smoothing_length"]
+__all__ = ["SIDES", "SHAPES", "Wall", "lattice_shape", "smoothing_length"]
 
 #: The edges of the rectangle: x = −Lx/2, x = +Lx/2, y = −Ly/2, y = +Ly/2.
 SIDES = ("left", "right", "bottom", "top")
+
+#: Shape names (``domain.shape``; the shapes themselves: :mod:`sssph.sph.shapes`).
+SHAPES = ("rectangle", "disk", "annulus", "polygon", "mesh")
 
 
 @dataclass(frozen=True)

@@ -46,7 +46,7 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,7 +56,7 @@ from sssph.sph.shapes import Shape
 
 __all__ = ["Particles", "GhostLayer", "lattice", "mirror_ghosts", "morton_order",
            "hilbert_order", "ORDERINGS", "shape_grid", "shape_particles",
-           "shape_ghosts", "mirror_interpolation", "wall_distance", "jittered"]
+           "shape_ghosts", "mirror_interpolation", "jittered"]
 
 
 @dataclass(frozen=True)
@@ -124,12 +124,9 @@ class GhostLayer:
         c_g T∞ [W/m], the lever's constant part.
     parent : (G,) int64 or None
         For the ghosts of a shape (:func:`shape_ghosts`), stored as sub-ghosts (one per
-        interpolation particle, volume θ V): the ghost each belongs to; None for mirror
-        images (each ghost its own).
-    piece : (G,) int64 or None
-        The boundary piece beyond which the ghost lies (shapes only).
-    distance : (G,) float64 or None
-        The ghost's distance to that boundary [m] (shapes only).
+        interpolation particle j, at the ghost's position, volume θ_j V, source j; their
+        sign, offset and levers are the ghost's): the ghost each belongs to; None for
+        mirror images (each ghost its own, with its source's volume).
     """
 
     positions: NDArray[np.float64]
@@ -141,8 +138,6 @@ class GhostLayer:
     robin: NDArray[np.float64] = None  # type: ignore[assignment]  # None: no convection
     robin_offset: NDArray[np.float64] = None  # type: ignore[assignment]
     parent: NDArray[np.int64] | None = None
-    piece: NDArray[np.int64] | None = None
-    distance: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         for name in ("flux", "robin", "robin_offset"):
@@ -418,7 +413,8 @@ def _check_resolved(shape: Shape, grid: NDArray[np.float64], inside: NDArray[np.
 
 
 def jittered(particles: Particles, jitter: float, seed: int = 0,
-             inside: Any = None) -> Particles:
+             inside: Callable[[NDArray[np.float64]], NDArray[np.bool_]] | None = None
+             ) -> Particles:
     """The particles displaced by independent uniform offsets in
     [−jitter·dx, jitter·dx] per coordinate (``numpy.random.default_rng(seed)``), in the
     particles' own order; a particle that would leave the shape (``inside``: a function
@@ -536,7 +532,10 @@ def shape_ghosts(particles: Particles, shape: Shape, resolution: int,
     pos = particles.positions
     dx = float(particles.spacing[0])
     margin = int(np.ceil(depth / dx)) + 1
-    grid, _ = shape_grid(shape, resolution, margin)
+    grid, gdx = shape_grid(shape, resolution, margin)
+    if abs(gdx - dx) > 1e-9 * dx:
+        raise ValueError(f"resolution {resolution} gives dx = {gdx:.6g} m, the particles "
+                         f"have dx = {dx:.6g} m")
     out = ~shape.contains(grid)
     foot, dist, piece = shape.closest(grid)
     cand = out & (dist < depth)
@@ -547,6 +546,19 @@ def shape_ghosts(particles: Particles, shape: Shape, resolution: int,
     mirror = 2.0 * foot - grid
     # a ghost cell centred on the boundary itself (d = 0) is its own mirror point
     inside = shape.contains(mirror) | (dist < 1e-9 * dx)
+    # every boundary point needs ghosts beyond it (a hole or slit narrower than the
+    # lattice has no cell centre outside the shape there, and its wall would be lost)
+    samples, spiece = shape.sample(dx)
+    if grid.shape[0] == 0:
+        gap = np.full(samples.shape[0], np.inf)
+    else:
+        gap = cKDTree(grid).query(samples, k=1)[0]
+    if np.any(gap > 1.5 * dx):
+        k = int(np.argmax(gap))
+        raise ValueError(f"boundary {shape.names[int(spiece[k])]!r} near "
+                         f"({samples[k, 0]:.4g}, {samples[k, 1]:.4g}) m has no lattice cell "
+                         f"outside the shape within 1.5 dx (dx = {dx:.3g} m): a hole or slit "
+                         f"there is narrower than the lattice resolves")
     gi, pj, theta, ok = mirror_interpolation(particles, mirror)
     bad = ~(inside & ok)
     if np.any(bad):
@@ -607,10 +619,8 @@ def shape_ghosts(particles: Particles, shape: Shape, resolution: int,
         g_rob_off[k] = float(s2 * r1[0] * t1 + s1 * r2[0] * t2)
     sign, offset, flux = g_sign[gi], g_off[gi], g_flux[gi]
     rob, rob_off = g_rob[gi], g_rob_off[gi]
-    d = dist[gi]
     return GhostLayer(positions=grid[gi], volumes=vol * theta, source=pj, sign=sign,
-                      offset=offset, flux=flux, robin=rob, robin_offset=rob_off,
-                      parent=gi, piece=piece[gi], distance=d)
+                      offset=offset, flux=flux, robin=rob, robin_offset=rob_off, parent=gi)
 
 
 def _line_distance(x: NDArray[np.float64], a: NDArray[np.float64],
@@ -620,6 +630,3 @@ def _line_distance(x: NDArray[np.float64], a: NDArray[np.float64],
     return float(abs(e[0] * (x[1] - a[1]) - e[1] * (x[0] - a[0])) / np.hypot(*e))
 
 
-def wall_distance(shape: Shape, positions: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Distance of each point to the shape's boundary [m]."""
-    return shape.closest(positions)[1]

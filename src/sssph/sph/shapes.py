@@ -36,14 +36,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sssph.errors import CaseError
+from sssph.sph.domain import SHAPES
 
 __all__ = ["Shape", "SHAPES", "rectangle", "disk", "annulus", "polygon", "from_segments",
            "polygon_area"]
 
 FloatArray = NDArray[np.float64]
 
-#: Shape names (``domain.shape``).
-SHAPES = ("rectangle", "disk", "annulus", "polygon", "mesh")
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,7 +160,7 @@ class Shape:
         −1/ρ on a circle that bounds the shape from outside (a disk, an annulus's outer
         circle: convex), +1/ρ on one that bounds a hole (concave). With s the distance
         into the shape along the normal, a field constant along the wall then has
-        ∇²T = T_ss − κ T_s there."""
+        ∇²T = T_ss + κ T_s there."""
         piece = np.asarray(piece, np.int64)
         out = np.zeros(piece.size)
         for c, r, p in zip(self.circ_center, self.circ_radius, self.circ_piece):
@@ -537,6 +536,11 @@ def from_segments(points: FloatArray, lines: NDArray[np.int64], line_names: Sequ
                         f"{pts[node].tolist()} ends {int(use[node])} of them (each node "
                         "must join exactly two)")
     names = tuple(dict.fromkeys(line_names))
+    bad = [n for n in names if not n or "." in n or not n.isprintable()]
+    if bad:
+        raise CaseError(key, f"has a boundary named {bad[0]!r}: physical names are the "
+                        "[boundary.NAME] tables' names, and may not be empty or contain a "
+                        "'.'")
     pid = np.array([names.index(n) for n in line_names], np.int64)
     # walk the loops
     nbr: dict[int, list[int]] = {}
