@@ -353,3 +353,20 @@ def test_the_stencil_kernel_with_far_pairs_matches_the_sparse_reference(case):
         ref = 0.3 * xs[:, None] * xp[None, :] * X + gs[:, None] * gp[None, :] * (
             op._apply_reference(T) + cs * op.source)
         assert np.abs(out - ref).max() <= 1e-13 * np.abs(ref).max()
+
+
+def test_implicit_solves_on_a_shape_try_cg_and_fall_back_to_gmres(monkeypatch):
+    """A shape's operator is not symmetric only in its wall rows: Crank–Nicolson solves
+    with CG first (a converged CG solve is a solved system for any matrix), and with GMRES
+    from the first solve that CG does not finish; both give the same states."""
+    import sssph
+    import sssph.solvers.timestepping as ts
+
+    over = ["domain.resolution=30", "time.end=20", "time.output_interval=10",
+            "chaos.order=1", "conductivity.kl_terms=2"]
+    cg = sssph.run("pipe-wall", over, progress=False).dataset
+    monkeypatch.setattr(ts, "CG_FIRST_ITERATIONS", 1)
+    gm = sssph.run("pipe-wall", over, progress=False).dataset
+    scale = float(np.abs(cg["coefficients"].values).max())
+    np.testing.assert_allclose(gm["coefficients"].values, cg["coefficients"].values,
+                               atol=1e-6 * scale)

@@ -740,6 +740,14 @@ class GalerkinOperator:
         return (self.form == "arithmetic" and self.pattern.robin is None
                 and self.pattern.symmetric)
 
+    @property
+    def nearly_symmetric(self) -> bool:
+        """True when V·G is not symmetric only through its wall rows' folding (a shape's
+        interpolated ghosts) or the consistent weights of jittered particles, with the
+        arithmetic form and no convection wall: the implicit solves try CG first."""
+        return (self.form == "arithmetic" and self.pattern.robin is None
+                and not self.pattern.symmetric)
+
     # ------------------------------------------------------------------ bounds
     def well_posedness(self) -> WellPosedness:
         r"""Range of the pair Galerkin conductivities

@@ -29,7 +29,8 @@ The registered schemes (:data:`INTEGRATORS`):
 - ``crank-nicolson`` (A-stable, second order), θ = 1/2:
   :math:`(M - \tfrac{\Delta t}{2}G)T^{n+1} = (M + \tfrac{\Delta t}{2}G)T^n + \Delta t\,s`,
   solved by preconditioned conjugate gradients in the V-weighted (symmetric) form
-  (:class:`~sssph.solvers.krylov.BlockPCG`), or GMRES for the non-symmetric form,
+  (:class:`~sssph.solvers.krylov.BlockPCG`; first, with GMRES behind it, for an operator
+  that is not symmetric only in its wall rows), or GMRES for the non-symmetric form,
   with the mean block :math:`E[\Psi_\beta^2]\,V(\rho c - \tfrac{\Delta t}{2}L_0)`
   factorised once (sparse LU for small N, an algebraic-multigrid V-cycle for large N)
   and applied to all chaos coefficients at once; started with ``startup_steps``
@@ -279,7 +280,8 @@ class _Stages:
         return np.zeros(0, np.int64)
 
 
-def _gmres_solver(op: GalerkinOperator, theta: float, tolerance: float, method: str
+def _gmres_solver(op: GalerkinOperator, theta: float, tolerance: float, method: str,
+                  iters: list[int] | None = None
                   ) -> tuple[Solve, list[int], Callable[[], None]]:
     """GMRES with the mean-block preconditioner (the paper's non-symmetric k_j form):
     the solve, its iteration counts, and a function that compiles its kernels."""
@@ -301,7 +303,7 @@ def _gmres_solver(op: GalerkinOperator, theta: float, tolerance: float, method: 
     A = spla.LinearOperator((n * P, n * P), matvec=matvec, dtype=np.float64)
     Mi = spla.LinearOperator((n * P, n * P), dtype=np.float64,
                              matvec=lambda r: pre.solve(r.reshape(n, P)).ravel())
-    iters: list[int] = []
+    iters = [] if iters is None else iters
 
     def solve(b: FloatArray, x0: FloatArray) -> FloatArray:
         count = [0]
@@ -327,6 +329,40 @@ def _gmres_solver(op: GalerkinOperator, theta: float, tolerance: float, method: 
     return solve, iters, prime
 
 
+def _cg_then_gmres(op: GalerkinOperator, theta: float, tolerance: float, method: str
+                   ) -> tuple[Solve, list[int], Callable[[], None], int]:
+    """Conjugate gradients for an operator that is not symmetric only in its wall rows (a
+    shape's interpolated ghosts, a jittered lattice), with GMRES from the first solve that
+    CG does not finish in :data:`CG_FIRST_ITERATIONS` iterations on.
+
+    CG's recursive residual is b − A x for any A, so a converged CG solve is a solved
+    system; on these operators it converges in about as many iterations as on the
+    rectangle, at the cost of CG iterations (measured: a 60 s Crank–Nicolson run of a
+    disk of 49 080 particles, P = 15, integrates in 21 s against 47 s with GMRES alone,
+    the states agreeing to 8e-8 K; benchmarks/README.md, "Shapes")."""
+    from sssph.solvers.krylov import BlockPCG
+
+    pcg = BlockPCG(op, theta, tolerance, method, maxiter=CG_FIRST_ITERATIONS)
+    iters = pcg.iterations
+    fallback: list[Solve] = []
+
+    def solve(b: FloatArray, x: FloatArray) -> FloatArray:
+        if not fallback:
+            start = x.copy()
+            try:
+                return pcg.solve(b, x)
+            except RuntimeError:
+                x[...] = start
+                fallback.append(_gmres_solver(op, theta, tolerance, method, iters)[0])
+        return fallback[0](b, x)
+
+    return solve, iters, pcg.prime, pcg.Pp
+
+
+#: Iterations a CG solve gets on a nearly symmetric operator before GMRES takes over.
+CG_FIRST_ITERATIONS = 400
+
+
 class _Theta:
     """The run-time side of an implicit θ-step: the Krylov solver (factorised once), the
     right-hand side, and the states padded to Pp lanes (padding stays 0): the current
@@ -348,6 +384,9 @@ class _Theta:
             pcg = BlockPCG(op, theta, tolerance, scheme.preconditioner)
             self.solve, self.iters, Pp = pcg.solve, pcg.iterations, pcg.Pp
             self.prime_solver = pcg.prime
+        elif op.nearly_symmetric:
+            self.solve, self.iters, self.prime_solver, Pp = _cg_then_gmres(
+                op, theta, tolerance, scheme.preconditioner)
         else:
             self.solve, self.iters, self.prime_solver = _gmres_solver(
                 op, theta, tolerance, scheme.preconditioner)
