@@ -363,7 +363,7 @@ def test_implicit_solves_on_a_shape_try_cg_and_fall_back_to_gmres(monkeypatch):
     import sssph.solvers.timestepping as ts
 
     over = ["domain.resolution=30", "time.end=20", "time.output_interval=10",
-            "chaos.order=1", "conductivity.kl_terms=2"]
+            "chaos.order=1", "conductivity.kl_terms=3"]
     cg = sssph.run("pipe-wall", over, progress=False).dataset
     monkeypatch.setattr(ts, "CG_FIRST_ITERATIONS", 1)
     gm = sssph.run("pipe-wall", over, progress=False).dataset
