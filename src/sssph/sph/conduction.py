@@ -298,7 +298,8 @@ def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cub
     particles : Particles
         Interior particles.
     ghosts : GhostLayer
-        Mirrored ghosts (at least one kernel support deep).
+        Ghosts at least one kernel support deep: the rectangle's mirror images, or a
+        shape's interpolated sub-ghosts (:func:`sssph.sph.particles.shape_ghosts`).
     kernel : Kernel
         Smoothing kernel.
     correction : bool
@@ -365,8 +366,9 @@ def consistent_weights(nbrs: NeighborList, weight: FloatArray, h: float,
     .. math:: \sum_j w'_{ij}\, x_{ji} = 0, \qquad \sum_j w'_{ij}\, x_{ji} x_{ji}^T = 2 I,
 
     so that :math:`\sum_j w'_{ij} (T_j - T_i) = \nabla^2 T_i` for every quadratic T
-    (2-D; a (5, 5) solve per row). On a complete lattice the weights satisfy them already
-    and do not change. The correction keeps the pattern (one more multiply-add per pair at
+    (2-D; a (5, 5) solve per row; a row whose moment matrix has a condition number of
+    10¹² or more keeps its weights). On a complete lattice the weights satisfy them
+    already and do not change. The correction keeps the pattern (one more multiply-add per pair at
     set-up, nothing per step) but not the symmetry: heat is no longer conserved to
     round-off, and implicit solves use GMRES.
 

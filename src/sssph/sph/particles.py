@@ -104,7 +104,8 @@ class GhostLayer:
     positions : (G, d) float64
         Ghost coordinates [m].
     volumes : (G,) float64
-        Volumes, equal to their sources' [m^d].
+        Volumes [m^d]: their sources' for mirror images; θ_j V for a shape's sub-ghosts
+        (``parent``), so that a ghost's sub-ghosts sum to its volume.
     source : (G,) int64
         Interior particle whose mirror image each ghost is.
     sign : (G,) float64

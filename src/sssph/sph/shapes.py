@@ -212,11 +212,8 @@ class Shape:
         loop and circle, with points at most ``spacing`` apart along the circles [m]."""
         out = []
         a, b = self.seg_a, self.seg_b
-        if a.shape[0]:
-            jump = np.any(np.abs(a[1:] - b[:-1]) > 1e-12 * max(float(np.ptp(a)), 1e-300),
-                          axis=1)
-            for run in np.split(np.arange(a.shape[0]), np.flatnonzero(jump) + 1):
-                out.append(np.vstack([a[run], b[run[-1]][None, :]]))
+        for run in _loop_runs(a, b):
+            out.append(np.vstack([a[run], b[run[-1]][None, :]]))
         for c, r in zip(self.circ_center, self.circ_radius):
             m = max(16, int(math.ceil(2 * math.pi * r / spacing)))
             t = 2 * math.pi * np.arange(m + 1) / m
@@ -283,13 +280,21 @@ def _closest_segments(pts, a, b, piece_of, foot, dist, piece, seg, tt):  # pragm
         tt[i] = bt
 
 
+def _loop_runs(a: FloatArray, b: FloatArray) -> list[NDArray[np.int64]]:
+    """The segment indices of each closed loop (loops are stored one after another: a
+    new one starts where a segment does not begin at the previous one's end)."""
+    if a.shape[0] == 0:
+        return []
+    jump = np.any(np.abs(a[1:] - b[:-1]) > 1e-12 * max(float(np.ptp(a)), 1e-300), axis=1)
+    return np.split(np.arange(a.shape[0], dtype=np.int64), np.flatnonzero(jump) + 1)
+
+
 def _neighbours(a: FloatArray, b: FloatArray) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """Next and previous segment of each segment in its closed loop."""
     S = a.shape[0]
-    jump = np.any(np.abs(a[1:] - b[:-1]) > 1e-12 * max(float(np.ptp(a)), 1e-300), axis=1)
     nxt = np.arange(1, S + 1)
     prv = np.arange(-1, S - 1)
-    for run in np.split(np.arange(S), np.flatnonzero(jump) + 1):
+    for run in _loop_runs(a, b):
         nxt[run[-1]] = run[0]
         prv[run[0]] = run[-1]
     return nxt.astype(np.int64), prv.astype(np.int64)
