@@ -104,6 +104,24 @@ def interleaved(fns: dict[Any, Callable[[], Any]], repeats: int) -> dict[Any, di
     return {k: stats(v) for k, v in times.items()}
 
 
+def interleaved_passes(ops: dict[Any, Any], repeats: int, applications: int,
+                       method: str = "fused", seed: int = 0) -> dict[Any, dict[str, float]]:
+    """:func:`interleaved` timing of ``applications`` operator passes per call
+    (``op.fused(T, out)`` or ``op.apply(T, out)`` on a random state of each operator's
+    shape, seeded), for each operator of ``ops``; stats of one call per key."""
+    rng = np.random.default_rng(seed)
+    states = {k: (rng.standard_normal((op.n, op.P)), np.empty((op.n, op.P)))
+              for k, op in ops.items()}
+
+    def passes(k: Any) -> None:
+        T, out = states[k]
+        run = getattr(ops[k], method)
+        for _ in range(applications):
+            run(T, out)
+
+    return interleaved({k: (lambda k=k: passes(k)) for k in ops}, repeats)
+
+
 def stats(ts: Sequence[float]) -> dict[str, float]:
     a = np.asarray(ts, float)
     return {"median": float(np.median(a)), "min": float(a.min()), "max": float(a.max()),

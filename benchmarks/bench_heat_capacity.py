@@ -17,7 +17,6 @@ import argparse
 import time
 
 import _common as C
-import numpy as np
 
 from sssph.driver.problem import build_problem
 
@@ -40,16 +39,7 @@ def main() -> None:
         t0 = time.perf_counter()
         ops[name] = build_problem("paper-dirichlet", base + [key]).operator
         setup[name] = time.perf_counter() - t0
-    rng = np.random.default_rng(0)
-    states = {k: (rng.standard_normal((op.n, op.P)), np.empty((op.n, op.P)))
-              for k, op in ops.items()}
-
-    def apply(name: str) -> None:
-        T, out = states[name]
-        for _ in range(args.applications):
-            ops[name].fused(T, out)
-
-    res = C.interleaved({k: (lambda k=k: apply(k)) for k in ops}, args.repeats)
+    res = C.interleaved_passes(ops, args.repeats, args.applications, "fused")
     ref = res[next(iter(VARIANTS))]["median"]
     rows = [{"variant": k, "N": ops[k].n, "P": ops[k].P,
              "entries": int(ops[k].entries.value.size),

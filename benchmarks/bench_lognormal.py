@@ -18,7 +18,6 @@ import argparse
 import time
 
 import _common as C
-import numpy as np
 
 from sssph.driver.problem import build_problem
 
@@ -37,16 +36,7 @@ def main() -> None:
         prob = build_problem("paper-dirichlet", base + [f"conductivity.distribution={name}"])
         ops[name] = prob.operator
         setup[name] = time.perf_counter() - t0
-    rng = np.random.default_rng(0)
-    states = {k: (rng.standard_normal((op.n, op.P)), np.empty((op.n, op.P)))
-              for k, op in ops.items()}
-
-    def apply(name: str) -> None:
-        T, out = states[name]
-        for _ in range(args.applications):
-            ops[name].apply(T, out)
-
-    res = C.interleaved({k: (lambda k=k: apply(k)) for k in ops}, args.repeats)
+    res = C.interleaved_passes(ops, args.repeats, args.applications, "apply")
     ref = res["gaussian"]["median"]
     rows = [{"field": k, "N": ops[k].n, "P": ops[k].P, "K": ops[k].kappa.shape[1],
              "entries": int(ops[k].entries.value.size),

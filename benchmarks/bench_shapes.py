@@ -19,7 +19,6 @@ import math
 import time
 
 import _common as C
-import numpy as np
 
 import sssph
 from sssph.driver.problem import build_problem
@@ -56,18 +55,7 @@ def main() -> None:
     disk = build_problem(sssph.load_case(disk_case(r_disk), COMMON))
     t_disk = time.perf_counter() - t0
     ops = {"rectangle": rect.operator, "disk": disk.operator}
-    rng = np.random.default_rng(0)
-    states = {k: (rng.standard_normal((op.n, op.P)), np.empty((op.n, op.P)))
-              for k, op in ops.items()}
-    for k, op in ops.items():
-        op.fused(*states[k])                                     # compile / warm
-
-    def apply(name: str) -> None:
-        T, out = states[name]
-        for _ in range(args.applications):
-            ops[name].fused(T, out)
-
-    res = C.interleaved({k: (lambda k=k: apply(k)) for k in ops}, args.repeats)
+    res = C.interleaved_passes(ops, args.repeats, args.applications, "fused")
     ref = res["rectangle"]["median"]
     plans = {k: op.data.lattice for k, op in ops.items()}
     rows = []
@@ -88,7 +76,7 @@ def main() -> None:
     out = {"rows": rows, "repeats": args.repeats, "resolution": args.resolution,
            "disk_resolution": r_disk}
     if args.run:
-        del ops, states, rect, disk
+        del ops, rect, disk
         t0 = time.perf_counter()
         result = sssph.run(disk_case(r_disk), COMMON, progress=False)
         total = time.perf_counter() - t0

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 import tomli_w
 
 from sssph.operator.choices import CONDUCTIVITY_FORMS
-from sssph.sph.domain import SHAPES, SIDES, Wall
+from sssph.sph.domain import SHAPES, SIDES, Wall, lattice_shape
 from sssph.config.geometry import domain_shape
 
 if TYPE_CHECKING:
@@ -283,7 +283,8 @@ class DomainSpec:
         "offsets in [−jitter·dx, jitter·dx] along x and y (seeded by `jitter_seed`; a "
         "particle that would leave the shape stays); with jitter > 0 every row's pair "
         "weights are made exact for quadratics (the consistent Laplacian, docs/theory.md), "
-        "the operator is then not symmetric (GMRES) and runs on CSR pairs",
+        "the operator is then not symmetric (implicit solves: CG, with GMRES behind it) and "
+        "runs on CSR pairs",
         Bounds(0.0, 0.45)))
     jitter_seed: int = field(default=0, metadata=_meta(
         "-", "seed of the jitter's random numbers (`numpy.random.default_rng`)",
@@ -318,6 +319,17 @@ class DomainSpec:
         return domain_shape(self.shape, (self.size[0], self.size[1]), self.radius,
                             self.inner_radius, self.center, self.vertices, tuple(self.holes),
                             self.file)
+
+    def lattice_size(self) -> tuple[int, float, float]:
+        """(particles, dx, dy) of the lattice: the rectangle's exactly
+        (:func:`~sssph.sph.domain.lattice_shape`), a shape's as |Ω|/dx² with
+        dx = dy = width / resolution (no particle is placed)."""
+        if self.shape == "rectangle":
+            nx, ny, dx, dy = lattice_shape(self.size, self.resolution)
+            return nx * ny, dx, dy
+        geo = self.geometry()
+        dx = geo.width / self.resolution
+        return max(1, int(round(geo.area / (dx * dx)))), dx, dx
 
     @property
     def extent(self) -> tuple[float, float]:

@@ -527,12 +527,6 @@ def _domain_shape(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> N
                             f"{' and '.join(f'domain.{x}' for x in required)}")
     if shape == "rectangle":
         return
-    if shape == "polygon":
-        holes = v.get("holes") or ()
-        for i, h in enumerate(holes):
-            if (h.vertices is None) == (h.radius is None and h.center is None):
-                raise CaseError(f"{prefix}.holes[{i}]", "must be a table {center = [x, y], "
-                                "radius = r} or {vertices = [[x, y], ...]}")
     geo = domain_shape(shape, tuple(v["size"]), v.get("radius"), v.get("inner_radius"),
                        v.get("center"), v.get("vertices"), tuple(v.get("holes") or ()),
                        v.get("file"))
@@ -709,13 +703,8 @@ def _lattice(case: Case) -> tuple[int, float, float, float]:
     """(particles, dx, dy, h) of the case's lattice (:func:`~sssph.sph.domain.lattice_shape`;
     h = smoothing_ratio * max(dx, dy), as :func:`sssph.sph.particles.lattice` builds it)."""
     d = case.domain
-    if d.shape != "rectangle":
-        geo = d.geometry()
-        dx = geo.width / d.resolution
-        return max(1, int(round(geo.area / (dx * dx)))), dx, dx, \
-            smoothing_length(d.smoothing_ratio, dx, dx)
-    nx, ny, dx, dy = lattice_shape(d.size, d.resolution)
-    return nx * ny, dx, dy, smoothing_length(d.smoothing_ratio, dx, dy)
+    n, dx, dy = d.lattice_size()
+    return n, dx, dy, smoothing_length(d.smoothing_ratio, dx, dy)
 
 
 def _std_below_mean(case: Case) -> None:

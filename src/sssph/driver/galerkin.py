@@ -23,8 +23,7 @@ from sssph._version import __version__
 from sssph.config import Case
 from sssph.driver.guard import TemperatureGuard
 from sssph.driver.problem import (Problem, build_problem, check_well_posed, geometry_variables,
-                                  output_times,
-                                  time_step, warn_negative_conductivity)
+                                  output_times, time_step, warn_negative_conductivity)
 from sssph.errors import RunError, RunInterrupted
 from sssph.output.dataset import Result, build_dataset, exceedance_variables
 from sssph.solvers.timestepping import IntegratorState, get_integrator, step_counts

@@ -26,12 +26,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-
-import numpy as np
 import resource
 import sys
 from dataclasses import dataclass, field
 from typing import Callable
+
+import numpy as np
 
 from sssph.config import Case
 from sssph.sph.domain import lattice_shape, smoothing_length
@@ -116,21 +116,17 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     any resolution and order (the sizes are exact integers, a tensor collocation grid
     of L**M nodes included).
     """
-    if case.domain.shape == "rectangle":
-        nx, ny, dx, dy = lattice_shape(case.domain.size, case.domain.resolution)
-        n = nx * ny
-    else:
-        geo = case.domain.geometry()
-        dx = dy = geo.width / case.domain.resolution
-        n = max(1, int(round(geo.area / (dx * dx))))
+    n, dx, dy = case.domain.lattice_size()
     h = smoothing_length(case.domain.smoothing_ratio, dx, dy)
     support = 2.0 * h                                   # cubic spline
     per = max(1.0, math.pi * support * support / (dx * dy) - 1.0)
     if case.domain.shape == "rectangle":
+        nx, ny = lattice_shape(case.domain.size, case.domain.resolution)[:2]
         ghosts = 2 * (nx + ny) * math.ceil(support / min(dx, dy)) + \
             4 * math.ceil(support / dx) ** 2
     else:   # a shape's ghosts are stored once per interpolation particle (about 15)
-        ghosts = int(15 * float(np.sum(geo.lengths)) / dx * math.ceil(support / dx))
+        perimeter = float(np.sum(case.domain.geometry().lengths))
+        ghosts = int(15 * perimeter / dx * math.ceil(support / dx))
     nnz = int(per * n)
     sampling = case.method.name != "galerkin"
     if sampling:

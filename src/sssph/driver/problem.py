@@ -650,20 +650,12 @@ def _input_source(case: Case, particles: Particles, ghosts: GhostLayer,
     offsets of ghosts whose walls are all 0 but this one at 1 °C, a heat flux through its
     levers at 1 W/m², an ambient temperature through the convection levers' constant
     part at T∞ = 1 °C, a heat source as 1 W/m³ everywhere."""
-    if key == "source.power_density":
-        if case.domain.shape == "rectangle":
-            return InputSource(volume=np.ones(particles.n))
-        # a shape's Dirichlet ghosts see the source too (shape_ghosts): per 1 W/m³, with
-        # every wall at 0
-        zero = {name: (Wall.dirichlet(0.0) if w.kind == "dirichlet" else
-                       Wall.convection(w.heat_transfer_coefficient, 0.0)
-                       if w.kind == "convection" else Wall.neumann(0.0))
-                for name, w in domain_walls(case).items()}
-        g = make_ghosts(case, particles, zero, depth, 1.0)
-        return InputSource(offset=pattern.ghost_pair_values(g.offset),
-                           volume=np.ones(particles.n))
-    _, side, what = key.split(".")
-    mine = set(case.boundary.pieces(side))
+    source = key == "source.power_density"
+    if source and case.domain.shape == "rectangle":
+        return InputSource(volume=np.ones(particles.n))
+    # a shape's Dirichlet ghosts see the source too (shape_ghosts): with every wall at 0
+    _, side, what = ("", "", "") if source else key.split(".")
+    mine = set() if source else set(case.boundary.pieces(side))
 
     def unit(name: str, w: Wall) -> Wall:
         one = 1.0 if name in mine else 0.0
@@ -674,9 +666,12 @@ def _input_source(case: Case, particles: Particles, ghosts: GhostLayer,
         return Wall.neumann(one)
 
     walls = {name: unit(name, w) for name, w in domain_walls(case).items()}
-    g = make_ghosts(case, particles, walls, depth)
+    g = make_ghosts(case, particles, walls, depth, 1.0 if source else 0.0)
     if g.n != ghosts.n or not np.array_equal(g.source, ghosts.source):
         raise AssertionError("the unit-wall ghosts differ from the run's")  # pragma: no cover
+    if source:                                  # per 1 W/m³
+        return InputSource(offset=pattern.ghost_pair_values(g.offset),
+                           volume=np.ones(particles.n))
     if what == "temperature":
         return InputSource(offset=pattern.ghost_pair_values(g.offset))
     lever = g.robin_offset if what == "ambient_temperature" else g.flux
