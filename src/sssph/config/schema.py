@@ -23,13 +23,14 @@ Bounds(lo=2, hi=20000, lo_open=False)
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Sequence
 
 import tomli_w
 
 from sssph.operator.choices import CONDUCTIVITY_FORMS
-from sssph.sph.domain import SHAPES, SIDES, Wall, lattice_shape
+from sssph.sph.domain import FACES, SHAPES, SIDES, Wall, box_lattice
 from sssph.config.geometry import domain_shape
 
 if TYPE_CHECKING:
@@ -174,11 +175,13 @@ def registry(kind: str) -> list[Any]:
 
 
 def _meta(unit: str, doc: str, allowed: Any = None, *, rule: str | None = None,
-          shown: str | None = None, hidden: bool = False) -> dict[str, Any]:
+          shown: str | None = None, hidden: bool = False,
+          lengths: tuple[int, ...] | None = None) -> dict[str, Any]:
     """Metadata of one case key (see the comment above; ``hidden``: not a key of its own,
-    left out of the case reference)."""
+    left out of the case reference; ``lengths``: a list of numbers of one of these
+    lengths, one per axis)."""
     return {"unit": unit, "doc": doc, "allowed": allowed, "rule": rule, "shown": shown,
-            "hidden": hidden}
+            "hidden": hidden, "lengths": lengths}
 
 
 _POSITIVE = Bounds(0.0, lo_open=True)
@@ -260,15 +263,16 @@ class DomainSpec:
         "physical names", SHAPES,
         rule="each shape takes only its own keys"))
 
-    size: tuple[float, float] = field(default=(0.1, 0.1), metadata=_meta(
-        "m", "rectangle `[Lx, Ly]`, centred at the origin; a single number means both",
-        _POSITIVE))
+    size: tuple[float, ...] = field(default=(0.1, 0.1), metadata=_meta(
+        "m", "rectangle `[Lx, Ly]`, or box `[Lx, Ly, Lz]` (a 3-D domain: faces `left`/`right` "
+        "(x), `bottom`/`top` (y), `back`/`front` (z = −Lz/2 / +Lz/2)), centred at the "
+        "origin; a single number means a square", _POSITIVE, lengths=(2, 3)))
     resolution: int = field(default=50, metadata=_meta(
         "-", "particles along x: dx = Lx / resolution, ny = round(Ly / dx) rows along y, "
         "dy = Ly / ny", Bounds(2, 20000),
         # rule: validate._lattice_rows (ny), validate._support_fits_domain (2h)
-        rule="ny must be at least 2, and the kernel support 2h at most half the shorter "
-        "side"))
+        rule="ny (and nz) must be at least 2, and the kernel support 2h at most half the "
+        "shortest side"))
     # rule: the bound's reason in validate.BELOW_LOWER_BOUND; validate._uncorrected_laplacian
     smoothing_ratio: float = field(default=1.3, metadata=_meta(
         "-", "smoothing length in particle spacings, h / dx", Bounds(0.5, 4.0, lo_open=True),
@@ -314,6 +318,27 @@ class DomainSpec:
         rule="must exist, be 2-D and have named boundary lines",
         shown="– (required on mesh)"))
 
+    thickness: float | None = field(default=None, metadata=_meta(
+        "m", "extrudes the 2-D shape along z over [−Lz/2, Lz/2] (a 3-D domain; nz = "
+        "round(Lz / dx) layers): its faces are the shape's boundary names plus `back` "
+        "(z = −Lz/2) and `front` (z = +Lz/2)", _POSITIVE,
+        rule="not with a three-number `size` (the box has its Lz)",
+        shown="– (2-D)"))
+
+    @property
+    def dim(self) -> int:
+        """Spatial dimension: 3 for a box (three numbers in ``size``) or an extrusion
+        (``thickness``), else 2."""
+        return 3 if len(self.size) == 3 or self.thickness is not None else 2
+
+    @property
+    def box(self) -> tuple[float, ...]:
+        """The rectangle's (Lx, Ly), or the box's (Lx, Ly, Lz) [m] (an extruded
+        rectangle: Lz = ``thickness``)."""
+        if self.thickness is not None:
+            return (float(self.size[0]), float(self.size[1]), float(self.thickness))
+        return tuple(float(x) for x in self.size)
+
     def geometry(self) -> "Shape":
         """The :class:`~sssph.sph.shapes.Shape` of these keys (built once)."""
         return domain_shape(self.shape, (self.size[0], self.size[1]), self.radius,
@@ -325,18 +350,39 @@ class DomainSpec:
         (:func:`~sssph.sph.domain.lattice_shape`), a shape's as |Ω|/dx² with
         dx = dy = width / resolution (no particle is placed)."""
         if self.shape == "rectangle":
-            nx, ny, dx, dy = lattice_shape(self.size, self.resolution)
-            return nx * ny, dx, dy
+            counts, (dx, dy, *_) = box_lattice(self.box, self.resolution)
+            return math.prod(counts), dx, dy
         geo = self.geometry()
         dx = geo.width / self.resolution
-        return max(1, int(round(geo.area / (dx * dx)))), dx, dx
+        layers = self.layers()[0] if self.thickness is not None else 1
+        return max(1, int(round(geo.area / (dx * dx)))) * layers, dx, dx
 
     @property
-    def extent(self) -> tuple[float, float]:
-        """(width, height) of the shape's bounding box [m] (``size`` for the rectangle)."""
+    def spacing(self) -> tuple[float, ...]:
+        """The lattice spacing (dx, dy[, dz]) [m]: the rectangle's or box's
+        (:func:`~sssph.sph.domain.box_lattice`), a shape's dx = dy = width / resolution
+        (an extrusion adds dz, :meth:`layers`)."""
         if self.shape == "rectangle":
-            return (float(self.size[0]), float(self.size[1]))
-        return self.geometry().extent
+            return box_lattice(self.box, self.resolution)[1]
+        dx = self.geometry().width / self.resolution
+        return (dx, dx) if self.thickness is None else (dx, dx, self.layers()[1])
+
+    def layers(self) -> tuple[int, float]:
+        """(nz, dz) of an extrusion: nz = round(thickness / dx) layers (at least 1) of
+        dz = thickness / nz [m], dx that of the 2-D lattice."""
+        assert self.thickness is not None
+        dx = self.extent[0] / self.resolution
+        nz = max(1, int(round(float(self.thickness) / dx)))
+        return nz, float(self.thickness) / nz
+
+    @property
+    def extent(self) -> tuple[float, ...]:
+        """(width, height[, depth]) of the domain's bounding box [m] (``size`` for the
+        rectangle or box; an extrusion adds its ``thickness``)."""
+        if self.shape == "rectangle":
+            return self.box
+        ext = self.geometry().extent
+        return ext if self.thickness is None else (*ext, float(self.thickness))
 
 
 @dataclass(frozen=True)
@@ -372,9 +418,11 @@ class ConductivitySpec:
     std: float = field(default=0.0, metadata=_meta(
         "W/(m K)", "standard deviation σ of the conductivity field; 0 = deterministic",
         _NONNEG, rule="smaller than `material.conductivity` for a `gaussian` field"))
-    correlation_length: tuple[float, float] = field(default=(0.1, 0.1), metadata=_meta(
-        "m", "correlation lengths `[bx, by]` of the covariance; a single number means both",
-        _POSITIVE))
+    correlation_length: tuple[float, ...] = field(default=(0.1, 0.1), metadata=_meta(
+        "m", "correlation lengths `[bx, by]` (`[bx, by, bz]` on a 3-D domain) of the "
+        "covariance; a single number means the same along every axis", _POSITIVE,
+        lengths=(2, 3), rule="one per axis of the domain",
+        shown="`[0.1, 0.1]` (3-D: `[0.1, 0.1, 0.1]`)"))
     covariance: str = field(default="exponential", metadata=_meta(
         "-", "covariance family: `exponential` (the paper's separable eq. 8), "
         "`squared_exponential`, `matern`", Registry("covariance")))
@@ -521,13 +569,18 @@ class BoundarySet:
         "-", "the edge y = −Ly/2"))
     top: BoundarySpec = field(default=INSULATED, metadata=_meta(
         "-", "the edge y = +Ly/2"))
+    back: BoundarySpec = field(default=INSULATED, metadata=_meta(
+        "-", "the face z = −Lz/2 (3-D only)"))
+    front: BoundarySpec = field(default=INSULATED, metadata=_meta(
+        "-", "the face z = +Lz/2 (3-D only)"))
     named: tuple[tuple[str, BoundarySpec], ...] = field(default=(), metadata=_meta(
         "-", "the tables of a shape other than the rectangle, by name", hidden=True))
 
     @property
     def labels(self) -> tuple[str, ...]:
-        """The names of the tables given (a shape's), or the four edges (rectangle)."""
-        return tuple(n for n, _ in self.named) if self.named else SIDES
+        """The names of the tables given (a shape's), or the rectangle's four edges and the
+        box's back and front."""
+        return tuple(n for n, _ in self.named) if self.named else FACES
 
     def pieces(self, label: str) -> tuple[str, ...]:
         """The boundary pieces that the table ``label`` applies to (its ``edges``, or
@@ -543,7 +596,7 @@ class BoundarySet:
         for n, b in self.named:
             if n == name:
                 return b
-        if self.named or name not in SIDES:
+        if self.named or name not in FACES:
             return INSULATED
         return getattr(self, name)  # type: ignore[no-any-return]
 
@@ -663,8 +716,8 @@ class OutputSpec:
         "-", "if true, the quantiles of T at `output.quantiles` per particle and output "
         "time (variable `quantile`), from `output.exceedance_samples` seeded samples of "
         "the chaos surrogate (the same samples as `exceedance`)"))
-    probes: tuple[tuple[float, float], ...] = field(default=(), metadata=_meta(
-        "m", "sensor points `[[x, y], ...]` inside the domain: mean, std and quantiles "
+    probes: tuple[tuple[float, ...], ...] = field(default=(), metadata=_meta(
+        "m", "sensor points `[[x, y], ...]` (3-D: `[[x, y, z], ...]`) inside the domain: mean, std and quantiles "
         "at every step (or `output.probe_interval`), interpolated from the particles "
         "(variables `probe_*`, figures `probe_NAME.png`)", rule="points inside the domain",
         shown="[] (none)"))
@@ -764,6 +817,9 @@ class Case:
         if self.domain.shape != "polygon" and not self.domain.holes:
             out["domain"].pop("holes", None)
         out["boundary"].pop("named", None)
+        if self.domain.dim == 2:
+            out["boundary"].pop("back", None)
+            out["boundary"].pop("front", None)
         if self.domain.shape != "rectangle":
             out["boundary"] = {n: _strip_none(dataclasses.asdict(b))
                                for n, b in self.boundary.named}
@@ -802,14 +858,14 @@ class Case:
         """The boundary tables' names: the rectangle's four edges, or the tables given for
         another shape (its other boundaries are insulated)."""
         if self.domain.shape == "rectangle":
-            return SIDES
+            return FACES if self.domain.dim == 3 else SIDES
         return tuple(n for n, _ in self.boundary.named)
 
     def random_input_keys(self) -> tuple[str, ...]:
         """The keys that may hold a random scalar, in variable order:
         :data:`RANDOM_INPUT_KEYS` for the rectangle, the same with the shape's boundary
         tables (in the order given) for another shape."""
-        if self.domain.shape == "rectangle":
+        if self.domain.shape == "rectangle" and self.domain.dim == 2:
             return RANDOM_INPUT_KEYS
         return tuple([f"boundary.{s}.{k}" for s in self.boundary_labels()
                       for k in _BOUNDARY_RANDOM] + list(_OTHER_RANDOM))

@@ -197,23 +197,34 @@ def _integer(v: Any, b: Bounds | None, key: str) -> int:
     return v
 
 
-def _pair(v: Any, b: Bounds | None, key: str) -> tuple[float, float]:
-    """Two numbers ``[x, y]``; a single number means both."""
-    pair = [v, v] if _float(v) is not None else v
-    if not isinstance(pair, list) or len(pair) != 2 or any(_float(x) is None for x in pair):
-        raise CaseError(key, f"expected two numbers [x, y], got {format_value(v)}")
-    a, c = (_float(x) for x in pair)
-    assert a is not None and c is not None
+def _vector(v: Any, b: Bounds | None, key: str, lengths: tuple[int, ...] = (2,)
+            ) -> tuple[float, ...]:
+    """A list of numbers ``[x, y]`` (``lengths``: the lengths allowed, e.g. (2, 3) for
+    ``[x, y, z]`` too); a single number means ``[x, x]``."""
+    vec = [v, v] if _float(v) is not None else v
+    shape = " or ".join({2: "two numbers [x, y]", 3: "three numbers [x, y, z]"}[n]
+                        for n in lengths)
+    if not isinstance(vec, list) or len(vec) not in lengths or any(_float(x) is None
+                                                                    for x in vec):
+        raise CaseError(key, f"expected {shape}, got {format_value(v)}")
+    values = tuple(float(x) for x in vec)
     bounds = b or Bounds()
     if not all(math.isfinite(x) and not _below(bounds, x) and not _above(bounds, x)
-               for x in (a, c)):
+               for x in values):
         words = ["finite"]
         if bounds.lo is not None:
             words.append(f"{'>' if bounds.lo_open else '>='} {bounds.lo:g}")
         if bounds.hi is not None:
             words.append(f"<= {bounds.hi:g}")
-        raise CaseError(key, f"both values must be {' and '.join(words)}, got {format_value(v)}")
-    return (a, c)
+        every = "both values" if len(values) == 2 else "all values"
+        raise CaseError(key, f"{every} must be {' and '.join(words)}, got {format_value(v)}")
+    return values
+
+
+def _pair(v: Any, b: Bounds | None, key: str) -> tuple[float, float]:
+    """Two numbers ``[x, y]``; a single number means both."""
+    x, y = _vector(v, b, key)
+    return (x, y)
 
 
 def _numbers(v: Any, b: Bounds | None, key: str) -> tuple[float, ...]:
@@ -224,17 +235,20 @@ def _numbers(v: Any, b: Bounds | None, key: str) -> tuple[float, ...]:
     return tuple(sorted({_in_bounds(b, float(x), key) for x in items}))
 
 
-def _points(v: Any, key: str) -> tuple[tuple[float, float], ...]:
-    """A list of points ``[[x, y], ...]`` (possibly empty)."""
+def _points(v: Any, key: str, lengths: tuple[int, ...] = (2,)) -> tuple[tuple[float, ...], ...]:
+    """A list of points ``[[x, y], ...]`` (possibly empty; ``lengths`` (2, 3): also
+    ``[x, y, z]``)."""
     if not isinstance(v, list):
         raise CaseError(key, f"expected a list of points [[x, y], ...], got {format_value(v)}")
+    shape = " or ".join({2: "two finite numbers [x, y]", 3: "three [x, y, z]"}[n]
+                        for n in lengths)
     out = []
     for k, pt in enumerate(v):
-        if (not isinstance(pt, list) or len(pt) != 2 or any(_float(x) is None for x in pt)
+        if (not isinstance(pt, list) or len(pt) not in lengths
+                or any(_float(x) is None for x in pt)
                 or not all(math.isfinite(float(x)) for x in pt)):
-            raise CaseError(key, f"point {k} must be two finite numbers [x, y], got "
-                            f"{format_value(pt)}")
-        out.append((float(pt[0]), float(pt[1])))
+            raise CaseError(key, f"point {k} must be {shape}, got {format_value(pt)}")
+        out.append(tuple(float(x) for x in pt))
     return tuple(out)
 
 
@@ -344,6 +358,8 @@ def _check_value(tp: Any, f: dataclasses.Field[Any], v: Any, key: str) -> Any:
             return _choice(v, choices, key)
         return _text(v, allowed if isinstance(allowed, Text) else Text(), key)
     args = typing.get_args(tp)
+    if f.metadata.get("lengths"):
+        return _vector(v, bounds, key, f.metadata["lengths"])
     if typing.get_origin(tp) is tuple and args == (float, float):
         return _pair(v, bounds, key)
     if typing.get_origin(tp) is tuple and args == (str, Ellipsis) and choices is not None:
@@ -354,6 +370,8 @@ def _check_value(tp: Any, f: dataclasses.Field[Any], v: Any, key: str) -> Any:
         return _numbers(v, bounds, key)
     if typing.get_origin(tp) is tuple and args == (tuple[float, float], Ellipsis):
         return _points(v, key)
+    if typing.get_origin(tp) is tuple and args == (tuple[float, ...], Ellipsis):
+        return _points(v, key, (2, 3))
     if (typing.get_origin(tp) is tuple and len(args) == 2 and args[1] is Ellipsis
             and dataclasses.is_dataclass(args[0])):
         if not isinstance(v, list):
@@ -431,6 +449,8 @@ def validate_table(cls: type[T], raw: Any, prefix: str) -> T:
     for f in fields:
         key = f"{prefix}.{f.name}" if prefix else f.name
         # None is "not set" (TOML has no null) for a key whose default is unset
+        if cls is Case and f.name == "boundary":
+            _faces_of_dimension(table.get("boundary", {}), values["domain"])
         if (cls is Case and f.name == "boundary"
                 and values["domain"].shape != "rectangle"):
             values[f.name] = _named_boundaries(table.get("boundary", {}), values["domain"])
@@ -448,9 +468,41 @@ def validate_table(cls: type[T], raw: Any, prefix: str) -> T:
             if f.name == group[-1] and len(given) > 1:
                 raise CaseError(f"{prefix}.{given[-1]}",
                                 f"give either {' or '.join(given)}, not both")
+        if cls is Case and f.name == "conductivity":
+            values[f.name] = _lengths_of_dimension(values[f.name], table.get(f.name),
+                                                   values["domain"].dim)
         for rule in rules.get(f.name, ()):
             rule(values, table, prefix)
     return cls(**values)
+
+
+def _lengths_of_dimension(c: ConductivitySpec, raw: Any, dim: int) -> ConductivitySpec:
+    """``conductivity.correlation_length`` has one length per axis of the domain: a single
+    number (or the default) is the same along every axis; a list must match."""
+    given = raw.get("correlation_length") if isinstance(raw, Mapping) else None
+    if isinstance(given, list):
+        if len(given) != dim:
+            need = "[bx, by, bz] on a 3-D domain" if dim == 3 else (
+                "[bx, by] on a 2-D domain (a 3-D one has three numbers in domain.size, or "
+                "domain.thickness)")
+            raise CaseError("conductivity.correlation_length", f"expected one length per "
+                            f"axis, {need}, got {format_value(given)}")
+        return c
+    if len(c.correlation_length) != dim:
+        return dataclasses.replace(c, correlation_length=(c.correlation_length[0],) * dim)
+    return c
+
+
+def _faces_of_dimension(raw: Any, domain: DomainSpec) -> None:
+    """``[boundary.back]`` and ``[boundary.front]`` (the faces z = ∓Lz/2) exist on a 3-D
+    domain only."""
+    if domain.dim == 3 or not isinstance(raw, Mapping):
+        return
+    for face in ("back", "front"):
+        if face in raw:
+            raise CaseError(f"boundary.{face}", "only a 3-D domain has the faces back and "
+                            "front (give domain.size = [Lx, Ly, Lz], or domain.thickness to "
+                            "extrude a 2-D shape)")
 
 
 # --------------------------------------------------------------------------- table rules
@@ -482,6 +534,45 @@ def _lattice_rows(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> N
     if ny < 2:
         raise CaseError("domain.resolution", f"({res}) gives {ny} particle row(s) along y "
                         f"for size {list(size)}; need at least 2 (raise domain.resolution)")
+
+
+def _domain_dimension(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
+    """A 3-D domain is a box (three numbers in ``size``) or an extrusion (``thickness``),
+    not both; its z axis holds 2 to :data:`MAX_ROWS` layers, and it takes no
+    ``jitter``."""
+    three = len(v["size"]) == 3
+    if three and v["thickness"] is not None:
+        raise CaseError(f"{prefix}.thickness", "not allowed with a three-number "
+                        f"domain.size {format_value(list(v['size']))}, whose Lz is the box's "
+                        "depth; give domain.size = [Lx, Ly] with the thickness, or leave the "
+                        "thickness out")
+    if not (three or v["thickness"] is not None):
+        return
+    if v["jitter"] > 0:
+        raise CaseError(f"{prefix}.jitter", "is not available on a 3-D domain (disordered "
+                        "particles are 2-D only); set it to 0")
+    if three:
+        depth, dx = v["size"][2], v["size"][0] / v["resolution"]
+    else:
+        if v["shape"] == "rectangle":
+            width = v["size"][0]
+        else:
+            width = domain_shape(v["shape"], tuple(v["size"]), v.get("radius"),
+                                 v.get("inner_radius"), v.get("center"), v.get("vertices"),
+                                 tuple(v.get("holes") or ()), v.get("file")).width
+        depth, dx = v["thickness"], width / v["resolution"]
+    key = f"{prefix}.size" if three else f"{prefix}.thickness"
+    try:
+        nz: float = max(1, int(round(depth / dx)))
+    except (ZeroDivisionError, OverflowError):
+        nz = math.inf
+    if not nz <= MAX_ROWS:
+        raise CaseError(key, f"gives {nz:.3g} particle layers along z at domain.resolution "
+                        f"= {v['resolution']}; at most {MAX_ROWS} (Lz / Lx * resolution)")
+    if nz < 2:
+        raise CaseError("domain.resolution", f"({v['resolution']}) gives {nz} particle "
+                        f"layer(s) along z for a depth of {depth:g} m; need at least 2 "
+                        "(raise domain.resolution)")
 
 
 def _kl_truncation(v: dict[str, Any], table: Mapping[str, Any], prefix: str) -> None:
@@ -689,7 +780,8 @@ _Rule = Callable[[dict[str, Any], Mapping[str, Any], str], None]
 #: reads, where the hand-written parsers checked it).
 TABLE_RULES: dict[type, dict[str, tuple[_Rule, ...]]] = {
     Case: {"name": (_directory_name,)},
-    DomainSpec: {"smoothing_ratio": (_lattice_rows,), "file": (_domain_shape,)},
+    DomainSpec: {"smoothing_ratio": (_lattice_rows,), "file": (_domain_shape,),
+                 "thickness": (_domain_dimension,)},
     ConductivitySpec: {"kl_energy": (_kl_truncation,), "kl_method": (_analytic_kl_method,)},
     BoundarySpec: {"type": (_boundary_kind,), "heat_transfer_coefficient": (_film_spread,),
                    "edges": (_whole_edges,)},
@@ -704,7 +796,7 @@ def _lattice(case: Case) -> tuple[int, float, float, float]:
     h = smoothing_ratio * max(dx, dy), as :func:`sssph.sph.particles.lattice` builds it)."""
     d = case.domain
     n, dx, dy = d.lattice_size()
-    return n, dx, dy, smoothing_length(d.smoothing_ratio, dx, dy)
+    return n, dx, dy, smoothing_length(d.smoothing_ratio, *d.spacing)
 
 
 def _std_below_mean(case: Case) -> None:
@@ -749,10 +841,11 @@ def _kl_scales(case: Case) -> None:
         raise CaseError("conductivity.correlation_length", f"{list(c.correlation_length)} "
                         f"must be between 1e-6 and 1e6 times the domain's extent "
                         f"{[round(x, 12) for x in ext]}")
-    var_area = c.std * c.std * ext[0] * ext[1]
+    var_area = c.std * c.std * math.prod(ext)
     if not 1e-250 < var_area < 1e250:
+        lengths = " × ".join(("Lx", "Ly", "Lz")[:len(ext)])
         raise CaseError("conductivity.std", f"({c.std:g}) is out of the range of the KL "
-                        f"expansion: std^2 × Lx × Ly = {var_area:g} (between 1e-250 and "
+                        f"expansion: std^2 × {lengths} = {var_area:g} (between 1e-250 and "
                         f"1e250); use conductivity.std = 0 for a deterministic conductivity")
 
 
@@ -777,7 +870,7 @@ def _analytic_kl_clusters(case: Case) -> None:
         check_cluster_split,
     )
 
-    lam = analytic_product_eigenvalues(case.domain.size, c.std, c.correlation_length,
+    lam = analytic_product_eigenvalues(case.domain.box, c.std, c.correlation_length,
                                        c.kl_terms + CLUSTER_LOOKAHEAD)
     try:
         check_cluster_split(lam, c.kl_terms, c.kl_cluster_tolerance)
@@ -829,7 +922,7 @@ def _uncorrected_laplacian(case: Case) -> None:
 
     d = case.domain
     _, dx, dy, h = _lattice(case)
-    rates = lattice_conduction_rates(get_kernel(d.kernel), h, (dx, dy))
+    rates = lattice_conduction_rates(get_kernel(d.kernel), h, d.spacing)
     worst = max((float(r) for r in rates), key=lambda r: abs(r - 1.0))
     if abs(worst - 1.0) > UNCORRECTED_RATE_TOLERANCE:
         raise CaseError("domain.smoothing_ratio", f"({d.smoothing_ratio:g}) with "
@@ -896,15 +989,26 @@ def _probes(case: Case) -> None:
     out = case.output
     if case.domain.shape != "rectangle" and out.probes:
         geo = case.domain.geometry()
-        pts = np.asarray(out.probes, np.float64)
+        pts = np.asarray([p[:2] for p in out.probes], np.float64)
         tol = 1e-12 * max(geo.extent)
         ok = geo.contains(pts) | (geo.closest(pts)[1] <= tol)
         if not np.all(ok):
             k = int(np.flatnonzero(~ok)[0])
             raise CaseError("output.probes", f"probe {k} at ({pts[k, 0]:g}, {pts[k, 1]:g}) m "
                             f"is outside the domain (domain.shape = {case.domain.shape!r})")
-    lx, ly = case.domain.size
-    for k, (x, y) in enumerate(out.probes if case.domain.shape == "rectangle" else ()):
+    dim = case.domain.dim
+    for k, pt in enumerate(out.probes):
+        if len(pt) != dim:
+            raise CaseError("output.probes", f"probe {k} {format_value(list(pt))} needs "
+                            f"{dim} coordinates on this {dim}-D domain")
+    if dim == 3:
+        half_z = case.domain.extent[2] / 2 * (1 + 1e-12)
+        for k, pt in enumerate(out.probes):
+            if abs(pt[2]) > half_z:
+                raise CaseError("output.probes", f"probe {k} at z = {pt[2]:g} m is outside "
+                                f"the domain's depth [{-half_z:g}, {half_z:g}] m")
+    lx, ly = case.domain.size[:2]
+    for k, (x, y, *_) in enumerate(out.probes if case.domain.shape == "rectangle" else ()):
         if abs(x) > lx / 2 * (1 + 1e-12) or abs(y) > ly / 2 * (1 + 1e-12):
             raise CaseError("output.probes", f"probe {k} at ({x:g}, {y:g}) m is outside the "
                             f"domain [{-lx / 2:g}, {lx / 2:g}] x [{-ly / 2:g}, {ly / 2:g}] m")

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from sssph.config import SIDES, Case
+from sssph.config import Case
 from sssph.driver.problem import Problem
 from sssph.errors import RunError
 from sssph.solvers.timestepping import get_integrator
@@ -37,6 +37,26 @@ def _extent(value: Any) -> tuple[float, float]:
     ends = x.value(np.array([-reach, reach]))
     return float(ends.min()), float(ends.max())
 
+
+
+def wall_measures(case: Case) -> tuple[tuple[str, ...], dict[str, float], float]:
+    """The boundary tables' names, each one's measure (an edge's length [m] in 2-D, a
+    face's area [m²] in 3-D) and the domain's measure (area [m²] or volume [m³])."""
+    d = case.domain
+    labels = case.boundary_labels()
+    if d.shape == "rectangle":
+        box = d.box
+        total = math.prod(box)
+        return labels, {s: total / box[k // 2] for k, s in enumerate(labels)}, total
+    geo = d.geometry()
+    length = {lab: float(sum(geo.lengths[geo.piece(p)] for p in case.boundary.pieces(lab)))
+              for lab in labels if lab not in ("back", "front") or d.thickness is None}
+    if d.thickness is None:
+        return labels, length, geo.area
+    t = float(d.thickness)
+    measure = {lab: x * t for lab, x in length.items()}
+    measure.update({lab: geo.area for lab in labels if lab in ("back", "front")})
+    return labels, measure, geo.area * t
 
 class TemperatureGuard:
     r"""Stops a run whose mean temperature becomes non-finite or leaves the range that
@@ -93,17 +113,7 @@ class TemperatureGuard:
         self.positions = positions
         self.explicit = get_integrator(case.time.integrator).explicit
         self._rho_c = rho_c = case.material.rho_c
-        if case.domain.shape == "rectangle":
-            lx, ly = case.domain.size
-            length = {"left": ly, "right": ly, "bottom": lx, "top": lx}
-            labels: tuple[str, ...] = SIDES
-            area = lx * ly
-        else:
-            geo = case.domain.geometry()
-            labels = case.boundary_labels()
-            length = {lab: float(sum(geo.lengths[geo.piece(p)]
-                                     for p in case.boundary.pieces(lab))) for lab in labels}
-            area = geo.area
+        labels, length, area = wall_measures(case)
         temps = list(_extent(case.initial.temperature))
         heating: list[float] = []     # edge fluxes into the plate [W/m^2]
         cooling: list[float] = []     # edge fluxes out of it
@@ -128,9 +138,10 @@ class TemperatureGuard:
         q_lo, q_hi = _extent(case.source.power_density)
         power_in += max(q_hi, 0.0) * area
         power_out += max(-q_lo, 0.0) * area
-        # at most two edges meet at a point
-        self.q_in = sum(sorted(heating, reverse=True)[:2])
-        self.q_out = sum(sorted(cooling, reverse=True)[:2])
+        # at most two edges (three faces in 3-D) meet at a point
+        meet = case.domain.dim
+        self.q_in = sum(sorted(heating, reverse=True)[:meet])
+        self.q_out = sum(sorted(cooling, reverse=True)[:meet])
         # mean rise of an insulated plate per second [K/s]
         self._gain_in = power_in / (rho_c * area)
         self._gain_out = power_out / (rho_c * area)

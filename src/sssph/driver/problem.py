@@ -32,9 +32,9 @@ from sssph.solvers.timestepping import get_integrator, step_counts
 from sssph.operator.data import InputSource
 from sssph.sph.conduction import ConductionPattern, artificial_diffusion, build_pattern, \
     neumann_source, pair_flux_source
-from sssph.sph.domain import SIDES, Wall
-from sssph.sph.particles import GhostLayer, Particles, jittered, lattice, mirror_ghosts, \
-    shape_ghosts, shape_particles
+from sssph.sph.domain import Wall, sides
+from sssph.sph.particles import GhostLayer, Particles, extruded, extruded_ghosts, jittered, \
+    lattice, mirror_ghosts, shape_ghosts, shape_particles
 from sssph.sph.smoothing import get_kernel
 from sssph.uq.variables import RandomScalar, RandomVariable, product_modes, univariate_modes
 
@@ -270,16 +270,15 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     d = case.domain
     kernel = get_kernel(d.kernel)
     if d.shape == "rectangle":
-        particles = lattice(d.size, d.resolution, d.smoothing_ratio)
+        particles = lattice(d.box, d.resolution, d.smoothing_ratio)
         if d.jitter > 0:
             half = np.array(d.size) / 2
             particles = jittered(particles, d.jitter, d.jitter_seed,
                                  lambda x: np.all(np.abs(x) < half, axis=1))
+    elif d.thickness is not None:
+        particles = extruded_shape(case)[0]
     else:
-        try:
-            particles = shape_particles(d.geometry(), d.resolution, d.smoothing_ratio)
-        except ValueError as err:
-            raise _too_coarse(d.resolution, str(err)) from None
+        particles = shape_particles_of(case)
         particles = jittered(particles, d.jitter, d.jitter_seed, d.geometry().contains)
     ghosts = make_ghosts(case, particles, domain_walls(case),
                          kernel.support * particles.h * (1 + 1e-9),
@@ -328,7 +327,7 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
             kl = compute_kl(c.kl_method, covariance=c.covariance, std=field_std,
                             correlation_length=c.correlation_length, nu=c.nu,
                             positions=particles.positions, volumes=particles.volumes,
-                            size=d.size, n_terms=c.kl_terms, energy=c.kl_energy,
+                            size=d.box, n_terms=c.kl_terms, energy=c.kl_energy,
                             quadrature_size=c.kl_quadrature,
                             cluster_tolerance=c.kl_cluster_tolerance)
         except ValueError as err:     # KLTruncationError names its key (kl_terms, ...)
@@ -381,17 +380,38 @@ def geometry_variables(problem: "Problem") -> dict[str, Any]:
     distance of each particle to the boundary; ``wall_piece`` (particle), the index of
     the closest boundary in the ``boundary`` coordinate (the shape's boundary names); and
     ``boundary_outline`` (outline, dim) [m], the boundary's closed loops and circles
-    (circles sampled at about dx/2), a row of NaN after each (for figures)."""
+    (circles sampled at about dx/2), a row of NaN after each (for figures; in 3-D those
+    of the mid-plane z = 0). In 3-D the faces ``back`` and ``front`` follow the 2-D
+    boundary names (a box: :data:`~sssph.sph.domain.FACES`)."""
     import xarray as xr
 
     d = problem.case.domain
     geo = d.geometry()
-    _, dist, piece = geo.closest(problem.particles.positions)
+    pos = problem.particles.positions
+    _, dist, piece = geo.closest(pos[:, :2])
+    names_list = list(geo.names)
+    if d.dim == 3:
+        # the faces z = ∓Lz/2 (back, front) after the 2-D shape's boundaries
+        if d.shape == "rectangle":
+            names_list = list(sides(3))
+            half = np.asarray(d.box) / 2
+            gap = half[None, :] - np.abs(pos)
+            axis = np.argmin(gap, axis=1)
+            dist = gap[np.arange(pos.shape[0]), axis]
+            piece = 2 * axis + (pos[np.arange(pos.shape[0]), axis] > 0)
+        else:
+            names_list += ["back", "front"]
+            dz = d.extent[2] / 2 - np.abs(pos[:, 2])
+            face = dz < dist
+            piece = np.where(face, len(geo.names) + (pos[:, 2] > 0), piece)
+            dist = np.minimum(dist, dz)
     rows = []
     for loop in geo.outlines(0.5 * problem.particles.spacing[0]):
         rows.extend([loop, np.full((1, 2), np.nan)])
     outline = np.vstack(rows) if rows else np.zeros((0, 2))
-    names = np.array(geo.names, dtype=object)
+    if d.dim == 3:      # the outline of the mid-plane z = 0
+        outline = np.column_stack([outline, np.where(np.isnan(outline[:, 0]), np.nan, 0.0)])
+    names = np.array(names_list, dtype=object)
     return {
         "wall_distance": xr.DataArray(dist, dims=("particle",), attrs={
             "units": "m", "long_name": "distance to the boundary"}),
@@ -408,8 +428,32 @@ def domain_walls(case: Case) -> dict[str, Wall]:
     """Every boundary piece of the case's shape (the rectangle's four edges, a shape's
     names) → its :class:`~sssph.sph.domain.Wall` at the means."""
     d = case.domain
-    names = SIDES if d.shape == "rectangle" else d.geometry().names
+    if d.shape == "rectangle":
+        return case.boundary.walls(sides(d.dim))
+    names = d.geometry().names + (("back", "front") if d.thickness is not None else ())
     return case.boundary.walls(names)
+
+
+def shape_particles_of(case: Case) -> Particles:
+    """The 2-D particles of the case's shape (not the rectangle)
+    (:func:`~sssph.sph.particles.shape_particles`; a shape the resolution does not
+    resolve is a :class:`~sssph.errors.CaseError` on ``domain.resolution``)."""
+    d = case.domain
+    try:
+        return shape_particles(d.geometry(), d.resolution, d.smoothing_ratio)
+    except ValueError as err:
+        raise _too_coarse(d.resolution, str(err)) from None
+
+
+def extruded_shape(case: Case) -> tuple[Particles, NDArray[np.int64], Particles]:
+    """The particles of the case's extruded shape (``domain.thickness``), the (N₂, n_z)
+    map of (2-D particle, layer) to them, and the 2-D particles
+    (:func:`~sssph.sph.particles.extruded`)."""
+    d = case.domain
+    assert d.thickness is not None
+    flat = shape_particles_of(case)
+    particles, where = extruded(flat, d.thickness, d.layers()[0], d.smoothing_ratio)
+    return particles, where, flat
 
 
 def make_ghosts(case: Case, particles: Particles, walls: Mapping[str, Wall],
@@ -420,14 +464,22 @@ def make_ghosts(case: Case, particles: Particles, walls: Mapping[str, Wall],
     heat ``source`` [W/m³]; a shape thinner than the lattice resolves is a
     :class:`~sssph.errors.CaseError` on ``domain.resolution``)."""
     d = case.domain
+    k = case.material.conductivity
     if d.shape == "rectangle":
-        return mirror_ghosts(particles, d.size, walls, depth,
-                             conductivity=case.material.conductivity)
+        return mirror_ghosts(particles, d.box, walls, depth, conductivity=k)
+    flat, where = particles, None
+    if d.thickness is not None:
+        _, where, flat = extruded_shape(case)
     try:
-        return shape_ghosts(particles, d.geometry(), d.resolution, walls, depth,
-                            conductivity=case.material.conductivity, source=source)
+        ghosts = shape_ghosts(flat, d.geometry(), d.resolution, walls, depth,
+                              conductivity=k, source=source)
     except ValueError as err:
         raise _too_coarse(d.resolution, str(err)) from None
+    if where is None:
+        return ghosts
+    assert d.thickness is not None
+    return extruded_ghosts(ghosts, where, particles, d.thickness,
+                           {f: walls[f] for f in ("back", "front")}, depth, conductivity=k)
 
 
 def _too_coarse(resolution: int, why: str) -> CaseError:

@@ -32,6 +32,18 @@ temperature (``far = "dirichlet"``) or insulated (``far = "insulated"``), u(ξ, 
 Sums of such slabs along x and y solve plates heated through two edges whose other
 edges are insulated, corners included.
 
+:func:`hot_face_box` is the 3-D hot-edge problem: the box [-Lx/2, Lx/2] x [-Ly/2, Ly/2]
+x [-Lz/2, Lz/2] with T = T_hot on the face x = -Lx/2, T_cold on the five others and
+T(t=0) = T_cold. With ζ = z + Lz/2, l_p = pπ/Lz and γ_np² = k_n² + l_p²,
+
+.. math::
+
+    u = \sum_{n,p\ \mathrm{odd}} \frac{16\Delta T}{n p \pi^2}
+        \sin(k_n\eta)\sin(l_p\zeta)\Big[\frac{\sinh(\gamma_{np}(L_x-\xi))}
+        {\sinh(\gamma_{np} L_x)} - \sum_{m\ge1} \frac{2}{L_x}
+        \frac{\mu_m}{\gamma_{np}^2+\mu_m^2} \sin(\mu_m\xi)\,
+        e^{-a(\mu_m^2+\gamma_{np}^2)t}\Big].
+
 Examples
 --------
 >>> import numpy as np
@@ -45,7 +57,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["hot_edge_plate", "heated_slab"]
+__all__ = ["hot_edge_plate", "heated_slab", "hot_face_box"]
 
 
 def hot_edge_plate(positions: NDArray[np.float64], t: float, size: tuple[float, float],
@@ -140,3 +152,71 @@ def heated_slab(xi: NDArray[np.float64], t: float, length: float, conductivity: 
         return g * (diffusivity * t / L + (L - x) ** 2 / (2 * L) - L / 6
                     - np.cos(np.outer(x, mu)) @ coef)
     raise ValueError(f"unknown far face {far!r}; allowed: dirichlet, insulated")
+
+
+def hot_face_box(positions: NDArray[np.float64], t: float, size: tuple[float, float, float],
+                 diffusivity: float, t_hot: float, t_cold: float,
+                 tolerance: float = 1e-13) -> NDArray[np.float64]:
+    r"""Temperature (N,) of the hot-face box at time ``t`` [s] (see the module docstring).
+
+    Every series is cut where its terms fall below ``tolerance`` × ΔT: the steady
+    sinh terms decay as :math:`e^{-\gamma_{np}\xi}` (a point at ξ > 0 needs
+    :math:`\gamma < -\ln(\mathrm{tol})/\xi`), the transient ones as
+    :math:`e^{-a(\mu^2+\gamma^2)t}`. Points of equal ξ are summed together, so a
+    lattice costs one (n, p) matrix product per layer.
+
+    Parameters
+    ----------
+    positions : (N, 3) array [m], strictly inside the box along x
+    t : float
+        Time [s] > 0; ``np.inf`` gives the steady state.
+    size : (Lx, Ly, Lz) [m]
+    diffusivity : float
+        a = k / (ρ c) [m^2/s].
+    t_hot, t_cold : float
+        Face temperatures [°C] (x = -Lx/2 and the rest).
+
+    Examples
+    --------
+    >>> T = hot_face_box(np.array([[0.0, 0.0, 0.0]]), np.inf, (0.1, 0.1, 0.1), 1.3e-5,
+    ...                  100.0, 40.0)
+    >>> round(float(T[0]), 6)   # steady centre of a cube: the mean of the six faces
+    50.0
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    lx, ly, lz = (float(v) for v in size)
+    xi = pos[:, 0] + lx / 2
+    eta = pos[:, 1] + ly / 2
+    zeta = pos[:, 2] + lz / 2
+    if np.any(xi <= 0) or np.any(xi >= lx):
+        raise ValueError("hot_face_box needs points strictly inside the box along x")
+    dT = t_hot - t_cold
+    cut = -np.log(tolerance)
+    u = np.zeros(pos.shape[0])
+    keys, groups = np.unique(np.round(xi / lx, 12), return_inverse=True)
+    for g in range(keys.size):
+        rows = np.flatnonzero(groups == g)
+        x = float(xi[rows].mean())
+        # the odd n, p with gamma < cut / x (the steady terms), and the transient's
+        gmax = cut / x
+        if np.isfinite(t):
+            gmax = max(gmax, 0.0)
+        n = np.arange(1, int(gmax * ly / np.pi) + 2, 2, dtype=np.float64)
+        p = np.arange(1, int(gmax * lz / np.pi) + 2, 2, dtype=np.float64)
+        k, lp = n * np.pi / ly, p * np.pi / lz
+        gam = np.sqrt(k[:, None] ** 2 + lp[None, :] ** 2)
+        amp = 16.0 * dT / (np.pi ** 2 * n[:, None] * p[None, :])
+        ratio = np.exp(-gam * x) * (1.0 - np.exp(-2.0 * gam * (lx - x))) \
+            / (1.0 - np.exp(-2.0 * gam * lx))
+        coef = np.where(gam < gmax, amp * ratio, 0.0)
+        if np.isfinite(t):
+            mmax = int(np.sqrt(cut / (diffusivity * t)) * lx / np.pi) + 1
+            mu = np.arange(1, mmax + 1, dtype=np.float64) * np.pi / lx
+            decay = np.exp(-diffusivity * (mu[:, None, None] ** 2 + gam[None] ** 2) * t)
+            trans = (2.0 / lx) * mu[:, None, None] / (gam[None] ** 2 + mu[:, None, None] ** 2) \
+                * decay * np.sin(mu * x)[:, None, None]
+            coef = coef - amp * trans.sum(axis=0)
+        sy = np.sin(np.outer(eta[rows], k))
+        sz = np.sin(np.outer(zeta[rows], lp))
+        u[rows] = np.einsum("in,np,ip->i", sy, coef, sz)
+    return t_cold + u

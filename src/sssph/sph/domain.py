@@ -16,10 +16,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["SIDES", "SHAPES", "Wall", "lattice_shape", "smoothing_length"]
+__all__ = ["SIDES", "FACES", "SHAPES", "Wall", "lattice_shape", "box_lattice", "sides",
+           "smoothing_length"]
 
 #: The edges of the rectangle: x = −Lx/2, x = +Lx/2, y = −Ly/2, y = +Ly/2.
 SIDES = ("left", "right", "bottom", "top")
+
+#: The faces of the box [−Lx/2, Lx/2] × [−Ly/2, Ly/2] × [−Lz/2, Lz/2]: the rectangle's
+#: edges extruded, then z = −Lz/2 (``back``) and z = +Lz/2 (``front``).
+FACES = SIDES + ("back", "front")
+
+
+def sides(dim: int) -> tuple[str, ...]:
+    """The wall names of the rectangle (``dim`` = 2: :data:`SIDES`) or the box (3:
+    :data:`FACES`), two per axis in axis order."""
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+    return SIDES if dim == 2 else FACES
 
 #: Shape names (``domain.shape``; the shapes themselves: :mod:`sssph.sph.shapes`).
 SHAPES = ("rectangle", "disk", "annulus", "polygon", "mesh")
@@ -76,19 +89,38 @@ class Wall:
         return 1.0, 0.0, float(self.heat_flux)
 
 
-def lattice_shape(size: tuple[float, float], resolution: int) -> tuple[int, int, float, float]:
+def box_lattice(size: tuple[float, ...], resolution: int
+                ) -> tuple[tuple[int, ...], tuple[float, ...]]:
+    """(counts, spacing) of the cell-centred lattice on a rectangle or box of ``size`` [m].
+
+    dx = Lx / resolution; along every other axis n_a = round(L_a / dx) cells (at least 1)
+    of spacing L_a / n_a, so the cells tile the box exactly (all spacings equal dx when
+    each L_a / dx is an integer).
+
+    >>> box_lattice((0.1, 0.05, 0.02), 10)
+    ((10, 5, 2), (0.01, 0.01, 0.01))
+    """
+    nx = int(resolution)
+    dx = float(size[0]) / nx
+    counts, spacing = [nx], [dx]
+    for length in size[1:]:
+        n = max(1, int(round(float(length) / dx)))
+        counts.append(n)
+        spacing.append(float(length) / n)
+    return tuple(counts), tuple(spacing)
+
+
+def lattice_shape(size: tuple[float, ...], resolution: int) -> tuple[int, int, float, float]:
     """(nx, ny, dx, dy) of the cell-centred lattice on a rectangle of ``size`` [m].
 
     dx = Lx / resolution; ny = round(Ly / dx) rows (at least 1) and dy = Ly / ny, so the
-    cells tile the rectangle exactly (dx = dy when Ly / dx is an integer).
+    cells tile the rectangle exactly (dx = dy when Ly / dx is an integer); a box's z axis
+    is :func:`box_lattice`'s.
     """
-    lx, ly = float(size[0]), float(size[1])
-    nx = int(resolution)
-    dx = lx / nx
-    ny = max(1, int(round(ly / dx)))
-    return nx, ny, dx, ly / ny
+    (nx, ny, *_), (dx, dy, *_) = box_lattice(tuple(size[:2]), resolution)
+    return nx, ny, dx, dy
 
 
-def smoothing_length(smoothing_ratio: float, dx: float, dy: float) -> float:
-    """h = smoothing_ratio · max(dx, dy) [m] (``domain.smoothing_ratio`` is h / dx)."""
-    return float(smoothing_ratio) * max(float(dx), float(dy))
+def smoothing_length(smoothing_ratio: float, *spacing: float) -> float:
+    """h = smoothing_ratio · max(dx, dy[, dz]) [m] (``domain.smoothing_ratio`` is h / dx)."""
+    return float(smoothing_ratio) * max(float(s) for s in spacing)

@@ -45,18 +45,20 @@ Examples
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
 
-from sssph.sph.domain import SIDES, Wall, lattice_shape, smoothing_length
+from sssph.sph.domain import Wall, box_lattice, sides, smoothing_length
 from sssph.sph.shapes import Shape
 
 __all__ = ["Particles", "GhostLayer", "lattice", "mirror_ghosts", "morton_order",
            "hilbert_order", "ORDERINGS", "shape_grid", "shape_particles",
-           "shape_ghosts", "mirror_interpolation", "jittered"]
+           "shape_ghosts", "mirror_interpolation", "jittered", "extruded",
+           "extruded_ghosts"]
 
 
 @dataclass(frozen=True)
@@ -168,24 +170,29 @@ class GhostLayer:
         return out
 
 
-def lattice(size: tuple[float, float], resolution: int,
+def lattice(size: tuple[float, ...], resolution: int,
             smoothing_ratio: float = 1.3, order: str = "morton") -> Particles:
-    """Cell-centred lattice on [-Lx/2, Lx/2] x [-Ly/2, Ly/2].
+    """Cell-centred lattice on [-Lx/2, Lx/2] x [-Ly/2, Ly/2] (x [-Lz/2, Lz/2] for a box:
+    ``size`` of three numbers).
 
-    dx = Lx / resolution; the number of rows is ny = round(Ly / dx) and dy = Ly / ny,
-    so the particles tile the rectangle exactly; h = smoothing_ratio * max(dx, dy).
+    dx = Lx / resolution; the number of rows is ny = round(Ly / dx) and dy = Ly / ny
+    (likewise nz, dz), so the particles tile the rectangle or box exactly;
+    h = smoothing_ratio * max(dx, dy[, dz]) (:func:`~sssph.sph.domain.box_lattice`).
     Particles are ordered along a Morton (Z-order) curve so that neighbours are near
     in memory (``order``: any of :data:`ORDERINGS`; the operator's tiles of consecutive
     particles then need the fewest outside neighbours, ``benchmarks/bench_operator.py``).
+
+    >>> p = lattice((0.1, 0.1, 0.05), 10)
+    >>> p.n, p.dim, round(float(p.volumes.sum()), 12)
+    (500, 3, 0.0005)
     """
-    lx, ly = float(size[0]), float(size[1])
-    nx, ny, dx, dy = lattice_shape(size, resolution)
-    xs = -lx / 2 + (np.arange(nx) + 0.5) * dx
-    ys = -ly / 2 + (np.arange(ny) + 0.5) * dy
-    xx, yy = np.meshgrid(xs, ys, indexing="ij")
-    pos = np.column_stack([xx.ravel(), yy.ravel()])
-    vol = np.full(pos.shape[0], dx * dy)
-    p = Particles(pos, vol, smoothing_length(smoothing_ratio, dx, dy), (dx, dy))
+    counts, spacing = box_lattice(size, resolution)
+    axes = [-float(length) / 2 + (np.arange(n) + 0.5) * d
+            for length, n, d in zip(size, counts, spacing)]
+    grids = np.meshgrid(*axes, indexing="ij")
+    pos = np.column_stack([g.ravel() for g in grids])
+    vol = np.full(pos.shape[0], float(np.prod(spacing)))
+    p = Particles(pos, vol, smoothing_length(smoothing_ratio, *spacing), tuple(spacing))
     return p.reordered(_ordering(pos, order))
 
 
@@ -256,32 +263,44 @@ def _ordering(positions: NDArray[np.float64], order: str) -> NDArray[np.intp]:
     raise ValueError(f"unknown particle order {order!r}; allowed: {', '.join(ORDERINGS)}")
 
 
-_AXIS = {"left": (0, -1.0), "right": (0, 1.0), "bottom": (1, -1.0), "top": (1, 1.0)}
+_AXIS = {"left": (0, -1.0), "right": (0, 1.0), "bottom": (1, -1.0), "top": (1, 1.0),
+         "back": (2, -1.0), "front": (2, 1.0)}
 
 
-def mirror_ghosts(particles: Particles, size: tuple[float, float],
+def mirror_ghosts(particles: Particles, size: tuple[float, ...],
                   walls: Mapping[str, Wall], depth: float,
                   conductivity: float | None = None) -> GhostLayer:
-    """Mirror images of the particles within ``depth`` of each edge (and corner).
+    r"""Mirror images of the particles within ``depth`` of each wall (edge or face), and
+    of each corner (2-D) or edge and corner (3-D) where two or three walls meet.
+
+    A ghost beyond the walls :math:`w_1, \dots, w_m` (one per axis, m = 1 to d) is the
+    composed reflection, with sign :math:`\prod_i s_i`, offset the mean over the m!
+    orders of composing the affine maps :math:`T \mapsto a_i + s_i T`, and levers
+    :math:`\sum_i 2 q_i d_i \prod_{j \ne i} s_j` (flux) and
+    :math:`\sum_i c_i \prod_{j \ne i} s_j` (convection): each wall's lever seen
+    through the other walls' mirrors (method of images; the module docstring's 2-D
+    corner rule, which this is for m = 2).
 
     Parameters
     ----------
     particles : Particles
-        Interior particles of the rectangle.
-    size : (Lx, Ly)
-        Rectangle centred at the origin [m].
-    walls : mapping of side name to Wall
-        Edge conditions (one per name in :data:`~sssph.sph.domain.SIDES`), giving each
-        ghost its affine temperature map.
+        Interior particles of the rectangle or box.
+    size : (Lx, Ly) or (Lx, Ly, Lz)
+        Rectangle or box centred at the origin [m].
+    walls : mapping of wall name to Wall
+        Wall conditions (one per name in :data:`~sssph.sph.domain.SIDES`, or
+        :data:`~sssph.sph.domain.FACES` for a box), giving each ghost its affine
+        temperature map.
     depth : float
         Layer depth [m]; use at least the kernel support (2h).
     conductivity : float, optional
         k̄ [W/(m K)] of the convection coefficients (needed with a convection wall).
     """
     pos = particles.positions
-    half = np.array([size[0] / 2.0, size[1] / 2.0])
-    parts_pos, parts_src, parts_sign, parts_off, parts_flux = [], [], [], [], []
-    maps = {s: walls[s].ghost_map() for s in SIDES}
+    dim = len(size)
+    names = sides(dim)
+    half = np.array([float(x) / 2.0 for x in size])
+    maps = {s: walls[s].ghost_map() for s in names}
     tol = 1e-12 * max(size)
 
     def dist(side: str) -> NDArray[np.float64]:
@@ -294,57 +313,55 @@ def mirror_ghosts(particles: Particles, size: tuple[float, float],
         y[:, axis] = 2.0 * direction * half[axis] - x[:, axis]
         return y
 
-    parts_rob, parts_rob_off = [], []
-
-    def robin(side: str, d: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
-        """c = 2 h d / (1 + h d / k̄) of ghosts at distance d beyond ``side``, and T∞."""
-        w = walls[side]
-        if w.kind != "convection":
-            return np.zeros(d.size), 0.0
-        if conductivity is None:
-            raise ValueError("a convection wall needs the conductivity k")
-        h = w.heat_transfer_coefficient
-        return 2.0 * h * d / (1.0 + h * d / float(conductivity)), w.ambient_temperature
-
-    for side in SIDES:
-        idx = np.flatnonzero(dist(side) < depth - tol)
-        s, a, q = maps[side]
-        parts_pos.append(reflect(pos[idx], side))
-        parts_src.append(idx)
-        parts_sign.append(np.full(idx.size, s))
-        parts_off.append(np.full(idx.size, a))
-        parts_flux.append(2.0 * q * dist(side)[idx])
-        c, t_inf = robin(side, dist(side)[idx])
-        parts_rob.append(c)
-        parts_rob_off.append(c * t_inf)
-    for sx in ("left", "right"):
-        for sy in ("bottom", "top"):
-            idx = np.flatnonzero((dist(sx) < depth - tol) & (dist(sy) < depth - tol))
-            (s1, a1, q1), (s2, a2, q2) = maps[sx], maps[sy]
-            # average of the two compositions map_x(map_y(T)) and map_y(map_x(T))
-            off = 0.5 * ((a1 + s1 * a2) + (a2 + s2 * a1))
-            parts_pos.append(reflect(reflect(pos[idx], sx), sy))
-            parts_src.append(idx)
-            parts_sign.append(np.full(idx.size, s1 * s2))
-            parts_off.append(np.full(idx.size, off))
-            # each edge's lever seen through the other edge's mirror (method of images):
-            # across an insulated or flux edge it stays, across a Dirichlet edge it flips
-            parts_flux.append(2.0 * (s2 * q1 * dist(sx)[idx] + s1 * q2 * dist(sy)[idx]))
-            # a convection edge's lever likewise, seen through the other edge's mirror
-            cx, tx = robin(sx, dist(sx)[idx])
-            cy, ty = robin(sy, dist(sy)[idx])
-            parts_rob.append(s2 * cx + s1 * cy)
-            parts_rob_off.append(s2 * cx * tx + s1 * cy * ty)
-    src = np.concatenate(parts_src).astype(np.int64)
+    parts: dict[str, list[NDArray[np.float64]]] = {
+        k: [] for k in ("pos", "src", "sign", "off", "flux", "rob", "rob_off")}
+    for m in range(1, dim + 1):
+        for axes in itertools.combinations(range(dim), m):
+            for group in itertools.product(*(names[2 * a:2 * a + 2] for a in axes)):
+                near = np.ones(pos.shape[0], bool)
+                for side in group:
+                    near &= dist(side) < depth - tol
+                idx = np.flatnonzero(near)
+                x = pos[idx]
+                for side in group:
+                    x = reflect(x, side)
+                s = [maps[side][0] for side in group]
+                a = [maps[side][1] for side in group]
+                # the mean over the orders of composition of the maps a_i + s_i T
+                offs = []
+                for perm in itertools.permutations(range(m)):
+                    off, scale = 0.0, 1.0
+                    for i in perm:
+                        off += scale * a[i]
+                        scale *= s[i]
+                    offs.append(off)
+                others = [float(np.prod([s[j] for j in range(m) if j != i]))
+                          for i in range(m)]
+                flux = np.zeros(idx.size)
+                rob, rob_off = np.zeros(idx.size), np.zeros(idx.size)
+                for i, side in enumerate(group):
+                    d = dist(side)[idx]
+                    flux = flux + others[i] * maps[side][2] * d
+                    c, t_inf = _robin_coefficient(walls[side], d, conductivity)
+                    rob = rob + others[i] * c
+                    rob_off = rob_off + others[i] * c * t_inf
+                parts["pos"].append(x)
+                parts["src"].append(idx)
+                parts["sign"].append(np.full(idx.size, float(np.prod(s))))
+                parts["off"].append(np.full(idx.size, sum(offs) / len(offs)))
+                parts["flux"].append(2.0 * flux)
+                parts["rob"].append(rob)
+                parts["rob_off"].append(rob_off)
+    src = np.concatenate(parts["src"]).astype(np.int64)
     return GhostLayer(
-        positions=np.concatenate(parts_pos).reshape(-1, pos.shape[1]),
+        positions=np.concatenate(parts["pos"]).reshape(-1, pos.shape[1]),
         volumes=particles.volumes[src],
         source=src,
-        sign=np.concatenate(parts_sign),
-        offset=np.concatenate(parts_off),
-        flux=np.concatenate(parts_flux),
-        robin=np.concatenate(parts_rob),
-        robin_offset=np.concatenate(parts_rob_off),
+        sign=np.concatenate(parts["sign"]),
+        offset=np.concatenate(parts["off"]),
+        flux=np.concatenate(parts["flux"]),
+        robin=np.concatenate(parts["rob"]),
+        robin_offset=np.concatenate(parts["rob_off"]),
     )
 
 
@@ -411,6 +428,139 @@ def _check_resolved(shape: Shape, grid: NDArray[np.float64], inside: NDArray[np.
         raise ValueError(f"the shape is narrower than the lattice resolves near "
                          f"({pts[k, 0]:.4g}, {pts[k, 1]:.4g}) m: no particle within "
                          f"{far[k] / dx:.1f} dx of it (dx = {dx:.3g} m)")
+
+
+def extruded(particles: Particles, thickness: float, layers: int,
+             smoothing_ratio: float = 1.3, order: str = "morton"
+             ) -> tuple[Particles, NDArray[np.int64]]:
+    r"""A 2-D particle set extruded along z over [−t/2, t/2] in ``layers`` layers.
+
+    Particle (i, l) sits at :math:`(x_i, y_i, -t/2 + (l + 1/2) d_z)`,
+    :math:`d_z = t / n_z`, with volume :math:`V_i d_z`; h = smoothing_ratio ·
+    max(dx, dy, dz). Returns the particles (ordered by ``order``) and the (N₂, n_z) map
+    of (i, l) to their index.
+    """
+    n2, nz = particles.n, int(layers)
+    dz = float(thickness) / nz
+    z = -float(thickness) / 2 + (np.arange(nz) + 0.5) * dz
+    pos = np.column_stack([np.repeat(particles.positions, nz, axis=0), np.tile(z, n2)])
+    vol = np.repeat(particles.volumes, nz) * dz
+    spacing = (*particles.spacing[:2], dz)
+    out = Particles(pos, vol, smoothing_length(smoothing_ratio, *spacing), spacing)
+    perm = _ordering(pos, order)
+    where = np.empty(perm.size, np.int64)
+    where[perm] = np.arange(perm.size)
+    return out.reordered(perm), where.reshape(n2, nz)
+
+
+def extruded_ghosts(ghosts: GhostLayer, where: NDArray[np.int64], particles: Particles,
+                    thickness: float, walls: Mapping[str, Wall], depth: float,
+                    conductivity: float | None = None) -> GhostLayer:
+    r"""The ghosts of an extruded shape: the 2-D shape's ghosts repeated in every layer,
+    the mirror images across the faces ``back`` (z = −t/2) and ``front`` (z = +t/2),
+    and the 2-D ghosts mirrored across those faces (the edges where the two meet).
+
+    A 2-D (sub-)ghost :math:`T_g = a_g + s_g T_j` of layer l becomes the 3-D one of
+    source (j, l) with volume :math:`\theta V d_z`; a face's ghosts are
+    :func:`mirror_ghosts`'s (:math:`T = a_z + s_z T_{src}` and the lever
+    :math:`2 d q_z`); a 2-D ghost seen across a face has the sign :math:`s_g s_z`, the
+    offset :math:`((a_z + s_z a_g) + (a_g + s_g a_z))/2` (the mean of the two orders of
+    composition, as at the rectangle's corners) and each lever seen through the other
+    mirror (:math:`s_z f_g + s_g\, 2 d q_z`; convection likewise).
+
+    Parameters
+    ----------
+    ghosts : GhostLayer
+        The 2-D shape's ghosts (:func:`shape_ghosts`, sub-ghosts with ``parent``).
+    where : (N₂, n_z) int64
+        :func:`extruded`'s map of (2-D particle, layer) to the 3-D particle.
+    particles : Particles
+        The 3-D particles (:func:`extruded`).
+    thickness : float
+        t [m].
+    walls : mapping
+        The ``back`` and ``front`` faces' :class:`Wall`.
+    depth : float
+        Layer depth [m] (the kernel support 2h).
+    conductivity : float, optional
+        k̄ [W/(m K)] of a convection face's coefficient.
+    """
+    nz = where.shape[1]
+    dz = float(thickness) / nz
+    half = float(thickness) / 2
+    z = -half + (np.arange(nz) + 0.5) * dz
+    g2 = ghosts.n
+    parent = ghosts.parent if ghosts.parent is not None else np.arange(g2)
+    n_parent = int(parent.max()) + 1 if g2 else 0
+    faces = _face_ghosts(particles, half, walls, depth, conductivity)
+    parts: dict[str, list[NDArray[Any]]] = {k: [] for k in (
+        "pos", "vol", "src", "sign", "off", "flux", "rob", "rob_off", "parent")}
+
+    def add(pos: Any, vol: Any, src: Any, sign: Any, off: Any, flux: Any, rob: Any,
+            rob_off: Any, par: Any) -> None:
+        for k, v in zip(parts, (pos, vol, src, sign, off, flux, rob, rob_off, par)):
+            parts[k].append(np.asarray(v))
+
+    for layer in range(nz):
+        add(np.column_stack([ghosts.positions, np.full(g2, z[layer])]),
+            ghosts.volumes * dz, where[ghosts.source, layer], ghosts.sign, ghosts.offset,
+            ghosts.flux, ghosts.robin, ghosts.robin_offset, parent + layer * n_parent)
+    next_parent = nz * n_parent
+    add(faces.positions, faces.volumes, faces.source, faces.sign, faces.offset, faces.flux,
+        faces.robin, faces.robin_offset, next_parent + np.arange(faces.n))
+    next_parent += faces.n
+    for name, direction in (("back", -1.0), ("front", 1.0)):
+        s_z, a_z, q_z = walls[name].ghost_map()
+        for layer in range(nz):
+            d = half - direction * z[layer]
+            if not d < depth - 1e-12 * thickness:
+                continue
+            c_z, t_z = _robin_coefficient(walls[name], np.array([d]), conductivity)
+            add(np.column_stack([ghosts.positions, np.full(g2, 2 * direction * half
+                                                           - z[layer])]),
+                ghosts.volumes * dz, where[ghosts.source, layer], ghosts.sign * s_z,
+                0.5 * ((a_z + s_z * ghosts.offset) + (ghosts.offset + ghosts.sign * a_z)),
+                s_z * ghosts.flux + ghosts.sign * 2.0 * q_z * d,
+                s_z * ghosts.robin + ghosts.sign * c_z[0],
+                s_z * ghosts.robin_offset + ghosts.sign * c_z[0] * t_z,
+                parent + next_parent)
+            next_parent += n_parent
+    cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
+    return GhostLayer(cat["pos"].reshape(-1, 3), cat["vol"], cat["src"].astype(np.int64),
+                      cat["sign"], cat["off"], cat["flux"], cat["rob"], cat["rob_off"],
+                      cat["parent"].astype(np.int64))
+
+
+def _robin_coefficient(wall: Wall, d: NDArray[np.float64], conductivity: float | None
+                       ) -> tuple[NDArray[np.float64], float]:
+    """c = 2 h d / (1 + h d / k̄) of ghosts at distance d beyond a convection ``wall``
+    (zeros for another kind), and its T∞."""
+    if wall.kind != "convection":
+        return np.zeros(d.size), 0.0
+    if conductivity is None:
+        raise ValueError("a convection wall needs the conductivity k")
+    h = wall.heat_transfer_coefficient
+    return 2.0 * h * d / (1.0 + h * d / float(conductivity)), wall.ambient_temperature
+
+
+def _face_ghosts(particles: Particles, half: float, walls: Mapping[str, Wall], depth: float,
+                 conductivity: float | None) -> GhostLayer:
+    """Mirror images of the particles across the faces z = ∓``half`` (``back``,
+    ``front``) within ``depth``."""
+    pos = particles.positions
+    parts: list[tuple[Any, ...]] = []
+    for name, direction in (("back", -1.0), ("front", 1.0)):
+        d = half - direction * pos[:, 2]
+        idx = np.flatnonzero(d < depth - 1e-12 * half)
+        s, a, q = walls[name].ghost_map()
+        x = pos[idx].copy()
+        x[:, 2] = 2 * direction * half - x[:, 2]
+        c, t_inf = _robin_coefficient(walls[name], d[idx], conductivity)
+        parts.append((x, idx, np.full(idx.size, s), np.full(idx.size, a), 2.0 * q * d[idx],
+                      c, c * t_inf))
+    x, idx, s, a, f, c, co = (np.concatenate(v) for v in zip(*parts))
+    idx = idx.astype(np.int64)
+    return GhostLayer(x.reshape(-1, 3), particles.volumes[idx], idx, s, a, f, c, co)
 
 
 def jittered(particles: Particles, jitter: float, seed: int = 0,

@@ -68,7 +68,7 @@ __all__ = [
     "cluster_end",
     "check_cluster_split",
     "AnalyticKL1D",
-    "AnalyticKL2D",
+    "AnalyticKLProduct",
     "NystromKL",
     "QuadratureSubset",
     "exponential_kl_roots",
@@ -554,100 +554,124 @@ def analytic_eigenpairs(half_length: float, correlation_length: float,
 
 # --------------------------------------------------------------------------- analytic 2-D
 @dataclass(frozen=True, eq=False)
-class AnalyticKL2D:
-    r"""Separable 2-D eigenpairs :math:`\lambda = C_0 \lambda^x_i \lambda^y_j`,
-    :math:`\phi(x, y) = \phi^x_i(x)\, \phi^y_j(y)` (paper eq. 9), sorted by λ.
+class AnalyticKLProduct:
+    r"""Separable eigenpairs on a centred rectangle or box: products of 1-D ones,
+    :math:`\lambda = C_0 \prod_a \lambda^{(a)}_{i_a}`,
+    :math:`\phi(x) = \prod_a \phi^{(a)}_{i_a}(x_a)` (paper eq. 9), sorted by λ.
 
     Attributes
     ----------
-    x, y : AnalyticKL1D
-        The 1-D factors along x and y.
-    index : (M, 2) int64
-        (i, j): the 1-D eigenpairs of term m.
+    factors : tuple of AnalyticKL1D
+        The 1-D factors along x, y (and z).
+    index : (M, d) int64
+        (i, j[, k]): the 1-D eigenpairs of term m.
     variance : float
         :math:`C_0` [field units²].
     eigenvalues : (M,) float64
-        :math:`C_0 \lambda^x_i \lambda^y_j`, descending [field units² m²].
+        :math:`C_0 \prod_a \lambda^{(a)}_{i_a}`, descending [field units² m^d].
     """
 
-    x: AnalyticKL1D
-    y: AnalyticKL1D
+    factors: tuple[AnalyticKL1D, ...]
     index: NDArray[np.int64]
     variance: float
     eigenvalues: FloatArray
 
+    @property
+    def dim(self) -> int:
+        """Spatial dimension d."""
+        return len(self.factors)
+
     def eigenfunctions(self, points: ArrayLike) -> FloatArray:
-        """Orthonormal 2-D eigenfunctions at ``points`` (n, 2) [m] -> (n, M) [1/m]."""
+        """Orthonormal eigenfunctions at ``points`` (n, d) [m] -> (n, M) [m^(-d/2)]."""
         pts = np.asarray(points, dtype=np.float64)
-        if pts.ndim != 2 or pts.shape[1] != 2:
-            raise ValueError(f"points must have shape (n, 2), got {pts.shape}")
-        fx = self.x.eigenfunctions(pts[:, 0])[:, self.index[:, 0]]
-        fy = self.y.eigenfunctions(pts[:, 1])[:, self.index[:, 1]]
-        return fx * fy
+        if pts.ndim != 2 or pts.shape[1] != self.dim:
+            raise ValueError(f"points must have shape (n, {self.dim}), got {pts.shape}")
+        out = np.ones((pts.shape[0], self.index.shape[0]))
+        for a, f in enumerate(self.factors):
+            out = out * f.eigenfunctions(pts[:, a])[:, self.index[:, a]]
+        return out
 
     def terms(self, points: ArrayLike) -> FloatArray:
-        r""":math:`\sqrt{\lambda_m}\phi_m` at ``points`` (n, 2) -> (n, M) [field units]."""
+        r""":math:`\sqrt{\lambda_m}\phi_m` at ``points`` (n, d) -> (n, M) [field units]."""
         return self.eigenfunctions(points) * np.sqrt(self.eigenvalues)[None, :]
 
 
-def _sorted_products(lx: FloatArray, ly: FloatArray) -> tuple[FloatArray, NDArray[np.int64]]:
-    """All products lx[i] ly[j], descending (ties: smaller i first), with their (i, j)."""
-    prod = np.multiply.outer(lx, ly).ravel()
-    ii, jj = np.divmod(np.arange(prod.size), ly.size)
-    order = np.lexsort((ii, -prod))
-    return prod[order], np.stack([ii[order], jj[order]], axis=1).astype(np.int64)
+def _sorted_products(*values: FloatArray) -> tuple[FloatArray, NDArray[np.int64]]:
+    """All products values[0][i] values[1][j] (…), descending (ties: smaller i first,
+    then smaller j, …), with their indices (i, j, …)."""
+    prod = values[0]
+    for v in values[1:]:
+        prod = np.multiply.outer(prod, v)
+    prod = np.asarray(prod).ravel()
+    idx = np.unravel_index(np.arange(prod.size), tuple(v.size for v in values))
+    order = np.lexsort(tuple(reversed(idx)) + (-prod,))
+    return prod[order], np.stack([i[order] for i in idx], axis=1).astype(np.int64)
 
 
-def analytic_product_eigenvalues(size: tuple[float, float], std: float,
-                                 correlation_length: tuple[float, float],
+def analytic_product_eigenvalues(size: tuple[float, ...], std: float,
+                                 correlation_length: tuple[float, ...],
                                  n_values: int) -> FloatArray:
-    r"""The ``n_values`` largest 2-D eigenvalues :math:`C_0 \lambda^x_i \lambda^y_j`.
+    r"""The ``n_values`` largest eigenvalues :math:`C_0 \prod_a \lambda^{(a)}_{i_a}` on
+    the rectangle (two lengths) or box (three).
 
     The same values, in the same order, as :attr:`KLExpansion.eigenvalues` of
     :func:`analytic_kl` with ``n_terms = n_values``, without evaluating any
-    eigenfunction (cheap: two sets of 1-D roots). Used to check a truncation before any
-    particle is built.
+    eigenfunction (cheap: a set of 1-D roots per axis). Used to check a truncation
+    before any particle is built.
 
     Returns
     -------
-    (n_values,) float64, descending [field units² m²].
+    (n_values,) float64, descending [field units² m^d].
 
     Examples
     --------
     >>> lam = analytic_product_eigenvalues((0.1, 0.1), 5.0, (0.1, 0.1), 6)
     >>> admissible_truncations(lam)
     [1, 3, 5]
+    >>> lam = analytic_product_eigenvalues((0.1, 0.1, 0.1), 5.0, (0.1, 0.1, 0.1), 8)
+    >>> admissible_truncations(lam)     # the cube's ties come in threes
+    [1, 4, 7]
     """
     n = int(n_values)
-    lx, ly = (float(s) for s in size)
-    bx, by = (float(b) for b in correlation_length)
-    ex, ey = analytic_eigenpairs(lx / 2, bx, n).eigenvalues, analytic_eigenpairs(ly / 2, by, n).eigenvalues
-    prod, _ = _sorted_products(ex, ey)
+    ev = [analytic_eigenpairs(float(length) / 2, float(b), n).eigenvalues
+          for length, b in _axes(size, correlation_length)]
+    prod, _ = _sorted_products(*ev)
     return float(std) ** 2 * prod[:n]
 
 
-def analytic_kl(size: tuple[float, float], std: float, correlation_length: tuple[float, float],
+def _axes(size: tuple[float, ...], correlation_length: tuple[float, ...]
+          ) -> list[tuple[float, float]]:
+    """(L_a, b_a) per axis; one correlation length per side length (2 or 3 of them)."""
+    if len(size) not in (2, 3) or len(correlation_length) != len(size):
+        raise ValueError(f"need 2 or 3 side lengths and one correlation length each, got "
+                         f"size {tuple(size)} and correlation_length "
+                         f"{tuple(correlation_length)}")
+    return [(float(length), float(b)) for length, b in zip(size, correlation_length)]
+
+
+def analytic_kl(size: tuple[float, ...], std: float, correlation_length: tuple[float, ...],
                 positions: ArrayLike, n_terms: int | None = None,
                 energy: float | None = None,
                 cluster_tolerance: float = CLUSTER_TOLERANCE) -> KLExpansion:
-    r"""Exact KL of :math:`C_0 \exp(-|\Delta x|/b_x - |\Delta y|/b_y)` on a centred rectangle.
+    r"""Exact KL of :math:`C_0 \exp(-\sum_a |\Delta x_a|/b_a)` on a centred rectangle or box.
 
-    The rectangle is :math:`[-L_x/2, L_x/2]\times[-L_y/2, L_y/2]`; the 2-D eigenpairs are
-    products of the 1-D ones (:func:`analytic_eigenpairs`), sorted by the product
-    eigenvalue :math:`C_0 \lambda^x_i \lambda^y_j` and truncated at M (docs/theory.md, section 1).
-    The trace is :math:`C_0 L_x L_y`. A truncation never splits a cluster of tied
-    eigenvalues (e.g. :math:`\lambda(i, j) = \lambda(j, i)` on a square with
-    :math:`b_x = b_y`): ``n_terms`` inside one is refused, an ``energy`` target is
-    extended to the cluster's end (see the module docstring).
+    The domain is :math:`\prod_a [-L_a/2, L_a/2]` (two or three axes); the eigenpairs
+    are products of the 1-D ones (:func:`analytic_eigenpairs`), sorted by the product
+    eigenvalue :math:`C_0 \prod_a \lambda^{(a)}_{i_a}` and truncated at M
+    (docs/theory.md, section 1). The trace is :math:`C_0 \prod_a L_a`. A truncation never
+    splits a cluster of tied eigenvalues (e.g. :math:`\lambda(i, j) = \lambda(j, i)` on
+    a square with :math:`b_x = b_y`, the permutations of (i, j, k) on a cube):
+    ``n_terms`` inside one is refused, an ``energy`` target is extended to the
+    cluster's end (see the module docstring).
 
     Parameters
     ----------
-    size : (Lx, Ly) [m]
+    size : (Lx, Ly) or (Lx, Ly, Lz) [m]
     std : float
         :math:`\sqrt{C_0}` > 0 [field units].
-    correlation_length : (bx, by) [m]
-    positions : (N, 2) array [m]
-        Where to evaluate the terms (need not lie inside the rectangle, e.g. ghosts).
+    correlation_length : (bx, by) or (bx, by, bz) [m], one per axis of ``size``
+    positions : (N, d) array [m]
+        Where to evaluate the terms (need not lie inside the domain, e.g. ghosts).
     n_terms : int, optional
         M.
     energy : float, optional
@@ -661,7 +685,7 @@ def analytic_kl(size: tuple[float, float], std: float, correlation_length: tuple
     Returns
     -------
     KLExpansion
-        With ``method="analytic"`` and an :class:`AnalyticKL2D` evaluator;
+        With ``method="analytic"`` and an :class:`AnalyticKLProduct` evaluator;
         :attr:`~KLExpansion.truncation` and :attr:`~KLExpansion.cluster_extended_from`
         say how M was chosen.
 
@@ -672,39 +696,43 @@ def analytic_kl(size: tuple[float, float], std: float, correlation_length: tuple
         admissible values), or ``energy`` needs more than :data:`MAX_TERMS` terms.
     """
     _check_truncation(n_terms, energy, cluster_tolerance)
-    lx, ly = (float(s) for s in size)
-    bx, by = (float(b) for b in correlation_length)
+    axes = _axes(size, correlation_length)
+    dim = len(axes)
     if not (std > 0 and np.isfinite(std)):
         raise ValueError(f"std must be positive and finite, got {std!r}")
     pts = np.asarray(positions, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise ValueError(f"positions must have shape (N, 2), got {pts.shape}")
+    if pts.ndim != 2 or pts.shape[1] != dim:
+        raise ValueError(f"positions must have shape (N, {dim}), got {pts.shape}")
     c0 = float(std) ** 2
-    total = c0 * lx * ly
+    volume = float(np.prod([length for length, _ in axes]))
+    total = c0
+    for length, _ in axes:
+        total *= length
     extended_from: int | None = None
     if n_terms is not None:
         m = int(n_terms)
-        # The n largest products use 1-D indices i, j < n ((i+1)(j+1) <= n); n - m more
-        # than asked show whether term m + 1 is tied to term m.
+        # The n largest products use 1-D indices below n (their product of (i + 1)
+        # is at most n); n - m more than asked show whether term m + 1 is tied to term m.
         n = m + CLUSTER_LOOKAHEAD
-        ex, ey = analytic_eigenpairs(lx / 2, bx, n), analytic_eigenpairs(ly / 2, by, n)
-        prod, idx = _sorted_products(ex.eigenvalues, ey.eigenvalues)
+        factors = [analytic_eigenpairs(length / 2, b, n) for length, b in axes]
+        prod, idx = _sorted_products(*(f.eigenvalues for f in factors))
         check_cluster_split(c0 * prod[:n], m, cluster_tolerance)
     else:
         assert energy is not None
         if energy >= 1.0:
             raise ValueError("energy 1 needs infinitely many analytic KL terms; "
                              "give energy < 1 or n_terms")
-        k = 16
+        k = 16 if dim == 2 else 8
         while True:
-            ex, ey = analytic_eigenpairs(lx / 2, bx, k + 1), analytic_eigenpairs(ly / 2, by, k + 1)
-            prod, idx = _sorted_products(ex.eigenvalues[:k], ey.eigenvalues[:k])
-            # Every product not formed has i >= k or j >= k, so is at most `bound`:
-            # the formed products above it are the true leading ones, in order.
-            bound = max(ex.eigenvalues[k] * ey.eigenvalues[0],
-                        ex.eigenvalues[0] * ey.eigenvalues[k])
+            factors = [analytic_eigenpairs(length / 2, b, k + 1) for length, b in axes]
+            prod, idx = _sorted_products(*(f.eigenvalues[:k] for f in factors))
+            # Every product not formed has some index >= k, so is at most `bound`: the
+            # formed products above it are the true leading ones, in order.
+            bound = max(factors[a].eigenvalues[k]
+                        * float(np.prod([f.eigenvalues[0] for j, f in enumerate(factors)
+                                         if j != a])) for a in range(dim))
             n_exact = int(np.count_nonzero(prod > bound))
-            frac = np.cumsum(prod[:n_exact]) / (lx * ly)
+            frac = np.cumsum(prod[:n_exact]) / volume
             hit = np.flatnonzero(frac >= energy)
             if hit.size:
                 m0 = int(hit[0]) + 1
@@ -720,7 +748,7 @@ def analytic_kl(size: tuple[float, float], std: float, correlation_length: tuple
                                         f"lower it")
             k *= 2
     lam = c0 * prod[:m]
-    model = AnalyticKL2D(ex, ey, idx[:m], c0, lam)
+    model = AnalyticKLProduct(tuple(factors), idx[:m], c0, lam)
     return KLExpansion(lam, model.terms(pts), float(lam.sum() / total), total, "analytic",
                        model, _truncation_note(m, energy, extended_from, lam,
                                                cluster_tolerance), extended_from)
@@ -1026,20 +1054,19 @@ def numerical_kl(covariance: Covariance, positions: ArrayLike, volumes: ArrayLik
 # --------------------------------------------------------------------------- dispatch
 def _analytic_method(covariance: str, std: float, correlation_length: tuple[float, ...],
                      nu: float, positions: FloatArray, volumes: FloatArray,
-                     size: tuple[float, float], n_terms: int | None, energy: float | None,
+                     size: tuple[float, ...], n_terms: int | None, energy: float | None,
                      quadrature_size: int, cluster_tolerance: float) -> KLExpansion:
     if covariance != "exponential":
         raise ValueError(f"kl_method 'analytic' exists only for the separable "
                          f"'exponential' covariance, not {covariance!r}; "
                          f"use kl_method 'numerical'")
-    bx, by = correlation_length
-    return analytic_kl(size, std, (bx, by), positions, n_terms=n_terms, energy=energy,
-                       cluster_tolerance=cluster_tolerance)
+    return analytic_kl(size, std, correlation_length, positions, n_terms=n_terms,
+                       energy=energy, cluster_tolerance=cluster_tolerance)
 
 
 def _numerical_method(covariance: str, std: float, correlation_length: tuple[float, ...],
                       nu: float, positions: FloatArray, volumes: FloatArray,
-                      size: tuple[float, float], n_terms: int | None, energy: float | None,
+                      size: tuple[float, ...], n_terms: int | None, energy: float | None,
                       quadrature_size: int, cluster_tolerance: float) -> KLExpansion:
     cov = make_covariance(covariance, std, correlation_length, nu)
     return numerical_kl(cov, positions, volumes, n_terms=n_terms, energy=energy,
@@ -1056,7 +1083,7 @@ KL_METHODS: dict[str, Callable[..., KLExpansion]] = {
 
 def compute_kl(method: str, *, covariance: str, std: float,
                correlation_length: tuple[float, ...], positions: ArrayLike,
-               volumes: ArrayLike, size: tuple[float, float], nu: float = 1.5,
+               volumes: ArrayLike, size: tuple[float, ...], nu: float = 1.5,
                n_terms: int | None = None, energy: float | None = None,
                quadrature_size: int = 2500,
                cluster_tolerance: float = CLUSTER_TOLERANCE) -> KLExpansion:
@@ -1071,13 +1098,13 @@ def compute_kl(method: str, *, covariance: str, std: float,
         The covariance family (:func:`~sssph.uq.randomfield.covariance.make_covariance`),
         its standard deviation (0: deterministic), correlation lengths [m] and Matérn
         smoothness.
-    positions : (N, 2) array [m]
-        Where to evaluate the terms (the particles; the rectangle is centred at the
-        origin).
-    volumes : (N,) array [m^2]
+    positions : (N, d) array [m]
+        Where to evaluate the terms (the particles; the rectangle or box is centred at
+        the origin).
+    volumes : (N,) array [m^d]
         Quadrature weights of the numerical method (the particle volumes).
-    size : (Lx, Ly) [m]
-        The rectangle (used by the analytic method).
+    size : (Lx, Ly) or (Lx, Ly, Lz) [m]
+        The rectangle or box (used by the analytic method).
     n_terms, energy
         Exactly one: M, or the smallest M whose captured variance fraction reaches it.
     quadrature_size : int
@@ -1107,5 +1134,5 @@ def compute_kl(method: str, *, covariance: str, std: float,
     if std == 0:
         return KLExpansion.empty(pos.shape[0])
     return KL_METHODS[method](covariance, std, tuple(correlation_length), nu, pos, vol,
-                              (float(size[0]), float(size[1])), n_terms, energy,
+                              tuple(float(x) for x in size), n_terms, energy,
                               quadrature_size, cluster_tolerance)
