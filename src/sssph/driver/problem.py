@@ -775,7 +775,8 @@ def check_well_posed(problem: Problem) -> WellPosedness:
     if wp.ok:
         return wp
     case = problem.case
-    x, y = problem.particles.positions[wp.argmin]
+    where = ", ".join(f"{axis} = {v:.4g} m" for axis, v in
+                      zip("xyz", problem.particles.positions[wp.argmin]))
     std_max = case.conductivity.std * wp.std_limit_factor
     from sssph.uq.chaos.bounds import galerkin_radius
 
@@ -786,7 +787,7 @@ def check_well_posed(problem: Problem) -> WellPosedness:
     raise IllPosedError(
         f"ill-posed stochastic Galerkin system: the smallest Galerkin conductivity is "
         f"{wp.minimum:.4g} W/(m K) (k - r_{case.chaos.order + 1}*sigma with r = {wp.radius:.4g}) "
-        f"at particle {wp.argmin} (x = {x:.4g} m, y = {y:.4g} m); it must be > 0. "
+        f"at particle {wp.argmin} ({where}); it must be > 0. "
         f"Reduce conductivity.std (now {case.conductivity.std:g}) below "
         f"{0.999 * std_max:.4g}{hint_order} (now chaos.order = {case.chaos.order})")
 

@@ -4,7 +4,13 @@ Per-particle fields are drawn on a Delaunay triangulation of the particle positi
 with Gouraud shading (values interpolated linearly between particles); triangles
 whose longest edge exceeds ``max_edge_ratio`` times the median edge length are
 masked, so that a non-convex cloud (an annulus, an L shape) is not bridged across its
-gaps. Axes are in millimetres with equal aspect.
+gaps. Axes are in millimetres with equal aspect, labelled after the dataset's ``dim``
+coordinate (x and y by default).
+
+A 3-D dataset (``position`` with three columns) is drawn plane by plane:
+:func:`slice_dataset` gives the plane ``axis = value`` as a 2-D dataset, and
+:func:`write_figures` draws its maps on the mid-plane z = 0, adding
+:func:`plot_std_slices` (the planes x = 0, y = 0 and z = 0).
 
 Only matplotlib's object API is used (:class:`matplotlib.figure.Figure`, no
 ``pyplot``), so figures can be drawn headless and from several threads; PNGs are
@@ -49,12 +55,14 @@ from sssph.output.modes import basis_of, first_order_modes, multi_index_of
 
 __all__ = [
     "particle_triangulation",
+    "slice_dataset",
     "plot_field",
     "plot_frames",
     "frame_modes",
     "plot_std_sobol",
     "plot_input_sobol",
     "plot_exceedance",
+    "plot_std_slices",
     "plot_probe",
     "probe_figure_names",
     "write_figures",
@@ -142,7 +150,191 @@ def _positions_mm(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray]:
     pos = np.asarray(ds["position"].transpose("particle", ...).values, dtype=np.float64)
     if pos.ndim != 2 or pos.shape[1] < 2:
         raise ValueError(f"plots need 2-D positions (particle, dim), not shape {pos.shape}")
+    if pos.shape[1] > 2:
+        raise ValueError(
+            f"the dataset is {pos.shape[1]}-D: draw a plane of it, e.g. "
+            "slice_dataset(ds, 'z', 0.0)"
+        )
     return pos[:, 0] * _MM, pos[:, 1] * _MM
+
+
+def _axis_names(ds: xr.Dataset) -> tuple[str, str]:
+    """The names of the two plotted axes: the ``dim`` coordinate's, else x and y."""
+    if "dim" in ds.coords and ds["dim"].size >= 2:
+        names = [str(v) for v in np.asarray(ds["dim"].values)[:2]]
+        return names[0], names[1]
+    return "x", "y"
+
+
+def _plane_suffix(ds: xr.Dataset) -> str:
+    """``", z = 0 mm"`` for a plane of a 3-D dataset (:func:`slice_dataset`), else ``""``."""
+    plane = ds.attrs.get("slice")
+    return f", {plane}" if plane else ""
+
+
+def _columns(ds: xr.Dataset) -> int:
+    """Number of columns of ``position`` (2 or 3)."""
+    pos = ds["position"]
+    return int(pos.shape[1]) if pos.ndim == 2 else 0
+
+
+def _mm_text(value: float) -> str:
+    return f"{float(value) * _MM + 0.0:g}"
+
+
+def _layers(coord: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cluster 1-D coordinates into layers: values closer than ``tol`` to the previous
+    one (in sorted order) share a layer. Returns each value's layer (0, 1, ... in
+    increasing order) and the layers' mean coordinates."""
+    order = np.argsort(coord, kind="stable")
+    ordered = coord[order]
+    starts = np.concatenate([[True], np.diff(ordered) > tol])
+    labels = np.empty(coord.size, dtype=np.int64)
+    labels[order] = np.cumsum(starts) - 1
+    levels = np.bincount(labels, weights=coord) / np.bincount(labels)
+    return labels, levels
+
+
+def _axis_tolerance(pos: np.ndarray) -> float:
+    extent = float(np.max(np.ptp(pos, axis=0))) if pos.size else 0.0
+    return 1e-9 * (extent if extent > 0 else 1.0)
+
+
+def _centre_plane(ds: xr.Dataset, axis: str) -> float:
+    """0 when the particle layers along ``axis`` reach it, else the middle of their range."""
+    pos = np.asarray(ds["position"].transpose("particle", "dim").values, dtype=np.float64)
+    names = _dim_names(ds, pos.shape[1])
+    coord = pos[:, names.index(axis)]
+    tol = _axis_tolerance(pos)
+    low, high = float(coord.min()), float(coord.max())
+    return 0.0 if low - tol <= 0.0 <= high + tol else 0.5 * (low + high)
+
+
+def _dim_names(ds: xr.Dataset, count: int) -> list[str]:
+    if "dim" in ds.coords and ds["dim"].size == count:
+        return [str(v) for v in np.asarray(ds["dim"].values)]
+    return ["x", "y", "z"][:count] if count <= 3 else [f"x{j}" for j in range(count)]
+
+
+def slice_dataset(ds: xr.Dataset, axis: str = "z", value: float = 0.0) -> xr.Dataset:
+    """The plane ``axis = value`` of a 3-D results dataset, as a 2-D dataset.
+
+    The particles of a 3-D set lie on layers along each axis (the unique coordinates,
+    to 1e-9 of the cloud's extent). When `value` lies on a layer the plane is that
+    layer. Otherwise it lies between two layers and every floating-point variable with
+    a ``particle`` dimension is interpolated linearly between the matching particles of
+    the two (those at the same in-plane position); when the two layers do not hold the
+    same in-plane points, the nearer layer is taken instead. Integer and other
+    variables take the nearer layer's values (and its ``particle`` labels).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results dataset with ``position(particle, dim)`` [m] of three columns.
+    axis : str
+        The axis normal to the plane, a name of the ``dim`` coordinate (x, y or z).
+    value : float
+        The plane's coordinate [m].
+
+    Returns
+    -------
+    xarray.Dataset
+        The plane's particles, in the order of their in-plane position; every
+        variable with the ``dim`` dimension (``position``, ``probe_position``) keeps
+        the two in-plane columns (``dim`` e.g. ["x", "z"] for a y-plane), the variables
+        without a ``particle`` dimension are kept. ``boundary_outline`` (the outline
+        of the mid-plane z = 0) is kept, on its first two columns, for a z-plane and
+        dropped otherwise. ``attrs["slice"]`` names the plane, e.g. ``"z = 0 mm"``
+        (``"z = -2.5 mm (nearest layer to z = 0 mm)"`` after a fall-back).
+
+    Raises
+    ------
+    ValueError
+        For a dataset that is not 3-D, an unknown axis, or a value outside the range
+        of the layers.
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> c = np.array([-1.5, -0.5, 0.5, 1.5]) * 0.01
+    >>> x, y, z = (a.ravel() for a in np.meshgrid(c, c[:3], c, indexing="ij"))
+    >>> ds = xr.Dataset({"position": (("particle", "dim"), np.column_stack([x, y, z])),
+    ...                  "mean": (("time", "particle"), [20 + 100 * z])},
+    ...                 coords={"time": [1.0], "dim": ["x", "y", "z"]})
+    >>> plane = slice_dataset(ds, "z", 0.0)
+    >>> plane.sizes["particle"], plane["dim"].values.tolist(), plane.attrs["slice"]
+    (12, ['x', 'y'], 'z = 0 mm')
+    >>> bool(np.allclose(plane["mean"].values, 20.0))
+    True
+    """
+    if "position" not in ds:
+        raise ValueError("the dataset has no 'position' variable")
+    pos = np.asarray(ds["position"].transpose("particle", "dim").values, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError(
+            f"slice_dataset needs a 3-D dataset (position with 3 columns), "
+            f"not position of shape {pos.shape}"
+        )
+    names = _dim_names(ds, 3)
+    if axis not in names:
+        raise ValueError(f"axis must be one of {names}, not {axis!r}")
+    k = names.index(axis)
+    plane = [j for j in range(3) if j != k]
+    tol = _axis_tolerance(pos)
+    labels, levels = _layers(pos[:, k], tol)
+    value = float(value)
+    if not levels[0] - tol <= value <= levels[-1] + tol:
+        raise ValueError(
+            f"{axis} = {_mm_text(value)} mm is outside the particle layers, which span "
+            f"{axis} = {_mm_text(levels[0])} to {_mm_text(levels[-1])} mm"
+        )
+    hits = np.flatnonzero(np.abs(levels - value) <= tol)
+    far: int | None = None
+    weight = 0.0
+    if hits.size:
+        near = int(hits[0])
+    else:
+        upper = int(np.searchsorted(levels, value))
+        lower = upper - 1
+        near, far = (lower, upper) if value - levels[lower] <= levels[upper] - value else (upper, lower)
+        weight = float((value - levels[near]) / (levels[far] - levels[near]))
+    # in-plane order: the layers of each in-plane axis, then the raw coordinates
+    first, _ = _layers(pos[:, plane[0]], tol)
+    second, _ = _layers(pos[:, plane[1]], tol)
+
+    def members(layer: int) -> np.ndarray:
+        idx = np.flatnonzero(labels == layer)
+        return idx[np.lexsort((pos[idx, plane[1]], pos[idx, plane[0]], second[idx], first[idx]))]
+
+    take = members(near)
+    text = f"{axis} = {_mm_text(value)} mm"
+    if far is not None:
+        other = members(far)
+        if other.size != take.size or not bool(
+            np.all(np.abs(pos[take][:, plane] - pos[other][:, plane]) <= tol)
+        ):
+            far = None
+            text = f"{axis} = {_mm_text(levels[near])} mm (nearest layer to {text})"
+    out = ds.drop_vars("boundary_outline") if "boundary_outline" in ds and k != 2 else ds
+    out = out.isel(particle=take)
+    if far is not None:
+        mixed: dict[str, xr.Variable] = {}
+        for name, var in ds.variables.items():
+            if (
+                "particle" in var.dims
+                and name not in ("position", "particle")
+                and name not in ds.indexes
+                and np.issubdtype(var.dtype, np.floating)
+            ):
+                a = np.asarray(out[name].values)
+                b = np.asarray(ds[name].isel(particle=other).values)
+                mixed[str(name)] = out[name].variable.copy(data=(1.0 - weight) * a + weight * b)
+        data = {n: v for n, v in mixed.items() if n in out.data_vars}
+        coords = {n: v for n, v in mixed.items() if n not in out.data_vars}
+        out = out.assign(data).assign_coords(coords)
+    out = out.isel(dim=plane).assign_coords(dim=[names[j] for j in plane])
+    out.attrs = {**ds.attrs, "slice": text}
+    return out
 
 
 def particle_triangulation(ds: xr.Dataset, max_edge_ratio: float = 3.0) -> Triangulation | None:
@@ -338,6 +530,7 @@ def _grid(
     bar_labels: bool = False,
     suptitle: bool = False,
     fontsize: float = 7.5,
+    labels: tuple[str, str] = ("x", "y"),
 ) -> _Grid:
     """Lay out `nrows` x `ncols` map panels; `groups` are column ranges [a, b) sharing a bar."""
     # panel size [in]: tall domains get narrower panels, but never too narrow for titles
@@ -361,9 +554,9 @@ def _grid(
             ax = fig.add_axes((x0 / fig_w, y0 / fig_h, width / fig_w, height / fig_h))
             ax.tick_params(labelleft=j == 0, labelbottom=r == nrows - 1, labelsize=fontsize)
             if r == nrows - 1:
-                ax.set_xlabel("x [mm]", fontsize=fontsize + 0.5, labelpad=2)
+                ax.set_xlabel(f"{labels[0]} [mm]", fontsize=fontsize + 0.5, labelpad=2)
             if j == 0 and not row_labels:
-                ax.set_ylabel("y [mm]", fontsize=fontsize + 0.5, labelpad=2)
+                ax.set_ylabel(f"{labels[1]} [mm]", fontsize=fontsize + 0.5, labelpad=2)
             axes[r, j] = ax
     bars = []
     bar_y = fig_h - top - grid_h - below - bar_height
@@ -451,11 +644,13 @@ def plot_field(
     label = f"{name}{_bracket(da.attrs.get('units'))}"
     if title is None:
         title = name if index is None else f"{name}, {_time_label(ds, index)}"
+        title += _plane_suffix(ds)
     tri = triangulation if triangulation is not None else particle_triangulation(ds)
     xy = _positions_mm(ds)
+    names = _axis_names(ds)
     if ax is None:
         grid = _grid(_aspect(ds), 1, 1, [(0, 1)], panel=4.2, bar_labels=True,
-                     title_lines=title.count("\n") + 1, fontsize=8)
+                     title_lines=title.count("\n") + 1, fontsize=8, labels=names)
         fig, target = grid.figure, grid.axes[0, 0]
         mappable = _draw(target, tri, xy, values, cmap or style.cmap, low, high)
         _colorbar(fig, mappable, grid.bars[0], low, high, label)
@@ -463,8 +658,8 @@ def plot_field(
         fig, target = ax.get_figure(root=True), ax  # type: ignore[assignment]
         mappable = _draw(target, tri, xy, values, cmap or style.cmap, low, high)
         fig.colorbar(mappable, ax=target, label=label)
-        target.set_xlabel("x [mm]")
-        target.set_ylabel("y [mm]")
+        target.set_xlabel(f"{names[0]} [mm]")
+        target.set_ylabel(f"{names[1]} [mm]")
     target.set_title(title, fontsize=10)
     return fig
 
@@ -603,8 +798,11 @@ def plot_frames(
     columns = _frame_columns(ds, n_modes)
     tri = triangulation if triangulation is not None else particle_triangulation(ds)
     xy = _positions_mm(ds)
+    names = _axis_names(ds)
+    plane = ds.attrs.get("slice")
     grid = _grid(_aspect(ds), len(rows), len(columns), [(j, j + 1) for j in range(len(columns))],
-                 panel=2.3 if len(columns) > 1 else 3.0, row_labels=True)
+                 panel=2.3 if len(columns) > 1 else 3.0, row_labels=True, labels=names,
+                 suptitle=bool(plane))
     for j, column in enumerate(columns):
         data = [column.values(i) for i in rows]
         low, high = _limits(np.concatenate(data), column.style.limits)
@@ -614,8 +812,12 @@ def plot_frames(
             if r == 0:
                 ax.set_title(column.title, fontsize=10)
             if j == 0:
-                ax.set_ylabel(f"{_time_label(ds, rows[r])}\ny [mm]", fontsize=9, labelpad=2)
+                ax.set_ylabel(f"{_time_label(ds, rows[r])}\n{names[1]} [mm]", fontsize=9,
+                              labelpad=2)
         _colorbar(grid.figure, mappable, grid.bars[j], low, high)
+    if plane:
+        grid.figure.suptitle(str(plane), y=1 - 0.08 / grid.figure.get_figheight(), va="top",
+                             fontsize=11)
     return grid.figure
 
 
@@ -659,7 +861,8 @@ def plot_std_sobol(
     maps = [(sobol.isel(kl=j), f"$S_{{{int(labels[j])}}}$ (ξ{int(labels[j])})", 10)
             for j in range(count)]
     return _std_and_indices(ds, index, maps, "first-order Sobol index",
-                            f"std and first-order Sobol indices, {_time_label(ds, index)}",
+                            f"std and first-order Sobol indices, {_time_label(ds, index)}"
+                            f"{_plane_suffix(ds)}",
                             triangulation)
 
 
@@ -669,7 +872,8 @@ def _std_and_indices(ds: xr.Dataset, index: int, maps: list[tuple[xr.DataArray, 
     (particle values, panel title, title font size)), with one colour bar each."""
     count = len(maps)
     grid = _grid(_aspect(ds), 1, 1 + count, [(0, 1), (1, 1 + count)],
-                 panel=2.5 if count < 5 else 2.2, bar_labels=True, suptitle=True)
+                 panel=2.5 if count < 5 else 2.2, bar_labels=True, suptitle=True,
+                 labels=_axis_names(ds))
     tri = triangulation if triangulation is not None else particle_triangulation(ds)
     xy = _positions_mm(ds)
     std = np.asarray(ds["std"].isel(time=index).transpose("particle").values, dtype=np.float64)
@@ -707,7 +911,8 @@ def plot_input_sobol(
     maps = [(sobol.isel(group=j), g.replace("boundary.", "").replace(".", " "), 9)
             for j, g in enumerate(groups)]
     return _std_and_indices(ds, index, maps, "total Sobol index", "std and total Sobol index "
-                            f"of each uncertain input, {_time_label(ds, index)}", triangulation)
+                            f"of each uncertain input, {_time_label(ds, index)}{_plane_suffix(ds)}",
+                            triangulation)
 
 
 def plot_exceedance(
@@ -740,7 +945,7 @@ def plot_exceedance(
     index = _time_index(ds, time)
     threshold = da.attrs.get("threshold")
     event = f"T > {float(threshold):g} °C" if threshold is not None else "T > threshold"
-    title = f"P({event}), {_time_label(ds, index)}"
+    title = f"P({event}), {_time_label(ds, index)}{_plane_suffix(ds)}"
     details = []
     if da.attrs.get("samples") is not None:
         details.append(f"{int(da.attrs['samples'])} samples")
@@ -752,6 +957,74 @@ def plot_exceedance(
     labelled.attrs["long_name"] = f"P({event})"
     labelled.attrs["units"] = ""
     return plot_field(ds, labelled, time=index, title=title, triangulation=triangulation)
+
+
+def plot_std_slices(ds: xr.Dataset, time: int | float | None = None) -> Figure:
+    """The standard deviation of a 3-D dataset on the planes x = 0, y = 0 and z = 0.
+
+    Three panels, one per plane (:func:`slice_dataset`; a plane that the particle
+    layers do not reach is replaced by the middle of their range), each titled with
+    its plane, in equal aspect, on one shared colour bar (0 to the largest std of the
+    three). A dataset without ``std``, or whose std is zero at this time (a
+    deterministic run), shows the mean instead and says so in the title. Triangles
+    longer than the triangulation's usual edge are masked
+    (:func:`particle_triangulation`), so planes that cut through holes leave them
+    blank.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        3-D results dataset (``position`` with three columns).
+    time : int, float or None
+        Output time as for :func:`plot_field`; default the last.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Three map axes (x, y and z planes), then the colour-bar axes.
+
+    Raises
+    ------
+    ValueError
+        For a dataset that is not 3-D, or a time that is not an output time.
+    """
+    if _columns(ds) != 3:
+        raise ValueError("plot_std_slices needs a 3-D dataset (position with 3 columns)")
+    index = _time_index(ds, time)
+    name, note = "std", ""
+    if "std" not in ds:
+        name, note = "mean", " (no standard deviation: a deterministic run)"
+    else:
+        std = np.asarray(ds["std"].isel(time=index).values, dtype=np.float64)
+        if not np.any(np.abs(std[np.isfinite(std)]) > 0):
+            name, note = "mean", " (the standard deviation is zero)"
+    planes = [slice_dataset(ds, axis, _centre_plane(ds, axis)) for axis in _dim_names(ds, 3)]
+    data = [np.asarray(p[name].isel(time=index).transpose("particle").values, dtype=np.float64)
+            for p in planes]
+    style = _STYLES[name]
+    low, high = _limits(np.concatenate(data), style.limits)
+    aspect = max(_aspect(p) for p in planes)
+    fig = Figure(figsize=(10.5, min(3.2 * aspect, 9.0) + 1.6), layout="constrained")
+    axes = fig.subplots(1, 3)
+    mappable: ScalarMappable | None = None
+    for ax, plane, values in zip(axes, planes, data):
+        mappable = _draw(ax, particle_triangulation(plane), _positions_mm(plane), values,
+                         style.cmap, low, high)
+        first, second = _axis_names(plane)
+        ax.set_xlabel(f"{first} [mm]", fontsize=8.5)
+        ax.set_ylabel(f"{second} [mm]", fontsize=8.5)
+        ax.tick_params(labelsize=8)
+        ax.set_title(str(plane.attrs["slice"]), fontsize=10)
+    assert mappable is not None
+    da = ds[name]
+    long_name = "standard deviation" if name == "std" else str(da.attrs.get("long_name", name))
+    bar = fig.colorbar(mappable, ax=list(axes), orientation="horizontal", shrink=0.5,
+                       aspect=40)
+    bar.ax.xaxis.set_major_locator(MaxNLocator(nbins=5))
+    bar.ax.tick_params(labelsize=8)
+    bar.set_label(f"{name}{_bracket(da.attrs.get('units'))}", fontsize=8.5)
+    fig.suptitle(f"{long_name}{note}, {_time_label(ds, index)}", fontsize=11)
+    return fig
 
 
 def plot_probe(ds: xr.Dataset, probe: int | str, *, samples: int = 20000,
@@ -795,7 +1068,7 @@ def plot_probe(ds: xr.Dataset, probe: int | str, *, samples: int = 20000,
     ax.plot(t, mean, color="black", lw=1.4, label="mean")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("T [°C]")
-    ax.set_title(f"probe {name} at ({1e3 * pos[0]:.3g}, {1e3 * pos[1]:.3g}) mm")
+    ax.set_title(f"probe {name} at ({', '.join(f'{1e3 * p:.3g}' for p in pos)}) mm")
     ax.legend(loc="best", fontsize="small")
     # density at the last record with finite coefficients
     coef = np.asarray(ds["probe_coefficients"].values[:, k, :], np.float64)
@@ -851,7 +1124,7 @@ def _temperature_figure(
     """Mean (and std) at output `index`, on the colour limits given per variable."""
     names = [n for n in ("mean", "std") if n in limits]
     grid = _grid(_aspect(ds), 1, len(names), [(j, j + 1) for j in range(len(names))],
-                 panel=3.4, bar_labels=True, fontsize=8)
+                 panel=3.4, bar_labels=True, fontsize=8, labels=_axis_names(ds))
     xy = _positions_mm(ds)
     for j, name in enumerate(names):
         da = ds[name]
@@ -861,7 +1134,8 @@ def _temperature_figure(
         long_name = str(da.attrs.get("long_name", name))
         _colorbar(grid.figure, mappable, grid.bars[j], low, high,
                   f"{long_name}{_bracket(da.attrs.get('units'))}")
-        grid.axes[0, j].set_title(f"{name}, {_time_label(ds, index)}", fontsize=10)
+        grid.axes[0, j].set_title(f"{name}, {_time_label(ds, index)}{_plane_suffix(ds)}",
+                                  fontsize=10)
     return grid.figure
 
 
@@ -875,13 +1149,17 @@ def write_figures(
                                         output time, on colour limits common to all
                                         times (more decimals if times would collide)
     ``frames.png``                      :func:`plot_frames`
+    ``std_slices.png``                  :func:`plot_std_slices`, for a 3-D dataset only
     ``std_sobol.png``                   :func:`plot_std_sobol`, if Sobol indices exist
     ``input_sobol.png``                 :func:`plot_input_sobol`, with two uncertain inputs or more
     ``exceedance.png``                  :func:`plot_exceedance`, if it exists
     ``probe_{name}.png``                :func:`plot_probe`, one per probe
     ==================================  =============================================
 
-    Each file is written atomically and each figure is cleared once saved.
+    Each file is written atomically and each figure is cleared once saved. For a 3-D
+    dataset (``position`` with three columns) the maps are drawn on the mid-plane
+    z = 0 (:func:`slice_dataset`; the plane is in their titles) and the probe figures
+    from the whole dataset.
 
     Parameters
     ----------
@@ -899,21 +1177,25 @@ def write_figures(
     """
     out_dir = Path(directory)
     out_dir.mkdir(parents=True, exist_ok=True)
-    tri = particle_triangulation(ds)
-    limits = {"mean": _limits(np.asarray(ds["mean"].values, dtype=np.float64).ravel(), "auto")}
-    if _is_stochastic(ds) and "std" in ds:
-        limits["std"] = _limits(np.asarray(ds["std"].values, dtype=np.float64).ravel(), "zero")
+    three_d = _columns(ds) == 3
+    maps = slice_dataset(ds, "z", _centre_plane(ds, "z")) if three_d else ds
+    tri = particle_triangulation(maps)
+    limits = {"mean": _limits(np.asarray(maps["mean"].values, dtype=np.float64).ravel(), "auto")}
+    if _is_stochastic(maps) and "std" in maps:
+        limits["std"] = _limits(np.asarray(maps["std"].values, dtype=np.float64).ravel(), "zero")
     written = []
-    for index, name in enumerate(temperature_figure_names(_times(ds))):
-        written.append(_save(_temperature_figure(ds, index, tri, limits), out_dir / name, dpi))
-    written.append(_save(plot_frames(ds, triangulation=tri), out_dir / "frames.png", dpi))
-    sobol = plot_std_sobol(ds, triangulation=tri)
+    for index, name in enumerate(temperature_figure_names(_times(maps))):
+        written.append(_save(_temperature_figure(maps, index, tri, limits), out_dir / name, dpi))
+    written.append(_save(plot_frames(maps, triangulation=tri), out_dir / "frames.png", dpi))
+    if three_d:
+        written.append(_save(plot_std_slices(ds), out_dir / "std_slices.png", dpi))
+    sobol = plot_std_sobol(maps, triangulation=tri)
     if sobol is not None:
         written.append(_save(sobol, out_dir / "std_sobol.png", dpi))
-    inputs = plot_input_sobol(ds, triangulation=tri)
+    inputs = plot_input_sobol(maps, triangulation=tri)
     if inputs is not None:
         written.append(_save(inputs, out_dir / "input_sobol.png", dpi))
-    exceedance = plot_exceedance(ds, triangulation=tri)
+    exceedance = plot_exceedance(maps, triangulation=tri)
     if exceedance is not None:
         written.append(_save(exceedance, out_dir / "exceedance.png", dpi))
     if "probe_mean" in ds:
