@@ -214,3 +214,35 @@ def test_analytic_3d_kl_is_orthonormal_and_matches_the_numerical_kl():
     cube = analytic_kl((0.1, 0.1, 0.1), 1.0, (0.1, 0.1, 0.1), np.zeros((1, 3)), n_terms=4)
     lam = cube.eigenvalues
     assert lam[1] == pytest.approx(lam[3], rel=1e-12) and lam[0] > lam[1]
+
+
+def test_extruded_disk_held_at_its_walls_is_second_order_at_every_particle():
+    """A disk (R = 50 mm) extruded to 40 mm, at T0, its round wall and both faces held
+    at T_w from t = 0: the exact field is the product of the disk's Bessel series and
+    the slab's sine series. The extrusion's edge ghosts compose the shape's curved
+    Dirichlet ghost with the face's mirror. Measured RMS 0.426, 0.151, 0.0867 K and max
+    1.03, 0.375, 0.221 K at 16, 24, 32 particles across (orders 2.31 / 2.24)."""
+    from scipy.special import j0, j1, jn_zeros
+
+    radius, depth, t0, tw, t = 0.05, 0.04, 20.0, 100.0, 30.0
+    lam, p = jn_zeros(0, 100), np.arange(1, 200, 2)
+    res = np.array([16, 24, 32])
+    rms, mx = [], []
+    for n in res:
+        case = {"domain": {"shape": "disk", "radius": radius, "thickness": depth,
+                           "resolution": int(n)},
+                "conductivity": {"std": 0.0}, "initial": {"temperature": t0},
+                "boundary": {f: {"type": "dirichlet", "temperature": tw}
+                             for f in ("outer", "back", "front")},
+                "time": {"end": t, "output_interval": t}}
+        ds = run(case, progress=False).dataset
+        pos = ds["position"].values
+        r = np.hypot(pos[:, 0], pos[:, 1]) / radius
+        zeta = (pos[:, 2] + depth / 2) / depth
+        radial = 2 * j0(np.outer(r, lam)) / (lam * j1(lam)) * np.exp(-lam ** 2 * A * t / radius ** 2)
+        axial = 4 / (p * np.pi) * np.sin(np.outer(zeta, p) * np.pi) \
+            * np.exp(-(p * np.pi / depth) ** 2 * A * t)
+        err = ds["mean"].isel(time=-1).values - (tw + (t0 - tw) * radial.sum(1) * axial.sum(1))
+        rms.append(float(np.sqrt(np.mean(err ** 2))))
+        mx.append(float(np.abs(err).max()))
+    assert _order(res, rms) >= 1.8 and _order(res, mx) >= 1.5, (rms, mx)

@@ -647,7 +647,7 @@ def _named_boundaries(raw: Any, domain: Any) -> BoundarySet:
     if not isinstance(raw, Mapping):
         raise CaseError("boundary", f"expected a table, got {format_value(raw)}")
     geo = domain.geometry()
-    names = geo.names
+    names = geo.names + (("back", "front") if domain.thickness is not None else ())
     out = []
     taken: dict[str, str] = {}
     for label, tab in raw.items():

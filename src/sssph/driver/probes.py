@@ -52,7 +52,7 @@ class ProbeRecorder:
     """
 
     def __init__(self, case: Case, problem: Problem, dt: float, n_total: int) -> None:
-        pts = np.asarray(case.output.probes, np.float64).reshape(-1, 2)
+        pts = np.asarray(case.output.probes, np.float64).reshape(-1, case.domain.dim)
         parts = problem.particles
         self.names = probe_names(case)
         self.points = pts
