@@ -20,6 +20,7 @@ nav:
       - Command line: cli.md
   - Case reference: case-reference.md
   - Shapes: shapes.md
+  - 3-D parts: three-d.md
   - Theory: theory.md
   - Validation: validation.md
   - Results in ParaView and xarray: results.md

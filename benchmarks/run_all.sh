@@ -12,3 +12,4 @@ done
 "$PY" benchmarks/bench_profile.py --kernel tiled --res 316 2>&1 | tee benchmarks/out/bench_profile_tiled.log
 "$PY" benchmarks/bench_memory.py --res 100 316 2>&1 | tee benchmarks/out/bench_memory.log
 "$PY" benchmarks/bench_end_to_end.py --max-steps 6000 2>&1 | tee benchmarks/out/bench_end_to_end.log
+"$PY" benchmarks/bench_3d.py --run 2>&1 | tee benchmarks/out/bench_3d.log

@@ -132,7 +132,9 @@ def test_each_chaos_mode_conserves_heat_in_an_insulated_box():
 
 def test_galerkin_on_the_heated_block_matches_tensor_collocation():
     """The built-in heated block (flux face, convection face, analytic 3-D KL): Galerkin
-    at order p against tensor collocation at level p + 1 on the same particles."""
+    at order p against tensor collocation at level p + 1 on the same particles. Measured
+    std gaps 3.2e-3, 1.0e-4, 3.5e-6 of the largest std at p = 1, 2, 3 (mean 7.9e-8 at
+    p = 3)."""
     base = ["domain.resolution=12", "time.end=30", "time.output_interval=10",
             "conductivity.kl_terms=3", "method.workers=1"]
     gaps = []
@@ -246,3 +248,32 @@ def test_extruded_disk_held_at_its_walls_is_second_order_at_every_particle():
         rms.append(float(np.sqrt(np.mean(err ** 2))))
         mx.append(float(np.abs(err).max()))
     assert _order(res, rms) >= 1.8 and _order(res, mx) >= 1.5, (rms, mx)
+
+
+@pytest.mark.parametrize("case,sets", [
+    ("heated-block", ["domain.resolution=12"]),
+    ("heated-block", ["domain.resolution=12", "chaos.order=1", "sph.conductivity_mean=neighbour"]),
+    ({"domain": {"shape": "annulus", "radius": 0.05, "inner_radius": 0.02, "thickness": 0.03,
+                 "resolution": 20},
+      "conductivity": {"std": 5.0, "kl_method": "numerical", "kl_terms": 3,
+                       "correlation_length": 0.05},
+      "boundary": {"inner": {"type": "dirichlet", "temperature": 90.0},
+                   "front": {"type": "convection", "heat_transfer_coefficient": 30.0,
+                             "ambient_temperature": 20.0}}}, []),
+])
+def test_the_3d_operator_matches_the_sparse_reference(case, sets):
+    """In 3-D every row runs on the CSR-tile kernel (there is no 3-D stencil kernel): one
+    fused pass with every epilogue term against the scipy matrices Σ_k (L_k T) C_k, on a
+    box (both pair forms) and an extruded annulus."""
+    op = build_problem(load_case(case, sets)).operator
+    assert op.lattice is None and not op.uses_stencil
+    rng = np.random.default_rng(1)
+    T, X = rng.standard_normal((2, op.n, op.P))
+    xs, gs = rng.random((2, op.n))
+    xp, gp = rng.random((2, op.P))
+    for cs in (0.0, 0.7, 1.0):
+        out = np.empty_like(T)
+        op.fused(T, out, cx=0.3, X=X, xs=xs, xp=xp, gs=gs, gp=gp, cs=cs)
+        ref = 0.3 * xs[:, None] * xp[None, :] * X + gs[:, None] * gp[None, :] * (
+            op._apply_reference(T) + cs * op.source)
+        assert np.abs(out - ref).max() <= 1e-13 * np.abs(ref).max()

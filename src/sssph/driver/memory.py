@@ -117,10 +117,25 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     of L**M nodes included).
     """
     n, dx, dy = case.domain.lattice_size()
-    h = smoothing_length(case.domain.smoothing_ratio, dx, dy)
+    three = case.domain.dim == 3
+    spacing = case.domain.spacing
+    h = smoothing_length(case.domain.smoothing_ratio, *spacing)
     support = 2.0 * h                                   # cubic spline
     per = max(1.0, math.pi * support * support / (dx * dy) - 1.0)
-    if case.domain.shape == "rectangle":
+    if three:
+        # the lattice offsets within 2h (every row has them all: ghosts fill the rest)
+        per = float(_offsets_within(support, spacing))
+        counts = [max(1, round(length / d)) for length, d in zip(case.domain.extent, spacing)]
+        layers = math.ceil(support / min(spacing))
+        if case.domain.shape == "rectangle":
+            nx, ny, nz = counts
+            ghosts = 2 * (nx * ny + ny * nz + nx * nz) * layers \
+                + 4 * (nx + ny + nz) * layers ** 2 + 8 * layers ** 3
+        else:   # the 2-D ghosts (about 15 per interpolated one) in every layer, the faces
+            perimeter = float(np.sum(case.domain.geometry().lengths))
+            ghosts = int(15 * perimeter / dx * layers) * (counts[2] + 2 * layers) \
+                + 2 * (n // counts[2]) * layers
+    elif case.domain.shape == "rectangle":
         nx, ny = lattice_shape(case.domain.size, case.domain.resolution)[:2]
         ghosts = 2 * (nx + ny) * math.ceil(support / min(dx, dy)) + \
             4 * math.ceil(support / dx) ** 2
@@ -151,11 +166,18 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     parts["neighbour search (transient)"] = nnz * (f8 + f8 + 2 * f8 + 3 * f8)
     parts["particles and KL terms"] = (n + ghosts) * 6 * f8 + n * M * f8
     parts["operator"] = nnz * (f8 + 4) + n * (3 * K * f8) + int(0.4 * n) * f8
-    if P > 1 or sampling:
+    if three:
+        # the pattern's seven pair arrays and the signed weights (measured 64 bytes per
+        # pair); the CSR tiles of every row (about 13 bytes per pair, measured): no
+        # stencil kernel, so neither its tiles nor its compilation
+        parts["pattern"] = nnz * 8 * f8 + (n + 1) * f8
+        parts["neighbour search (transient)"] = nnz * (f8 + f8 + 3 * f8 + 3 * f8)
+        parts["operator"] = nnz * 13 + n * (3 * K * f8) + int(0.4 * n) * f8
+    elif P > 1 or sampling:
         # the lattice kernel's tiles: κ and −d at every local site (about 1.45 sites per
         # particle with 32 x 32 tiles), site lists and the lattice plan
         parts["operator"] += n * (2 * K * f8 * 3 // 2) + n * 7 * f8
-    if not sampling and n >= 20_000 and 2 <= P <= 20:
+    if not sampling and not three and n >= 20_000 and 2 <= P <= 20:
         # compiling the kernel with this coupling built in, on the first run of a
         # coupling structure (measured: ≈ 0.2 GiB at 10^6 particles)
         parts["kernel compilation (first run)"] = 256 * 2**20
@@ -179,6 +201,8 @@ def estimate_memory(case: Case) -> MemoryEstimate:
         if implicit:
             csr = (nnz + n) * 12
             parts["mean block and multigrid"] = 3 * csr + nnz * f8 + 4 * n * Pp * f8
+            if three:   # smoothed aggregation of the 3-D lattice: measured 31 B per pair
+                parts["mean block and multigrid"] = nnz * 31 + 4 * n * Pp * f8
             parts["solver vectors"] = 11 * n * Pp * f8           # r z p q b, 4 history, spare
         else:
             parts["solver vectors"] = 2 * n * P * f8
@@ -231,6 +255,16 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     phases = {"setup": BASELINE + setup, "integrate": BASELINE + integrate,
               "postprocess": BASELINE + post}
     return MemoryEstimate(max(phases.values()), phases, parts, n, nnz, P)
+
+
+def _offsets_within(radius: float, spacing: tuple[float, ...]) -> int:
+    """The lattice offsets (not 0) closer than ``radius`` on a lattice of ``spacing``:
+    the pairs of a row whose neighbours (particles or ghosts) fill the kernel support."""
+    reach = [int(radius // d) + 1 for d in spacing]
+    axes = [np.arange(-r, r + 1) * d for r, d in zip(reach, spacing)]
+    grids = np.meshgrid(*axes, indexing="ij")
+    r2 = sum(g * g for g in grids)
+    return int(np.count_nonzero(r2 < radius * radius)) - 1
 
 
 # --------------------------------------------------------------------------- refusal

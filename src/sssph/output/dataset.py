@@ -213,7 +213,8 @@ class Result:
         return Surrogate.from_dataset(self.dataset)
 
     def grid(self, name: str = "mean", time: float | None = None) -> xr.DataArray:
-        """A particle variable on the lattice as a 2-D array: see :func:`lattice_grid`.
+        """A particle variable on the lattice (a 2-D array; 3-D for a box): see
+        :func:`lattice_grid`.
 
         Examples
         --------
@@ -232,11 +233,12 @@ class Result:
 
 
 def lattice_grid(ds: xr.Dataset, name: str = "mean", time: float | None = None) -> xr.DataArray:
-    """Variable ``name`` of a lattice run's dataset on its (y, x) grid.
+    """Variable ``name`` of a lattice run's dataset on its (y, x) grid ((z, y, x) in 3-D).
 
     Particles are stored in a space-filling-curve order, not row by row, so
     ``values.reshape(ny, nx)`` scrambles them; this places particle i at the row of its
-    y and the column of its x (``position``), with coordinates ``x`` and ``y`` [m]. The
+    y and the column of its x (``position``), with coordinates ``x`` and ``y`` [m] (and
+    the layer of its z, coordinate ``z``, for a box). The
     other dimensions of the variable (``time`` unless ``time`` is given, ``mode``,
     ``kl``, …) come first.
 
@@ -270,18 +272,23 @@ def lattice_grid(ds: xr.Dataset, name: str = "mean", time: float | None = None) 
                              + ", ".join(f"{t:g}" for t in times))
         da = da.isel(time=k)
     pos = ds["position"].values
-    xs, ix = _axis(pos[:, 0])
-    ys, iy = _axis(pos[:, 1])
-    if xs.size * ys.size != pos.shape[0] or np.unique(iy * xs.size + ix).size != pos.shape[0]:
-        raise ValueError(f"the {pos.shape[0]} particles are not a full {ys.size} x {xs.size} "
+    names = ("x", "y", "z")[:pos.shape[1]]
+    axes = [_axis(pos[:, a]) for a in range(pos.shape[1])]
+    counts = [v.size for v, _ in axes]
+    site = np.zeros(pos.shape[0], np.int64)
+    for (values, index) in reversed(axes):
+        site = site * values.size + index
+    if int(np.prod(counts)) != pos.shape[0] or np.unique(site).size != pos.shape[0]:
+        shape = " x ".join(str(c) for c in reversed(counts))
+        raise ValueError(f"the {pos.shape[0]} particles are not a full {shape} "
                          "lattice; use the particle positions instead")
     other = [d for d in da.dims if d != "particle"]
     vals = da.transpose(*other, "particle").values
-    out = np.empty(vals.shape[:-1] + (ys.size, xs.size), vals.dtype)
-    out[..., iy, ix] = vals
+    out = np.empty(vals.shape[:-1] + tuple(reversed(counts)), vals.dtype)
+    out[(Ellipsis, *(index for _, index in reversed(axes)))] = vals
     coords = {d: da.coords[d] for d in other if d in da.coords}
-    coords.update({"y": ("y", ys, {"units": "m"}), "x": ("x", xs, {"units": "m"})})
-    return xr.DataArray(out, dims=(*other, "y", "x"), coords=coords, name=name,
+    coords.update({n: (n, v, {"units": "m"}) for n, (v, _) in reversed(list(zip(names, axes)))})
+    return xr.DataArray(out, dims=(*other, *reversed(names)), coords=coords, name=name,
                         attrs=dict(da.attrs))
 
 

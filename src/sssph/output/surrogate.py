@@ -70,7 +70,7 @@ class Surrogate:
         The germ names, ``xi_1`` … ``xi_M`` (the KL variables, in the order of ``kl``).
     times : (T,) float array
         The output times [s].
-    positions : (N, 2) float array
+    positions : (N, d) float array
         The particle positions [m].
     """
 
