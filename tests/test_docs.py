@@ -102,6 +102,9 @@ def _context(key: str, value: object) -> dict[str, object]:
         return {"heat_transfer_coefficient": 10.0, "ambient_temperature": 20.0}
     if key == "time.end" and isinstance(value, float) and value > 0:
         return {"output_interval": value}
+    # a thin extrusion needs a lattice fine enough for two layers along z
+    if key == "domain.thickness" and isinstance(value, float) and 0 < value < 1e300:
+        return {"size": [10 * value, 10 * value], "resolution": 20}
     # a tiny interval or step needs a short end time (at most 10^6 outputs, 10^9 steps)
     if key == "time.output_interval" and isinstance(value, float) and 0 < value < 1e-3:
         return {"end": value}

@@ -285,7 +285,8 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
               f"output {t_write:.2f} s)")
         worst = int(np.nanargmax(std.values)) if np.isfinite(std.values).any() else 0
         x_mm = 1e3 * ds["position"].values[worst]
-        where = (f" at ({x_mm[0]:.3g}, {x_mm[1]:.3g}) mm" if float(std.max()) > 0 else "")
+        where = (f" at ({', '.join(f'{v:.3g}' for v in x_mm)}) mm" if float(std.max()) > 0
+                 else "")
         print(f"  t = {t:g} s: mean T in [{float(mean.min()):.3f}, {float(mean.max()):.3f}] °C, "
               f"max std {float(std.max()):.4f} °C{where}")
         grouped = "sobol_total_group" in ds and ds.sizes.get("group", 0) > 1

@@ -129,3 +129,46 @@ def test_the_heated_block_is_a_built_in_3d_case():
         f"boundary.left.{k}" for k in ("temperature", "heat_flux", "ambient_temperature",
                                        "heat_transfer_coefficient"))
     assert "boundary.front.temperature" in case.random_input_keys()
+
+
+def test_back_and_front_names_are_faces_only_where_there_are_faces():
+    """A 2-D polygon may name an edge group 'back'; an extrusion may not (its face z =
+    −Lz/2 has that name), nor may a box's face table take edges."""
+    from sssph.errors import CaseError
+
+    square = [[0, 0], [0.1, 0], [0.1, 0.1], [0, 0.1]]
+    hot = {"type": "dirichlet", "temperature": 80.0, "edges": [0, 1]}
+    flat = load_case({"domain": {"shape": "polygon", "vertices": square},
+                      "boundary": {"back": hot}})
+    assert flat.boundary.pieces("back") == ("edge0", "edge1")
+    with pytest.raises(CaseError) as err:
+        load_case({"domain": {"shape": "polygon", "vertices": square, "thickness": 0.02,
+                              "resolution": 20}, "boundary": {"back": hot}})
+    assert err.value.key == "boundary.back" and "face" in str(err.value)
+    with pytest.raises(CaseError) as err:
+        load_case({"domain": {"size": [0.1, 0.1, 0.05]},
+                   "boundary": {"back": {"type": "dirichlet", "temperature": 1.0,
+                                         "edges": [0]}}})
+    assert err.value.key == "boundary.back.edges"
+
+
+def test_3d_messages_give_three_coordinates():
+    """The warning of a Gaussian field that is often negative names the particle's x, y
+    and z; an extruded rectangle's admissible analytic truncations use its three sides."""
+    import warnings
+
+    from sssph.driver.memory import admissible_kl_terms
+    from sssph.driver.problem import build_problem, warn_negative_conductivity
+    from sssph.errors import SssphWarning
+
+    prob = build_problem(load_case("heated-block", ["domain.resolution=12",
+                                                    "conductivity.std=20", "chaos.order=1"]))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert warn_negative_conductivity(prob) > 1e-6
+    msg = [str(w.message) for w in caught if issubclass(w.category, SssphWarning)]
+    assert msg and "z = " in msg[0], msg
+    case = load_case({"domain": {"size": [0.1, 0.1], "thickness": 0.1, "resolution": 12},
+                      "conductivity": {"std": 1.0, "kl_terms": 4}})
+    assert case.domain.box == (0.1, 0.1, 0.1)
+    assert admissible_kl_terms(case, "conductivity.kl_terms", 6) == 4     # cube: 1, 4, 7

@@ -29,7 +29,7 @@ import typing
 from dataclasses import dataclass
 from typing import Any, Iterator
 
-from sssph.config.schema import (RANDOM_INPUT_KEYS, SIDES, Bounds, Case, Registry, Text, Uncertain,
+from sssph.config.schema import (FACES, RANDOM_INPUT_KEYS, Bounds, Case, Registry, Text, Uncertain,
                                  registry)
 
 __all__ = [
@@ -59,7 +59,8 @@ class KeyInfo:
     ----------
     key : str
         Dotted key as ``--set`` takes it (``"domain.size"``); the boundary keys use
-        ``<side>`` for any of ``left``, ``right``, ``bottom``, ``top``.
+        ``<side>`` for any of ``left``, ``right``, ``bottom``, ``top`` (and ``back``,
+        ``front`` in 3-D, or a shape's boundary names).
     section : str
         TOML table (``"domain"``), ``""`` for the top-level keys.
     type : str
@@ -249,7 +250,7 @@ def case_reference_markdown() -> str:
         parts.append(_table([r for r in rows if r.section == name]))
     def side(key: str) -> str:
         parts = key.split(".")
-        return ".".join([parts[0], "<side>", *parts[2:]]) if parts[1] in SIDES else key
+        return ".".join([parts[0], "<side>", *parts[2:]]) if parts[1] in FACES else key
 
     keys = ", ".join(f"`{k}`" for k in dict.fromkeys(side(k) for k in RANDOM_INPUT_KEYS))
     parts.append(f"\n## Uncertain inputs: `{{mean, std, distribution}}`\n\n"

@@ -797,8 +797,9 @@ class Case:
         "-", "A uniform volumetric heat source (default none)."))
     boundary: BoundarySet = field(default=BoundarySet(), metadata=_meta(
         "-", "One table per edge: `[boundary.left]` (x = −Lx/2), `[boundary.right]`, "
-        "`[boundary.bottom]` (y = −Ly/2), `[boundary.top]`; an edge without a table is "
-        "insulated."))
+        "`[boundary.bottom]` (y = −Ly/2), `[boundary.top]`, and on a 3-D domain the faces "
+        "`[boundary.back]` (z = −Lz/2) and `[boundary.front]`; a shape's tables take its "
+        "boundary names; an edge or face without a table is insulated."))
     time: TimeSpec = field(default=TimeSpec(), metadata=_meta(
         "-", "Time stepping."))
     sph: SphSpec = field(default=SphSpec(), metadata=_meta(

@@ -63,7 +63,7 @@ from sssph.config.schema import (
 )
 from sssph.config.geometry import SHAPE_KEYS, domain_shape
 from sssph.errors import CaseError
-from sssph.sph.domain import SIDES, lattice_shape, smoothing_length
+from sssph.sph.domain import FACES, lattice_shape, smoothing_length
 
 __all__ = [
     "validate_case",
@@ -457,7 +457,7 @@ def validate_table(cls: type[T], raw: Any, prefix: str) -> T:
         elif f.name in table and not (table[f.name] is None and f.default is None):
             values[f.name] = _check_value(hints[f.name], f, table[f.name], key)
             if cls is Case and f.name == "boundary":
-                for side in SIDES:
+                for side in FACES:
                     if values[f.name].side(side).edges is not None:
                         raise CaseError(f"boundary.{side}.edges", "only a polygon's tables "
                                         "group edges (domain.shape = 'rectangle')")
@@ -495,8 +495,8 @@ def _lengths_of_dimension(c: ConductivitySpec, raw: Any, dim: int) -> Conductivi
 
 def _faces_of_dimension(raw: Any, domain: DomainSpec) -> None:
     """``[boundary.back]`` and ``[boundary.front]`` (the faces z = ∓Lz/2) exist on a 3-D
-    domain only."""
-    if domain.dim == 3 or not isinstance(raw, Mapping):
+    domain only (a 2-D shape's own boundary or edge group may have those names)."""
+    if domain.dim == 3 or domain.shape != "rectangle" or not isinstance(raw, Mapping):
         return
     for face in ("back", "front"):
         if face in raw:
@@ -557,9 +557,15 @@ def _domain_dimension(v: dict[str, Any], table: Mapping[str, Any], prefix: str) 
         if v["shape"] == "rectangle":
             width = v["size"][0]
         else:
-            width = domain_shape(v["shape"], tuple(v["size"]), v.get("radius"),
-                                 v.get("inner_radius"), v.get("center"), v.get("vertices"),
-                                 tuple(v.get("holes") or ()), v.get("file")).width
+            geo = domain_shape(v["shape"], tuple(v["size"]), v.get("radius"),
+                               v.get("inner_radius"), v.get("center"), v.get("vertices"),
+                               tuple(v.get("holes") or ()), v.get("file"))
+            clash = [n for n in geo.names if n in ("back", "front")]
+            if clash:
+                raise CaseError(f"{prefix}.file", f"the mesh names a boundary {clash[0]!r}, "
+                                "which is a face of the extrusion (domain.thickness): "
+                                "rename its physical group")
+            width = geo.width
         depth, dx = v["thickness"], width / v["resolution"]
     key = f"{prefix}.size" if three else f"{prefix}.thickness"
     try:
@@ -653,6 +659,10 @@ def _named_boundaries(raw: Any, domain: Any) -> BoundarySet:
     for label, tab in raw.items():
         key = f"boundary.{format_key(label)}"
         b = validate_table(BoundarySpec, tab, key)
+        if b.edges is not None and domain.thickness is not None and label in ("back", "front"):
+            raise CaseError(key, f"{label!r} is the extrusion's face z = "
+                            f"{'−' if label == 'back' else '+'}Lz/2 (domain.thickness); give "
+                            "the edge group another name")
         if b.edges is not None:
             if domain.shape != "polygon":
                 raise CaseError(f"{key}.edges", f"only a polygon's tables group edges "
@@ -809,8 +819,9 @@ def _std_below_mean(case: Case) -> None:
 def _support_fits_domain(case: Case) -> None:
     """The kernel support 2h along x is at most half the shorter side."""
     d = case.domain
-    _, dx, _, _ = _lattice(case)
-    support, half = 2 * d.smoothing_ratio * dx, min(d.extent) / 2
+    _, dx, _, h = _lattice(case)
+    # (3-D: h = smoothing_ratio · max(dx, dy, dz), dz up to 1.25 dx)
+    support, half = 2 * (d.smoothing_ratio * dx if d.dim == 2 else h), min(d.extent) / 2
     if support > half:
         raise CaseError("domain.resolution", f"({d.resolution}) is too coarse: the kernel "
                         f"support 2h = {support:.3g} m is larger than half the domain "

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sssph.config import Case
-from sssph.driver.problem import Problem
+from sssph.driver.problem import Problem, point_text
 from sssph.errors import RunError
 from sssph.solvers.timestepping import get_integrator
 
@@ -47,7 +47,8 @@ def wall_measures(case: Case) -> tuple[tuple[str, ...], dict[str, float], float]
     if d.shape == "rectangle":
         box = d.box
         total = math.prod(box)
-        return labels, {s: total / box[k // 2] for k, s in enumerate(labels)}, total
+        return labels, {s: math.prod(x for j, x in enumerate(box) if j != k // 2)
+                        for k, s in enumerate(labels)}, total
     geo = d.geometry()
     length = {lab: float(sum(geo.lengths[geo.piece(p)] for p in case.boundary.pieces(lab)))
               for lab in labels if lab not in ("back", "front") or d.thickness is None}
@@ -192,7 +193,6 @@ class TemperatureGuard:
         return int(np.argmax(off))
 
     def _fail(self, what: str, t: float, i: int, value: float, lo: float, hi: float) -> None:
-        x, y = self.positions[i]
         if self.explicit:
             hint = ("most likely the explicit step is unstable: lower time.courant or "
                     "time.dt, or use time.integrator = \"crank-nicolson\"")
@@ -200,6 +200,6 @@ class TemperatureGuard:
             hint = ("most likely the implicit solution rings after a jump (raise "
                     "time.startup_steps or lower time.dt) or the solve diverged; "
                     "time.integrator = \"backward-euler\" does not ring")
-        raise RunError(f"{what} (t = {t:.6g} s): particle {i} (x = {x:.4g} m, "
-                       f"y = {y:.4g} m) has {value:.6g} °C, outside [{lo:.6g}, {hi:.6g}] °C "
+        raise RunError(f"{what} (t = {t:.6g} s): particle {i} ({point_text(self.positions[i])}"
+                       f") has {value:.6g} °C, outside [{lo:.6g}, {hi:.6g}] °C "
                        f"(maximum principle); {hint}")

@@ -379,7 +379,7 @@ def admissible_kl_terms(case: Case, key: str, fit: int | None) -> int | None:
         return fit
     from sssph.uq.randomfield.kl import admissible_truncations, analytic_product_eigenvalues
 
-    lam = analytic_product_eigenvalues(case.domain.size, c.std, c.correlation_length, fit + 1)
+    lam = analytic_product_eigenvalues(case.domain.box, c.std, c.correlation_length, fit + 1)
     ok = [m for m in admissible_truncations(lam, c.kl_cluster_tolerance) if m <= fit]
     return ok[-1] if ok else None
 

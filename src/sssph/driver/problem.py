@@ -15,6 +15,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import time as _time
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
@@ -228,6 +229,12 @@ def _diffusion(case: Case, h: float) -> float:
 NEGATIVE_PROBABILITY_WARNING = 1e-6
 
 
+def point_text(point: Any) -> str:
+    """A particle's position as ``x = … m, y = … m`` (and ``z = … m`` in 3-D), for
+    messages."""
+    return ", ".join(f"{axis} = {float(v):.4g} m" for axis, v in zip("xyz", point))
+
+
 def warn_negative_conductivity(problem: Problem) -> float:
     """Warn (:class:`~sssph.errors.SssphWarning`) when the truncated Gaussian conductivity
     is negative with a probability above :data:`NEGATIVE_PROBABILITY_WARNING` at some
@@ -246,10 +253,9 @@ def warn_negative_conductivity(problem: Problem) -> float:
     i = int(np.argmax(p))
     if p[i] <= NEGATIVE_PROBABILITY_WARNING:
         return float(p[i])
-    x, y = positions[i]
     warnings.warn(
         f"the Gaussian conductivity is negative with probability up to {p[i]:.3g} "
-        f"({100 * p[i]:.2g} %) at a particle (particle {i}, x = {x:.4g} m, y = {y:.4g} m): "
+        f"({100 * p[i]:.2g} %) at a particle (particle {i}, {point_text(positions[i])}): "
         f"so many of its realisations are not physical; lower conductivity.std (now "
         f"{case.conductivity.std:g}) for a physically meaningful spread",
         SssphWarning, stacklevel=3)
@@ -445,10 +451,12 @@ def shape_particles_of(case: Case) -> Particles:
         raise _too_coarse(d.resolution, str(err)) from None
 
 
+@functools.lru_cache(maxsize=2)
 def extruded_shape(case: Case) -> tuple[Particles, NDArray[np.int64], Particles]:
     """The particles of the case's extruded shape (``domain.thickness``), the (N₂, n_z)
     map of (2-D particle, layer) to them, and the 2-D particles
-    (:func:`~sssph.sph.particles.extruded`)."""
+    (:func:`~sssph.sph.particles.extruded`); built once per case (the ghosts of every
+    unit-wall input reuse them)."""
     d = case.domain
     assert d.thickness is not None
     flat = shape_particles_of(case)
@@ -775,8 +783,7 @@ def check_well_posed(problem: Problem) -> WellPosedness:
     if wp.ok:
         return wp
     case = problem.case
-    where = ", ".join(f"{axis} = {v:.4g} m" for axis, v in
-                      zip("xyz", problem.particles.positions[wp.argmin]))
+    where = point_text(problem.particles.positions[wp.argmin])
     std_max = case.conductivity.std * wp.std_limit_factor
     from sssph.uq.chaos.bounds import galerkin_radius
 

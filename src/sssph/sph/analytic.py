@@ -199,8 +199,6 @@ def hot_face_box(positions: NDArray[np.float64], t: float, size: tuple[float, fl
         x = float(xi[rows].mean())
         # the odd n, p with gamma < cut / x (the steady terms), and the transient's
         gmax = cut / x
-        if np.isfinite(t):
-            gmax = max(gmax, 0.0)
         n = np.arange(1, int(gmax * ly / np.pi) + 2, 2, dtype=np.float64)
         p = np.arange(1, int(gmax * lz / np.pi) + 2, 2, dtype=np.float64)
         k, lp = n * np.pi / ly, p * np.pi / lz

@@ -313,7 +313,7 @@ def mirror_ghosts(particles: Particles, size: tuple[float, ...],
         y[:, axis] = 2.0 * direction * half[axis] - x[:, axis]
         return y
 
-    parts: dict[str, list[NDArray[np.float64]]] = {
+    parts: dict[str, list[NDArray[Any]]] = {
         k: [] for k in ("pos", "src", "sign", "off", "flux", "rob", "rob_off")}
     for m in range(1, dim + 1):
         for axes in itertools.combinations(range(dim), m):
@@ -492,7 +492,7 @@ def extruded_ghosts(ghosts: GhostLayer, where: NDArray[np.int64], particles: Par
     g2 = ghosts.n
     parent = ghosts.parent if ghosts.parent is not None else np.arange(g2)
     n_parent = int(parent.max()) + 1 if g2 else 0
-    faces = _face_ghosts(particles, half, walls, depth, conductivity)
+    faces = _face_ghosts(particles, half, walls, depth, conductivity, 1e-12 * thickness)
     parts: dict[str, list[NDArray[Any]]] = {k: [] for k in (
         "pos", "vol", "src", "sign", "off", "flux", "rob", "rob_off", "parent")}
 
@@ -513,7 +513,7 @@ def extruded_ghosts(ghosts: GhostLayer, where: NDArray[np.int64], particles: Par
         s_z, a_z, q_z = walls[name].ghost_map()
         for layer in range(nz):
             d = half - direction * z[layer]
-            if not d < depth - 1e-12 * thickness:
+            if not d < depth - 1e-12 * thickness:     # as _face_ghosts' rows
                 continue
             c_z, t_z = _robin_coefficient(walls[name], np.array([d]), conductivity)
             add(np.column_stack([ghosts.positions, np.full(g2, 2 * direction * half
@@ -544,23 +544,23 @@ def _robin_coefficient(wall: Wall, d: NDArray[np.float64], conductivity: float |
 
 
 def _face_ghosts(particles: Particles, half: float, walls: Mapping[str, Wall], depth: float,
-                 conductivity: float | None) -> GhostLayer:
+                 conductivity: float | None, tol: float) -> GhostLayer:
     """Mirror images of the particles across the faces z = ∓``half`` (``back``,
-    ``front``) within ``depth``."""
+    ``front``) closer than ``depth`` − ``tol``."""
     pos = particles.positions
     parts: list[tuple[Any, ...]] = []
     for name, direction in (("back", -1.0), ("front", 1.0)):
         d = half - direction * pos[:, 2]
-        idx = np.flatnonzero(d < depth - 1e-12 * half)
-        s, a, q = walls[name].ghost_map()
+        idx = np.flatnonzero(d < depth - tol)
+        sign, off, q = walls[name].ghost_map()
         x = pos[idx].copy()
         x[:, 2] = 2 * direction * half - x[:, 2]
         c, t_inf = _robin_coefficient(walls[name], d[idx], conductivity)
-        parts.append((x, idx, np.full(idx.size, s), np.full(idx.size, a), 2.0 * q * d[idx],
-                      c, c * t_inf))
-    x, idx, s, a, f, c, co = (np.concatenate(v) for v in zip(*parts))
-    idx = idx.astype(np.int64)
-    return GhostLayer(x.reshape(-1, 3), particles.volumes[idx], idx, s, a, f, c, co)
+        parts.append((x, idx, np.full(idx.size, sign), np.full(idx.size, off),
+                      2.0 * q * d[idx], c, c * t_inf))
+    cat = [np.concatenate(v) for v in zip(*parts)]
+    src = cat[1].astype(np.int64)
+    return GhostLayer(cat[0].reshape(-1, 3), particles.volumes[src], src, *cat[2:])
 
 
 def jittered(particles: Particles, jitter: float, seed: int = 0,

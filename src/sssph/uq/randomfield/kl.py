@@ -596,16 +596,49 @@ class AnalyticKLProduct:
         return self.eigenfunctions(points) * np.sqrt(self.eigenvalues)[None, :]
 
 
-def _sorted_products(*values: FloatArray) -> tuple[FloatArray, NDArray[np.int64]]:
+def _sorted_products(*values: FloatArray, cross: int | None = None
+                     ) -> tuple[FloatArray, NDArray[np.int64]]:
     """All products values[0][i] values[1][j] (…), descending (ties: smaller i first,
-    then smaller j, …), with their indices (i, j, …)."""
-    prod = values[0]
-    for v in values[1:]:
-        prod = np.multiply.outer(prod, v)
-    prod = np.asarray(prod).ravel()
-    idx = np.unravel_index(np.arange(prod.size), tuple(v.size for v in values))
+    then smaller j, …), with their indices (i, j, …).
+
+    ``cross`` = n forms only the index tuples with (i + 1)(j + 1)(…) ≤ n (the hyperbolic
+    cross): each 1-D list descending, a tuple is preceded by the (i + 1)(j + 1)(…) tuples
+    of smaller or equal indices, whose products are at least its own and which come
+    first in a tie, so the n leading products are the same as from the full grid."""
+    if cross is None:
+        prod = values[0]
+        for v in values[1:]:
+            prod = np.multiply.outer(prod, v)
+        prod = np.asarray(prod).ravel()
+        idx = np.unravel_index(np.arange(prod.size), tuple(v.size for v in values))
+    else:
+        tuples = _hyperbolic_cross(int(cross), tuple(v.size for v in values))
+        idx = tuple(tuples[:, a] for a in range(tuples.shape[1]))
+        prod = np.ones(tuples.shape[0])
+        for a, v in enumerate(values):
+            prod = prod * v[idx[a]]
     order = np.lexsort(tuple(reversed(idx)) + (-prod,))
     return prod[order], np.stack([i[order] for i in idx], axis=1).astype(np.int64)
+
+
+def _hyperbolic_cross(n: int, sizes: tuple[int, ...]) -> NDArray[np.int64]:
+    """The index tuples (i, j, …), i < sizes[0], …, with (i + 1)(j + 1)(…) ≤ n, in
+    lexicographic order: (about n ln(n)^(d−1)/(d−1)! of them)."""
+    rows: list[NDArray[np.int64]] = []
+
+    def grow(prefix: tuple[int, ...], budget: int) -> None:
+        axis = len(prefix)
+        top = min(sizes[axis], budget)
+        if axis == len(sizes) - 1:
+            last = np.arange(top, dtype=np.int64)
+            rows.append(np.column_stack([np.full((top, axis), prefix, np.int64)
+                                         .reshape(top, axis), last]))
+            return
+        for i in range(top):
+            grow(prefix + (i,), budget // (i + 1))
+
+    grow((), n)
+    return np.concatenate(rows) if rows else np.zeros((0, len(sizes)), np.int64)
 
 
 def analytic_product_eigenvalues(size: tuple[float, ...], std: float,
@@ -635,7 +668,7 @@ def analytic_product_eigenvalues(size: tuple[float, ...], std: float,
     n = int(n_values)
     ev = [analytic_eigenpairs(float(length) / 2, float(b), n).eigenvalues
           for length, b in _axes(size, correlation_length)]
-    prod, _ = _sorted_products(*ev)
+    prod, _ = _sorted_products(*ev, cross=n if len(ev) == 3 else None)
     return float(std) ** 2 * prod[:n]
 
 
@@ -715,7 +748,10 @@ def analytic_kl(size: tuple[float, ...], std: float, correlation_length: tuple[f
         # is at most n); n - m more than asked show whether term m + 1 is tied to term m.
         n = m + CLUSTER_LOOKAHEAD
         factors = [analytic_eigenpairs(length / 2, b, n) for length, b in axes]
-        prod, idx = _sorted_products(*(f.eigenvalues for f in factors))
+        # (in 3-D the full n³ grid is too large for large M: the hyperbolic cross holds
+        # the n leading products; the 2-D grid is kept as it was)
+        prod, idx = _sorted_products(*(f.eigenvalues for f in factors),
+                                     cross=n if dim == 3 else None)
         check_cluster_split(c0 * prod[:n], m, cluster_tolerance)
     else:
         assert energy is not None
@@ -741,9 +777,10 @@ def analytic_kl(size: tuple[float, ...], std: float, correlation_length: tuple[f
                     m = end
                     extended_from = m0 if end > m0 else None
                     break
-            if n_exact >= MAX_TERMS:
+            if n_exact >= MAX_TERMS or (dim == 3 and k >= 128):     # (128³ products)
                 raise KLTruncationError("conductivity.kl_energy",
-                                        f"energy {energy} needs more than {MAX_TERMS} KL "
+                                        f"energy {energy} needs more than "
+                                        f"{min(n_exact, MAX_TERMS)} KL "
                                         f"terms (captured {frac[-1]:.6f} with {n_exact}); "
                                         f"lower it")
             k *= 2
