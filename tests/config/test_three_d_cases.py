@@ -172,3 +172,18 @@ def test_3d_messages_give_three_coordinates():
                       "conductivity": {"std": 1.0, "kl_terms": 4}})
     assert case.domain.box == (0.1, 0.1, 0.1)
     assert admissible_kl_terms(case, "conductivity.kl_terms", 6) == 4     # cube: 1, 4, 7
+
+
+def test_a_mesh_extruded_runs_with_its_names_and_the_faces(capsys, tmp_path):
+    from pathlib import Path
+
+    mesh = Path(__file__).parents[1] / "data" / "plate_hole.msh"
+    rc, lines, out = _run(capsys, tmp_path, f'shape = "mesh"\nfile = "{mesh}"\n'
+                          'thickness = 0.03\nresolution = 40',
+                          boundary='[boundary.front]\ntype = "dirichlet"\ntemperature = 60.0')
+    assert rc == 0, lines
+    ds = xr.open_dataset(out / "results.nc")
+    names = list(ds["boundary"].values)
+    assert names[-2:] == ["back", "front"] and len(names) > 2
+    assert ds["position"].shape[1] == 3
+    ds.close()

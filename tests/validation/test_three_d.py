@@ -277,3 +277,32 @@ def test_the_3d_operator_matches_the_sparse_reference(case, sets):
         ref = 0.3 * xs[:, None] * xp[None, :] * X + gs[:, None] * gp[None, :] * (
             op._apply_reference(T) + cs * op.source)
         assert np.abs(out - ref).max() <= 1e-13 * np.abs(ref).max()
+
+
+def test_hot_face_of_an_otherwise_insulated_box_is_second_order_at_every_particle():
+    """One face held at 100 °C, the five others insulated: the exact field is the 1-D
+    series u = ΔT [1 − Σ_n 4/((2n + 1)π) sin(μ_n ξ) exp(−a μ_n² t)], μ_n = (n + ½)π/L,
+    and it is smooth up to every face and edge, so the max norm over all particles
+    converges too (the insulated faces' ghosts, and their edges and corners with the
+    Dirichlet face, keep the field 1-D). Measured max 0.462, 0.115, 0.0511 K at 10, 20,
+    30 particles across (order 2.00; RMS 0.279, 0.068, 0.030 K, order 2.02)."""
+    size, t = (0.1, 0.08, 0.06), 60.0
+    res = np.array([10, 20, 30])
+    sets = [f'boundary.{f}={{type="neumann", heat_flux=0.0}}'
+            for f in ("right", "bottom", "top", "back", "front")]
+    rms, mx = [], []
+    for n in res:
+        ds = run("paper-dirichlet", ["chaos.order=0", f"domain.resolution={n}",
+                                     f"domain.size={list(size)}", "conductivity.std=0",
+                                     "conductivity.correlation_length=0.1", *sets],
+                 progress=False).dataset
+        pos = ds["position"].values
+        xi = pos[:, 0] + size[0] / 2
+        k = np.arange(400)
+        mu = (k + 0.5) * np.pi / size[0]
+        series = (4 / ((2 * k + 1) * np.pi) * np.sin(np.outer(xi, mu))
+                  * np.exp(-A * mu ** 2 * t)).sum(axis=1)
+        err = ds["mean"].isel(time=-1).values - (20.0 + 80.0 * (1 - series))
+        rms.append(float(np.sqrt(np.mean(err ** 2))))
+        mx.append(float(np.abs(err).max()))
+    assert _order(res, rms) >= 1.8 and _order(res, mx) >= 1.5, (rms, mx)
