@@ -10,27 +10,11 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from case_files import BASE, run_case
 from sssph.cli import main
 
 DATA = Path(__file__).parents[1] / "data"
 
-BASE = """
-[material]
-conductivity = 50.0
-[time]
-end = 2.0
-output_interval = 1.0
-integrator = "crank-nicolson"
-"""
-
-
-def _run(capsys, tmp_path, domain, boundary="", conductivity="std = 0.0", extra=""):
-    case = tmp_path / "case.toml"
-    case.write_text(f"[domain]\n{domain}\n{BASE}\n[conductivity]\n{conductivity}\n"
-                    f"{extra}\n{boundary}\n")
-    out = tmp_path / "out"
-    rc = main(["run", str(case), "--out", str(out), "--quiet"])
-    return rc, capsys.readouterr().err.splitlines(), out
 
 
 SQUARE = "[[0, 0], [0.1, 0], [0.1, 0.1], [0, 0.1]]"
@@ -82,7 +66,7 @@ EXTRA = {"output.probes": "[output]\nprobes = [[0.0, 0.0], [0.04, 0.04]]"}
 @pytest.mark.parametrize("domain,boundary,key,needle", BAD)
 def test_bad_geometry_is_one_line_naming_the_key(capsys, tmp_path, domain, boundary, key,
                                                  needle):
-    rc, lines, out = _run(capsys, tmp_path, domain, boundary, extra=EXTRA.get(key, ""))
+    rc, lines, out = run_case(capsys, tmp_path, domain, boundary, extra=EXTRA.get(key, ""))
     assert rc == 2 and len(lines) == 1, lines
     assert lines[0].startswith("sssph: error:") and f"'{key}'" in lines[0], lines
     assert needle in lines[0], lines
@@ -90,14 +74,14 @@ def test_bad_geometry_is_one_line_naming_the_key(capsys, tmp_path, domain, bound
 
 
 def test_the_analytic_kl_is_refused_off_the_rectangle(capsys, tmp_path):
-    rc, lines, out = _run(capsys, tmp_path, 'shape = "disk"\nradius = 0.05',
+    rc, lines, out = run_case(capsys, tmp_path, 'shape = "disk"\nradius = 0.05',
                           conductivity='std = 5.0\nkl_method = "analytic"')
     assert rc == 2 and len(lines) == 1 and "'conductivity.kl_method'" in lines[0], lines
     assert "numerical" in lines[0] and not out.exists()
 
 
 def test_a_shape_needs_the_laplacian_correction(capsys, tmp_path):
-    rc, lines, out = _run(capsys, tmp_path, 'shape = "disk"\nradius = 0.05',
+    rc, lines, out = run_case(capsys, tmp_path, 'shape = "disk"\nradius = 0.05',
                           extra="[sph]\nlaplacian_correction = false")
     assert rc == 2 and len(lines) == 1 and "'sph.laplacian_correction'" in lines[0], lines
 
@@ -128,7 +112,7 @@ def _mesh_errors(tmp_path):
 
 def test_a_mesh_that_is_not_2d_or_has_no_named_boundary_is_refused(capsys, tmp_path):
     for path, needle in _mesh_errors(tmp_path):
-        rc, lines, out = _run(capsys, tmp_path, f'shape = "mesh"\nfile = "{path}"')
+        rc, lines, out = run_case(capsys, tmp_path, f'shape = "mesh"\nfile = "{path}"')
         assert rc == 2 and len(lines) == 1 and "'domain.file'" in lines[0], lines
         assert needle in lines[0], lines
 
@@ -136,7 +120,7 @@ def test_a_mesh_that_is_not_2d_or_has_no_named_boundary_is_refused(capsys, tmp_p
 def test_a_gmsh_mesh_runs_with_its_physical_names(capsys, tmp_path):
     boundary = ('[boundary.hot]\ntype = "dirichlet"\ntemperature = 100.0\n'
                 '[boundary.hole]\ntype = "neumann"\nheat_flux = -1000.0')
-    rc, lines, out = _run(capsys, tmp_path, f'shape = "mesh"\nfile = "{DATA / "plate_hole.msh"}"'
+    rc, lines, out = run_case(capsys, tmp_path, f'shape = "mesh"\nfile = "{DATA / "plate_hole.msh"}"'
                           "\nresolution = 30", boundary)
     assert rc == 0, lines
     ds = xr.open_dataset(out / "results.nc")

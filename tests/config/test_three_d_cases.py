@@ -9,26 +9,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from sssph.cli import main
+from case_files import run_case
 from sssph.config import load_case
 
-BASE = """
-[material]
-conductivity = 50.0
-[time]
-end = 2.0
-output_interval = 1.0
-integrator = "crank-nicolson"
-"""
-
-
-def _run(capsys, tmp_path, domain, boundary="", conductivity="std = 0.0", extra=""):
-    case = tmp_path / "case.toml"
-    case.write_text(f"[domain]\n{domain}\n{BASE}\n[conductivity]\n{conductivity}\n"
-                    f"{extra}\n{boundary}\n")
-    out = tmp_path / "out"
-    rc = main(["run", str(case), "--out", str(out), "--quiet"])
-    return rc, capsys.readouterr().err.splitlines(), out
 
 
 BOX = "size = [0.1, 0.1, 0.05]\nresolution = 12"
@@ -62,7 +45,7 @@ BAD = [
 def test_a_key_of_the_wrong_dimension_is_one_line_naming_it(capsys, tmp_path, domain,
                                                             boundary, conductivity, extra,
                                                             key, needle):
-    rc, lines, out = _run(capsys, tmp_path, domain, boundary, conductivity, extra)
+    rc, lines, out = run_case(capsys, tmp_path, domain, boundary, conductivity, extra)
     assert rc == 2 and len(lines) == 1, lines
     assert lines[0].startswith("sssph: error:") and f"'{key}'" in lines[0], lines
     assert needle in lines[0], lines
@@ -70,7 +53,7 @@ def test_a_key_of_the_wrong_dimension_is_one_line_naming_it(capsys, tmp_path, do
 
 
 def test_a_box_runs_with_3d_positions_in_results_and_vtk(capsys, tmp_path):
-    rc, lines, out = _run(capsys, tmp_path, BOX, boundary=(
+    rc, lines, out = run_case(capsys, tmp_path, BOX, boundary=(
         '[boundary.back]\ntype = "dirichlet"\ntemperature = 80.0\n'
         '[boundary.top]\ntype = "convection"\nheat_transfer_coefficient = 50.0\n'
         'ambient_temperature = 20.0'), extra="[output]\nprobes = [[0.0, 0.0, 0.01]]")
@@ -93,7 +76,7 @@ def test_a_box_runs_with_3d_positions_in_results_and_vtk(capsys, tmp_path):
 
 
 def test_an_extruded_shape_names_its_faces_and_fills_its_volume(capsys, tmp_path):
-    rc, lines, out = _run(capsys, tmp_path,
+    rc, lines, out = run_case(capsys, tmp_path,
                           'shape = "annulus"\nradius = 0.05\ninner_radius = 0.02\n'
                           'thickness = 0.03\nresolution = 20',
                           boundary='[boundary.inner]\ntype = "dirichlet"\ntemperature = 90.0')
@@ -178,7 +161,7 @@ def test_a_mesh_extruded_runs_with_its_names_and_the_faces(capsys, tmp_path):
     from pathlib import Path
 
     mesh = Path(__file__).parents[1] / "data" / "plate_hole.msh"
-    rc, lines, out = _run(capsys, tmp_path, f'shape = "mesh"\nfile = "{mesh}"\n'
+    rc, lines, out = run_case(capsys, tmp_path, f'shape = "mesh"\nfile = "{mesh}"\n'
                           'thickness = 0.03\nresolution = 40',
                           boundary='[boundary.front]\ntype = "dirichlet"\ntemperature = 60.0')
     assert rc == 0, lines

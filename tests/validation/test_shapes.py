@@ -11,6 +11,7 @@ finite-element solution by scikit-fem on a refined gmsh mesh of the plate.
 
 import numpy as np
 import pytest
+from case_files import assert_fused_matches_reference
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.special import j0, j1, jn_zeros
@@ -343,16 +344,7 @@ def test_the_stencil_kernel_with_far_pairs_matches_the_sparse_reference(case):
 
     op = build_problem(case, ["domain.resolution=40"]).operator
     assert op.data.lattice is not None and op.data.lattice.far is not None
-    rng = np.random.default_rng(1)
-    T, X = rng.standard_normal((2, op.n, op.P))
-    xs, gs = rng.random((2, op.n))
-    xp, gp = rng.random((2, op.P))
-    for cs in (0.0, 0.7, 1.0):
-        out = np.empty_like(T)
-        op.fused(T, out, cx=0.3, X=X, xs=xs, xp=xp, gs=gs, gp=gp, cs=cs)
-        ref = 0.3 * xs[:, None] * xp[None, :] * X + gs[:, None] * gp[None, :] * (
-            op._apply_reference(T) + cs * op.source)
-        assert np.abs(out - ref).max() <= 1e-13 * np.abs(ref).max()
+    assert_fused_matches_reference(op)
 
 
 def test_implicit_solves_on_a_shape_try_cg_and_fall_back_to_gmres(monkeypatch):

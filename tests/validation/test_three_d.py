@@ -4,6 +4,7 @@ exact time rescaling of a fully correlated field, the 3-D KL."""
 
 import numpy as np
 import pytest
+from case_files import assert_fused_matches_reference
 import scipy.linalg as sla
 
 import sssph
@@ -267,16 +268,7 @@ def test_the_3d_operator_matches_the_sparse_reference(case, sets):
     box (both pair forms) and an extruded annulus."""
     op = build_problem(load_case(case, sets)).operator
     assert op.lattice is None and not op.uses_stencil
-    rng = np.random.default_rng(1)
-    T, X = rng.standard_normal((2, op.n, op.P))
-    xs, gs = rng.random((2, op.n))
-    xp, gp = rng.random((2, op.P))
-    for cs in (0.0, 0.7, 1.0):
-        out = np.empty_like(T)
-        op.fused(T, out, cx=0.3, X=X, xs=xs, xp=xp, gs=gs, gp=gp, cs=cs)
-        ref = 0.3 * xs[:, None] * xp[None, :] * X + gs[:, None] * gp[None, :] * (
-            op._apply_reference(T) + cs * op.source)
-        assert np.abs(out - ref).max() <= 1e-13 * np.abs(ref).max()
+    assert_fused_matches_reference(op)
 
 
 def test_hot_face_of_an_otherwise_insulated_box_is_second_order_at_every_particle():

@@ -121,7 +121,6 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     spacing = case.domain.spacing
     h = smoothing_length(case.domain.smoothing_ratio, *spacing)
     support = 2.0 * h                                   # cubic spline
-    per = max(1.0, math.pi * support * support / (dx * dy) - 1.0)
     if three:
         # the lattice offsets within 2h (every row has them all: ghosts fill the rest)
         per = float(_offsets_within(support, spacing))
@@ -135,13 +134,15 @@ def estimate_memory(case: Case) -> MemoryEstimate:
             perimeter = float(np.sum(case.domain.geometry().lengths))
             ghosts = int(15 * perimeter / dx * layers) * (counts[2] + 2 * layers) \
                 + 2 * (n // counts[2]) * layers
-    elif case.domain.shape == "rectangle":
-        nx, ny = lattice_shape(case.domain.size, case.domain.resolution)[:2]
-        ghosts = 2 * (nx + ny) * math.ceil(support / min(dx, dy)) + \
-            4 * math.ceil(support / dx) ** 2
-    else:   # a shape's ghosts are stored once per interpolation particle (about 15)
-        perimeter = float(np.sum(case.domain.geometry().lengths))
-        ghosts = int(15 * perimeter / dx * math.ceil(support / dx))
+    else:
+        per = max(1.0, math.pi * support * support / (dx * dy) - 1.0)
+        if case.domain.shape == "rectangle":
+            nx, ny = lattice_shape(case.domain.size, case.domain.resolution)[:2]
+            ghosts = 2 * (nx + ny) * math.ceil(support / min(dx, dy)) + \
+                4 * math.ceil(support / dx) ** 2
+        else:   # a shape's ghosts are stored once per interpolation particle (about 15)
+            perimeter = float(np.sum(case.domain.geometry().lengths))
+            ghosts = int(15 * perimeter / dx * math.ceil(support / dx))
     nnz = int(per * n)
     sampling = case.method.name != "galerkin"
     if sampling:
@@ -162,10 +163,7 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     f8 = 8
     implicit = not get_integrator(case.time.integrator).explicit
     parts: dict[str, int] = {}
-    parts["pattern"] = nnz * 5 * f8 + (n + 1) * f8                 # col, w, sign, offset, dw
-    parts["neighbour search (transient)"] = nnz * (f8 + f8 + 2 * f8 + 3 * f8)
     parts["particles and KL terms"] = (n + ghosts) * 6 * f8 + n * M * f8
-    parts["operator"] = nnz * (f8 + 4) + n * (3 * K * f8) + int(0.4 * n) * f8
     if three:
         # the pattern's seven pair arrays and the signed weights (measured 64 bytes per
         # pair); the CSR tiles of every row (about 13 bytes per pair, measured): no
@@ -173,7 +171,11 @@ def estimate_memory(case: Case) -> MemoryEstimate:
         parts["pattern"] = nnz * 8 * f8 + (n + 1) * f8
         parts["neighbour search (transient)"] = nnz * (f8 + f8 + 3 * f8 + 3 * f8)
         parts["operator"] = nnz * 13 + n * (3 * K * f8) + int(0.4 * n) * f8
-    elif P > 1 or sampling:
+    else:
+        parts["pattern"] = nnz * 5 * f8 + (n + 1) * f8             # col, w, sign, offset, dw
+        parts["neighbour search (transient)"] = nnz * (f8 + f8 + 2 * f8 + 3 * f8)
+        parts["operator"] = nnz * (f8 + 4) + n * (3 * K * f8) + int(0.4 * n) * f8
+    if not three and (P > 1 or sampling):
         # the lattice kernel's tiles: κ and −d at every local site (about 1.45 sites per
         # particle with 32 x 32 tiles), site lists and the lattice plan
         parts["operator"] += n * (2 * K * f8 * 3 // 2) + n * 7 * f8

@@ -20,6 +20,7 @@ import xarray as xr
 
 from sssph._typing import FloatArray, IntArray
 from sssph.config import Case
+from sssph.output.layers import coordinate_layers
 from sssph.uq.statistics import EXCEEDANCE_CONFIDENCE, exceedance_interval, moments, sobol_indices
 
 __all__ = ["Result", "exceedance_variables", "build_dataset", "lattice_grid"]
@@ -273,7 +274,7 @@ def lattice_grid(ds: xr.Dataset, name: str = "mean", time: float | None = None) 
         da = da.isel(time=k)
     pos = ds["position"].values
     names = ("x", "y", "z")[:pos.shape[1]]
-    axes = [_axis(pos[:, a]) for a in range(pos.shape[1])]
+    axes = [coordinate_layers(pos[:, a]) for a in range(pos.shape[1])]
     counts = [v.size for v, _ in axes]
     site = np.zeros(pos.shape[0], np.int64)
     for (values, index) in reversed(axes):
@@ -285,21 +286,9 @@ def lattice_grid(ds: xr.Dataset, name: str = "mean", time: float | None = None) 
     other = [d for d in da.dims if d != "particle"]
     vals = da.transpose(*other, "particle").values
     out = np.empty(vals.shape[:-1] + tuple(reversed(counts)), vals.dtype)
-    out[(Ellipsis, *(index for _, index in reversed(axes)))] = vals
+    key: tuple[Any, ...] = (Ellipsis, *(index for _, index in reversed(axes)))
+    out[key] = vals
     coords = {d: da.coords[d] for d in other if d in da.coords}
     coords.update({n: (n, v, {"units": "m"}) for n, (v, _) in reversed(list(zip(names, axes)))})
     return xr.DataArray(out, dims=(*other, *reversed(names)), coords=coords, name=name,
                         attrs=dict(da.attrs))
-
-
-def _axis(c: FloatArray) -> tuple[FloatArray, np.ndarray]:
-    """The distinct values of one coordinate (to 1e-9 of their range) and each
-    particle's index among them."""
-    order = np.argsort(c, kind="stable")
-    sc = c[order]
-    tol = 1e-9 * max(float(sc[-1] - sc[0]), 1e-300)
-    new = np.concatenate(([True], np.diff(sc) > tol))
-    rank = np.cumsum(new) - 1
-    idx = np.empty(c.size, np.int64)
-    idx[order] = rank
-    return sc[new], idx

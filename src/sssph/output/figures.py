@@ -50,6 +50,7 @@ from matplotlib.ticker import MaxNLocator
 from matplotlib.path import Path as MplPath
 from matplotlib.tri import Triangulation
 
+from sssph.output.layers import coordinate_layers
 from sssph.output.files import atomic_path
 from sssph.output.modes import basis_of, first_order_modes, multi_index_of
 
@@ -182,19 +183,6 @@ def _mm_text(value: float) -> str:
     return f"{float(value) * _MM + 0.0:g}"
 
 
-def _layers(coord: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Cluster 1-D coordinates into layers: values closer than ``tol`` to the previous
-    one (in sorted order) share a layer. Returns each value's layer (0, 1, ... in
-    increasing order) and the layers' mean coordinates."""
-    order = np.argsort(coord, kind="stable")
-    ordered = coord[order]
-    starts = np.concatenate([[True], np.diff(ordered) > tol])
-    labels = np.empty(coord.size, dtype=np.int64)
-    labels[order] = np.cumsum(starts) - 1
-    levels = np.bincount(labels, weights=coord) / np.bincount(labels)
-    return labels, levels
-
-
 def _axis_tolerance(pos: np.ndarray) -> float:
     extent = float(np.max(np.ptp(pos, axis=0))) if pos.size else 0.0
     return 1e-9 * (extent if extent > 0 else 1.0)
@@ -281,7 +269,7 @@ def slice_dataset(ds: xr.Dataset, axis: str = "z", value: float = 0.0) -> xr.Dat
     k = names.index(axis)
     plane = [j for j in range(3) if j != k]
     tol = _axis_tolerance(pos)
-    labels, levels = _layers(pos[:, k], tol)
+    levels, labels = coordinate_layers(pos[:, k], tol)
     value = float(value)
     if not levels[0] - tol <= value <= levels[-1] + tol:
         raise ValueError(
@@ -299,8 +287,8 @@ def slice_dataset(ds: xr.Dataset, axis: str = "z", value: float = 0.0) -> xr.Dat
         near, far = (lower, upper) if value - levels[lower] <= levels[upper] - value else (upper, lower)
         weight = float((value - levels[near]) / (levels[far] - levels[near]))
     # in-plane order: the layers of each in-plane axis, then the raw coordinates
-    first, _ = _layers(pos[:, plane[0]], tol)
-    second, _ = _layers(pos[:, plane[1]], tol)
+    _, first = coordinate_layers(pos[:, plane[0]], tol)
+    _, second = coordinate_layers(pos[:, plane[1]], tol)
 
     def members(layer: int) -> np.ndarray:
         idx = np.flatnonzero(labels == layer)

@@ -269,7 +269,8 @@ _AXIS = {"left": (0, -1.0), "right": (0, 1.0), "bottom": (1, -1.0), "top": (1, 1
 
 def mirror_ghosts(particles: Particles, size: tuple[float, ...],
                   walls: Mapping[str, Wall], depth: float,
-                  conductivity: float | None = None) -> GhostLayer:
+                  conductivity: float | None = None,
+                  axes: tuple[int, ...] | None = None) -> GhostLayer:
     r"""Mirror images of the particles within ``depth`` of each wall (edge or face), and
     of each corner (2-D) or edge and corner (3-D) where two or three walls meet.
 
@@ -295,13 +296,17 @@ def mirror_ghosts(particles: Particles, size: tuple[float, ...],
         Layer depth [m]; use at least the kernel support (2h).
     conductivity : float, optional
         k̄ [W/(m K)] of the convection coefficients (needed with a convection wall).
+    axes : tuple of int, optional
+        The axes that have walls (default all; (2,): only ``back`` and ``front``, the
+        faces of an extrusion, whose other sides are not a box's).
     """
     pos = particles.positions
     dim = len(size)
     names = sides(dim)
+    axes = tuple(range(dim)) if axes is None else tuple(axes)
     half = np.array([float(x) / 2.0 for x in size])
-    maps = {s: walls[s].ghost_map() for s in names}
-    tol = 1e-12 * max(size)
+    maps = {s: walls[s].ghost_map() for a in axes for s in names[2 * a:2 * a + 2]}
+    tol = 1e-12 * max(float(size[a]) for a in axes)
 
     def dist(side: str) -> NDArray[np.float64]:
         axis, direction = _AXIS[side]
@@ -315,9 +320,9 @@ def mirror_ghosts(particles: Particles, size: tuple[float, ...],
 
     parts: dict[str, list[NDArray[Any]]] = {
         k: [] for k in ("pos", "src", "sign", "off", "flux", "rob", "rob_off")}
-    for m in range(1, dim + 1):
-        for axes in itertools.combinations(range(dim), m):
-            for group in itertools.product(*(names[2 * a:2 * a + 2] for a in axes)):
+    for m in range(1, len(axes) + 1):
+        for combo in itertools.combinations(axes, m):
+            for group in itertools.product(*(names[2 * a:2 * a + 2] for a in combo)):
                 near = np.ones(pos.shape[0], bool)
                 for side in group:
                     near &= dist(side) < depth - tol
@@ -492,7 +497,8 @@ def extruded_ghosts(ghosts: GhostLayer, where: NDArray[np.int64], particles: Par
     g2 = ghosts.n
     parent = ghosts.parent if ghosts.parent is not None else np.arange(g2)
     n_parent = int(parent.max()) + 1 if g2 else 0
-    faces = _face_ghosts(particles, half, walls, depth, conductivity, 1e-12 * thickness)
+    faces = mirror_ghosts(particles, (0.0, 0.0, float(thickness)), walls, depth,
+                          conductivity, axes=(2,))
     parts: dict[str, list[NDArray[Any]]] = {k: [] for k in (
         "pos", "vol", "src", "sign", "off", "flux", "rob", "rob_off", "parent")}
 
@@ -513,7 +519,7 @@ def extruded_ghosts(ghosts: GhostLayer, where: NDArray[np.int64], particles: Par
         s_z, a_z, q_z = walls[name].ghost_map()
         for layer in range(nz):
             d = half - direction * z[layer]
-            if not d < depth - 1e-12 * thickness:     # as _face_ghosts' rows
+            if not d < depth - 1e-12 * thickness:     # as mirror_ghosts' rows
                 continue
             c_z, t_z = _robin_coefficient(walls[name], np.array([d]), conductivity)
             add(np.column_stack([ghosts.positions, np.full(g2, 2 * direction * half
@@ -541,26 +547,6 @@ def _robin_coefficient(wall: Wall, d: NDArray[np.float64], conductivity: float |
         raise ValueError("a convection wall needs the conductivity k")
     h = wall.heat_transfer_coefficient
     return 2.0 * h * d / (1.0 + h * d / float(conductivity)), wall.ambient_temperature
-
-
-def _face_ghosts(particles: Particles, half: float, walls: Mapping[str, Wall], depth: float,
-                 conductivity: float | None, tol: float) -> GhostLayer:
-    """Mirror images of the particles across the faces z = ∓``half`` (``back``,
-    ``front``) closer than ``depth`` − ``tol``."""
-    pos = particles.positions
-    parts: list[tuple[Any, ...]] = []
-    for name, direction in (("back", -1.0), ("front", 1.0)):
-        d = half - direction * pos[:, 2]
-        idx = np.flatnonzero(d < depth - tol)
-        sign, off, q = walls[name].ghost_map()
-        x = pos[idx].copy()
-        x[:, 2] = 2 * direction * half - x[:, 2]
-        c, t_inf = _robin_coefficient(walls[name], d[idx], conductivity)
-        parts.append((x, idx, np.full(idx.size, sign), np.full(idx.size, off),
-                      2.0 * q * d[idx], c, c * t_inf))
-    cat = [np.concatenate(v) for v in zip(*parts)]
-    src = cat[1].astype(np.int64)
-    return GhostLayer(cat[0].reshape(-1, 3), particles.volumes[src], src, *cat[2:])
 
 
 def jittered(particles: Particles, jitter: float, seed: int = 0,
