@@ -92,3 +92,62 @@ def test_the_truncation_estimate_is_refused_with_a_random_heat_capacity():
         load_case("paper-dirichlet", ["chaos.error_estimate=true",
                                       "material.specific_heat={mean=490.0,std=49.0}"])
     assert err.value.key == "chaos.error_estimate"
+
+
+def _plain_quadrature(case, keys, points=20):
+    """Mean and std at the last output of plain deterministic runs, one per Gauss–Hermite
+    node of a Gaussian specific heat 490 ± 49 (the problem is linear and time-invariant
+    in T for each c, so the quadrature is exact to the order of the rule)."""
+    x, w = np.polynomial.hermite_e.hermegauss(points)
+    w = w / w.sum()
+    runs = np.array([sssph.run(case, keys + ["chaos.order=0",
+                                             f"material.specific_heat={490.0 + 49.0 * float(v)!r}"],
+                               progress=False).dataset["mean"].values[-1] for v in x])
+    mean = w @ runs
+    return mean, np.sqrt(w @ (runs - mean) ** 2)
+
+
+def _convection_walls(h):
+    return [f'boundary.left={{type="convection",heat_transfer_coefficient={h},'
+            f'ambient_temperature=100.0}}',
+            f'boundary.right={{type="convection",heat_transfer_coefficient={h},'
+            f'ambient_temperature=20.0}}',
+            'boundary.top={type="neumann",heat_flux=0.0}',
+            'boundary.bottom={type="neumann",heat_flux=0.0}']
+
+
+@pytest.mark.parametrize("extra", [
+    _convection_walls(500.0),
+    _convection_walls(20000.0),
+    # the artificial diffusion: with the default signal velocity its coefficient
+    # α k̄/L does not depend on c, with a given one it is ρc α v_sig
+    _convection_walls(500.0)[:1] + _convection_walls(500.0)[2:]
+    + ["sph.artificial_diffusion=1.0"],
+    _convection_walls(500.0)[:1] + _convection_walls(500.0)[2:]
+    + ["sph.artificial_diffusion=1.0", "sph.signal_velocity=1e-4"],
+], ids=["convection-500", "convection-20000", "diffusion", "diffusion-signal-velocity"])
+def test_a_random_heat_capacity_with_terms_that_do_not_scale_with_it(extra):
+    """Issue 26, item 1: convection levers and the artificial diffusion act on the state
+    through a coefficient that is not the random ρc; in the variables U of T = U Qᵀ they
+    couple through Qᵀ D Q (for a sample, ρc̄/ρc_s), not D. Before the fix the std was off
+    by 0.636 of the largest std (h = 500) and a collocation sample left the maximum
+    principle at h = 20 000. Measured against 20-point quadrature of plain runs
+    (convection h = 500): Galerkin p = 3, 4, 5: 7.1e-5, 1.03e-5, 1.5e-6 (geometric: the
+    chaos truncation), collocation level 6: 3.2e-6; h = 20 000: p = 5 below 1e-6."""
+    keys = BASE[:2] + ["time.output_interval=30"] + BASE[3:] + extra
+    mean_ref, std_ref = _plain_quadrature("paper-dirichlet", keys)
+    scale = std_ref.max()
+    key = "material.specific_heat={mean=490.0,std=49.0}"
+    gaps = []
+    for p in (3, 4, 5):
+        ds = sssph.run("paper-dirichlet", keys + [key, f"chaos.order={p}"],
+                       progress=False).dataset
+        gaps.append(float(np.abs(ds["std"].values[-1] - std_ref).max() / scale))
+        assert float(np.abs(ds["mean"].values[-1] - mean_ref).max()) < 1e-3 * scale
+    assert gaps[1] < 2e-5 and gaps[2] < 3e-6, gaps
+    assert gaps[2] < gaps[1] / 3 < gaps[0] / 9, gaps
+    # collocation: every sample its own ρc (and the guard checks each sample)
+    c = sssph.run("paper-dirichlet", keys + [key, "chaos.order=4", "method.name=collocation",
+                                            "method.level=6", "method.workers=1"],
+                  progress=False).dataset
+    assert float(np.abs(c["std"].values[-1] - std_ref).max() / scale) < 1e-5

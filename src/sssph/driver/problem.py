@@ -208,7 +208,8 @@ class Problem:
                                 diffusion=_diffusion(case, self.particles.h),
                                 backend=backend or case.sph.operator,
                                 positions=self.particles.positions,
-                                spacing=self.particles.spacing, inputs=self.inputs)
+                                spacing=self.particles.spacing, inputs=self.inputs,
+                                diffusion_scales=case.sph.signal_velocity is not None)
 
 
 def _log_parameters(case: Case) -> tuple[float, float]:
@@ -375,7 +376,7 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
                           form=case.sph.conductivity_mean,
                           diffusion=_diffusion(case, particles.h), backend=case.sph.operator,
                           positions=particles.positions, spacing=particles.spacing,
-                          inputs=inputs)
+                          inputs=inputs, diffusion_scales=case.sph.signal_velocity is not None)
     timings["operator"] = _time.perf_counter() - t0
     return Problem(case, particles, ghosts, pattern, kl, basis, coupling, kappa, flux, op,
                    timings, scalars, inputs)

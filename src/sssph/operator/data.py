@@ -49,23 +49,35 @@ class InputSource:
 class InputTerm:
     r"""An :class:`InputSource` on the conductivity terms: ``boundary`` (N, K) the pair
     sums :math:`b^r_{k,i} = \sum_p w_p \kappa_{k,p} a^r_p` of its offsets (None without),
-    ``volume`` (N,) its volumetric source with the artificial diffusion's share of its
-    offsets (None without)."""
+    ``volume`` (N,) its volumetric source (None without), ``diffusion`` (N,) the
+    artificial diffusion's share of its offsets (None without)."""
 
     boundary: FloatArray | None
     volume: FloatArray | None
     matrix: sp.csr_matrix | None = None
+    diffusion: FloatArray | None = None
 
 
 @dataclass(frozen=True, eq=False)
 class ArtificialDiffusion:
-    r"""The artificial diffusion of the paper's eq. (18) as a matrix acting on every mode:
-    :math:`\sum_j V_j |W'_{ij}|\, \rho c\,\alpha_u v_{sig} (T_j - T_i)`, plus the
-    convection walls' levers (:func:`sssph.sph.conduction.robin_matrix`), which act on
-    every mode alike too.
+    r"""The terms whose coefficient does not depend on the conductivity's germs: the
+    artificial diffusion of the paper's eq. (18),
+    :math:`\sum_j V_j |W'_{ij}|\, \rho c\,\alpha_u v_{sig} (T_j - T_i)`, and the
+    convection walls' levers (:func:`sssph.sph.conduction.robin_matrix`).
 
-    indptr, indices, data : its off-diagonal part in CSR; diagonal : (N,); matrix : the
-    whole (N, N) csr_matrix [W/(m^3 K)]; source : (N,) its boundary source [W/m^3].
+    In the chaos variables such a term :math:`A T` projects to :math:`(A T) E` with E
+    the (P, P) Galerkin matrix of its coefficient's random factor: diag E[Ψ²] for a
+    deterministic coefficient (the levers; the artificial diffusion with the default
+    signal velocity, whose ρc cancels), :math:`E[\rho c\, \Psi_\alpha\Psi_\beta] /
+    \overline{\rho c}` for one proportional to a random heat capacity (the artificial
+    diffusion with a given ``sph.signal_velocity``: ``scales``). Without a random heat
+    capacity both are diag E[Ψ²] and the whole matrix is applied at once.
+
+    indptr, indices, data : the off-diagonal part of the whole matrix in CSR;
+    diagonal : (N,); matrix : the whole (N, N) csr_matrix [W/(m^3 K)]; source : (N,) its
+    boundary source [W/m^3]; parts : the matrix and source of each of the two terms
+    (diffusion, levers), None for an absent one; scales : True when the diffusion's
+    coefficient is proportional to ρc.
     """
 
     indptr: NDArray[np.int64]
@@ -74,6 +86,9 @@ class ArtificialDiffusion:
     diagonal: FloatArray
     matrix: sp.csr_matrix
     source: FloatArray
+    parts: tuple[tuple[sp.csr_matrix, FloatArray] | None,
+                 tuple[sp.csr_matrix, FloatArray] | None] = (None, None)
+    scales: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,9 +157,12 @@ class OperatorData:
               form: str = "arithmetic", diffusion: float = 0.0,
               positions: FloatArray | None = None,
               spacing: tuple[float, ...] | None = None,
-              inputs: tuple[InputSource, ...] = ()) -> "OperatorData":
+              inputs: tuple[InputSource, ...] = (),
+              diffusion_scales: bool = False) -> "OperatorData":
         """The pair sums d, b (without storing the (nnz, K) pair conductivities), the
-        signed weights and the artificial-diffusion matrix of a pattern and κ."""
+        signed weights and the artificial-diffusion matrix of a pattern and κ
+        (``diffusion_scales``: the diffusion's coefficient is proportional to a random
+        heat capacity, :class:`ArtificialDiffusion`)."""
         if form not in CONDUCTIVITY_FORMS:
             raise ValueError(f"unknown conductivity form {form!r}; allowed: "
                              f"{', '.join(CONDUCTIVITY_FORMS)}")
@@ -155,37 +173,37 @@ class OperatorData:
                   form == "arithmetic", dcoef, bk)
         art = None
         robin = robin_matrix(pattern)
-        if diffusion > 0.0 or robin is not None:
-            if diffusion > 0.0:
-                La, ba = laplacian_matrix(pattern, np.full(pattern.nnz, diffusion),
-                                          weight=pattern.diffusion_weight)
-            else:
-                La, ba = sp.csr_matrix((pattern.n, pattern.n)), np.zeros(pattern.n)
-            if robin is not None:       # the convection walls: the same in every mode
-                La, ba = (La + robin[0]).tocsr(), ba + robin[1]
+        diff = (laplacian_matrix(pattern, np.full(pattern.nnz, diffusion),
+                                 weight=pattern.diffusion_weight) if diffusion > 0.0 else None)
+        if diff is not None or robin is not None:
+            La, ba = sp.csr_matrix((pattern.n, pattern.n)), np.zeros(pattern.n)
+            for part in (diff, robin):
+                if part is not None:
+                    La, ba = (La + part[0]).tocsr(), ba + part[1]
             off = La.copy()
             off.setdiag(0.0)
             off.eliminate_zeros()
             art = ArtificialDiffusion(off.indptr.astype(np.int64), off.indices.astype(np.int64),
-                                      off.data.copy(), La.diagonal().copy(), La.tocsr(), ba)
+                                      off.data.copy(), La.diagonal().copy(), La.tocsr(), ba,
+                                      (diff, robin), bool(diffusion_scales and diff is not None))
         n_ = pattern.n
         terms = []
         for inp in inputs:
             b: FloatArray | None = None
             vol: FloatArray | None = None
+            dvol: FloatArray | None = None
             if inp.offset is not None:
                 off = np.ascontiguousarray(inp.offset, np.float64)
                 b = np.empty((n, K))
                 pair_sums(pattern.indptr, pattern.col, pattern.weight, off, kappa,
                           form == "arithmetic", np.empty((n, K)), b)
                 if diffusion > 0.0:
-                    vol = np.bincount(pattern.rows(), weights=diffusion *
-                                      pattern.diffusion_weight * off,
-                                      minlength=n).astype(np.float64)
+                    dvol = np.bincount(pattern.rows(), weights=diffusion *
+                                       pattern.diffusion_weight * off,
+                                       minlength=n).astype(np.float64)
             if inp.volume is not None:
-                v = np.broadcast_to(np.asarray(inp.volume, np.float64), (n,))
-                vol = v.copy() if vol is None else vol + v
-            terms.append(InputTerm(b, vol, inp.matrix))
+                vol = np.broadcast_to(np.asarray(inp.volume, np.float64), (n,)).copy()
+            terms.append(InputTerm(b, vol, inp.matrix, dvol))
         return cls(pattern, kappa, form,
                    np.broadcast_to(np.asarray(rho_c, np.float64), (n_,)).copy(),
                    np.asarray(volumes, np.float64),
@@ -201,7 +219,8 @@ class OperatorData:
         terms κ (N, K')."""
         return OperatorData.build(self.pattern, kappa, self.rho_c, self.volumes,
                                   self.flux_source, self.form, self.diffusion, self.positions,
-                                  self.spacing, self.sources)
+                                  self.spacing, self.sources,
+                                  self.artificial is not None and self.artificial.scales)
 
     @property
     def n(self) -> int:
@@ -298,7 +317,7 @@ class OperatorData:
 
 @dataclass(frozen=True, eq=False)
 class CouplingData:
-    """What the operator needs of one chaos coupling.
+    r"""What the operator needs of one chaos coupling.
 
     Attributes
     ----------
@@ -316,7 +335,14 @@ class CouplingData:
     svf : ((R+1) Pp,) float64
         ``sval`` padded to Pp lanes, flat.
     extras : tuple of (csr_matrix, (P, P) array)
-        The inputs' matrices A and their mode couplings C: G T gains Σ (A T) C.
+        The inputs' matrices A and their mode couplings C: G T gains Σ (A T) C (with a
+        change of variables, the artificial diffusion's and the levers' too).
+    artificial : bool
+        True when the operator's :class:`ArtificialDiffusion` is applied as
+        :math:`(A T)\,\mathrm{diag}(E[\Psi^2])`; False without one, or when it is in
+        ``extras``.
+    input_extras : int
+        How many of ``extras`` are the inputs' (the first ones).
     """
 
     coupling: ModeCoupling
@@ -327,6 +353,8 @@ class CouplingData:
     sval: FloatArray
     svf: FloatArray
     extras: tuple[tuple[sp.csr_matrix, FloatArray], ...] = ()
+    artificial: bool = False
+    input_extras: int = 0
 
     @property
     def P(self) -> int:
@@ -354,6 +382,15 @@ class CouplingData:
         source = np.zeros((data.n, P))
         target = coupling                       # whose entries the kernels use
         coupling = coupling.source_coupling or coupling
+        Q = target.transform
+        art = data.artificial
+        D = np.diag(coupling.norms)
+        # the mode matrix E of the artificial diffusion's coefficient (ArtificialDiffusion):
+        # E[ρc Ψ_α Ψ_β]/ρc̄ = Q^{-T} D Q^{-1} when it scales with a random ρc, else D
+        E_diff = D
+        if Q is not None and art is not None and art.scales:
+            Qi = np.linalg.inv(Q)
+            E_diff = Qi.T @ D @ Qi
 
         def offsets(u: FloatArray, bk: FloatArray) -> None:
             m = u[coupling.alpha] != 0.0
@@ -365,8 +402,12 @@ class CouplingData:
         un = u * coupling.norms
         if data.flux_source is not None:
             source += data.flux_source[:, None] * un[None, :]
-        if data.artificial is not None:
-            source += data.artificial.source[:, None] * un[None, :]
+        if art is not None:
+            diff, robin = art.parts
+            if diff is not None:
+                source += diff[1][:, None] * (u @ E_diff)[None, :]
+            if robin is not None:
+                source += robin[1][:, None] * un[None, :]
         modes = coupling.input_modes
         if data.inputs and modes is not None:
             if modes.shape != (len(data.inputs), P):
@@ -377,8 +418,10 @@ class CouplingData:
                     offsets(ur, term.boundary)
                 if term.volume is not None:
                     source += term.volume[:, None] * (ur * coupling.norms)[None, :]
-        if target.transform is not None:        # T = U Qᵀ: the sources of U are S Q
-            source = source @ target.transform
+                if term.diffusion is not None:
+                    source += term.diffusion[:, None] * (ur @ E_diff)[None, :]
+        if Q is not None:                       # T = U Qᵀ: the sources of U are S Q
+            source = source @ Q
         coupling = target
         rows = np.flatnonzero(np.any(source != 0.0, axis=1))
         srow = np.full(data.n, rows.size, np.int64)
@@ -397,11 +440,18 @@ class CouplingData:
             for term, C in zip(data.inputs, couplings):
                 if term.matrix is None or not np.any(C):
                     continue
-                if coupling.transform is not None:
-                    Q = coupling.transform
+                if Q is not None:
                     C = Q.T @ C @ Q
                 extras.append((term.matrix, np.ascontiguousarray(C)))
-        return cls(coupling, entries, kern, rows, srow, sval, svf, tuple(extras))
+        n_inputs = len(extras)
+        if art is not None and Q is not None:
+            # in the variables U of T = U Qᵀ a term (A T) E becomes (A U) Qᵀ E Q: not
+            # diagonal unless E is the mass's own B/ρc̄ (then D)
+            for part, E in zip(art.parts, (E_diff, D)):
+                if part is not None:
+                    extras.append((part[0], np.ascontiguousarray(Q.T @ E @ Q)))
+        return cls(coupling, entries, kern, rows, srow, sval, svf, tuple(extras),
+                   art is not None and Q is None, n_inputs)
 
     @cached_property
     def source(self) -> FloatArray:

@@ -275,7 +275,7 @@ class ReferenceBackend:
     name = "scipy"
 
     def plan(self, data: OperatorData, coupling: CouplingData) -> ReferencePlan:
-        art = data.artificial.matrix if data.artificial is not None else None
+        art = data.artificial.matrix if coupling.artificial else None
         return ReferencePlan(data.matrices, coupling.dense, art, coupling.coupling.norms,
                              coupling.source, coupling.extras)
 
@@ -323,6 +323,10 @@ class GalerkinOperator:
         Random scalar inputs (wall temperatures, fluxes, a heat source) per unit value;
         their chaos coefficients come with the coupling
         (:attr:`~sssph.operator.coupling.ModeCoupling.input_modes`).
+    diffusion_scales : bool
+        The artificial diffusion's coefficient is proportional to the (random) heat
+        capacity (a given signal velocity), rather than deterministic
+        (:class:`~sssph.operator.data.ArtificialDiffusion`).
 
     Examples
     --------
@@ -341,13 +345,15 @@ class GalerkinOperator:
                  diffusion: float = 0.0, backend: str = "compiled",
                  positions: FloatArray | None = None,
                  spacing: tuple[float, ...] | None = None,
-                 inputs: tuple[InputSource, ...] = ()) -> None:
+                 inputs: tuple[InputSource, ...] = (),
+                 diffusion_scales: bool = False) -> None:
         kappa = np.ascontiguousarray(np.atleast_2d(np.asarray(kappa, np.float64).T).T)
         if kappa.shape != (pattern.n, coupling.n_terms):
             raise ValueError(f"kappa has shape {kappa.shape}, expected "
                              f"({pattern.n}, {coupling.n_terms})")
         data = OperatorData.build(pattern, kappa, rho_c, volumes, flux_source, form,
-                                  diffusion, positions, spacing, tuple(inputs))
+                                  diffusion, positions, spacing, tuple(inputs),
+                                  diffusion_scales)
         self._init(data, coupling, backend)
 
     @classmethod
@@ -633,7 +639,7 @@ class GalerkinOperator:
             self._pass(T, g, 0.0, g, self._ones_n, self._ones_p, self._ones_n,
                        self._ones_p, 0.0)
             Tc = np.ascontiguousarray(T[:, :P])
-            if art is not None:
+            if art is not None and self.cdata.artificial:
                 spmm_add(art.indptr, art.indices, art.data, art.diagonal, self.norms, Tc, g)
             for A, C in self.cdata.extras:
                 g += (A @ Tc) @ C
@@ -718,7 +724,7 @@ class GalerkinOperator:
         :math:`\sum_k L_k \otimes C_k^T` (plus the artificial diffusion). For small N."""
         C = self.cdata.dense
         A = sum(sp.kron(L, sp.csr_matrix(C[k].T)) for k, L in enumerate(self.matrices()))
-        if self.data.artificial is not None:
+        if self.cdata.artificial:
             A = A + sp.kron(self.data.artificial.matrix, sp.diags(self.norms))
         for R, C in self.cdata.extras:
             A = A + sp.kron(R, sp.csr_matrix(C.T))
@@ -789,13 +795,21 @@ class GalerkinOperator:
             ratio = np.where(pw > 0, self.pattern.diffusion_weight / np.maximum(pw, 1e-300), 0)
             k += float(np.max(ratio)) * self.diffusion
         if self.pattern.robin is not None:
-            # a convection lever w_p c_p on the pair weights: c_p adds to k_p, times the
-            # largest relative spread of a random film coefficient (its mode coupling)
+            # a convection lever w_p c_p on the pair weights: c_p adds to k_p, times its
+            # mode coupling's largest relative eigenvalue (1, or with a random heat
+            # capacity that of Qᵀ D Q), plus the largest relative spread of a random
+            # film coefficient (its mode coupling)
             d = 1.0 / np.sqrt(self.norms)
-            spread = max((float(np.abs(np.linalg.eigvalsh(0.5 * (C + C.T) * d[:, None]
-                                                          * d[None, :])).max())
-                          for _, C in self.cdata.extras), default=0.0)
-            k += float(np.max(np.abs(self.pattern.robin))) * (1.0 + spread)
+
+            def relative(C: FloatArray) -> float:
+                return float(np.abs(np.linalg.eigvalsh(0.5 * (C + C.T) * d[:, None]
+                                                       * d[None, :])).max())
+
+            extras = self.cdata.extras
+            ni = self.cdata.input_extras
+            spread = max((relative(C) for _, C in extras[:ni]), default=0.0)
+            base = 1.0 if self.cdata.artificial else relative(extras[-1][1])
+            k += float(np.max(np.abs(self.pattern.robin))) * (base + spread)
         return k
 
     def spectral_radius(self, iterations: int = 60, seed: int = 0) -> float:
