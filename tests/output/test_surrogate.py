@@ -139,3 +139,46 @@ def test_bad_input_is_refused(run, tmp_path):
     ds = run[0].dataset.drop_vars("coefficients")
     with pytest.raises(SurrogateError, match="no chaos coefficients"):
         Surrogate.from_dataset(ds)
+
+
+@pytest.mark.parametrize("inputs", [
+    ['boundary.left={type="dirichlet",temperature={mean=100.0,std=10.0,'
+     'distribution="uniform"}}'],
+    ['boundary.left={type="dirichlet",temperature={mean=100.0,std=10.0,'
+     'distribution="lognormal"}}', "initial.temperature={mean=20.0,std=3.0,"
+     "distribution='uniform'}"],
+    ["conductivity.kl_terms=1", "initial.temperature={mean=20.0,std=3.0}",
+     "material.specific_heat={mean=490.0,std=49.0,distribution='uniform'}"],
+], ids=["uniform-wall", "lognormal-wall-uniform-initial", "kl-gaussian-initial-uniform-c"])
+def test_distributions_are_the_germs_own_laws(inputs, tmp_path):
+    """Issue 26, item 3: sampling ``distributions`` and calling ``evaluate`` gives the
+    std of results.nc (before: N(0, 1) for a uniform germ, so √3 too wide: 13.53 K
+    against 7.81 K), for every family; ``to_chaospy``'s moments are those of
+    results.nc too. Sampling error: 40 000 draws, 5 standard errors of the std."""
+    import chaospy
+
+    keys = ["domain.resolution=10", "time.end=20", "time.output_interval=20",
+            "chaos.order=3", "conductivity.std=0"] + inputs
+    if any(k.startswith("conductivity.kl_terms") for k in inputs):
+        keys[4] = "conductivity.std=5.0"
+    sssph.run("paper-dirichlet", keys, progress=False).write(str(tmp_path), ("netcdf",))
+    sur = Surrogate.open(tmp_path)
+    std_nc = xr.open_dataset(tmp_path / "results.nc")["std"].values[-1]
+    fams = sur.families
+    assert len(sur.distributions) == sur.dim == len(fams)
+    n = 40000
+    rng = np.random.default_rng(17)
+    xi = np.column_stack([d.rvs(size=n, random_state=rng) for d in sur.distributions])
+    for d, f in zip(sur.distributions, fams):
+        lo, hi = d.support()
+        assert (lo, hi) == ((-1.0, 1.0) if f == "legendre" else (-np.inf, np.inf))
+    T = sur.evaluate(xi, time=20.0).values
+    hot = int(np.argmax(std_nc))
+    s = T[:, hot].std()
+    # the standard error of a sample std: σ √((κ − 1)/(4n)) with κ the kurtosis
+    kurt = np.mean((T[:, hot] - T[:, hot].mean()) ** 4) / s ** 4
+    assert abs(s - std_nc[hot]) < 5 * s * math.sqrt((kurt - 1) / (4 * n)), (s, std_nc[hot])
+    poly, dist = sur.to_chaospy(20.0, particles=[hot, 0])
+    np.testing.assert_allclose(chaospy.Std(poly, dist), std_nc[[hot, 0]], rtol=1e-9,
+                               atol=1e-12)
+    np.testing.assert_allclose(poly(*xi[:5].T).T, T[:5, [hot, 0]], rtol=1e-12)

@@ -127,12 +127,20 @@ class Surrogate:
         return int(self.multi_index.shape[0])
 
     @property
+    def families(self) -> tuple[str, ...]:
+        """The polynomial family of each germ: ``"hermite"`` (a standard normal germ)
+        or ``"legendre"`` (a germ uniform on [−1, 1])."""
+        return self._basis.family
+
+    @property
     def distributions(self) -> tuple[Any, ...]:
-        """The germs' distributions: independent standard normals, as frozen
-        :mod:`scipy.stats` distributions (one per variable)."""
+        """The germs' own laws, the ones :meth:`evaluate` expects, as frozen
+        :mod:`scipy.stats` distributions (one per variable, independent): N(0, 1) for a
+        Hermite germ, U(−1, 1) for a Legendre one."""
         from scipy import stats
 
-        return tuple(stats.norm(0.0, 1.0) for _ in self.variables)
+        return tuple(stats.uniform(-1.0, 2.0) if f == "legendre" else stats.norm(0.0, 1.0)
+                     for f in self.families)
 
     def _time_index(self, time: float | None) -> slice | int:
         if time is None:
@@ -241,25 +249,29 @@ class Surrogate:
 
         Returns ``(poly, dist)``: ``poly`` a :class:`numpoly.ndpoly` of shape (n,) in the
         variables q0 … q{M-1} (one polynomial per particle of ``particles``, default all),
-        built from the same :math:`\mathrm{He}` recurrence, and ``dist`` the joint
-        standard normal ``chaospy.Iid(chaospy.Normal(0, 1), M)``; so ``chaospy.E(poly,
-        dist)`` is the mean and ``poly(*xi.T)`` equals :meth:`evaluate`.
+        built from the families' own recurrences (Hermite
+        :math:`\mathrm{He}_{k+1} = q\,\mathrm{He}_k - k\,\mathrm{He}_{k-1}`, Legendre
+        :math:`(k+1) P_{k+1} = (2k+1)\, q\, P_k - k P_{k-1}`), and ``dist`` the joint law
+        of the germs (:attr:`distributions`: ``chaospy.Normal(0, 1)`` or
+        ``chaospy.Uniform(-1, 1)`` each, independent); so ``chaospy.E(poly, dist)`` is
+        the mean, ``chaospy.Std(poly, dist)`` the std and ``poly(*xi.T)`` equals
+        :meth:`evaluate`.
         """
         import chaospy
 
-        if self._basis.families is not None:
-            raise SurrogateError("to_chaospy builds Hermite expansions; these results have "
-                                 "uniform (Legendre) variables")
         c = self.coefficients(time)
         if particles is not None:
             c = c[np.asarray(particles)]
         q = chaospy.variable(self.dim) if self.dim > 1 else [chaospy.variable(1)]
         order = int(self.multi_index.max(initial=0))
         he: list[list[Any]] = []
-        for m in range(self.dim):
+        for m, family in enumerate(self.families):
             h = [1 + 0 * q[m], q[m]]
             for k in range(1, order):
-                h.append(q[m] * h[k] - k * h[k - 1])
+                if family == "legendre":
+                    h.append(((2 * k + 1) * q[m] * h[k] - k * h[k - 1]) / (k + 1))
+                else:
+                    h.append(q[m] * h[k] - k * h[k - 1])
             he.append(h[: order + 1])
         terms = []
         for row in self.multi_index:
@@ -270,4 +282,6 @@ class Surrogate:
             terms.append(term)
         basis = chaospy.polynomial(terms)                      # (P,)
         poly = chaospy.sum(basis[None, :] * c, axis=-1)       # (n,)
-        return poly, chaospy.Iid(chaospy.Normal(0, 1), max(self.dim, 1))
+        laws = [chaospy.Uniform(-1, 1) if f == "legendre" else chaospy.Normal(0, 1)
+                for f in self.families] or [chaospy.Normal(0, 1)]
+        return poly, chaospy.J(*laws)
