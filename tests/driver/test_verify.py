@@ -66,3 +66,46 @@ def test_a_local_cluster_leaves_this_process_environment_alone():
         assert {k: os.environ.get(k) for k in WORKER_ENV} == before
     finally:
         cluster.close()
+
+
+ITEM1 = ["domain.resolution=10", "conductivity.std=0", "time.integrator=crank-nicolson",
+         "time.dt=0.25", "time.end=30", "time.output_interval=15", "chaos.order=4",
+         "material.specific_heat={mean=490.0,std=49.0}", "output.formats=['netcdf']",
+         'boundary.left={type="convection",heat_transfer_coefficient=500.0,'
+         'ambient_temperature=100.0}',
+         'boundary.right={type="convection",heat_transfer_coefficient=500.0,'
+         'ambient_temperature=20.0}',
+         'boundary.top={type="neumann",heat_flux=0.0}',
+         'boundary.bottom={type="neumann",heat_flux=0.0}']
+
+
+def test_verify_sees_a_defect_the_galerkin_and_sample_operators_share(tmp_path,
+                                                                     monkeypatch):
+    """Issue 26, items 1 and 5: the defect of item 1 (the convection levers applied with
+    diag E[Ψ²] in the variables of a random heat capacity, in the Galerkin and the sample
+    operators alike), put back by hand: verify's plain runs do not go through those
+    operators, so it fails the run (before: '0.156 %: passed'); on the mended operator
+    the same run passes."""
+    import dataclasses
+
+    import numpy as np
+
+    from sssph.operator.data import CouplingData
+
+    build = CouplingData.build.__func__
+
+    def old_build(cls, data, coupling):
+        cd = build(cls, data, coupling)
+        n = cd.input_extras
+        ex = list(cd.extras[:n]) + [(A, np.diag(cd.coupling.norms)) for A, _ in
+                                    cd.extras[n:]]
+        return dataclasses.replace(cd, extras=tuple(ex))
+
+    with monkeypatch.context() as m:
+        m.setattr(CouplingData, "build", classmethod(old_build))
+        sssph.run("paper-dirichlet", ITEM1, progress=False).write(str(tmp_path / "bad"))
+        bad = verify_results(tmp_path / "bad", samples=6, seed=3)
+    sssph.run("paper-dirichlet", ITEM1, progress=False).write(str(tmp_path / "good"))
+    good = verify_results(tmp_path / "good", samples=6, seed=3)
+    assert not bad.passed and bad.relative_max > 0.3, bad       # measured 1.24
+    assert good.passed and good.relative_max < 5e-3, good      # measured 1.1e-3

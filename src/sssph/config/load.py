@@ -178,11 +178,13 @@ def _read_raw(case: str | Path) -> tuple[dict[str, Any], str]:
             raw = tomllib.loads(content)
         except ValueError as err:   # TOMLDecodeError, or an integer of > 4300 digits
             raise CaseFileError(f"{shown} is not valid TOML: {err}") from None
-        dom = raw.get("domain")
-        if isinstance(dom, dict) and isinstance(dom.get("file"), str) \
-                and not Path(dom["file"]).is_absolute():
-            # a mesh next to the case file: its path is taken from the case's folder
-            dom["file"] = str((path.parent / dom["file"]).resolve())
+        for table, key in (("domain", "file"), ("material", "conductivity_field")):
+            tab = raw.get(table)
+            if isinstance(tab, dict) and isinstance(tab.get(key), str) \
+                    and not Path(tab[key]).is_absolute():
+                # a mesh or field file next to the case file: its path is taken from the
+                # case's folder
+                tab[key] = str((path.parent / tab[key]).resolve())
         return raw, path.stem
     names = builtin_cases()
     if text not in names:

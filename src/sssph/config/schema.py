@@ -396,6 +396,20 @@ class MaterialSpec:
         _POSITIVE))
     conductivity: float = field(default=50.0, metadata=_meta(
         "W/(m K)", "mean thermal conductivity k̄", _POSITIVE))
+    # rule: validate._conductivity_field (the file's columns, values, deterministic k)
+    conductivity_field: str | None = field(default=None, metadata=_meta(
+        "-", "a deterministic conductivity field k(x) [W/(m K)] instead of the uniform "
+        "`conductivity`: a text file of points and values, one per line, `x, y, k` "
+        "(3-D: `x, y, z, k`), comma-separated in a `.csv` file, else blank-separated "
+        "(`#` comments, an optional header line), linearly interpolated to the particles "
+        "(exactly the file's value at a particle it names; the nearest point's outside "
+        "the points' hull); a relative path is taken from the case file's folder. "
+        "`conductivity` stays the reference k̄ of the default signal velocity and the "
+        "convection walls' ghosts",
+        Text("a file path", "a file path", printable=True),
+        rule="one column per axis and the values, each > 0; only with `conductivity.std "
+             "= 0` (a deterministic field)",
+        shown="– (uniform `conductivity`)"))
 
     @property
     def rho_c(self) -> float:

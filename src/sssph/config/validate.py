@@ -816,6 +816,25 @@ def _std_below_mean(case: Case) -> None:
                         f"material.conductivity ({mat.conductivity:g})")
 
 
+def _conductivity_field(case: Case) -> None:
+    """A conductivity field file is readable, has one column per axis and the values,
+    all positive, and stands for a deterministic conductivity."""
+    path = case.material.conductivity_field
+    if path is None:
+        return
+    key = "material.conductivity_field"
+    if case.conductivity.std > 0:
+        raise CaseError(key, "is a deterministic conductivity; it is not taken with a "
+                        f"random field (conductivity.std = {case.conductivity.std:g}): set "
+                        "conductivity.std = 0 or remove the field")
+    from sssph.config.fields import read_point_values
+
+    _, values = read_point_values(path, case.domain.dim, key)
+    if not (values > 0).all():
+        raise CaseError(key, f"{path!r}: every conductivity must be > 0, got "
+                        f"{float(values.min()):g}")
+
+
 def _support_fits_domain(case: Case) -> None:
     """The kernel support 2h along x is at most half the shorter side."""
     d = case.domain
@@ -1080,6 +1099,7 @@ def _error_estimate(case: Case) -> None:
 #: The rules between tables, in the order they are checked (each table is valid).
 CASE_RULES: tuple[Callable[[Case], None], ...] = (
     _std_below_mean,
+    _conductivity_field,
     _support_fits_domain,
     _numerical_kl_quadrature,
     _kl_scales,

@@ -236,6 +236,21 @@ def point_text(point: Any) -> str:
     return ", ".join(f"{axis} = {float(v):.4g} m" for axis, v in zip("xyz", point))
 
 
+def mean_conductivity(case: Case, positions: FloatArray) -> FloatArray:
+    """k̄ (N,) [W/(m K)] at the particle ``positions``: ``material.conductivity``, or the
+    ``material.conductivity_field`` file interpolated to them
+    (:func:`~sssph.sph.interpolation.scattered_values`)."""
+    path = case.material.conductivity_field
+    if path is None:
+        return np.full(positions.shape[0], case.material.conductivity)
+    from sssph.config.fields import read_point_values
+    from sssph.sph.interpolation import scattered_values
+
+    points, values = read_point_values(path, positions.shape[1],
+                                       "material.conductivity_field")
+    return scattered_values(points, values, positions)
+
+
 def warn_negative_conductivity(problem: Problem) -> float:
     """Warn (:class:`~sssph.errors.SssphWarning`) when the truncated Gaussian conductivity
     is negative with a probability above :data:`NEGATIVE_PROBABILITY_WARNING` at some
@@ -305,7 +320,7 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     timings["neighbours"] = _time.perf_counter() - t0
 
     t0 = _time.perf_counter()
-    kbar = np.full(particles.n, case.material.conductivity)
+    kbar = mean_conductivity(case, particles.positions)
     kl = basis = None
     if case.stochastic and not case.random_conductivity:
         from sssph.uq.chaos.basis import ChaosBasis

@@ -1,9 +1,12 @@
 r"""A spot-check of a run's chaos surrogate against deterministic solves.
 
 At n seeded germ values ξ_s (standard normal, uniform on [−1, 1] for a Legendre
-variable) the deterministic problem with the conductivity :math:`k(x, \xi_s)` of the same
-truncated KL field and the random inputs' values at ξ_s is solved on the same
-particles with the same scheme and step, and compared with the surrogate
+variable) the case is run as a plain deterministic case (:mod:`sssph.driver.plain`):
+its random inputs set to their values at ξ_s as ordinary numbers, the conductivity
+:math:`k(x, \xi_s)` of the same truncated KL field given as a field file, the same
+particles, scheme and step. No chaos code takes part in these runs (no coupling, change
+of variables or sample operator), so a defect of the Galerkin operator is not repeated
+in its reference. They are compared with the surrogate
 :math:`\sum_\alpha T_\alpha \Psi_\alpha(\xi_s)` at every output time and particle. The
 difference is the chaos truncation error at those points (the space and time
 discretisation is common to both). It is reported relative to the std:
@@ -64,8 +67,7 @@ class Verification:
         return self.relative_max <= self.tolerance
 
 
-def _solve_task(setup: tuple[Any, ...], xi: np.ndarray
-                ) -> np.ndarray:
+def _solve_task(setup: "_Setup", xi: np.ndarray) -> np.ndarray:
     """:func:`_solve` as a Dask task: single-threaded (one task per worker thread)."""
     import numba
 
@@ -73,16 +75,36 @@ def _solve_task(setup: tuple[Any, ...], xi: np.ndarray
     return _solve(setup, xi)
 
 
-def _solve(setup: tuple[Any, ...], xi: np.ndarray) -> np.ndarray:
-    """One batch of deterministic solves: (n_out, N, S) temperatures; ``setup`` is
-    (operator, times, dt, initial, integrator, tolerance, startup steps, scalars,
-    ln k's terms of a lognormal field or None, the mean ambient temperatures)."""
-    from sssph.driver.batches import solve_samples
+@dataclass(frozen=True)
+class _Setup:
+    """What the plain runs of a batch need: the case, the step, the random scalars (in
+    germ order after the M KL ones), the conductivity's terms (N, M+1): κ of a Gaussian
+    field, or [μ_g, a_m] of ln k for a lognormal one (``lognormal``), and the particle
+    positions (for the field files)."""
 
-    op, times, dt, initial, integrator, tolerance, startup, scalars, log_kappa, ambient = setup
-    return solve_samples(op, xi, times, dt, initial, integrator=integrator,
-                         tolerance=tolerance, startup_steps=startup, scalars=scalars,
-                         log_kappa=log_kappa, ambient=ambient).values
+    case: Any
+    dt: float
+    scalars: tuple[Any, ...]
+    terms: np.ndarray | None
+    lognormal: bool
+    positions: np.ndarray
+
+
+def _solve(setup: _Setup, xi: np.ndarray) -> np.ndarray:
+    """One batch of plain deterministic runs (:func:`sssph.driver.plain.plain_runs`) at
+    the germs ``xi`` (S, M + R): (n_out, N, S) temperatures."""
+    from sssph.driver.plain import plain_runs
+
+    M = 0 if setup.terms is None else setup.terms.shape[1] - 1
+    values = [{sc.name: float(sc.value(x[M + j])) for j, sc in enumerate(setup.scalars)}
+              for x in xi]
+    fields = None
+    if setup.terms is not None:
+        full = np.column_stack([np.ones(xi.shape[0]), xi[:, :M]])       # (S, M+1)
+        fields = setup.terms @ full.T                                     # (N, S)
+        if setup.lognormal:
+            fields = np.exp(fields)
+    return plain_runs(setup.case, values, fields, setup.positions, setup.dt)
 
 
 def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
@@ -98,8 +120,7 @@ def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
         rebuilds the same particles.
     """
     from sssph.config import load_case
-    from sssph.driver.problem import ambient_means, build_problem
-    from sssph.operator.coupling import deterministic_coupling
+    from sssph.driver.problem import build_problem
     from sssph.output.surrogate import Surrogate
 
     if int(samples) < 1:
@@ -124,13 +145,13 @@ def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
     if problem.n_variables != sur.dim:
         raise SssphError(f"{path}: the rebuilt case has {problem.n_variables} random "
                          f"variables, the results {sur.dim}")
-    from sssph.config.schema import mean_of
-
     xi = sur.draw(int(samples), seed)
-    setup = (problem.operator.with_coupling(deterministic_coupling()), sur.times,
-             float(ds.attrs["dt"]), float(mean_of(case.initial.temperature) or 0.0),
-             case.time.integrator, case.time.tolerance, case.time.startup_steps,
-             problem.scalars, problem.log_kappa, ambient_means(case))
+    terms = None
+    if problem.kl is not None:
+        terms = problem.log_kappa if problem.lognormal else problem.kappa
+    setup = _Setup(case, float(ds.attrs["dt"]), problem.scalars,
+                   None if terms is None else np.ascontiguousarray(terms),
+                   bool(problem.lognormal), pos)
     chunks = [xi[a:a + batch] for a in range(0, xi.shape[0], batch)]
     if scheduler is None and workers <= 1:
         parts = [_solve(setup, c) for c in chunks]

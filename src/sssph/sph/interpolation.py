@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from sssph.sph.smoothing import get_kernel
 
-__all__ = ["interpolation_matrix"]
+__all__ = ["interpolation_matrix", "scattered_values"]
 
 
 def interpolation_matrix(points: NDArray[np.float64], positions: NDArray[np.float64],
@@ -83,3 +83,38 @@ def interpolation_matrix(points: NDArray[np.float64], positions: NDArray[np.floa
         return sp.csr_matrix((pts.shape[0], x.shape[0]))
     return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                          shape=(pts.shape[0], x.shape[0]))
+
+
+def scattered_values(points: NDArray[np.float64], values: NDArray[np.float64],
+                     positions: NDArray[np.float64]) -> NDArray[np.float64]:
+    r"""A field given at scattered ``points`` (n, d) with ``values`` (n,), at the particle
+    ``positions`` (N, d): piecewise linear on the Delaunay triangulation of the points
+    (:class:`scipy.interpolate.LinearNDInterpolator`), the value of the nearest point
+    outside their convex hull, and exactly the given value at a particle that one of the
+    points names (within 1e-9 of the points' extent).
+
+    Examples
+    --------
+    >>> pts = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    >>> scattered_values(pts, pts @ [2.0, 3.0] + 1.0, np.array([[0.5, 0.25], [2.0, 0.0]]))
+    array([2.75, 3.  ])
+    """
+    from scipy.interpolate import LinearNDInterpolator
+    from scipy.spatial import QhullError, cKDTree
+
+    pts = np.atleast_2d(np.asarray(points, np.float64))
+    vals = np.asarray(values, np.float64)
+    x = np.atleast_2d(np.asarray(positions, np.float64))
+    tree = cKDTree(pts)
+    dist, near = tree.query(x)
+    out = vals[near].copy()                      # outside the hull: the nearest point's
+    exact = dist <= 1e-9 * max(float(np.ptp(pts, axis=0).max()), 1e-300)
+    rest = np.flatnonzero(~exact)
+    if rest.size and pts.shape[0] > pts.shape[1]:
+        try:
+            lin = LinearNDInterpolator(pts, vals)(x[rest])
+        except QhullError:                       # the points span less than d dimensions
+            lin = np.full(rest.size, np.nan)
+        inside = np.isfinite(lin)
+        out[rest[inside]] = lin[inside]
+    return out
