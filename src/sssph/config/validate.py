@@ -232,7 +232,7 @@ def _numbers(v: Any, b: Bounds | None, key: str) -> tuple[float, ...]:
     items = [v] if _float(v) is not None else v
     if not isinstance(items, list) or not items or any(_float(x) is None for x in items):
         raise CaseError(key, f"expected a list of numbers, got {format_value(v)}")
-    return tuple(sorted({_in_bounds(b, float(x), key) for x in items}))
+    return tuple(sorted({_in_bounds(b, _number(x, key), key) for x in items}))
 
 
 def _points(v: Any, key: str, lengths: tuple[int, ...] = (2,)) -> tuple[tuple[float, ...], ...]:

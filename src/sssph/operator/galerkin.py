@@ -275,7 +275,8 @@ class ReferenceBackend:
     name = "scipy"
 
     def plan(self, data: OperatorData, coupling: CouplingData) -> ReferencePlan:
-        art = data.artificial.matrix if coupling.artificial else None
+        art = (data.artificial.matrix if coupling.artificial and data.artificial is not None
+               else None)
         return ReferencePlan(data.matrices, coupling.dense, art, coupling.coupling.norms,
                              coupling.source, coupling.extras)
 
@@ -724,7 +725,7 @@ class GalerkinOperator:
         :math:`\sum_k L_k \otimes C_k^T` (plus the artificial diffusion). For small N."""
         C = self.cdata.dense
         A = sum(sp.kron(L, sp.csr_matrix(C[k].T)) for k, L in enumerate(self.matrices()))
-        if self.cdata.artificial:
+        if self.cdata.artificial and self.data.artificial is not None:
             A = A + sp.kron(self.data.artificial.matrix, sp.diags(self.norms))
         for R, C in self.cdata.extras:
             A = A + sp.kron(R, sp.csr_matrix(C.T))
