@@ -65,3 +65,26 @@ def test_arithmetic_form_is_symmetric_in_the_volume_inner_product():
     A = op.assembled().toarray()
     VA = np.repeat(prob.particles.volumes, 4)[:, None] * A
     np.testing.assert_allclose(VA, VA.T, atol=1e-12 * np.abs(VA).max())
+
+
+@pytest.mark.parametrize("extra", [
+    [],
+    ["material.specific_heat={mean=490.0,std=49.0}"],
+    ["material.specific_heat={mean=490.0,std=49.0}", "sph.artificial_diffusion=1.0"],
+], ids=["films", "films-heat-capacity", "films-heat-capacity-diffusion"])
+def test_the_inputs_matrices_in_one_sparse_product_equal_the_reference(extra):
+    """The random film coefficients' lever matrices and mode couplings (and, with a
+    random heat capacity, the levers' and the artificial diffusion's Qᵀ E Q) applied as
+    one sparse (NP, NP) product equal Σ (A T) C with dense C, pass by pass."""
+    from case_files import assert_fused_matches_reference
+
+    walls = [f"boundary.{s}={{type='convection',heat_transfer_coefficient={{mean=50.0,"
+             f"std=10.0,distribution='lognormal'}},ambient_temperature={{mean=20.0,"
+             f"std=2.0}}}}" for s in ("right", "top")]
+    op = build_problem("paper-dirichlet", ["domain.resolution=12", "conductivity.kl_terms=1",
+                                           "chaos.order=2"] + walls + extra).operator
+    assert op.cdata.extra_matrix is not None and op.cdata.extras
+    assert_fused_matches_reference(op)
+    x = np.random.default_rng(3).standard_normal((op.n, op.P))
+    ref = op._apply_reference(x).ravel()
+    assert np.abs(op.assembled() @ x.ravel() - ref).max() < 1e-13 * np.abs(ref).max()

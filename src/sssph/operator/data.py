@@ -454,6 +454,25 @@ class CouplingData:
                    art is not None and Q is None, n_inputs)
 
     @cached_property
+    def extra_matrix(self) -> sp.csr_matrix | None:
+        r"""``extras`` as one (NP, NP) sparse matrix on the row-major state (index
+        i P + β), :math:`\sum_r A_r \otimes C_r^T` without its zeros, so that
+        :math:`\sum_r (A_r T) C_r` is one sparse product (a film coefficient's lever
+        matrices have entries in the wall rows only, and its couplings
+        :math:`E[\psi_n \Psi_\alpha \Psi_\beta]` only where α and β differ in that germ
+        alone); None without extras."""
+        if not self.extras:
+            return None
+        K = sp.csr_matrix((self.srow.size * self.P, self.srow.size * self.P))
+        for A, C in self.extras:
+            A = sp.csr_matrix(A, copy=True)
+            A.eliminate_zeros()
+            K = K + sp.kron(A, sp.csr_matrix(C.T), format="csr")
+        K = sp.csr_matrix(K)
+        K.eliminate_zeros()
+        return K
+
+    @cached_property
     def source(self) -> FloatArray:
         """(N, P) dense sources [W/m^3]."""
         src = np.zeros((self.srow.size, self.P))

@@ -642,8 +642,9 @@ class GalerkinOperator:
             Tc = np.ascontiguousarray(T[:, :P])
             if art is not None and self.cdata.artificial:
                 spmm_add(art.indptr, art.indices, art.data, art.diagonal, self.norms, Tc, g)
-            for A, C in self.cdata.extras:
-                g += (A @ Tc) @ C
+            K = self.cdata.extra_matrix
+            if K is not None:
+                g.reshape(-1)[:] += K @ Tc.reshape(-1)
             return epilogue_numpy(g, self.source, self._epilogue(T, out, cx, X, xs, xp, gs,
                                                                   gp, cs))
         return self._pass(T, out, cx, X, xs, xp, gs, gp, cs)
