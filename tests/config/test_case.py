@@ -368,3 +368,29 @@ def test_memory_refusal_offers_only_admissible_kl_terms():
     free = load_case("paper-dirichlet", ["conductivity.kl_terms=12",
                                          "conductivity.kl_cluster_tolerance=0"])
     assert [admissible_kl_terms(free, "conductivity.kl_terms", f) for f in (2, 4, 7)] == [2, 4, 7]
+
+
+@pytest.mark.parametrize("size,res", [([0.06, 0.005], 60), ([0.1, 0.1], 3),
+                                      ([0.1, 0.1, 0.02], 10), ([0.1, 0.1, 0.02], 27)])
+def test_too_coarse_names_the_smallest_resolution_that_fits(size, res):
+    """Issue 32, item 6: the fin at 60 needs 63; the number given is accepted and the one
+    below it is refused (in 3-D the rows along z round, so it is found by trying)."""
+    keys = [f"domain.size={size}", "conductivity.correlation_length=0.1"]
+    with pytest.raises(CaseError) as info:
+        load_case("paper-dirichlet", keys + [f"domain.resolution={res}"])
+    least = int(str(info.value).rsplit("at least ", 1)[1])
+    assert least > res
+    if size == [0.06, 0.005]:
+        assert least == 63
+    load_case("paper-dirichlet", keys + [f"domain.resolution={least}"])
+    if least - 1 > res:
+        with pytest.raises(CaseError, match="too coarse"):
+            load_case("paper-dirichlet", keys + [f"domain.resolution={least - 1}"])
+
+
+def test_an_unknown_edge_of_a_rectangle_suggests_only_its_own_edges():
+    with pytest.raises(CaseError) as info:
+        load_case("paper-dirichlet", ['boundary.fron={type="neumann"}'])
+    assert "front" not in str(info.value) and "left, right, bottom, top" in str(info.value)
+    with pytest.raises(CaseError, match=r"did you mean 'boundary.left'"):
+        load_case("paper-dirichlet", ['boundary.lfet={type="neumann"}'])

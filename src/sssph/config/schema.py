@@ -97,6 +97,8 @@ RANDOM_INPUT_KEYS = tuple([f"boundary.{s}.{k}" for s in SIDES for k in _BOUNDARY
 
 #: Highest temperature [°C] accepted (its square, in the moments, stays finite).
 MAX_TEMPERATURE = 1e12
+#: The largest ``domain.resolution``.
+MAX_RESOLUTION = 20000
 
 #: Keys that exclude each other, as (table, key): a table may set one of a group, and an
 #: override of one removes the others (:func:`sssph.config.load.apply_overrides`).
@@ -269,7 +271,7 @@ class DomainSpec:
         "origin; a single number means a square", _POSITIVE, lengths=(2, 3)))
     resolution: int = field(default=50, metadata=_meta(
         "-", "particles along x: dx = Lx / resolution, ny = round(Ly / dx) rows along y, "
-        "dy = Ly / ny", Bounds(2, 20000),
+        "dy = Ly / ny", Bounds(2, MAX_RESOLUTION),
         # rule: validate._lattice_rows (ny), validate._support_fits_domain (2h)
         rule="ny (and nz) must be at least 2, and the kernel support 2h at most half the "
         "shortest side"))

@@ -47,6 +47,7 @@ import numpy as np
 
 from sssph.config.schema import (
     EXCLUSIVE_KEYS,
+    MAX_RESOLUTION,
     INSULATED,
     BoundarySet,
     BoundarySpec,
@@ -498,6 +499,13 @@ def _faces_of_dimension(raw: Any, domain: DomainSpec) -> None:
     domain only (a 2-D shape's own boundary or edge group may have those names)."""
     if domain.dim == 3 or domain.shape != "rectangle" or not isinstance(raw, Mapping):
         return
+    sides = [f for f in FACES if f not in ("back", "front")]
+    for k in raw:
+        if k not in FACES:     # suggest only this domain's edges
+            close = difflib.get_close_matches(str(k), sides, n=1)
+            hint = f" (did you mean 'boundary.{close[0]}'?)" if close else ""
+            raise CaseError(f"boundary.{format_key(k)}", f"unknown key{hint}; allowed in "
+                            f"[boundary] on a 2-D rectangle: {', '.join(sides)}")
     for face in ("back", "front"):
         if face in raw:
             raise CaseError(f"boundary.{face}", "only a 3-D domain has the faces back and "
@@ -835,16 +843,29 @@ def _conductivity_field(case: Case) -> None:
                         f"{float(values.min()):g}")
 
 
-def _support_fits_domain(case: Case) -> None:
-    """The kernel support 2h along x is at most half the shorter side."""
+def _support(case: Case) -> float:
+    """The kernel support 2h [m] the support rule compares (2-D: along x; 3-D: h =
+    smoothing_ratio · max(dx, dy, dz), dz up to 1.25 dx)."""
     d = case.domain
     _, dx, _, h = _lattice(case)
-    # (3-D: h = smoothing_ratio · max(dx, dy, dz), dz up to 1.25 dx)
-    support, half = 2 * (d.smoothing_ratio * dx if d.dim == 2 else h), min(d.extent) / 2
+    return 2 * (d.smoothing_ratio * dx if d.dim == 2 else h)
+
+
+def _support_fits_domain(case: Case) -> None:
+    """The kernel support 2h along x is at most half the shorter side; the message names
+    the smallest resolution that fits."""
+    d = case.domain
+    support, half = _support(case), min(d.extent) / 2
     if support > half:
+        # the first resolution whose lattice fits (the rounding of the rows along y and
+        # z makes 2h not quite monotone in the resolution)
+        r = d.resolution + 1
+        while r < MAX_RESOLUTION and _support(case.replace(
+                domain=dataclasses.replace(d, resolution=r))) > half:
+            r += 1
         raise CaseError("domain.resolution", f"({d.resolution}) is too coarse: the kernel "
                         f"support 2h = {support:.3g} m is larger than half the domain "
-                        f"({half:g} m); raise domain.resolution")
+                        f"({half:g} m); raise domain.resolution to at least {r}")
 
 
 def _numerical_kl_quadrature(case: Case) -> None:
