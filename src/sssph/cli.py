@@ -97,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--workers", type=int, default=1, metavar="W",
                    help="Dask worker processes for the solves (default 1: in-process)")
     v.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address")
+    v.add_argument("--progress", choices=("auto", "bar", "log", "off"), default="auto",
+                   help="progress of the solves: a bar on a terminal, else log lines "
+                        "(auto), or off")
     return p
 
 
@@ -104,11 +107,15 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from sssph.driver.verify import verify_results
     from sssph.output.surrogate import Surrogate
 
-    Surrogate.open(args.results)          # a missing or unreadable file: before any work
+    # a missing or unreadable file, or one with nothing to verify: before any output
+    if Surrogate.open(args.results).dim == 0:
+        raise SssphError(f"{args.results}: a deterministic run (no random variables): "
+                         f"nothing to verify")
     print(f"verify {args.results}: {args.samples} deterministic solve(s) at seeded germ "
           f"values (seed {args.seed})", flush=True)
     v = verify_results(args.results, args.samples, args.seed, args.tolerance,
-                       workers=args.workers, scheduler=args.scheduler)
+                       workers=args.workers, scheduler=args.scheduler,
+                       progress=False if args.progress == "off" else args.progress)
     s, t, i = v.worst
     verdict = "passed" if v.passed else "FAILED"
     print(f"  max error {v.max_error:.3g} K = {100 * v.relative_max:.3g} % of the largest "

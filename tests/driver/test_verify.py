@@ -109,3 +109,19 @@ def test_verify_sees_a_defect_the_galerkin_and_sample_operators_share(tmp_path,
     good = verify_results(tmp_path / "good", samples=6, seed=3)
     assert not bad.passed and bad.relative_max > 0.3, bad       # measured 1.24
     assert good.passed and good.relative_max < 5e-3, good      # measured 1.1e-3
+
+
+def test_a_deterministic_run_is_refused_before_any_output(tmp_path, capsys):
+    sssph.run("paper-dirichlet", ["domain.resolution=10", "time.end=15",
+                                  "conductivity.std=0"], progress=False).write(
+        str(tmp_path), ("netcdf",))
+    assert main(["verify", str(tmp_path)]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and err.strip().endswith("nothing to verify"), (out, err)
+
+
+def test_verify_reports_progress_per_sample(runs):
+    seen = []
+    verify_results(runs[3], samples=3, seed=4, batch=2,
+                   progress=lambda done, total: seen.append((done, total)))
+    assert seen == [(1, 3), (2, 3), (3, 3)]

@@ -265,7 +265,10 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
         mean_v = "quadrature_mean" if kind == "collocation" else "mean"
         std_v = "quadrature_std" if kind == "collocation" else "std"
         meta = {"label": label, "wall_time_s": wall,
-                "n_solves": float(ds.attrs.get("n_samples", float("nan"))),
+                # a deterministic run is one solve; a Galerkin run is none (its cost is
+                # counted in deterministic-solve equivalents)
+                "n_solves": float(ds.attrs.get("n_samples", 1.0 if int(ds.sizes["mode"]) == 1
+                                               else float("nan"))),
                 "n_modes": int(ds.sizes["mode"]), "dt": float(ds.attrs["dt"]),
                 "cached_batches": int(ds.attrs.get("cached_batches", 0)),
                 "solve_time_s": float(ds.attrs.get("solve_time_s", float("nan")))}
@@ -281,7 +284,9 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
             rec["families"] = np.array(families_of(ds) or ("hermite",) * rec["multi_index"].shape[1])
         np.savez(path, meta=json.dumps(meta), **rec)
         rec["meta"] = meta
-        say(f"{label:>24s}: {wall:8.2f} s  (n_solves {meta['n_solves']:g}, P {meta['n_modes']})")
+        solves = (f"n_solves {meta['n_solves']:g}, " if math.isfinite(meta["n_solves"])
+                  else "")
+        say(f"{label:>24s}: {wall:8.2f} s  ({solves}P {meta['n_modes']})")
         return rec
 
     try:
@@ -483,7 +488,9 @@ def _figure(comp: Comparison, path: Path) -> None:
                 ax.set_ylabel("relative max error in " + ("std" if ekey == "error_std"
                                                           else "mean") + f" at t = "
                               f"{comp.meta['t_end']:g} s")
-    axes[0, 0].legend(fontsize=8, loc="lower right")
+    # one legend below the panels, where it covers no point
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, loc="outside lower center", ncols=len(labels))
     fig.suptitle(f"{comp.meta['case']}: {comp.meta['n_particles']} particles, "
                  f"M = {comp.meta['kl_terms']}, CoV {comp.meta['cov']:.2g}, Crank–Nicolson "
                  f"dt = {comp.meta['dt']:g} s for all methods", fontsize=10)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import tempfile
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -70,10 +70,12 @@ def plain_case(case: Case, values: Mapping[str, float], field: str | None = None
 
 def plain_runs(case: Case, values: Sequence[Mapping[str, float]],
                fields: FloatArray | None = None, positions: FloatArray | None = None,
-               dt: float | None = None) -> FloatArray:
+               dt: float | None = None, done: Callable[[int], None] | None = None
+               ) -> FloatArray:
     """The mean temperatures (n_out, N, S) [°C] of S plain runs of ``case``: run s with
     the inputs ``values[s]`` and, given ``fields`` (N, S) at ``positions`` (N, d), the
-    conductivity field ``fields[:, s]`` (written to a file in a temporary directory).
+    conductivity field ``fields[:, s]`` (written to a file in a temporary directory);
+    ``done(1)`` is called after each run.
 
     Raises
     ------
@@ -92,4 +94,6 @@ def plain_runs(case: Case, values: Sequence[Mapping[str, float]],
                 field = write_field(os.path.join(tmp, f"k{s}.csv"), positions, fields[:, s])
             res = run(plain_case(case, vals, field, dt), progress=False)
             out.append(np.asarray(res.dataset["mean"].values, np.float64))
+            if done is not None:
+                done(1)
     return np.stack(out, axis=-1)

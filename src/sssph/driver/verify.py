@@ -90,9 +90,9 @@ class _Setup:
     positions: np.ndarray
 
 
-def _solve(setup: _Setup, xi: np.ndarray) -> np.ndarray:
+def _solve(setup: _Setup, xi: np.ndarray, done: Any = None) -> np.ndarray:
     """One batch of plain deterministic runs (:func:`sssph.driver.plain.plain_runs`) at
-    the germs ``xi`` (S, M + R): (n_out, N, S) temperatures."""
+    the germs ``xi`` (S, M + R): (n_out, N, S) temperatures (``done(1)`` after each)."""
     from sssph.driver.plain import plain_runs
 
     M = 0 if setup.terms is None else setup.terms.shape[1] - 1
@@ -104,14 +104,15 @@ def _solve(setup: _Setup, xi: np.ndarray) -> np.ndarray:
         fields = setup.terms @ full.T                                     # (N, S)
         if setup.lognormal:
             fields = np.exp(fields)
-    return plain_runs(setup.case, values, fields, setup.positions, setup.dt)
+    return plain_runs(setup.case, values, fields, setup.positions, setup.dt, done)
 
 
 def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
                    tolerance: float = 0.05, *, workers: int = 1, scheduler: str | None = None,
-                   batch: int = 8) -> Verification:
+                   batch: int = 8, progress: bool | str | Any = False) -> Verification:
     """Compare the surrogate of the results at ``path`` with ``samples`` deterministic
-    solves at seeded germ values (module docstring).
+    solves at seeded germ values (module docstring). ``progress`` as in
+    :func:`sssph.run` (the unit is a sample; counted per batch of ``batch``).
 
     Raises
     ------
@@ -152,11 +153,19 @@ def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
     setup = _Setup(case, float(ds.attrs["dt"]), problem.scalars,
                    None if terms is None else np.ascontiguousarray(terms),
                    bool(problem.lognormal), pos)
+    from sssph.driver.runtime import progress_reporter
+
     chunks = [xi[a:a + batch] for a in range(0, xi.shape[0], batch)]
-    if scheduler is None and workers <= 1:
-        parts = [_solve(setup, c) for c in chunks]
-    else:
-        parts = _on_dask(setup, chunks, workers, scheduler)
+    update, close = progress_reporter(progress, xi.shape[0], "verify", unit="sample")
+    try:
+        if scheduler is None and workers <= 1:
+            parts = []
+            for c in chunks:
+                parts.append(_solve(setup, c, update))
+        else:
+            parts = _on_dask(setup, chunks, workers, scheduler, update)
+    finally:
+        close()
     det = np.concatenate(parts, axis=2)                     # (n_out, N, S)
     got = sur.evaluate(xi).values                           # (S, n_out, N)
     err = got - np.moveaxis(det, 2, 0)
@@ -171,11 +180,16 @@ def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
                         (int(s), float(times[t]), int(i)))
 
 
-def _on_dask(setup: Any, chunks: list[np.ndarray], workers: int, scheduler: str | None
-             ) -> list[np.ndarray]:
+def _on_dask(setup: Any, chunks: list[np.ndarray], workers: int, scheduler: str | None,
+             update: Any = None) -> list[np.ndarray]:
     from sssph.driver.distributed import dask_client
 
     with dask_client(None, scheduler, workers) as client:
         shared = client.scatter(setup, broadcast=True, hash=False)
         futures = [client.submit(_solve_task, shared, c, pure=False) for c in chunks]
-        return [f.result() for f in futures]
+        out = []
+        for f, c in zip(futures, chunks):
+            out.append(f.result())
+            if update is not None:
+                update(c.shape[0])
+        return out
