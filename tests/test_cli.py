@@ -34,6 +34,24 @@ def test_show_prints_resolved_toml():
     assert data["time"]["courant"] == 0.1          # defaults are filled in
 
 
+def test_show_keeps_the_case_files_comments_and_writes_arrays_on_one_line(tmp_path):
+    """Issue 32, item 6: the case file's comments stay (beside a value an override
+    changed too), arrays are one line each, and the text reads back to the same case."""
+    import tomllib
+
+    from sssph.config import load_case
+
+    case = tmp_path / "c.toml"
+    case.write_text("# my plate\n[domain]\nsize = [0.1, 0.05]   # m\nresolution = 20  # along x\n"
+                    "[conductivity]\nstd = 0.0\n")
+    r = sssph("show", str(case), "--set", "domain.resolution=30")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("# my plate")
+    assert "size = [0.1, 0.05]   # m" in r.stdout and "resolution = 30  # along x" in r.stdout
+    assert "quantiles = [0.05, 0.5, 0.95]" in r.stdout
+    assert load_case(tomllib.loads(r.stdout)) == load_case(str(case), ["domain.resolution=30"])
+
+
 def test_run_writes_all_outputs(tmp_path):
     out = tmp_path / "out"
     r = sssph("run", *SMALL, "--set", "chaos.order=0", "--out", str(out))

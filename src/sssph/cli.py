@@ -160,8 +160,11 @@ def _cmd_cases() -> int:
 def _cmd_show(args: argparse.Namespace) -> int:
     from sssph.config import load_case
 
+    from sssph.config.load import case_source
+
     case = load_case(args.case, args.overrides)
-    sys.stdout.write(case.to_toml())
+    # the case file's layout and comments, with the resolved values
+    sys.stdout.write(case.to_toml(case_source(args.case)[0]))
     return 0
 
 

@@ -155,7 +155,15 @@ def _probe(path: Path) -> tuple[bool, bool]:
         return False, False
 
 
-def _read_raw(case: str | Path) -> tuple[dict[str, Any], str]:
+def case_source(case: str | Path) -> tuple[str, Path | None, str]:
+    """The TOML text of a case file or built-in case, its path (None for a built-in
+    case) and its name (the file stem).
+
+    Raises
+    ------
+    CaseFileError
+        No such file or built-in case, or a file that is not UTF-8 text.
+    """
     text = str(case)
     shown = format_value(text, 1000)
     path = Path(text)
@@ -167,13 +175,27 @@ def _read_raw(case: str | Path) -> tuple[dict[str, Any], str]:
             raise CaseFileError(f"no case file {shown} ({what}); give a TOML case file "
                                 f"or one of the built-in cases: {', '.join(builtin_cases())}")
         try:
-            content = path.read_text(encoding="utf-8")
+            return path.read_text(encoding="utf-8"), path, path.stem
         except UnicodeDecodeError as err:
             raise CaseFileError(f"{shown} is not a UTF-8 text file ({err.reason} at "
                                 f"byte {err.start})") from None
         except OSError as err:
             raise CaseFileError(f"{shown} cannot be read: {err.strerror or err}") \
                 from None
+    names = builtin_cases()
+    if text not in names:
+        close = difflib.get_close_matches(text, list(names), n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise CaseFileError(f"unknown case {format_value(text)}{hint}; built-in cases: "
+                            f"{', '.join(names)}, or give a path to a .toml file")
+    entry = resources.files(CASES).joinpath(f"{text}.toml")
+    return entry.read_text(encoding="utf-8"), None, text
+
+
+def _read_raw(case: str | Path) -> tuple[dict[str, Any], str]:
+    content, path, name = case_source(case)
+    if path is not None:
+        shown = format_value(str(case), 1000)
         try:
             raw = tomllib.loads(content)
         except ValueError as err:   # TOMLDecodeError, or an integer of > 4300 digits
@@ -185,15 +207,8 @@ def _read_raw(case: str | Path) -> tuple[dict[str, Any], str]:
                 # a mesh or field file next to the case file: its path is taken from the
                 # case's folder
                 tab[key] = str((path.parent / tab[key]).resolve())
-        return raw, path.stem
-    names = builtin_cases()
-    if text not in names:
-        close = difflib.get_close_matches(text, list(names), n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise CaseFileError(f"unknown case {format_value(text)}{hint}; built-in cases: "
-                            f"{', '.join(names)}, or give a path to a .toml file")
-    entry = resources.files(CASES).joinpath(f"{text}.toml")
-    return tomllib.loads(entry.read_text(encoding="utf-8")), text
+        return raw, name
+    return tomllib.loads(content), name
 
 
 def load_case(case: str | Path | Mapping[str, Any] | Case = "paper-dirichlet",

@@ -27,7 +27,6 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Sequence
 
-import tomli_w
 
 from sssph.operator.choices import CONDUCTIVITY_FORMS
 from sssph.sph.domain import FACES, SHAPES, SIDES, Wall, box_lattice
@@ -842,9 +841,23 @@ class Case:
                                for n, b in self.boundary.named}
         return out  # type: ignore[no-any-return]
 
-    def to_toml(self) -> str:
-        """The resolved case as TOML text; :func:`load_case` reads it back unchanged."""
-        return tomli_w.dumps(self.to_dict())
+    def to_toml(self, source: str | None = None) -> str:
+        """The resolved case as TOML text; :func:`load_case` reads it back unchanged.
+
+        Arrays are written on one line. Given ``source``, the TOML text the case was read
+        from, its layout and comments are kept: its values are updated to the resolved
+        ones (a key the resolution removed is dropped) and the keys it lacks (defaults,
+        overrides) are added to their tables."""
+        import tomlkit
+
+        doc = tomlkit.document()
+        if source is not None:
+            try:
+                doc = tomlkit.parse(source)
+            except tomlkit.exceptions.TOMLKitError:       # pragma: no cover - read before
+                doc = tomlkit.document()
+        _merge_toml(doc, self.to_dict())
+        return tomlkit.dumps(doc)
 
     @property
     def stochastic(self) -> bool:
@@ -898,3 +911,35 @@ def _strip_none(obj: Any) -> Any:
     if isinstance(obj, tuple):
         return [_strip_none(v) for v in obj]
     return obj
+
+
+def _merge_toml(container: Any, resolved: dict[str, Any]) -> None:
+    """Make the tomlkit ``container`` hold exactly ``resolved`` (nested dicts), keeping
+    its items (and their comments) where the value is unchanged."""
+    import tomlkit
+    from tomlkit.items import InlineTable, Table
+
+    for key in [k for k in container if k not in resolved]:
+        del container[key]
+    for key, value in resolved.items():
+        cur = container.get(key)
+        if isinstance(value, dict):
+            if isinstance(cur, Table):
+                _merge_toml(cur, value)
+            elif isinstance(cur, InlineTable) and cur.unwrap() == value:
+                continue
+            elif isinstance(cur, InlineTable) or isinstance(container, InlineTable):
+                table = tomlkit.inline_table()
+                table.update(value)
+                container[key] = table
+            else:
+                table = tomlkit.table(is_super_table=not value or all(
+                    isinstance(v, dict) for v in value.values()))
+                _merge_toml(table, value)
+                container[key] = table
+        elif cur is None or _unwrap(cur) != value:
+            container[key] = value
+
+
+def _unwrap(item: Any) -> Any:
+    return item.unwrap() if hasattr(item, "unwrap") else item
