@@ -291,7 +291,8 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
         print(f"{case.name}: {ds.sizes['particle']} particles, {ds.sizes['mode']} chaos "
               f"term(s), {steps} steps of "
               f"{float(ds.attrs.get('dt', float('nan'))):.4g} s "
-              f"({case.time.integrator}), {run_s + t_write:.2f} s wall (run {run_s:.2f} s, "
+              f"({ds.attrs.get('integrator', case.time.integrator)}), {run_s + t_write:.2f} "
+              f"s wall (run {run_s:.2f} s, "
               f"output {t_write:.2f} s)")
         worst = int(np.nanargmax(std.values)) if np.isfinite(std.values).any() else 0
         x_mm = 1e3 * ds["position"].values[worst]

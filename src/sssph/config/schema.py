@@ -161,7 +161,9 @@ def registry(kind: str) -> list[Any]:
     if kind == "kernel":
         from sssph.sph.smoothing import KERNELS as names
     elif kind == "integrator":
-        from sssph.solvers.timestepping import INTEGRATORS as names
+        from sssph.solvers.timestepping import INTEGRATORS
+
+        names = [*INTEGRATORS, "auto"]      # auto: sssph.driver.schedule chooses
     elif kind == "covariance":
         from sssph.uq.randomfield.covariance import COVARIANCES as names
     elif kind == "matern_nu":
@@ -647,8 +649,11 @@ class TimeSpec:
     output_interval: float = field(default=15.0, metadata=_meta(
         "s", "time between outputs; the outputs are at 0, interval, 2 interval, …, end",
         _POSITIVE, rule="at most `time.end`, and divides it; at most 10⁶ output times"))
-    integrator: str = field(default="predictor-corrector", metadata=_meta(
-        "-", "`predictor-corrector` (explicit midpoint, the paper's), `crank-nicolson` "
+    integrator: str = field(default="auto", metadata=_meta(
+        "-", "`auto` (the explicit `predictor-corrector` when its stable step reaches "
+        "`end` in at most 10⁴ steps, else `crank-nicolson` with dt = output_interval / 30; "
+        "the choice and its reason are printed and stored in results.nc), "
+        "`predictor-corrector` (explicit midpoint, the paper's), `crank-nicolson` "
         "(A-stable; conjugate gradients with the mean-block preconditioner), "
         "`backward-euler` (first order, L-stable)", Registry("integrator")))
     # rule: validate._step_size (the stability limit: checked when the run starts)

@@ -1015,7 +1015,7 @@ def _explicit_steps(case: Case) -> None:
     from sssph.solvers.timestepping import get_integrator
 
     t, mat = case.time, case.material
-    if t.dt is not None or not get_integrator(t.integrator).explicit:
+    if t.dt is not None or t.integrator == "auto" or not get_integrator(t.integrator).explicit:
         return
     rho_c = mat.rho_c
     h = _lattice(case)[3]

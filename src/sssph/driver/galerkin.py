@@ -9,8 +9,10 @@ step) and post-processes the coefficients into an
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time as _time
+import warnings
 from pathlib import Path
 from functools import partial
 from typing import TYPE_CHECKING, Any, Callable, TypeVar
@@ -22,6 +24,7 @@ from numpy.typing import NDArray
 from sssph._version import __version__
 from sssph.config import Case
 from sssph.driver.guard import TemperatureGuard
+from sssph.driver.schedule import choose_integrator, explicit_note
 from sssph.driver.problem import (Problem, build_problem, check_well_posed, geometry_variables,
                                   output_times, time_step, warn_negative_conductivity)
 from sssph.errors import RunError, RunInterrupted
@@ -213,6 +216,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     from sssph.driver.memory import estimate_memory
     memory_estimate = estimate_memory(case).total
     start: IntegratorState | None = None
+    ck_case: Case | None = None
     ck_dt = 0.0
     ck_probes: FloatArray | None = None
     ck_extra: dict[str, FloatArray] = {}
@@ -221,10 +225,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
             raise ValueError("resume=True needs the checkpoint path")
         from sssph.driver.checkpoint import CheckpointError, read_checkpoint
         ck = read_checkpoint(checkpoint)
-        if ck.case != case:
-            raise CheckpointError(f"the checkpoint {ck.path} belongs to another case "
-                                  f"({ck.case.name!r} with other keys); resume it with "
-                                  f"'sssph run --resume {ck.path.parent}'")
+        ck_case = ck.case
         start, ck_dt, ck_path_read = ck.state, float(ck.dt or 0.0), ck.path
         ck_extra = ck.extra
         ck_probes = ck_extra.get("probe_coefficients")
@@ -232,6 +233,18 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     problem = build_problem(case, multi_indices=multi_indices)
     check_well_posed(problem)
     warn_negative_conductivity(problem)
+    given = case
+    choice = choose_integrator(
+        case, lambda c: time_step(dataclasses.replace(problem, case=c)),
+        lambda: 2.0 / problem.operator.spectral_radius())
+    if choice.case is not case:         # time.integrator = "auto", resolved
+        case = choice.case
+        problem = dataclasses.replace(problem, case=case)
+    if resume and ck_case != case and ck_case != given:
+        from sssph.driver.checkpoint import CheckpointError
+        raise CheckpointError(f"the checkpoint {ck_path_read} belongs to another case "
+                              f"({ck_case.name!r} with other keys); resume it with "
+                              f"'sssph run --resume {ck_path_read.parent}'")
     dt = time_step(problem)
     times = output_times(case)
     op = problem.operator
@@ -240,6 +253,16 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     counts, h = step_counts(times, dt)
     n_sub = int(counts[0]) if counts.size else 1
     n_total = int(counts.sum())
+    talk = progress is not False and progress is not None and not callable(progress)
+    note = explicit_note(case, n_total, h)
+    if note is not None:
+        from sssph.errors import SssphWarning
+
+        warnings.warn(note, SssphWarning, stacklevel=2)
+    if talk:
+        why = f"; {choice.reason}" if choice.reason else ""
+        print(f"{case.name}: {n_total} steps of {h:.4g} s to t = {case.time.end:g} s, "
+              f"{case.time.integrator}{why}", file=sys.stderr, flush=True)
     if start is not None:
         from sssph.driver.checkpoint import CheckpointError
         if start.T.shape != T0.shape or abs(h - ck_dt) > 1e-12 * h:
@@ -287,7 +310,6 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     if checkpoint is not None and case.output.checkpoint_interval:
         every = max(1, int(round(case.output.checkpoint_interval / h)))
     from sssph.driver.runtime import DeferredProgress, catch_interrupts, run_in_thread
-    talk = progress is not False and progress is not None and not callable(progress)
     if op.needs_compile():
         if talk:
             print(f"{case.name}: compiling the operator kernel for this chaos order "
@@ -329,7 +351,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     # a signal during the post-processing is held until the result is complete
     with catch_interrupts(catch, after="the results are completed first") as flag:
         result = _galerkin_result(case, problem, out, timings, wall0, memory_estimate,
-                                  resumed_at, probes, estimate)
+                                  resumed_at, probes, estimate, choice.reason)
     result.interrupted = flag.name
     return result
 
@@ -390,8 +412,10 @@ def _prepare(flag: InterruptFlag, message: str | None, then: Callable[[], None],
 def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, float],
                      wall0: float, memory_estimate: int, resumed_at: int,
                      probes: ProbeRecorder | None = None,
-                     estimate: _TruncationRecords | None = None) -> Result:
-    """Moments, exceedance and the labelled dataset of a finished Galerkin run."""
+                     estimate: _TruncationRecords | None = None,
+                     integrator_choice: str = "") -> Result:
+    """Moments, exceedance and the labelled dataset of a finished Galerkin run
+    (``integrator_choice``: why ``auto`` chose the scheme, empty when the case named it)."""
     from sssph.driver.memory import peak_rss
 
     op = problem.operator
@@ -408,6 +432,7 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
         "sssph_version": __version__,
         "method": "galerkin",
         "integrator": case.time.integrator,
+        "integrator_choice": integrator_choice or "given by time.integrator",
         "dt": out.dt,
         "n_steps": out.n_steps,
         "n_particles": op.n,

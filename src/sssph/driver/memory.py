@@ -161,7 +161,9 @@ def estimate_memory(case: Case) -> MemoryEstimate:
     Pp = 8 * _ceil_div(P, 8)
     n_out = int(round(case.time.end / case.time.output_interval)) + 1
     f8 = 8
-    implicit = not get_integrator(case.time.integrator).explicit
+    # (auto is counted as implicit, the larger of the two)
+    implicit = (case.time.integrator == "auto"
+                or not get_integrator(case.time.integrator).explicit)
     parts: dict[str, int] = {}
     parts["particles and KL terms"] = (n + ghosts) * 6 * f8 + n * M * f8
     if three:

@@ -53,6 +53,10 @@ def _fmt_duration(seconds: float) -> str:
     return f"{h} h {m:02d} min"
 
 
+#: Units (steps) after the first whose rate gives the early ETA line of log mode.
+WARMUP_UNITS = 3
+
+
 class ProgressReporter:
     """Progress of a loop of ``total`` units (steps or samples).
 
@@ -93,6 +97,7 @@ class ProgressReporter:
         self._last_log = self._t0
         self._prev_log = (self._t0, self.done)
         self._first = True
+        self._warm: tuple[float, int] | None = None
         self._next_fraction = 0.1 * (int(10 * self.done / self.total) + 1) if self.total else 1.0
         self.log_seconds = log_seconds
         self.bar = None
@@ -122,6 +127,17 @@ class ProgressReporter:
             # measured from here on
             self._first = False
             self._prev_log = (now, self.done)
+            self._warm = (now, self.done)
+        elif self._warm is not None:
+            t_w, d_w = self._warm
+            if self.done - d_w >= WARMUP_UNITS and now > t_w and self.done < self.total:
+                # the estimate from the first units, not a tenth of the run later
+                rate = (self.done - d_w) / (now - t_w)
+                print(f"{self.label}: {self.total - self.done} {self.unit}s to go at "
+                      f"{rate:.3g} {self.unit}s/s (measured over {self.done - d_w}): about "
+                      f"{_fmt_duration((self.total - self.done) / rate)}", file=self.stream,
+                      flush=True)
+                self._warm = None
         frac = self.done / self.total if self.total else 1.0
         if frac + 1e-12 >= self._next_fraction or now - self._last_log >= self.log_seconds:
             while self._next_fraction <= frac + 1e-12:

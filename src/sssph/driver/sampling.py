@@ -13,6 +13,8 @@ run, with the pseudo-spectral projection onto the chaos basis
 
 from __future__ import annotations
 
+import dataclasses
+
 import os
 import time as _time
 from typing import Any, Callable
@@ -129,8 +131,28 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     from sssph.driver.batches import sample_heat_capacity
 
     ratio = sample_heat_capacity(problem.scalars, xi[:, M:], case.material.rho_c)
-    dt = sampling_dt(problem, op, xi[:, :M], log_kappa,
-                     None if ratio is None else case.material.rho_c * float(ratio.min()))
+    rho_min = None if ratio is None else case.material.rho_c * float(ratio.min())
+
+    def sample_dt(c: Any) -> float:
+        return sampling_dt(dataclasses.replace(problem, case=c), op, xi[:, :M], log_kappa,
+                           rho_min)
+
+    def stable() -> float:
+        """time.dt when it is stable for the explicit scheme on every sample, else 0."""
+        from sssph.driver.schedule import with_integrator
+
+        try:
+            return sample_dt(with_integrator(case, "predictor-corrector"))
+        except CaseError:
+            return 0.0
+
+    from sssph.driver.schedule import choose_integrator
+
+    choice = choose_integrator(case, sample_dt, stable)
+    if choice.case is not case:         # time.integrator = "auto", resolved
+        case = choice.case
+        problem = dataclasses.replace(problem, case=case)
+    dt = sample_dt(case)
     times = output_times(case)
     from sssph.driver.guard import TemperatureGuard
 
@@ -164,6 +186,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     attrs: dict[str, Any] = {
         "sssph_version": __version__, "method": kind, "n_samples": int(n),
         "integrator": case.time.integrator, "dt": dt,
+        "integrator_choice": choice.reason or "given by time.integrator",
         "n_steps": int(stats.steps // max(1, len(batches))),
         "n_particles": op.n, "n_modes": basis.size,
         "smoothing_length": problem.particles.h,
