@@ -18,7 +18,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
-from sssph._kernels.blas import dot, mode_scale, scale_rows
+from sssph._kernels.blas import dot, mode_scale, ordered_sum, scale_rows
 from sssph._kernels.rows import gather4
 from sssph._kernels.simd import (FASTMATH, LANES, U, vadd, vfma, vfmav, vload, vmul, vscale,
                                  vstore, vsum, vzero)
@@ -95,7 +95,7 @@ def tile_spmm(size, indptr, lcol, a, halo_ptr, halo, diag, mode, B, dw, X, Y, sc
     bs = U(size)
     four = U(4)
     nblk = halo_ptr.size - 1
-    dot = 0.0
+    part = np.zeros(nblk)       # each block's Σ B ⊙ Y, added in block order
     for blk_ in numba.prange(nblk):
         blk = U(blk_)
         Xl = Xs[numba.get_thread_id()]
@@ -145,8 +145,8 @@ def tile_spmm(size, indptr, lcol, a, halo_ptr, halo, diag, mode, B, dw, X, Y, sc
                 if nch > U(3):
                     dv = _tile_out(mode, v3, U(24), own, i * Pp + c, B, Y, Xl, dw[i], scale, c,
                                    dv)
-        dot += vsum(dv)
-    return dot
+        part[blk_] = vsum(dv)
+    return ordered_sum(part)
 
 
 def _spectral_radius_dinv(A: sp.csr_matrix, dinv: FloatArray, iterations: int = 10) -> float:

@@ -21,6 +21,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from sssph._kernels.blas import BLOCK, ordered_sum
 from sssph._kernels.rows import copy_row, epilogue_row
 from sssph._kernels.simd import (FASTMATH, LANES, U, transpose8, vadd, vfma, vfmav, vload,
                                  vscale, vstore, vzero)
@@ -154,7 +155,7 @@ def apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb, 
     nblk = halo_ptr.size - 1
     four = U(4)
     ne = U(ev.size)
-    dot = 0.0
+    part = np.zeros(nblk)       # each tile's Σ X out, added in tile order
     for blk_ in numba.prange(nblk):
         blk = U(blk_)
         tid = numba.get_thread_id()
@@ -268,8 +269,8 @@ def apply_tiles(size, indptr, lcol, ws, halo_ptr, halo, kappa, kdt, ek, ea, eb, 
         for li in range(U(0), nb):
             local += epilogue_row(b0 + li, li * W, P, Pp, cx, xs, xp, gs, gp, cs, srow, svf,
                                    Af, Xf, U(ldx), outf, U(ldo), R)
-        dot += local
-    return dot
+        part[blk_] = local
+    return ordered_sum(part)
 
 
 @numba.njit(parallel=True, cache=True, boundscheck=False, fastmath=FASTMATH)
@@ -279,19 +280,23 @@ def apply_scalar(indptr, col, a, diag, Tf, ldt, outf, ldo, cx, Xf, ldx, xs, xp0,
     a_p = w_p s_p Σ_k c_k κ_{k,p} formed once (a CSR product, 12 bytes per pair), and the
     epilogue of :func:`apply_tiles`; returns Σ X out when cx ≠ 0."""
     n = indptr.size - 1
-    dot = 0.0
-    for i_ in numba.prange(n):
-        i = U(i_)
-        acc = diag[i] * Tf[i * U(ldt)]
-        for p in range(U(indptr[i]), U(indptr[i + U(1)])):
-            acc += a[p] * Tf[U(col[p]) * U(ldt)]
-        res = gs[i] * gp0 * (acc + cs * svf[U(srow[i]) * U(LANES)])
-        if cx != 0.0:
-            x = Xf[i * U(ldx)]
-            res += cx * xs[i] * xp0 * x
-            dot += x * res
-        outf[i * U(ldo)] = res
-    return dot
+    nb = (n + BLOCK - 1) // BLOCK
+    part = np.zeros(nb)         # each block's Σ X out, added in block order
+    for j in numba.prange(nb):
+        dot = 0.0
+        for i_ in range(j * BLOCK, min(n, (j + 1) * BLOCK)):
+            i = U(i_)
+            acc = diag[i] * Tf[i * U(ldt)]
+            for p in range(U(indptr[i]), U(indptr[i + U(1)])):
+                acc += a[p] * Tf[U(col[p]) * U(ldt)]
+            res = gs[i] * gp0 * (acc + cs * svf[U(srow[i]) * U(LANES)])
+            if cx != 0.0:
+                x = Xf[i * U(ldx)]
+                res += cx * xs[i] * xp0 * x
+                dot += x * res
+            outf[i * U(ldo)] = res
+        part[j] = dot
+    return ordered_sum(part)
 
 
 @numba.njit(parallel=True, cache=True, boundscheck=False)

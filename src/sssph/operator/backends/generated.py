@@ -62,6 +62,7 @@ _MODULE = Template('''\
 import numba
 import numpy as np
 
+from sssph._kernels.blas import ordered_sum
 from sssph._kernels.rows import copy_row, epilogue_row
 from sssph._kernels.simd import (FASTMATH, LANES, U, transpose8, vadd, vfma, vfmav, vload,
                                  vmul, vscale, vstore, vzero)
@@ -134,7 +135,7 @@ def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, yp
     es = np.searchsorted(eb, np.arange(P_ + 1).astype(eb.dtype))   # entries of each beta
     wa = wtab * a_half
     wb = wtab * b_half
-    dot = 0.0
+    part = np.zeros(ntiles)     # each tile's sum, added in tile order
     for t_ in numba.prange(ntiles):
         t = U(t_)
         tid = numba.get_thread_id()
@@ -146,8 +147,8 @@ def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, yp
         R = Rs[tid]
         kt = kts[t].reshape(-1)
 $copy$transpose_in$contract_y$pairs$contract_o$transpose_out        local = 0.0
-$epilogue        dot += local
-    return dot
+$epilogue        part[t_] = local
+    return ordered_sum(part)
 
 
 @numba.njit(cache=True)

@@ -7,6 +7,7 @@
 import numba
 import numpy as np
 
+from sssph._kernels.blas import ordered_sum
 from sssph._kernels.rows import copy_row, epilogue_row
 from sssph._kernels.simd import (FASTMATH, LANES, U, transpose8, vadd, vfma, vfmav, vload,
                                  vmul, vscale, vstore, vzero)
@@ -144,7 +145,7 @@ def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, yp
     es = np.searchsorted(eb, np.arange(P_ + 1).astype(eb.dtype))   # entries of each beta
     wa = wtab * a_half
     wb = wtab * b_half
-    dot = 0.0
+    part = np.zeros(ntiles)     # each tile's sum, added in tile order
     for t_ in numba.prange(ntiles):
         t = U(t_)
         tid = numba.get_thread_id()
@@ -213,8 +214,8 @@ def apply_lattice(tx_, ty_, nxl_, PS_, kts, wtab, bptr, bsite, bpp, bcol, bw, yp
         for q in range(U(optr[t]), U(optr[t + U(1)])):
             local += epilogue_row(U(og[q]), U(ol[q]) * Pp, P, Pp, cx, xs, xp, gs, gp, cs,
                                   srow, svf, Z, Xf, U(ldx), outf, U(ldo), R)
-        dot += local
-    return dot
+        part[t_] = local
+    return ordered_sum(part)
 
 
 @numba.njit(cache=True)

@@ -107,6 +107,8 @@ _MODULE = Template('''\
 import numba
 import numpy as np
 
+from sssph._kernels.blas import ordered_sum
+
 __all__ = ["apply_lattice", "run_lattice"]
 
 U = np.uint64
@@ -233,7 +235,7 @@ def apply_lattice(kts, wtab, bptr, bsite, bpp, bcol, bw, yptr, ych, aptr, ag, al
     ntiles = aptr.size - 1
     wa = wtab * a_half
     wb = wtab * b_half
-    dot = 0.0
+    part = np.zeros(ntiles)     # each tile's sum, added in tile order
     for t_ in numba.prange(ntiles):
         t = U(t_)
         tn = t + U(1)
@@ -274,8 +276,8 @@ def apply_lattice(kts, wtab, bptr, bsite, bpp, bcol, bw, yptr, ych, aptr, ag, al
         for q in range(U(optr[t]), U(optr[tn])):
             local += epilogue_row(U(og[q]), U(ol[q]), Ot, cx, Xf, ldx, xs, xp, gs, gp, cs,
                                   srow, svf, outf, ldo)
-        dot += local
-    return dot
+        part[t_] = local
+    return ordered_sum(part)
 
 
 @numba.njit(cache=True)
