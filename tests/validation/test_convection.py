@@ -101,16 +101,6 @@ def test_bad_convection_tables_name_the_key(table, key):
     assert err.value.key == key
 
 
-def test_the_truncation_estimate_is_refused_with_a_convection_wall_naming_it():
-    from sssph.config import load_case
-    from sssph.errors import CaseError
-
-    with pytest.raises(CaseError, match="boundary.right") as err:
-        load_case("paper-dirichlet", ["conductivity.std=5.0", "chaos.error_estimate=true",
-                                      f"boundary.right={_convection(10.0, 20.0)}"])
-    assert err.value.key == "chaos.error_estimate"
-
-
 @pytest.mark.parametrize("distribution", ["uniform", "lognormal"])
 def test_a_random_film_coefficient_matches_quadrature_of_exact_solves(distribution):
     """The film coefficient enters the lever c(h) = 2hd/(1 + hd/k̄) non-linearly: its

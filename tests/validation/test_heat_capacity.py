@@ -84,16 +84,6 @@ def test_a_too_wide_gaussian_heat_capacity_is_refused_naming_the_key():
     assert err.value.key == "material.density"
 
 
-def test_the_truncation_estimate_is_refused_with_a_random_heat_capacity():
-    from sssph.config import load_case
-    from sssph.errors import CaseError
-
-    with pytest.raises(CaseError, match="material.specific_heat") as err:
-        load_case("paper-dirichlet", ["chaos.error_estimate=true",
-                                      "material.specific_heat={mean=490.0,std=49.0}"])
-    assert err.value.key == "chaos.error_estimate"
-
-
 def _plain_quadrature(case, keys, points=20):
     """Mean and std at the last output of plain deterministic runs, one per Gauss–Hermite
     node of a Gaussian specific heat 490 ± 49 (the problem is linear and time-invariant

@@ -119,19 +119,6 @@ def test_monte_carlo_agrees_with_galerkin_within_its_standard_error():
     assert float((np.abs(mc["mean"] - g["mean"]) / mc["mean_stderr"]).max()) < 4.5
 
 
-@pytest.mark.parametrize("bad,key", [
-    (["chaos.error_estimate=true"], "chaos.error_estimate"),
-    (["chaos.adaptive=true", "chaos.tolerance=0.1"], "chaos.adaptive"),
-])
-def test_what_a_lognormal_field_does_not_take_yet_is_refused_naming_the_key(bad, key):
-    from sssph.config import load_case
-    from sssph.errors import CaseError
-
-    with pytest.raises(CaseError) as err:
-        load_case("paper-dirichlet", FIELD + bad)
-    assert err.value.key == key
-
-
 # the combined case: a lognormal field, a uniform random heat flux and a Gaussian
 # heat capacity (its non-diagonal mass)
 COMBINED = ["domain.resolution=8", "time.end=30", "time.output_interval=15", "time.dt=0.5",

@@ -466,8 +466,7 @@ class ConductivitySpec:
         "untruncated k, so g has variance ln(1 + std²/k̄²) and mean ln k̄ − ln(1 + "
         "std²/k̄²)/2; the KL truncates g, which lowers the variance of k and, slightly, its "
         "mean; the Galerkin matrices are exact and positive definite at any std)",
-        DISTRIBUTIONS, rule="`lognormal`: without `chaos.error_estimate` or "
-        "`chaos.adaptive`"))
+        DISTRIBUTIONS))
 
 
 @dataclass(frozen=True)
@@ -481,9 +480,13 @@ class ChaosSpec:
         "-", "if true, estimate the chaos truncation error of the std per particle and "
         "output time (variables `chaos_error_estimate`, `chaos_error_estimate_max`): the "
         "correction towards order p + 1, driven by the run's Galerkin residual and "
-        "integrated with four implicit steps per output interval (about 25 % more run "
-        "time on the default case)",
-        rule="Galerkin runs with `sph.conductivity_mean = \"arithmetic\"`"))
+        "started from the initial state's modes of degree p + 1 (every input's chaos "
+        "above p enters: a lognormal field, initial temperature, wall or source, a film "
+        "coefficient's lever, a random heat capacity's mass), integrated with four "
+        "implicit steps per output interval (about 25 % more run time on the default "
+        "case)",
+        rule="Galerkin runs with `sph.conductivity_mean = \"arithmetic\"` on the "
+        "rectangle without `domain.jitter`"))
     adaptive: bool = field(default=False, metadata=_meta(
         "-", "if true, start from total degree `chaos.order` and enrich the index set "
         "anisotropically (the reduced-margin terms that carry half of the estimated "

@@ -1053,27 +1053,18 @@ def _error_estimate(case: Case) -> None:
     if case.method.name != "galerkin":
         raise CaseError(key, f"is made by the galerkin method only, not "
                         f"method.name = {case.method.name!r}")
-    # what the order p + 1 correction does not take yet
-    convection = [n for n in case.boundary_labels()
-                  if case.boundary.side(n).type == "convection"]
-    material = [k for k, _ in case.random_inputs() if k.startswith("material.")]
-    why = (f"domain.shape = {case.domain.shape!r} (its interpolated ghosts make the "
-           f"operator non-symmetric; the CG solves need a symmetric one)"
-           if case.domain.shape != "rectangle" else
-           "domain.jitter > 0 (the consistent Laplacian on disordered particles is not "
-           "symmetric; the CG solves need a symmetric operator)" if case.domain.jitter > 0
-           else
-           f"a convection wall (boundary.{convection[0]}: its CG solves need a symmetric "
-           f"operator)" if convection else
-           "conductivity.distribution = \"lognormal\" (the correction needs the field's "
-           "chaos to order 2p + 2)" if case.conductivity.distribution == "lognormal" else
-           f"a random {material[0]} (the correction needs the order p + 1 mass matrix)"
-           if material else "")
+    # where the estimate is not validated yet: a shape's interpolated ghosts, jittered
+    # particles (the operator of either is not symmetric)
+    why = (f"domain.shape = {case.domain.shape!r} yet (not validated on its interpolated "
+           f"ghosts)" if case.domain.shape != "rectangle" else
+           "domain.jitter > 0 yet (not validated on the consistent Laplacian of "
+           "disordered particles)" if case.domain.jitter > 0 else "")
     if why:
-        raise CaseError(key, f"is not available with {why} yet; set it to false")
+        raise CaseError(key, f"is not available with {why}; set it to false")
     if case.sph.conductivity_mean != "arithmetic":
         raise CaseError(key, f"needs sph.conductivity_mean = "
-                        f"\"arithmetic\" (its CG solves need the symmetric form), not "
+                        f"\"arithmetic\" (the estimate is validated with the symmetric "
+                        f"form only), not "
                         f"{case.sph.conductivity_mean!r}")
 
 

@@ -90,20 +90,27 @@ class _TruncationRecords:
     steps: an estimator step every ``every`` run steps and at each output time, and the
     std error estimate recorded at the output times."""
 
-    def __init__(self, problem: Problem, n_sub: int, h: float, n_out: int) -> None:
-        from sssph.driver.problem import next_order_operator
+    def __init__(self, problem: Problem, n_sub: int, h: float, n_out: int,
+                 T0: FloatArray) -> None:
+        from sssph.driver.problem import next_order
         from sssph.solvers.truncation import TruncationEstimator
 
         self.n_sub, self.h = max(n_sub, 1), h
         self.every = max(1, -(-self.n_sub // ESTIMATE_STEPS))
-        op_next, self.margin = next_order_operator(problem)
-        self.estimator = TruncationEstimator(op_next, problem.operator.P,
-                                             tolerance=ESTIMATE_TOLERANCE)
+        system = next_order(problem)
+        self.margin = system.margin
+        self.estimator = TruncationEstimator(system, tolerance=ESTIMATE_TOLERANCE)
         self.records = np.zeros((n_out, problem.operator.n))
-        #: Σ_i V_i E[Ψ_β²] c_iβ² of each margin index β at the output times [K² m²]
+        #: Σ_i V_i E[Ψ_β²] C_iβ² of each margin index β at the output times [K² m²]
         self.energy = np.zeros((n_out, self.margin.shape[0]))
         self._volumes = problem.particles.volumes
         self.last: int = 0          # the run step of the estimator's latest advance
+        self.record(0, T0)          # t = 0: the margin part of the initial state
+
+    def record(self, k: int, T: FloatArray) -> None:
+        """The estimate and the margin energy at output time k for the run's state T."""
+        self.records[k] = self.estimator.std_error(T)
+        self.energy[k] = self.estimator.margin_energy(self._volumes)
 
     def steps(self) -> tuple[float, ...]:
         """The step lengths [s] the estimator takes."""
@@ -121,11 +128,7 @@ class _TruncationRecords:
             self.estimator.advance(T, (step - self.last) * self.h)
             self.last = step
         if within == 0:
-            k = step // self.n_sub
-            self.records[k] = self.estimator.std_error(T)
-            est = self.estimator
-            c = est.c[:, est.P:est.P1]
-            self.energy[k] = (self._volumes @ (c * c)) * est.op.norms[est.P:]
+            self.record(step // self.n_sub, T)
 
 
 #: Dörfler marking of the adaptive order: the margin terms carrying this share of the
@@ -260,7 +263,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
 
     estimate = None
     if case.chaos.error_estimate and problem.basis is not None and problem.n_variables > 0:
-        estimate = _TruncationRecords(problem, n_sub, h, counts.size + 1)
+        estimate = _TruncationRecords(problem, n_sub, h, counts.size + 1, T0)
         if start is not None:
             ck_c, ck_r = ck_extra.get("chaos_correction"), ck_extra.get("chaos_error_records")
             if (ck_c is None or ck_r is None or ck_c.shape != estimate.estimator.c.shape

@@ -18,7 +18,7 @@ from __future__ import annotations
 import functools
 import time as _time
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -38,6 +38,9 @@ from sssph.sph.particles import GhostLayer, Particles, extruded, extruded_ghosts
     lattice, mirror_ghosts, shape_ghosts, shape_particles
 from sssph.sph.smoothing import get_kernel
 from sssph.uq.variables import RandomScalar, RandomVariable, product_modes, univariate_modes
+
+if TYPE_CHECKING:
+    from sssph.solvers.truncation import NextOrderSystem
 
 __all__ = ["Problem", "build_problem", "check_well_posed", "output_times", "time_step",
            "warn_negative_conductivity",
@@ -305,73 +308,39 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     timings["neighbours"] = _time.perf_counter() - t0
 
     t0 = _time.perf_counter()
-    kbar = np.full(particles.n, case.material.conductivity)
     kl = basis = None
-    if case.stochastic and not case.random_conductivity:
+    if case.stochastic:
         from sssph.uq.chaos.basis import ChaosBasis
-        from sssph.uq.chaos.tensors import linear_tensor
 
-        families = tuple(s.family for s in scalars)
-        basis = (ChaosBasis.create(len(scalars), case.chaos.order, families)
-                 if multi_indices is None else ChaosBasis.from_indices(multi_indices, families))
-        # the conductivity is deterministic: its coupling is c_0 = diag(E[Ψ²]) alone
-        coupling = ModeCoupling.from_tensor(linear_tensor(basis, 0), basis.norms, 0.0)
-        kappa = kbar[:, None]
-        timings["tensors"] = _time.perf_counter() - t0
-    elif case.stochastic:
-        from sssph.uq.chaos.basis import ChaosBasis
-        from sssph.uq.chaos.bounds import galerkin_radius
-        from sssph.uq.chaos.tensors import linear_tensor
-        from sssph.uq.randomfield.kl import compute_kl
+        if case.random_conductivity:
+            from sssph.uq.randomfield.kl import compute_kl
 
-        c = case.conductivity
-        lognormal = c.distribution == "lognormal"
-        if lognormal:
-            mu_g, field_std = _log_parameters(case)
-        else:
-            field_std = c.std
-        try:
-            kl = compute_kl(c.kl_method, covariance=c.covariance, std=field_std,
-                            correlation_length=c.correlation_length, nu=c.nu,
-                            positions=particles.positions, volumes=particles.volumes,
-                            size=d.box, n_terms=c.kl_terms, energy=c.kl_energy,
-                            quadrature_size=c.kl_quadrature,
-                            cluster_tolerance=c.kl_cluster_tolerance)
-        except ValueError as err:     # KLTruncationError names its key (kl_terms, ...)
-            raise CaseError(getattr(err, "key", "conductivity"), str(err)) from None
-        timings["kl"] = _time.perf_counter() - t0
-        t0 = _time.perf_counter()
-        families = ("hermite",) * kl.n_terms + tuple(s.family for s in scalars)
-        dim = len(families)
+            c = case.conductivity
+            field_std = _log_parameters(case)[1] if c.distribution == "lognormal" else c.std
+            try:
+                kl = compute_kl(c.kl_method, covariance=c.covariance, std=field_std,
+                                correlation_length=c.correlation_length, nu=c.nu,
+                                positions=particles.positions, volumes=particles.volumes,
+                                size=d.box, n_terms=c.kl_terms, energy=c.kl_energy,
+                                quadrature_size=c.kl_quadrature,
+                                cluster_tolerance=c.kl_cluster_tolerance)
+            except ValueError as err:     # KLTruncationError names its key (kl_terms, ...)
+                raise CaseError(getattr(err, "key", "conductivity"), str(err)) from None
+            timings["kl"] = _time.perf_counter() - t0
+            t0 = _time.perf_counter()
+        n_kl = kl.n_terms if kl is not None else 0
+        families = ("hermite",) * n_kl + tuple(s.family for s in scalars)
         if multi_indices is None:
-            basis = ChaosBasis.create(dim, case.chaos.order, families)
+            basis = ChaosBasis.create(len(families), case.chaos.order, families)
         else:
             basis = ChaosBasis.from_indices(multi_indices, families)
-        if lognormal:
-            coupling, kappa = _lognormal_coupling(basis, kl.terms, mu_g)
-        else:
-            # a subset of the total-degree set of order p: the same (conservative) radius
-            coupling = ModeCoupling.from_tensor(linear_tensor(basis, kl.n_terms),
-                                                basis.norms, galerkin_radius(basis.order))
-            kappa = np.column_stack([kbar, kl.terms])
+        coupling, kappa = galerkin_coupling(case, basis, scalars, kl, particles.n)
         timings["tensors"] = _time.perf_counter() - t0
     else:
         coupling = deterministic_coupling()
-        kappa = kbar[:, None]
+        kappa = np.full((particles.n, 1), case.material.conductivity)
     t0 = _time.perf_counter()
     rho_c = case.material.rho_c
-    transform = None
-    if basis is not None:
-        n_kl = kl.n_terms if kl is not None else 0
-        coupling = coupling.with_inputs(_input_modes(basis, scalars, n_kl,
-                                                     ambient_means(case)),
-                                        _input_couplings(basis, scalars, n_kl))
-        m = case.material
-        transform = heat_capacity_transform(basis, scalars, n_kl,
-                                            float(mean_of(m.density) or 0.0),
-                                            float(mean_of(m.specific_heat) or 0.0))
-        if transform is not None:
-            coupling = coupling.transformed(transform[0])
     op = GalerkinOperator(pattern, kappa, coupling, rho_c, particles.volumes, flux,
                           form=case.sph.conductivity_mean,
                           diffusion=_diffusion(case, particles.h), backend=case.sph.operator,
@@ -513,6 +482,47 @@ def _lognormal_coupling(basis: Any, log_terms: FloatArray, mu: float
     tensor = triple_tensor(basis, ChaosBasis.of(padded, basis.families))
     kappa = np.ascontiguousarray(lognormal_terms(log_terms, mu, gamma))
     return ModeCoupling.from_tensor(tensor, basis.norms, 0.0, expansion=True), kappa
+
+
+def galerkin_coupling(case: Case, basis: Any, scalars: tuple[RandomScalar, ...], kl: Any,
+                      n: int) -> tuple[ModeCoupling, FloatArray]:
+    r"""The Galerkin coupling of the chaos ``basis`` and the conductivity terms κ (N, K)
+    it multiplies, for a run or for the truncation estimate's order-(p+1) system.
+
+    The conductivity's part: :math:`c_{k\alpha\beta} = E[\xi_k \Psi_\alpha \Psi_\beta]`
+    with κ = [k̄, √λ_m φ_m] for a Gaussian field (c_0 = diag E[Ψ²] alone for a
+    deterministic one), :math:`E[\Psi_\gamma \Psi_\alpha \Psi_\beta]` with the chaos
+    terms κ_γ of a lognormal field to degree 2p (:func:`_lognormal_coupling`); then
+    the random scalars' modes and mode couplings (:func:`_input_modes`,
+    :func:`_input_couplings`) and a random heat capacity's change of variables
+    (:func:`heat_capacity_transform`), all projected on ``basis``.
+
+    Raises
+    ------
+    CaseError
+        When a random heat capacity's Galerkin mass is not positive definite.
+    """
+    from sssph.uq.chaos.bounds import galerkin_radius
+    from sssph.uq.chaos.tensors import linear_tensor
+
+    n_kl = kl.n_terms if kl is not None else 0
+    kbar = np.full(n, case.material.conductivity)
+    if kl is not None and case.conductivity.distribution == "lognormal":
+        coupling, kappa = _lognormal_coupling(basis, kl.terms, _log_parameters(case)[0])
+    else:
+        # an index set inside the total-degree set of order p: the same (conservative)
+        # radius
+        coupling = ModeCoupling.from_tensor(linear_tensor(basis, n_kl), basis.norms,
+                                            galerkin_radius(basis.order) if n_kl else 0.0)
+        kappa = (np.column_stack([kbar, kl.terms]) if kl is not None else kbar[:, None])
+    coupling = coupling.with_inputs(_input_modes(basis, scalars, n_kl, ambient_means(case)),
+                                    _input_couplings(basis, scalars, n_kl))
+    m = case.material
+    transform = heat_capacity_transform(basis, scalars, n_kl, float(mean_of(m.density) or 0.0),
+                                        float(mean_of(m.specific_heat) or 0.0))
+    if transform is not None:
+        coupling = coupling.transformed(transform[0])
+    return coupling, kappa
 
 
 #: Random scalars that are not sources: the initial state (initial modes) and the heat
@@ -739,36 +749,59 @@ def _input_source(case: Case, particles: Particles, ghosts: GhostLayer,
     return InputSource(volume=pair_flux_source(pattern, pattern.ghost_pair_values(lever)))
 
 
-def next_order_operator(problem: Problem) -> tuple[GalerkinOperator, NDArray[np.int64]]:
-    """The Galerkin operator of the same particles and conductivity on the problem's
-    chaos basis followed by its reduced margin (for total degree p: every index of degree
-    p + 1), so that its first P modes are the problem's, and that margin (its last
-    modes' multi-indices): for the truncation estimate (:mod:`sssph.solvers.truncation`).
+def next_order(problem: Problem) -> NextOrderSystem:
+    """The truncation estimate's order-(p+1) system (:mod:`sssph.solvers.truncation`):
+    the Galerkin operator of the same particles and inputs on the problem's chaos basis
+    followed by its reduced margin (for total degree p: every index of degree p + 1), so
+    that its first P modes are the problem's, with every input projected on that basis
+    (:func:`galerkin_coupling`: the conductivity's coupling, the random scalars' modes
+    and a film coefficient's lever coupling, a random heat capacity's transform Q'), and
+    the margin part of the initial state, C(0) = T_{p+1}(0) − (T_p(0), 0).
 
     Raises
     ------
     CaseError
-        On ``chaos.error_estimate`` when the order-(p+1) system is not well posed.
+        On ``chaos.error_estimate`` (``chaos.adaptive``) when the order-(p+1) system is
+        not well posed or its heat capacity is not positive definite.
     """
+    from sssph.solvers.truncation import NextOrderSystem
     from sssph.uq.chaos.basis import ChaosBasis, reduced_margin
-    from sssph.uq.chaos.bounds import galerkin_radius
-    from sssph.uq.chaos.tensors import linear_tensor
 
     assert problem.basis is not None
+    case = problem.case
+    key = "chaos.adaptive" if case.chaos.adaptive else "chaos.error_estimate"
     margin = reduced_margin(problem.basis.multi_indices)
     basis = ChaosBasis.of(np.concatenate([problem.basis.multi_indices, margin]),
                           problem.basis.families)
     p = basis.order
-    op = problem.operator.with_coupling(ModeCoupling.from_tensor(
-        linear_tensor(basis, problem.n_kl), basis.norms, galerkin_radius(p)
-        if problem.n_kl else 0.0).with_inputs(problem.input_modes(basis)))
+    run = problem.operator
+    from sssph.uq.variables import FILM_TERMS
+
+    for j, s in enumerate(problem.scalars):
+        degree = int(basis.multi_indices[:, problem.n_kl + j].max())
+        if _is_film(s.name) and 2 * degree > FILM_TERMS - 1:
+            # the margin rows need E[ψ_n Ψ_α Ψ_β] up to n = 2 × that degree
+            raise CaseError(key, f"needs {s.name}'s lever expansion to degree "
+                            f"{2 * degree} for its order {degree} margin, beyond the "
+                            f"{FILM_TERMS - 1} it has; lower chaos.order (or "
+                            f"chaos.max_terms) or set {key} = false")
+    try:
+        coupling, kappa = galerkin_coupling(case, basis, problem.scalars, problem.kl, run.n)
+    except CaseError as err:       # heat_capacity_transform: the mass is not definite
+        raise CaseError(key, f"needs the order {p} Galerkin system, whose heat capacity is "
+                        f"not positive definite at this {err.key} std; lower it, use "
+                        f"distribution = \"lognormal\" for it, or set {key} = false") from None
+    op = (run.with_coupling(coupling) if kappa.shape == run.kappa.shape
+          else run.with_conductivity(kappa, coupling))
     wp = op.well_posedness()
     if not wp.ok:
-        raise CaseError("chaos.error_estimate", f"the order {p} Galerkin system it solves "
-                        f"is not well posed at this conductivity.std (smallest Galerkin "
-                        f"conductivity {wp.minimum:.4g} W/(m K)); lower conductivity.std "
-                        f"or set chaos.error_estimate = false")
-    return op, margin
+        raise CaseError(key, f"the order {p} Galerkin system it solves is not well posed at "
+                        f"this conductivity.std (smallest Galerkin conductivity "
+                        f"{wp.minimum:.4g} W/(m K)); lower conductivity.std or set {key} = "
+                        f"false")
+    start = problem.initial_state(basis)
+    start[:, :run.P] -= problem.initial_state()
+    return NextOrderSystem(op, margin, start, run, coupling.transform, problem.transform)
 
 
 def check_well_posed(problem: Problem) -> WellPosedness:

@@ -66,8 +66,9 @@ if TYPE_CHECKING:
 # first needs them, so that the case validation, which asks a scheme whether it is
 # explicit, does not load them.
 
-__all__ = ["Integration", "Integrator", "IntegratorState", "Scheme", "StepControl",
-           "INTEGRATORS", "get_integrator", "integrate", "step_counts"]
+__all__ = ["Integration", "Integrator", "IntegratorState", "ImplicitSolver", "Scheme",
+           "StepControl", "INTEGRATORS", "get_integrator", "implicit_solver", "integrate",
+           "step_counts"]
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[int], None]
@@ -363,6 +364,50 @@ def _cg_then_gmres(op: GalerkinOperator, theta: float, tolerance: float, method:
 CG_FIRST_ITERATIONS = 400
 
 
+@dataclass(frozen=True)
+class ImplicitSolver:
+    r"""The Krylov solve of :math:`V(M - \theta G)\,x = b` for one θ [s] (M = ρc E[Ψ²]).
+
+    Attributes
+    ----------
+    solve : callable (b, x) -> x
+        Solves in place on (N, ≥ Pp) blocks: x holds the initial guess on entry, the
+        solution on exit (columns P… of the padding stay 0).
+    iterations : list of int
+        The iterations of each solve so far.
+    prime : callable
+        Compiles (or loads from numba's cache) every kernel of ``solve``.
+    Pp : int
+        The width of the blocks ``solve`` works on (P padded to whole SIMD lanes for
+        CG, P for GMRES).
+    """
+
+    solve: Solve
+    iterations: list[int]
+    prime: Callable[[], None]
+    Pp: int
+
+
+def implicit_solver(op: GalerkinOperator, theta: float, tolerance: float,
+                    method: str = "auto") -> ImplicitSolver:
+    """The solver of the implicit steps with θ [s] on ``op``: preconditioned CG
+    (:class:`~sssph.solvers.krylov.BlockPCG`) when V·G is symmetric, CG with GMRES
+    behind it when it is nearly so (:func:`_cg_then_gmres`), else GMRES (the paper's
+    k_j form, a convection wall); ``method`` is the mean-block preconditioner's
+    (:data:`~sssph.solvers.preconditioners.PRECONDITIONERS`), ``tolerance`` the relative
+    residual."""
+    if op.symmetric:
+        from sssph.solvers.krylov import BlockPCG
+
+        pcg = BlockPCG(op, theta, tolerance, method)
+        return ImplicitSolver(pcg.solve, pcg.iterations, pcg.prime, pcg.Pp)
+    if op.nearly_symmetric:
+        solve, iters, prime, Pp = _cg_then_gmres(op, theta, tolerance, method)
+        return ImplicitSolver(solve, iters, prime, Pp)
+    solve, iters, prime = _gmres_solver(op, theta, tolerance, method)
+    return ImplicitSolver(solve, iters, prime, op.P)
+
+
 class _Theta:
     """The run-time side of an implicit θ-step: the Krylov solver (factorised once), the
     right-hand side, and the states padded to Pp lanes (padding stays 0): the current
@@ -375,22 +420,12 @@ class _Theta:
         self.keep = scheme.extrapolation - 1
         theta = scheme.theta * h              # θΔt [s]
         n, P = op.n, op.P
-        from sssph.solvers.krylov import BlockPCG, extrapolate
+        from sssph.solvers.krylov import extrapolate
 
         self.extrapolate = extrapolate        # bound once: not an import per step
-        self.solve: Solve
-        self.prime_solver: Callable[[], None]
-        if op.symmetric:
-            pcg = BlockPCG(op, theta, tolerance, scheme.preconditioner)
-            self.solve, self.iters, Pp = pcg.solve, pcg.iterations, pcg.Pp
-            self.prime_solver = pcg.prime
-        elif op.nearly_symmetric:
-            self.solve, self.iters, self.prime_solver, Pp = _cg_then_gmres(
-                op, theta, tolerance, scheme.preconditioner)
-        else:
-            self.solve, self.iters, self.prime_solver = _gmres_solver(
-                op, theta, tolerance, scheme.preconditioner)
-            Pp = P
+        solver = implicit_solver(op, theta, tolerance, scheme.preconditioner)
+        self.solve, self.iters, self.prime_solver = solver.solve, solver.iterations, solver.prime
+        Pp = solver.Pp
         self.depth = scheme.extrapolation
         self.vrc = op.volumes * op.rho_c
         self.tv = theta * op.volumes

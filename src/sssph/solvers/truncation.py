@@ -1,81 +1,148 @@
 r"""A posteriori estimate of the chaos truncation error of an order-p Galerkin run.
 
-Let :math:`u_p` be the order-p Galerkin solution, :math:`M \dot u_p = G_p u_p + s`. In
-the order-(p+1) basis (the order-p modes first, then the *margin* modes of degree
-p + 1) the exact order-(p+1) solution is :math:`u_{p+1} = (u_p, 0) + c`, and since the
-problem is linear in T the correction c satisfies
+Let :math:`T_p` be the order-p Galerkin solution (chaos coefficients, N × P),
+:math:`\dot T_p B = G(T_p) + S` with the Galerkin mass :math:`B_{\alpha\beta} =
+E[\rho c\, \Psi_\alpha \Psi_\beta]` (ρc̄ E[Ψ²] on the diagonal for a deterministic heat
+capacity). In the order-(p+1) basis (the order-p modes first, then the *margin* modes
+of the reduced margin, for total degree p every index of degree p + 1) the exact
+order-(p+1) solution is :math:`T_{p+1} = (T_p, 0) + C`, and since the problem is linear
+in T the correction C satisfies
 
 .. math::
 
-    M' \dot c = G' c + r(t), \qquad
-    r_\beta = \bigl(G' (u_p, 0)\bigr)_\beta + s'_\beta \ \text{for margin } \beta, \quad
-    r_\alpha = 0 \ \text{for } |\alpha| \le p,
+    \dot C B' = G'(C) + R(t), \qquad
+    R = G'\bigl((T_p, 0)\bigr) + S' - (\dot T_p, 0)\, B', \qquad
+    C(0) = T_{p+1}(0) - (T_p(0), 0):
 
-with c(0) = 0: r is the Galerkin residual of :math:`u_p` in the order-(p+1) space. Its
-order-p part vanishes (Galerkin orthogonality); the margin part is one operator pass,
-because the conductivity is linear in ξ, plus the margin modes' sources s' (a random
-input whose chaos reaches degree p + 1, such as a lognormal wall temperature). :class:`TruncationEstimator` integrates this
-correction with implicit-Euler steps much longer than the run's (a few per output
-interval, each one preconditioned CG solve of the order-(p+1) system, forced by the
-residual of the run's state at that step), and estimates the error of the std as
+R is the Galerkin residual of :math:`T_p` in the order-(p+1) space, and C(0) the
+margin part of the initial state (a random initial temperature whose chaos reaches
+degree p + 1, e.g. a lognormal one). The first P columns of R vanish (Galerkin
+orthogonality: the leading P × P blocks of G', S' and B' are the order-p ones), so R is
+one operator pass on the margin rows: the conductivity's coupling, the margin modes'
+sources (a lognormal wall temperature, flux or heat source), a random film
+coefficient's lever expansion, and, with a random heat capacity, the margin rows of B'.
+
+With a random heat capacity the order-(p+1) system is solved in the variables U' of
+:math:`T = U' Q'^T` (:math:`Q'^T B' Q' = \overline{\rho c}\, D'`, D' = diag E[Ψ²]; the
+run's own state is U with :math:`T_p = U Q^T`): :math:`C = C_U Q'^T`,
+:math:`\overline{\rho c}\, \dot C_U D' = G'_U(C_U) + R Q'`, and
+:math:`\dot T_p = \dot U Q^T` with :math:`\dot U` from one pass of the run's operator.
+The two transforms mix the modes (the order-p and order-(p+1) states U are not nested);
+the correction and the estimate are formed from the chaos coefficients T.
+
+:class:`TruncationEstimator` integrates C with implicit-Euler steps much longer than the
+run's (a few per output interval, each one Krylov solve of the order-(p+1) system,
+forced by the residual of the run's state at that step), and estimates the error of the
+std as
 
 .. math::
 
-    \eta_i = \bigl|\sigma_i(u_p + c) - \sigma_i(u_p)\bigr|, \qquad
-    \sigma_i(v)^2 = \sum_{\alpha \ne 0} E[\Psi_\alpha^2]\, v_{i\alpha}^2 ,
+    \eta_i = \bigl|\sigma_i(T_p + C) - \sigma_i(T_p)\bigr|, \qquad
+    \sigma_i(T)^2 = \sum_{\alpha \ne 0} E[\Psi_\alpha^2]\, T_{i\alpha}^2 ,
 
 the std change that one more order brings. With spectral convergence this is the
-leading part of the truncation error :math:`|\sigma(u) - \sigma(u_p)|` (tested against
-order p + 2 runs: tests/validation/test_error_estimate.py).
+leading part of the truncation error :math:`|\sigma(T) - \sigma(T_p)|` (tested against
+order p + 2 runs and quadratures of plain deterministic runs:
+tests/validation/test_error_estimate.py).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from sssph._kernels.simd import LANES
 from sssph.operator.galerkin import GalerkinOperator
-from sssph.solvers.krylov import BlockPCG
+from sssph.solvers.timestepping import ImplicitSolver, implicit_solver
 
-__all__ = ["TruncationEstimator"]
+__all__ = ["NextOrderSystem", "TruncationEstimator"]
 
 FloatArray = NDArray[np.float64]
 
 
+@dataclass(frozen=True)
+class NextOrderSystem:
+    r"""The order-(p+1) Galerkin system of an order-p run (module docstring).
+
+    Attributes
+    ----------
+    operator : GalerkinOperator
+        The order-(p+1) operator on the same particles: P1 modes, the run's P first (in
+        the variables U' of :math:`T = U' Q'^T` with ``transform``).
+    margin : (P1 - P, M) int64
+        The multi-indices of its last P1 − P modes (the reduced margin of the run's set).
+    start : (N, P1) float64
+        :math:`C(0) = T_{p+1}(0) - (T_p(0), 0)` [K], in chaos coefficients T.
+    run_operator : GalerkinOperator
+        The run's order-p operator (its state U, :math:`T_p = U Q^T`).
+    transform : (P1, P1) float64 or None
+        Q' of a random heat capacity (None without one).
+    run_transform : (P, P) float64 or None
+        The run's Q (None without a random heat capacity).
+    """
+
+    operator: GalerkinOperator
+    margin: NDArray[np.int64]
+    start: FloatArray
+    run_operator: GalerkinOperator
+    transform: FloatArray | None = None
+    run_transform: FloatArray | None = None
+
+
 class TruncationEstimator:
-    r"""The correction c of an order-p run towards order p + 1 (module docstring).
+    r"""The correction C of an order-p run towards order p + 1 (module docstring).
 
     Parameters
     ----------
-    op_next : GalerkinOperator
-        The order-(p+1) operator on the same particles, whose first ``P`` modes are the
-        run's basis (graded order).
-    P : int
-        The run's number of modes.
+    system : NextOrderSystem
+        The order-(p+1) system, its initial correction and the run's operator.
     tolerance : float
-        Relative residual of the CG solves.
+        Relative residual of the Krylov solves.
     preconditioner : str
         Mean-block preconditioner method (:data:`~sssph.solvers.preconditioners.PRECONDITIONERS`).
+
+    Examples
+    --------
+    A deterministic conductivity and a lognormal initial temperature: the order-2
+    margin mode of T(0) is the whole correction at t = 0.
+
+    >>> from sssph.driver.problem import build_problem, next_order
+    >>> prob = build_problem("paper-dirichlet", ["domain.resolution=8",
+    ...     "conductivity.std=0", "chaos.order=1",
+    ...     "initial.temperature={mean=100.0, std=80.0, distribution='lognormal'}"])
+    >>> est = TruncationEstimator(next_order(prob))
+    >>> T0 = prob.initial_state()
+    >>> s1, s2 = 80.0 * 0.7034, 80.0 * 0.7815     # sigma of T0 to orders 1 and 2
+    >>> bool(abs(est.std_error(T0).max() - 8.26) < 0.05)
+    True
     """
 
-    def __init__(self, op_next: GalerkinOperator, P: int, tolerance: float = 1e-8,
+    def __init__(self, system: NextOrderSystem, tolerance: float = 1e-8,
                  preconditioner: str = "auto") -> None:
-        if not op_next.symmetric:
-            raise ValueError("the truncation estimate needs the symmetric (arithmetic) form")
-        self.op, self.P, self.P1 = op_next, int(P), op_next.P
+        op = system.operator
+        self.system = system
+        self.op, self.P, self.P1 = op, system.run_operator.P, op.P
         self.tolerance, self.preconditioner = tolerance, preconditioner
-        self._solvers: dict[float, BlockPCG] = {}
+        self._solvers: dict[float, ImplicitSolver] = {}
         self.Pp = LANES * (-(-self.P1 // LANES))
-        n = op_next.n
-        self.c = np.zeros((n, self.Pp))            # the correction (padding stays 0)
+        n = op.n
+        Q = system.transform
+        self._Q = Q
+        self._Q_inv = None if Q is None else np.linalg.inv(Q)
+        self._Q_run = system.run_transform
+        #: the correction in the solver's variables (C, or C_U with a transform; the
+        #: padding stays 0)
+        self.c = np.zeros((n, self.Pp))
+        start = np.asarray(system.start, np.float64)
+        if start.shape != (n, self.P1):
+            raise ValueError(f"start must be ({n}, {self.P1}), got {start.shape}")
+        self.c[:, :self.P1] = start if self._Q_inv is None else start @ self._Q_inv.T
         self._b = np.zeros((n, self.Pp))
         self._u = np.zeros((n, self.P1))
-        self._mass = (op_next.volumes * op_next.rho_c)[:, None] * op_next.norms[None, :]
-        #: the sources of the margin modes (random inputs whose chaos reaches degree
-        #: p + 1, e.g. a lognormal wall; zero for a conductivity linear in ξ)
-        margin = op_next.source[:, self.P:]
-        self._margin_source = np.ascontiguousarray(margin) if np.any(margin) else None
+        self._mass = op.rho_c[:, None] * op.norms[None, :]            # M' [J/(m^3 K)]
+        self._vmass = op.volumes[:, None] * self._mass                # V M'
 
     def prime(self, *steps: float) -> None:
         """Set up the solvers of the step lengths ``steps`` and compile (or load from
@@ -83,35 +150,76 @@ class TruncationEstimator:
         for dt in steps:
             self._solver(dt).prime()
         self.op.prime()
+        if self._Q is not None:
+            self.system.run_operator.prime()
 
-    def _solver(self, dt: float) -> BlockPCG:
+    def _solver(self, dt: float) -> ImplicitSolver:
         key = float(dt)
         if key not in self._solvers:
-            self._solvers[key] = BlockPCG(self.op, key, self.tolerance, self.preconditioner)
+            self._solvers[key] = implicit_solver(self.op, key, self.tolerance,
+                                                 self.preconditioner)
         return self._solvers[key]
+
+    def run_coefficients(self, T: FloatArray) -> FloatArray:
+        """The chaos coefficients :math:`T_p` (N, P) of the run's state T (N, ≥P): T
+        itself, or :math:`U Q^T` with a random heat capacity."""
+        U = T[:, :self.P]
+        return U if self._Q_run is None else U @ self._Q_run.T
+
+    def residual(self, T: FloatArray) -> FloatArray:
+        r"""The forcing (N, P1) [W/m³] of the correction's equation for the run's state T
+        (N, ≥P): R (no transform) or :math:`R Q'`, with its first P columns in T zero."""
+        op, P = self.op, self.P
+        u = self._u
+        if self._Q is None:
+            u[:, :P] = T[:, :P]
+            u[:, P:] = 0.0
+            r = op.rhs(u)
+            r[:, :P] = 0.0               # Galerkin orthogonality: M dT_p/dt there
+            return r
+        assert self._Q_inv is not None and self._Q_run is not None
+        run = self.system.run_operator
+        U = np.ascontiguousarray(T[:, :P])
+        dT = run.time_derivative(U) @ self._Q_run.T                       # dT_p/dt
+        u[:, :P] = U @ self._Q_run.T                                      # T_p
+        u[:, P:] = 0.0
+        Uhat = np.ascontiguousarray(u @ self._Q_inv.T)                    # (T_p, 0) Q'^{-T}
+        u[:, :P] = dT
+        r = op.rhs(Uhat) - self._mass * (u @ self._Q_inv.T)               # R Q'
+        rT = r @ self._Q_inv                                              # R
+        rT[:, :P] = 0.0
+        return rT @ self._Q
 
     def advance(self, T: FloatArray, dt: float) -> None:
         """One implicit-Euler step of length dt [s] of the correction, forced by the
         residual of the run's state T (N, ≥P) at the end of the step:
         :math:`V(M' - \\Delta t\\, G') c^{n+1} = V(M' c^n + \\Delta t\\, r(T))`."""
-        op, P, P1 = self.op, self.P, self.P1
-        self._u[:, :P] = T[:, :P]
-        r = op.apply(self._u)
-        r[:, :P] = 0.0
-        if self._margin_source is not None:
-            r[:, P:] += self._margin_source
+        op, P1 = self.op, self.P1
+        r = self.residual(T)
         b = self._b
-        b[:, :P1] = self._mass * self.c[:, :P1]
+        b[:, :P1] = self._vmass * self.c[:, :P1]
         b[:, :P1] += (dt * op.volumes)[:, None] * r
         self._solver(dt).solve(b, self.c)
 
+    @property
+    def correction(self) -> FloatArray:
+        """The correction C (N, P1) [K] in chaos coefficients T."""
+        c = self.c[:, :self.P1]
+        return c.copy() if self._Q is None else c @ self._Q.T
+
+    def margin_energy(self, volumes: FloatArray) -> FloatArray:
+        r""":math:`\sum_i V_i E[\Psi_\beta^2] C_{i\beta}^2` of each margin index β [K² m^d]."""
+        m = self.correction[:, self.P:]
+        return (volumes @ (m * m)) * self.op.norms[self.P:]
+
     def std_error(self, T: FloatArray) -> FloatArray:
-        r""":math:`\eta_i = |\sigma_i(u_p + c) - \sigma_i(u_p)|` [K] for the run's state T."""
+        r""":math:`\eta_i = |\sigma_i(T_p + C) - \sigma_i(T_p)|` [K] for the run's state T."""
         P, P1 = self.P, self.P1
         w = self.op.norms
-        u = T[:, 1:P]
+        u = self.run_coefficients(T)[:, 1:]
         sp = np.sqrt(np.einsum("ip,p->i", u * u, w[1:P]))
-        v = u + self.c[:, 1:P]
-        m = self.c[:, P:P1]
+        C = self.correction
+        v = u + C[:, 1:P]
+        m = C[:, P:P1]
         sc = np.sqrt(np.einsum("ip,p->i", v * v, w[1:P]) + np.einsum("ip,p->i", m * m, w[P:P1]))
         return np.abs(sc - sp)
