@@ -7,11 +7,12 @@ error measured against plain deterministic runs (their inputs ordinary numbers) 
 the problem allows it, else against an order p + 2 run. All runs share the implicit
 step, so the orders differ in their chaos truncation only.
 
-Measured (estimate ÷ true error, largest over the particles, t = 10, 20, 30 s):
-lognormal initial temperature 0.85–0.90 (k deterministic, against the exact std of
-two plain runs) and 0.85–0.90 (k random, against order p + 2); lognormal wall
-0.87–0.90; lognormal film coefficient 0.97–1.23; lognormal specific heat 0.77–0.99;
-lognormal field 0.89–1.08."""
+Measured (estimate ÷ true error, largest over the particles, t = 10, 20, 30 s, p = 1
+and 2; docs/validation.md has the table): lognormal initial temperature 0.83–0.89 (k
+deterministic, against the exact std of two plain runs), 0.85–0.90 (k random, against
+order p + 2); lognormal wall 0.91–0.97; lognormal film coefficient 0.96–1.23; lognormal
+specific heat 0.78–0.98, with the initial temperature too 0.84–0.93; lognormal field
+0.89–1.08."""
 
 import math
 

@@ -105,17 +105,18 @@ class TruncationEstimator:
 
     Examples
     --------
-    A deterministic conductivity and a lognormal initial temperature: the order-2
-    margin mode of T(0) is the whole correction at t = 0.
+    A deterministic conductivity and a lognormal initial temperature 100 ± 80 °C: at
+    t = 0 the correction is the order-2 mode of T(0), μ s²/2 He_2 (s² = ln 1.64), and
+    the estimate is the std it adds to the order-1 one, √(μ²s² + μ²s⁴/2) − μ s:
 
     >>> from sssph.driver.problem import build_problem, next_order
     >>> prob = build_problem("paper-dirichlet", ["domain.resolution=8",
     ...     "conductivity.std=0", "chaos.order=1",
     ...     "initial.temperature={mean=100.0, std=80.0, distribution='lognormal'}"])
     >>> est = TruncationEstimator(next_order(prob))
-    >>> T0 = prob.initial_state()
-    >>> s1, s2 = 80.0 * 0.7034, 80.0 * 0.7815     # sigma of T0 to orders 1 and 2
-    >>> bool(abs(est.std_error(T0).max() - 8.26) < 0.05)
+    >>> s2 = np.log(1.64)
+    >>> step = 100 * (np.sqrt(s2 + s2 ** 2 / 2) - np.sqrt(s2))
+    >>> bool(np.allclose(est.std_error(prob.initial_state()), step, rtol=1e-12))
     True
     """
 
