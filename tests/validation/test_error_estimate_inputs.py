@@ -125,13 +125,15 @@ def test_the_adaptive_order_reaches_its_tolerance_in_the_true_error():
     assert 1 / 3 < est[-1] / true < 3, (est[-1], true)
 
 
+@pytest.mark.parametrize("key, mean, std", [("boundary.left.temperature", 100.0, 30.0),
+                                             ("source.power_density", 1e6, 5e5)])
 @pytest.mark.parametrize("p", [1, 2])
-def test_a_lognormal_walls_margin_sources_enter_the_estimate(p):
-    """The hot wall 100 ± 30 °C lognormal, k deterministic: T is affine in the wall
-    temperature, so two plain runs give the exact std."""
-    wall = "boundary.left.temperature={mean=100.0,std=30.0,distribution='lognormal'}"
-    ds = _run("conductivity.std=0", wall, f"chaos.order={p}", "chaos.error_estimate=true")
-    exact = _affine_std("boundary.left.temperature", 30.0)
+def test_a_lognormal_wall_or_sources_margin_modes_enter_the_estimate(p, key, mean, std):
+    """The hot wall 100 ± 30 °C, or a heat source 10⁶ ± 5 × 10⁵ W/m³, lognormal, k
+    deterministic: T is affine in the input, so two plain runs give the exact std."""
+    table = f"{key}={{mean={mean},std={std},distribution='lognormal'}}"
+    ds = _run("conductivity.std=0", table, f"chaos.order={p}", "chaos.error_estimate=true")
+    exact = _affine_std(key, std)
     est = ds["chaos_error_estimate"].values
     assert np.all(est[0] == 0.0)                  # a deterministic initial state
     _assert_tracks(est, np.abs(ds["std"].values - exact))

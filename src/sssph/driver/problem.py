@@ -308,6 +308,7 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
     timings["neighbours"] = _time.perf_counter() - t0
 
     t0 = _time.perf_counter()
+    kbar = np.full(particles.n, case.material.conductivity)
     kl = basis = None
     if case.stochastic:
         from sssph.uq.chaos.basis import ChaosBasis
@@ -334,11 +335,11 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
             basis = ChaosBasis.create(len(families), case.chaos.order, families)
         else:
             basis = ChaosBasis.from_indices(multi_indices, families)
-        coupling, kappa = galerkin_coupling(case, basis, scalars, kl, particles.n)
+        coupling, kappa = galerkin_coupling(case, basis, scalars, kl, kbar)
         timings["tensors"] = _time.perf_counter() - t0
     else:
         coupling = deterministic_coupling()
-        kappa = np.full((particles.n, 1), case.material.conductivity)
+        kappa = kbar[:, None]
     t0 = _time.perf_counter()
     rho_c = case.material.rho_c
     op = GalerkinOperator(pattern, kappa, coupling, rho_c, particles.volumes, flux,
@@ -485,9 +486,11 @@ def _lognormal_coupling(basis: Any, log_terms: FloatArray, mu: float
 
 
 def galerkin_coupling(case: Case, basis: Any, scalars: tuple[RandomScalar, ...], kl: Any,
-                      n: int) -> tuple[ModeCoupling, FloatArray]:
+                      kbar: FloatArray) -> tuple[ModeCoupling, FloatArray]:
     r"""The Galerkin coupling of the chaos ``basis`` and the conductivity terms κ (N, K)
-    it multiplies, for a run or for the truncation estimate's order-(p+1) system.
+    it multiplies, for a run or for the truncation estimate's order-(p+1) system
+    (``kbar``: the mean conductivity k̄ (N,) [W/(m K)] of a Gaussian or deterministic
+    field; a lognormal field's terms come from its KL).
 
     The conductivity's part: :math:`c_{k\alpha\beta} = E[\xi_k \Psi_\alpha \Psi_\beta]`
     with κ = [k̄, √λ_m φ_m] for a Gaussian field (c_0 = diag E[Ψ²] alone for a
@@ -506,7 +509,6 @@ def galerkin_coupling(case: Case, basis: Any, scalars: tuple[RandomScalar, ...],
     from sssph.uq.chaos.tensors import linear_tensor
 
     n_kl = kl.n_terms if kl is not None else 0
-    kbar = np.full(n, case.material.conductivity)
     if kl is not None and case.conductivity.distribution == "lognormal":
         coupling, kappa = _lognormal_coupling(basis, kl.terms, _log_parameters(case)[0])
     else:
@@ -766,6 +768,7 @@ def next_order(problem: Problem) -> NextOrderSystem:
     """
     from sssph.solvers.truncation import NextOrderSystem
     from sssph.uq.chaos.basis import ChaosBasis, reduced_margin
+    from sssph.uq.variables import FILM_TERMS
 
     assert problem.basis is not None
     case = problem.case
@@ -775,8 +778,6 @@ def next_order(problem: Problem) -> NextOrderSystem:
                           problem.basis.families)
     p = basis.order
     run = problem.operator
-    from sssph.uq.variables import FILM_TERMS
-
     for j, s in enumerate(problem.scalars):
         degree = int(basis.multi_indices[:, problem.n_kl + j].max())
         if _is_film(s.name) and 2 * degree > FILM_TERMS - 1:
@@ -786,7 +787,10 @@ def next_order(problem: Problem) -> NextOrderSystem:
                             f"{FILM_TERMS - 1} it has; lower chaos.order (or "
                             f"chaos.max_terms) or set {key} = false")
     try:
-        coupling, kappa = galerkin_coupling(case, basis, problem.scalars, problem.kl, run.n)
+        # column 0 of the run's terms is k̄ for a Gaussian or deterministic field (a
+        # lognormal one's terms are rebuilt from its KL)
+        coupling, kappa = galerkin_coupling(case, basis, problem.scalars, problem.kl,
+                                            problem.kappa[:, 0])
     except CaseError as err:       # heat_capacity_transform: the mass is not definite
         raise CaseError(key, f"needs the order {p} Galerkin system, whose heat capacity is "
                         f"not positive definite at this {err.key} std; lower it, use "
