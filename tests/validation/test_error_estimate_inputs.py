@@ -1,18 +1,19 @@
 """The truncation estimate takes the chaos that every random input has above the run's
-order p (issue 26, item 2): the initial state's margin modes (c(0) = T0_{p+1} − (T0_p,
-0)), a lognormal wall's margin sources, a film coefficient's lever expansion, a lognormal
-field's chaos to 2p + 2, a random heat capacity's order-(p+1) mass. Each estimate is
-held within a factor of 3 of the true error at t = 10, 20, 30 s and p = 1, 2, the true
-error measured against plain deterministic runs (their inputs ordinary numbers) where
-the problem allows it, else against an order p + 2 run. All runs share the implicit
-step, so the orders differ in their chaos truncation only.
+order p (issue 26, item 2): the initial state's margin modes (c(0) = T0_{p+1} −
+(T0_p, 0)), a lognormal wall's or heat source's margin sources, a film coefficient's
+lever expansion, a lognormal field's chaos to 2p + 2, a random heat capacity's
+order-(p+1) mass. Each estimate is held within a factor of 3 of the true error at
+t = 10, 20, 30 s and p = 1, 2, the true error measured against plain deterministic runs
+(their inputs ordinary numbers) where the problem allows it, else against an order
+p + 2 run. All runs share the implicit step, so the orders differ in their chaos
+truncation only.
 
 Measured (estimate ÷ true error, largest over the particles, t = 10, 20, 30 s, p = 1
 and 2; docs/validation.md has the table): lognormal initial temperature 0.83–0.89 (k
 deterministic, against the exact std of two plain runs), 0.85–0.90 (k random, against
-order p + 2); lognormal wall 0.91–0.97; lognormal film coefficient 0.96–1.23; lognormal
-specific heat 0.78–0.98, with the initial temperature too 0.84–0.93; lognormal field
-0.89–1.08."""
+order p + 2); lognormal wall 0.91–0.97, heat source 0.89–0.93; lognormal film
+coefficient 0.96–1.23; lognormal specific heat 0.78–0.98, with the initial temperature
+too 0.84–0.93; lognormal field 0.89–1.08."""
 
 import math
 
