@@ -937,9 +937,9 @@ def _merge_toml(container: Any, resolved: dict[str, Any]) -> None:
             elif isinstance(cur, InlineTable) and cur.unwrap() == value:
                 continue
             elif isinstance(cur, InlineTable) or isinstance(container, InlineTable):
-                table = tomlkit.inline_table()
-                table.update(value)
-                container[key] = table
+                inline = tomlkit.inline_table()
+                inline.update(value)
+                container[key] = inline
             else:
                 table = tomlkit.table(is_super_table=not value or all(
                     isinstance(v, dict) for v in value.values()))

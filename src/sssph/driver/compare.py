@@ -284,8 +284,8 @@ def run_comparison(case: Any, out_dir: str | Path, quick: bool = False, *,
             rec["families"] = np.array(families_of(ds) or ("hermite",) * rec["multi_index"].shape[1])
         np.savez(path, meta=json.dumps(meta), **rec)
         rec["meta"] = meta
-        solves = (f"n_solves {meta['n_solves']:g}, " if math.isfinite(meta["n_solves"])
-                  else "")
+        n_solves = float(meta["n_solves"])      # type: ignore[arg-type]
+        solves = f"n_solves {n_solves:g}, " if math.isfinite(n_solves) else ""
         say(f"{label:>24s}: {wall:8.2f} s  ({solves}P {meta['n_modes']})")
         return rec
 

@@ -243,7 +243,7 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
     if choice.case is not case:         # time.integrator = "auto", resolved
         case = choice.case
         problem = dataclasses.replace(problem, case=case)
-    if resume and ck_case != case and ck_case != given:
+    if ck_case is not None and ck_case != case and ck_case != given:
         from sssph.driver.checkpoint import CheckpointError
         raise CheckpointError(f"the checkpoint {ck_path_read} belongs to another case "
                               f"({ck_case.name!r} with other keys); resume it with "

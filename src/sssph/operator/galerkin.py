@@ -799,17 +799,27 @@ class GalerkinOperator:
         if self.pattern.robin is not None:
             # a convection lever w_p c_p on the pair weights: c_p adds to k_p, times its
             # mode coupling's largest relative eigenvalue (1, or with a random heat
-            # capacity that of Qᵀ D Q), plus the largest relative spread of a random
-            # film coefficient (its mode coupling)
+            # capacity that of Qᵀ D Q), plus a random film coefficient's terms: each
+            # sub-input n's lever c_{p,n} (relative to c_p, by the matrices' row sums)
+            # times its mode coupling's largest relative eigenvalue, summed (a bound by
+            # the triangle inequality; the smooth lever's c_{p,n} fall fast, while the
+            # couplings of high degrees grow)
             d = 1.0 / np.sqrt(self.norms)
 
             def relative(C: FloatArray) -> float:
                 return float(np.abs(np.linalg.eigvalsh(0.5 * (C + C.T) * d[:, None]
                                                        * d[None, :])).max())
 
+            def row_norm(A: sp.csr_matrix) -> float:
+                return float(np.abs(A).sum(axis=1).max()) if A.nnz else 0.0
+
             extras = self.cdata.extras
             ni = self.cdata.input_extras
-            spread = max((relative(C) for _, C in extras[:ni]), default=0.0)
+            art = self.data.artificial
+            levers = art.parts[1] if art is not None else None
+            scale = row_norm(levers[0]) if levers is not None else 0.0
+            spread = sum(row_norm(A) / scale * relative(C) for A, C in extras[:ni]) \
+                if scale > 0 else 0.0
             base = 1.0 if self.cdata.artificial else relative(extras[-1][1])
             k += float(np.max(np.abs(self.pattern.robin))) * (base + spread)
         return k
