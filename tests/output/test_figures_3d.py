@@ -215,7 +215,9 @@ def test_maps_of_a_plane_are_labelled_with_its_axes(box: xr.Dataset) -> None:
     (ax,) = _maps(fig)
     assert (ax.get_xlabel(), ax.get_ylabel()) == ("x [mm]", "z [mm]")
     assert ax.get_title() == "mean temperature, t = 60 s, y = 0 mm"
-    assert ax.get_xlim() == pytest.approx((-35.0, 35.0)) and ax.get_ylim() == pytest.approx((-15.0, 15.0))
+    # the axes end at the box's faces (x = ±40 mm, z = ±20 mm), not at the outer
+    # particle centres (±35, ±15 mm)
+    assert ax.get_xlim() == pytest.approx((-40.0, 40.0)) and ax.get_ylim() == pytest.approx((-20.0, 20.0))
     frames = plots.plot_frames(plots.slice_dataset(box, "x", 0.0))
     assert frames.get_suptitle() == "x = 0 mm"
     assert _maps(frames)[-1].get_xlabel() == "y [mm]"

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import os
+import textwrap
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,7 +53,7 @@ from matplotlib.tri import Triangulation
 
 from sssph.output.layers import coordinate_layers
 from sssph.output.files import atomic_path
-from sssph.output.modes import basis_of, first_order_modes, multi_index_of
+from sssph.output.modes import basis_of, multi_index_of, variable_modes, variable_names
 
 __all__ = [
     "particle_triangulation",
@@ -60,6 +61,11 @@ __all__ = [
     "plot_field",
     "plot_frames",
     "frame_modes",
+    "FrameMode",
+    "input_label",
+    "plot_quantile_map",
+    "quantile_label",
+    "quantile_styles",
     "plot_std_sobol",
     "plot_input_sobol",
     "plot_exceedance",
@@ -68,6 +74,7 @@ __all__ = [
     "probe_figure_names",
     "write_figures",
     "DPI",
+    "SLENDER",
 ]
 
 #: Resolution of the PNG files written by :func:`write_figures`.
@@ -233,7 +240,11 @@ def slice_dataset(ds: xr.Dataset, axis: str = "z", value: float = 0.0) -> xr.Dat
         without a ``particle`` dimension are kept. ``boundary_outline`` (the outline
         of the mid-plane z = 0) is kept, on its first two columns, for a z-plane and
         dropped otherwise. ``attrs["slice"]`` names the plane, e.g. ``"z = 0 mm"``
-        (``"z = -2.5 mm (nearest layer to z = 0 mm)"`` after a fall-back).
+        (``"z = -2.5 mm (nearest layer to z = 0 mm)"`` after a fall-back);
+        ``attrs["extent"]`` [m] is the part's extent along the two in-plane axes,
+        ``[low0, high0, low1, high1]``: the faces (the outer particle layers widened
+        by half their spacing, and at least the boundary outline along x and y), where
+        the figures end the plane's axes.
 
     Raises
     ------
@@ -321,8 +332,30 @@ def slice_dataset(ds: xr.Dataset, axis: str = "z", value: float = 0.0) -> xr.Dat
         coords = {n: v for n, v in mixed.items() if n not in out.data_vars}
         out = out.assign(data).assign_coords(coords)
     out = out.isel(dim=plane).assign_coords(dim=[names[j] for j in plane])
-    out.attrs = {**ds.attrs, "slice": text}
+    bounds = _domain_bounds(ds)
+    out.attrs = {**ds.attrs, "slice": text,
+                 "extent": [v for j in plane for v in bounds[j]]}
     return out
+
+
+def _domain_bounds(ds: xr.Dataset) -> list[tuple[float, float]]:
+    """(low, high) [m] of the part along each axis of a 3-D dataset: the outer particle
+    layers widened by half the layer spacing (the faces of a cell-centred lattice, which
+    tiles each axis exactly), and along x and y at least the boundary outline."""
+    pos = np.asarray(ds["position"].transpose("particle", "dim").values, dtype=np.float64)
+    tol = _axis_tolerance(pos)
+    bounds = []
+    for k in range(pos.shape[1]):
+        levels, _ = coordinate_layers(pos[:, k], tol)
+        half = 0.5 * float(np.min(np.diff(levels))) if levels.size > 1 else 0.0
+        bounds.append((float(levels[0]) - half, float(levels[-1]) + half))
+    if "boundary_outline" in ds:
+        outline = np.asarray(ds["boundary_outline"].values, dtype=np.float64)
+        outline = outline[np.all(np.isfinite(outline), axis=1)]
+        for k in range(min(2, outline.shape[1]) if outline.size else 0):
+            bounds[k] = (min(bounds[k][0], float(outline[:, k].min())),
+                         max(bounds[k][1], float(outline[:, k].max())))
+    return bounds
 
 
 def particle_triangulation(ds: xr.Dataset, max_edge_ratio: float = 3.0) -> Triangulation | None:
@@ -406,6 +439,29 @@ def _limits(values: np.ndarray, rule: str) -> tuple[float, float]:
     return low, high
 
 
+def _extent(ds: xr.Dataset) -> tuple[float, float, float, float]:
+    """(x0, x1, y0, y1) [mm] where the map axes of a 2-D dataset end: a plane's
+    ``attrs["extent"]`` (:func:`slice_dataset`: the part's faces), else the particles and
+    the boundary outline."""
+    given = ds.attrs.get("extent")
+    if given is not None and len(given) == 4:
+        x0, x1, y0, y1 = (float(v) * _MM for v in given)
+    else:
+        x, y = _positions_mm(ds)
+        if "boundary_outline" in ds:
+            outline = np.asarray(ds["boundary_outline"].values, np.float64)[:, :2] * _MM
+            outline = outline[np.all(np.isfinite(outline), axis=1)]
+            x, y = np.concatenate([x, outline[:, 0]]), np.concatenate([y, outline[:, 1]])
+        if x.size == 0:
+            return -1.0, 1.0, -1.0, 1.0
+        x0, x1, y0, y1 = float(x.min()), float(x.max()), float(y.min()), float(y.max())
+    if x1 <= x0:
+        x0, x1 = x0 - 1.0, x1 + 1.0
+    if y1 <= y0:
+        y0, y1 = y0 - 1.0, y1 + 1.0
+    return x0, x1, y0, y1
+
+
 def _draw(
     ax: Axes,
     tri: Triangulation | None,
@@ -414,8 +470,10 @@ def _draw(
     cmap: str,
     vmin: float,
     vmax: float,
+    extent: tuple[float, float, float, float],
 ) -> ScalarMappable:
-    """Draw one per-particle field on `ax`; NaN particles are left blank."""
+    """Draw one per-particle field on `ax`, limits `extent` (:func:`_extent`); NaN
+    particles are left blank."""
     values = np.asarray(values, dtype=np.float64)
     finite = np.isfinite(values)
     mappable: ScalarMappable
@@ -435,28 +493,19 @@ def _draw(
         mappable = ax.scatter(
             xy[0][finite], xy[1][finite], c=values[finite], cmap=cmap, vmin=vmin, vmax=vmax, s=12
         )
-    x, y = xy
     outline = getattr(tri, "outline", None)
     if outline is not None:
         ax.plot(outline[:, 0], outline[:, 1], color="0.2", linewidth=0.6)
-        x = np.concatenate([x, outline[np.isfinite(outline[:, 0]), 0]])
-        y = np.concatenate([y, outline[np.isfinite(outline[:, 1]), 1]])
-    if x.size:
-        pad_x = 0.0 if np.ptp(x) > 0 else 1.0
-        pad_y = 0.0 if np.ptp(y) > 0 else 1.0
-        ax.set_xlim(float(x.min()) - pad_x, float(x.max()) + pad_x)
-        ax.set_ylim(float(y.min()) - pad_y, float(y.max()) + pad_y)
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
     ax.set_aspect("equal")
     return mappable
 
 
 def _aspect(ds: xr.Dataset) -> float:
-    """Height / width of the particle cloud, clipped to [0.25, 4]."""
-    x, y = _positions_mm(ds)
-    width, height = float(np.ptp(x)) if x.size else 1.0, float(np.ptp(y)) if y.size else 1.0
-    if width <= 0 or height <= 0:
-        return 1.0
-    return float(np.clip(height / width, 0.25, 4.0))
+    """Height / width of the part as drawn (:func:`_extent`), clipped to [0.01, 100]."""
+    x0, x1, y0, y1 = _extent(ds)
+    return float(np.clip((y1 - y0) / (x1 - x0), 0.01, 100.0))
 
 
 def _field_values(da: xr.DataArray, ds: xr.Dataset, time: int | float | None) -> tuple[np.ndarray, int | None]:
@@ -492,18 +541,34 @@ def _frame_times(ds: xr.Dataset, times: Sequence[int | float] | None) -> list[in
     return chosen or list(range(len(all_times)))
 
 
+#: Height / width of a part below which map panels are stacked at full width.
+SLENDER = 0.45
+
+
 @dataclass(frozen=True)
 class _Grid:
     """A figure of equal-aspect map panels with colour bars below groups of columns.
 
-    axes : (nrows, ncols) array of Axes; bars : one horizontal colour-bar Axes per
-    group of columns. The layout is computed in inches (no layout engine), which keeps
-    panels flush with their colour bars and drawing fast for large tables.
+    axes : (nrows, ncols) array of Axes, the logical table (row r, column j); bars :
+    one horizontal colour-bar Axes per group of columns; gaps : the horizontal and
+    vertical space between neighbouring panels [in] (:func:`_tidy_ticks` keeps tick
+    labels out of the neighbours); stacked : a slender part's layout
+    (:func:`_stacked_grid`), else the table; leftmost : the columns whose panels are
+    at the left edge (they carry the y tick labels and the row labels). The layout is computed in inches (no layout engine),
+    which keeps panels flush with their colour bars and drawing fast for large tables.
     """
 
     figure: Figure
     axes: np.ndarray
     bars: list[Axes]
+    gaps: tuple[float, float] = (0.14, 0.1)
+    stacked: bool = False
+    leftmost: frozenset[int] = frozenset({0})
+
+
+def _text_width(text: str, fontsize: float) -> float:
+    """Rough width [in] of one line of `text` at `fontsize` [pt] (DejaVu Sans)."""
+    return 0.58 * fontsize / 72.0 * max((len(line) for line in text.splitlines()), default=0)
 
 
 def _grid(
@@ -519,20 +584,36 @@ def _grid(
     suptitle: bool = False,
     fontsize: float = 7.5,
     labels: tuple[str, str] = ("x", "y"),
+    titles: Sequence[str] = (),
+    note_lines: int = 0,
 ) -> _Grid:
-    """Lay out `nrows` x `ncols` map panels; `groups` are column ranges [a, b) sharing a bar."""
+    """Lay out `nrows` x `ncols` map panels; `groups` are column ranges [a, b) sharing a bar.
+
+    A part of height / width at least :data:`SLENDER` gets the table: row r, column j,
+    the bars below the columns. A slender one gets each column as a block of `nrows`
+    full-width panels stacked one above the other (:func:`_stacked_grid`). `titles`
+    (the columns' titles, at 10 pt) widen the gaps between columns so that they do not
+    overlap; `note_lines` lines of text fit below the bars.
+    """
+    if aspect < SLENDER:
+        return _stacked_grid(aspect, nrows, ncols, groups, row_labels=row_labels,
+                             title_lines=title_lines, bar_labels=bar_labels,
+                             suptitle=suptitle, fontsize=fontsize, labels=labels,
+                             note_lines=note_lines)
     # panel size [in]: tall domains get narrower panels, but never too narrow for titles
-    width = max(min(panel, 3.2 / aspect), 1.5)
+    # (nor taller than 6 in, for the tallest parts)
+    width = max(min(panel, 3.2 / aspect), min(1.5, 6.0 / aspect))
     height = width * aspect
     left = 0.62 + (0.2 if row_labels else 0.0)  # y tick labels, y label, row label
     right = 0.25
     top = 0.1 + 0.2 * title_lines + (0.35 if suptitle else 0.0)
-    wgap, hgap = 0.14, 0.1
+    widest = max((_text_width(t, 10.0) for t in titles), default=0.0)
+    wgap, hgap = max(0.14, widest - width + 0.12), 0.1
     below = 0.45  # x tick labels and x label
     bar_height, bar_below = 0.11, 0.3 + (0.2 if bar_labels else 0.0)
     fig_w = left + ncols * width + (ncols - 1) * wgap + right
     grid_h = nrows * height + (nrows - 1) * hgap
-    fig_h = top + grid_h + below + bar_height + bar_below
+    fig_h = top + grid_h + below + bar_height + bar_below + 0.16 * note_lines
     fig = Figure(figsize=(fig_w, fig_h))
     axes = np.empty((nrows, ncols), dtype=object)
     for r in range(nrows):
@@ -546,19 +627,155 @@ def _grid(
             if j == 0 and not row_labels:
                 ax.set_ylabel(f"{labels[1]} [mm]", fontsize=fontsize + 0.5, labelpad=2)
             axes[r, j] = ax
-    bars = []
     bar_y = fig_h - top - grid_h - below - bar_height
-    for a, b in groups:
-        span = (b - a) * width + (b - a - 1) * wgap
-        bar_w = 0.86 * width if b - a == 1 else 0.6 * span
-        x0 = left + a * (width + wgap) + (span - bar_w) / 2
-        cax = fig.add_axes((x0 / fig_w, bar_y / fig_h, bar_w / fig_w, bar_height / fig_h),
-                           label="<colorbar>")  # the label matplotlib gives the bars it makes
-        cax.tick_params(labelsize=fontsize)
-        bars.append(cax)
+    bars = [_bar_axes(fig, left + a * (width + wgap), bar_y, b - a, width, wgap, bar_height,
+                      fontsize, 0.86 if b - a == 1 else 0.6) for a, b in groups]
     if suptitle:
         fig.suptitle(" ", y=1 - 0.08 / fig_h, va="top")
-    return _Grid(fig, axes, bars)
+    return _Grid(fig, axes, bars, (wgap, hgap))
+
+
+def _bar_axes(fig: Figure, x0: float, y0: float, count: int, width: float, wgap: float,
+              height: float, fontsize: float, fraction: float) -> Axes:
+    """A horizontal colour-bar Axes, `fraction` of the span of `count` panels of `width`
+    [in] from `x0` and centred below them."""
+    fig_w, fig_h = fig.get_size_inches()
+    span = count * width + (count - 1) * wgap
+    bar_w = fraction * span
+    start = x0 + (span - bar_w) / 2
+    cax = fig.add_axes((start / fig_w, y0 / fig_h, bar_w / fig_w, height / fig_h),
+                       label="<colorbar>")  # the label matplotlib gives the bars it makes
+    cax.tick_params(labelsize=fontsize)
+    return cax
+
+
+def _stacked_grid(
+    aspect: float,
+    nrows: int,
+    ncols: int,
+    groups: Sequence[tuple[int, int]],
+    *,
+    row_labels: bool,
+    title_lines: int,
+    bar_labels: bool,
+    suptitle: bool,
+    fontsize: float,
+    labels: tuple[str, str],
+    note_lines: int,
+) -> _Grid:
+    """The layout of a slender part: each column of the table is a block of `nrows`
+    panels of the full width stacked one above the other (x tick labels under its last
+    panel), and the blocks fill `per_row` block columns row by row, `per_row` (1 to 3)
+    chosen for a figure about 0.6 as high as wide. The y tick labels and the row
+    labels (horizontal) are on the left of the first block column; a group's colour bar
+    lies under its last block."""
+    hgap, wgap = 0.08, 0.35
+    title_h = 0.1 + 0.2 * title_lines
+    below = 0.45
+    bar_h, bar_below = 0.11, 0.3 + (0.2 if bar_labels else 0.0)
+    ends = {b - 1 for _, b in groups}
+    left = 0.4 + (0.72 if row_labels else 0.5)
+    right = 0.25
+    top = 0.05 + (0.35 if suptitle else 0.0)
+
+    def size(per_row: int) -> tuple[float, float, float, list[float]]:
+        width = float(np.clip(1.8 / aspect, 3.6, {1: 7.0, 2: 5.0, 3: 4.0}[per_row]))
+        height = width * aspect
+        block = title_h + nrows * height + (nrows - 1) * hgap + below
+        rows = [block + (bar_h + bar_below if ends & set(range(i, min(i + per_row, ncols)))
+                         else 0.0) for i in range(0, ncols, per_row)]
+        fig_w = left + per_row * width + (per_row - 1) * wgap + right
+        return width, height, fig_w, rows
+
+    options = [n for n in (1, 2, 3) if n <= max(ncols, 1)]
+
+    def badness(n: int) -> float:
+        _, _, fig_w, rows = size(n)
+        return abs(math.log((top + sum(rows)) / fig_w / 0.6))
+
+    per_row = min(options, key=badness)
+    width, height, fig_w, rows = size(per_row)
+    fig_h = top + sum(rows) + 0.16 * note_lines
+    fig = Figure(figsize=(fig_w, fig_h))
+    axes = np.empty((nrows, ncols), dtype=object)
+    row_top = [fig_h - top - sum(rows[:i]) for i in range(len(rows))]
+    for j in range(ncols):
+        br, bc = divmod(j, per_row)
+        x0 = left + bc * (width + wgap)
+        for r in range(nrows):
+            y0 = row_top[br] - title_h - (r + 1) * height - r * hgap
+            ax = fig.add_axes((x0 / fig_w, y0 / fig_h, width / fig_w, height / fig_h))
+            ax.tick_params(labelleft=bc == 0, labelbottom=r == nrows - 1, labelsize=fontsize)
+            if r == nrows - 1:
+                ax.set_xlabel(f"{labels[0]} [mm]", fontsize=fontsize + 0.5, labelpad=2)
+            if bc == 0 and not row_labels:
+                ax.set_ylabel(f"{labels[1]} [mm]", fontsize=fontsize + 0.5, rotation=0,
+                              ha="right", va="center", labelpad=4)
+            axes[r, j] = ax
+    bars = []
+    for a, b in groups:
+        br = (b - 1) // per_row
+        first = max(a, br * per_row)  # the group's blocks in its last block row
+        bar_y = (row_top[br] - title_h - nrows * height - (nrows - 1) * hgap - below
+                 - bar_h)
+        bars.append(_bar_axes(fig, left + (first % per_row) * (width + wgap), bar_y,
+                              b - first, width, wgap, bar_h, fontsize, 0.6))
+    if suptitle:
+        fig.suptitle(" ", y=1 - 0.08 / fig_h, va="top")
+    return _Grid(fig, axes, bars, (wgap, hgap), stacked=True,
+                 leftmost=frozenset(range(0, ncols, per_row)))
+
+
+def _row_label(grid: _Grid, ax: Axes, text: str) -> None:
+    """Label a row of the table on its first panel: rotated beside the table, level
+    (horizontal) beside the thin panels of a stacked layout."""
+    if grid.stacked:
+        ax.set_ylabel(text, fontsize=9, rotation=0, ha="right", va="center", labelpad=4)
+    else:
+        ax.set_ylabel(text, fontsize=9, labelpad=2)
+
+
+def _axis_ticks(low: float, high: float, length: float, fontsize: float, vertical: bool,
+                gap: float) -> list[float]:
+    """Round tick values on [low, high] for an axis `length` [in] long whose labels stay
+    apart and reach at most half the `gap` [in] past its ends (into a neighbour).
+
+    The density is matplotlib's own (``Axis.get_tick_space``: one tick per 3 font sizes
+    along x, 2 along y, at most 9 bins); where the labels at the ends would not fit,
+    sparser and then denser round steps are tried for at least two that do, else one
+    label is kept."""
+    scale = length / (high - low)
+    bins = min(9, max(1, int(length * 72.0 / ((2.0 if vertical else 3.0) * fontsize))))
+    best: list[float] = []
+    for n in [*range(bins, 0, -1), *range(bins + 1, 4 * bins + 4)]:
+        values = np.asarray(MaxNLocator(nbins=n, steps=[1, 2, 2.5, 5, 10]).tick_values(low, high),
+                            dtype=np.float64)
+        inside = values[(values >= low - 1e-9 * (high - low)) &
+                        (values <= high + 1e-9 * (high - low))]
+        size = [0.9 * fontsize / 72.0 if vertical else _text_width(f"{v + 0.0:g}", fontsize)
+                for v in inside]
+        keep = [float(v) for v, w in zip(inside, size)
+                if min(v - low, high - v) * scale + 0.5 * gap - 0.02 >= 0.5 * w]
+        if len(keep) >= 2 and (keep[1] - keep[0]) * scale >= 1.3 * max(size):
+            return keep
+        if keep and not best:  # no pair fits: one label, the middle one
+            best = [keep[len(keep) // 2]]
+    return best
+
+
+def _tidy_ticks(grid: _Grid, fontsize: float = 7.5) -> None:
+    """Set every map panel's ticks with :func:`_axis_ticks`, from the box the equal
+    aspect leaves it, so that no tick label runs into a neighbouring panel."""
+    fig_w, fig_h = grid.figure.get_size_inches()
+    for ax in grid.axes.ravel():
+        pos = ax.get_position()
+        x0, x1 = ax.get_xlim()
+        y0, y1 = ax.get_ylim()
+        scale = min(pos.width * fig_w / (x1 - x0), pos.height * fig_h / (y1 - y0))
+        ax.set_xticks(_axis_ticks(x0, x1, (x1 - x0) * scale, fontsize, False, grid.gaps[0]))
+        ax.set_yticks(_axis_ticks(y0, y1, (y1 - y0) * scale, fontsize, True, grid.gaps[1]))
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
 
 
 def _colorbar(fig: Figure, mappable: ScalarMappable, cax: Axes, low: float, high: float, label: str = "") -> None:
@@ -635,16 +852,18 @@ def plot_field(
         title += _plane_suffix(ds)
     tri = triangulation if triangulation is not None else particle_triangulation(ds)
     xy = _positions_mm(ds)
+    extent = _extent(ds)
     names = _axis_names(ds)
     if ax is None:
         grid = _grid(_aspect(ds), 1, 1, [(0, 1)], panel=4.2, bar_labels=True,
                      title_lines=title.count("\n") + 1, fontsize=8, labels=names)
         fig, target = grid.figure, grid.axes[0, 0]
-        mappable = _draw(target, tri, xy, values, cmap or style.cmap, low, high)
+        mappable = _draw(target, tri, xy, values, cmap or style.cmap, low, high, extent)
         _colorbar(fig, mappable, grid.bars[0], low, high, label)
+        _tidy_ticks(grid, 8)
     else:
         fig, target = ax.get_figure(root=True), ax  # type: ignore[assignment]
-        mappable = _draw(target, tri, xy, values, cmap or style.cmap, low, high)
+        mappable = _draw(target, tri, xy, values, cmap or style.cmap, low, high, extent)
         fig.colorbar(mappable, ax=target, label=label)
         target.set_xlabel(f"{names[0]} [mm]")
         target.set_ylabel(f"{names[1]} [mm]")
@@ -674,54 +893,197 @@ def _cluster_tolerance(ds: xr.Dataset) -> float:
         return CLUSTER_TOLERANCE
 
 
-def frame_modes(ds: xr.Dataset, n_modes: int) -> list[tuple[int, int]]:
-    """The first-order chaos modes that :func:`plot_frames` shows.
+#: Short names of the random scalar inputs in figure titles: the case key's last part.
+_SYMBOLS = {"heat_transfer_coefficient": "h", "ambient_temperature": "T∞", "temperature": "T",
+            "heat_flux": "q", "power_density": "q_V", "density": "ρ", "specific_heat": "c"}
 
-    The first ``n_modes`` of :func:`sssph.output.modes.first_order_modes`, extended while the next
-    mode's KL variable has an eigenvalue tied to that of the last one shown
-    (``kl_eigenvalues``, relative gap below the run's ``conductivity.kl_cluster_tolerance``):
-    the modes of a cluster of tied eigenvalues span one eigenspace, and any one of them
-    alone is an arbitrary choice, so a cluster is shown whole or not at all. For the
-    paper's square (M = 5, clusters {1}, {2, 3}, {4, 5}) ``n_modes = 4`` shows all five.
+
+_MEANINGS = {"heat_transfer_coefficient": "heat transfer coefficient",
+             "ambient_temperature": "ambient temperature", "temperature": "temperature",
+             "heat_flux": "heat flux", "power_density": "heat source",
+             "density": "density", "specific_heat": "specific heat"}
+
+
+def input_label(variable: str) -> str:
+    """The short name of a random variable in the figures: ``ξ3`` for ``kl3``, the
+    symbol of a random scalar input and its boundary (``h bottom`` for
+    ``boundary.bottom.heat_transfer_coefficient``, ``T∞ top``), ``T initial``,
+    ``q_V source``, ``ρ``, ``c``; other names as they are.
+
+    Examples
+    --------
+    >>> [input_label(v) for v in ("kl2", "boundary.left.temperature", "material.density")]
+    ['ξ2', 'T left', 'ρ']
+    """
+    parts = variable.split(".")
+    if len(parts) == 1 and variable.startswith("kl") and variable[2:].isdigit():
+        return f"ξ{variable[2:]}"
+    symbol = _SYMBOLS.get(parts[-1])
+    if symbol is None:
+        return variable
+    if parts[0] == "boundary" and len(parts) == 3:
+        return f"{symbol} {parts[1]}"
+    if parts[0] in ("initial", "source"):
+        return f"{symbol} {parts[0]}"
+    return symbol
+
+
+@dataclass(frozen=True)
+class FrameMode:
+    """A first-order chaos mode that :func:`plot_frames` shows as a column.
+
+    position : int
+        The mode's position along ``mode``.
+    variable : str
+        Its random variable: ``kl1`` ... or a random scalar input's case key.
+    label : str
+        :func:`input_label` of the variable (``ξ1``, ``h bottom``).
+    importance : float
+        The total Sobol index of the variable's input over the frames: the share of the
+        variance of T (summed over the particles by volume and over the frames' times) in
+        the chaos terms with one of its variables, in [0, 1]. A cluster of tied KL
+        eigenvalues is one input (its modes span one eigenspace), so its variables share
+        one value.
+    """
+
+    position: int
+    variable: str
+    label: str
+    importance: float
+
+
+def _units(ds: xr.Dataset, variables: Sequence[int]) -> list[list[int]]:
+    """The variables (columns of ``multi_index``) as inputs: each KL cluster of tied
+    eigenvalues (consecutive ξ_m with a relative gap below the run's
+    ``conductivity.kl_cluster_tolerance``) together, every other variable alone."""
+    n_kl = int(ds.sizes.get("kl", 0))
+    lam = (np.asarray(ds["kl_eigenvalues"].values, dtype=np.float64)
+           if "kl_eigenvalues" in ds else np.zeros(0))
+    tol = _cluster_tolerance(ds) if lam.size else 0.0
+    units: list[list[int]] = []
+    for j in variables:
+        last = units[-1][-1] if units else -2
+        if (j < min(n_kl, lam.size) and j == last + 1 and 0 <= last
+                and lam[last] - lam[j] < tol * abs(lam[last])):
+            units[-1].append(j)
+        else:
+            units.append([j])
+    return units
+
+
+def _variance_shares(ds: xr.Dataset, rows: Sequence[int], units: Sequence[Sequence[int]]
+                     ) -> list[float]:
+    """The share of Σ_t Σ_i V_i Var(T_i(t)) over the output times `rows` in the chaos
+    terms that hold a variable of each unit: its total Sobol index over the frames
+    (all 0 where T has no variance there)."""
+    multi = multi_index_of(ds)
+    if "mode_norm" in ds:
+        norm = np.asarray(ds["mode_norm"].values, dtype=np.float64)
+    else:  # results from before mode_norm: Hermite germs, E[He_a^2] = a!
+        norm = np.array([math.prod(math.factorial(int(a)) for a in row) for row in multi],
+                        dtype=np.float64)
+    weight = (np.asarray(ds["volume"].values, dtype=np.float64) if "volume" in ds
+              else np.ones(ds.sizes["particle"]))
+    energy = np.zeros(multi.shape[0])
+    coefficients = ds["coefficients"].transpose("time", "particle", "mode")
+    for index in rows:
+        c = np.asarray(coefficients.isel(time=index).values, dtype=np.float64)
+        energy += np.nan_to_num(weight @ (c * c)) * norm
+    varying = multi.sum(axis=1) > 0
+    total = float(energy[varying].sum())
+    if not total > 0:
+        return [0.0] * len(units)
+    return [float(energy[multi[:, list(u)].sum(axis=1) > 0].sum()) / total for u in units]
+
+
+def frame_modes(ds: xr.Dataset, n_modes: int,
+                times: Sequence[int | float] | None = None) -> list[FrameMode]:
+    """The first-order chaos modes that :func:`plot_frames` shows: those of the inputs
+    with the largest total Sobol index.
+
+    Every random variable's first-order mode (:func:`sssph.output.modes.variable_modes`)
+    is a candidate, KL variables ξ_m and random scalar inputs alike. They are grouped
+    into inputs, each KL cluster of tied eigenvalues (``kl_eigenvalues``, relative gap
+    below the run's ``conductivity.kl_cluster_tolerance``) being one: the modes of a
+    cluster span one eigenspace, any one of them alone is an arbitrary choice, so a
+    cluster is shown whole or not at all. The inputs are ranked by their total Sobol
+    index over the frames (:attr:`FrameMode.importance`), ties in variable order, and
+    taken in that order until at least `n_modes` modes are chosen. For the paper's
+    square (M = 5, clusters {1}, {2, 3}, {4, 5}) ``n_modes = 4`` shows all five.
 
     Parameters
     ----------
     ds : xarray.Dataset
-        Results dataset.
+        Results dataset (``coefficients``, ``multi_index``, ``mode_norm``, ``volume``).
     n_modes : int
         Number of first-order modes to show at least (fewer if there are fewer).
+    times : sequence of int or float, optional
+        The frames' output times, as for :func:`plot_frames` (default: every output
+        time except t = 0); the ranking sums the variance over them.
 
     Returns
     -------
-    list of (int, int)
-        ``(position, m)`` pairs as :func:`~sssph.output.modes.first_order_modes` gives them.
+    list of FrameMode
+        The columns, the most important input first (a cluster's modes in ξ order).
 
     Examples
     --------
-    >>> ds = xr.Dataset({"multi_index": (("mode", "kl"), [[0, 0, 0], [1, 0, 0], [0, 1, 0],
-    ...                                                    [0, 0, 1]]),
-    ...                  "kl_eigenvalues": ("kl", [3.0, 1.0, 1.0])}, coords={"kl": [1, 2, 3]})
-    >>> frame_modes(ds, 1), frame_modes(ds, 2)
-    ([(1, 1)], [(1, 1), (2, 2), (3, 3)])
+    >>> P = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    >>> c = np.array([[20.0, 0.1, 0.5, 2.0]])          # one particle: the scalar dominates
+    >>> ds = xr.Dataset({"coefficients": (("time", "particle", "mode"), c[None]),
+    ...                  "multi_index": (("mode", "variable"), P),
+    ...                  "mode_norm": ("mode", [1.0, 1.0, 1.0, 1.0]),
+    ...                  "kl_eigenvalues": ("kl", [3.0, 1.0])},
+    ...                 coords={"time": [60.0], "kl": [1, 2],
+    ...                         "variable": ["kl1", "kl2", "initial.temperature"]})
+    >>> [(m.label, round(m.importance, 3)) for m in frame_modes(ds, 2)]
+    [('T initial', 0.939), ('ξ2', 0.059)]
     """
-    modes = first_order_modes(ds)
-    n = max(0, min(int(n_modes), len(modes)))
-    if n == 0 or n == len(modes) or "kl_eigenvalues" not in ds:
-        return modes[:n]
-    lam = np.asarray(ds["kl_eigenvalues"].values, dtype=np.float64)
-    names = (list(np.asarray(ds["kl"].values).tolist()) if "kl" in ds.coords
-             else list(range(1, lam.size + 1)))
-    tol = _cluster_tolerance(ds)
-    while n < len(modes):
-        last, nxt = names.index(modes[n - 1][1]), names.index(modes[n][1])
-        if nxt == last + 1 and lam[last] - lam[nxt] < tol * abs(lam[last]):
-            n += 1
-        else:
+    modes = variable_modes(ds)
+    if int(n_modes) <= 0 or not modes or "coefficients" not in ds:
+        return []
+    names = variable_names(ds)
+    position = {j: p for p, j in modes}
+    units = _units(ds, [j for _, j in modes])
+    shares = _variance_shares(ds, _frame_times(ds, times), units)
+    chosen: list[FrameMode] = []
+    for u in sorted(range(len(units)), key=lambda u: (-shares[u], units[u][0])):
+        if len(chosen) >= int(n_modes):
             break
-    return modes[:n]
+        chosen.extend(FrameMode(position[j], names[j], input_label(names[j]), shares[u])
+                      for j in units[u])
+    return chosen
 
 
-def _frame_columns(ds: xr.Dataset, n_modes: int) -> list[_Column]:
+def _frame_note(ds: xr.Dataset, modes: Sequence[FrameMode], rows: Sequence[int]) -> str:
+    """The line under the frames that says why these modes: each input's total index."""
+    if not modes:
+        return ""
+    names = variable_names(ds)
+    unit_of = {j: k for k, unit in enumerate(_units(ds, sorted(names.index(m.variable)
+                                                               for m in modes)))
+               for j in unit}
+    parts: list[str] = []
+    last = -1
+    for mode in modes:  # the modes of a cluster of tied eigenvalues are one input
+        unit = unit_of[names.index(mode.variable)]
+        if unit == last:
+            parts[-1] = parts[-1].rsplit(" ", 1)[0] + f" & {mode.label} {mode.importance:.2f}"
+        else:
+            parts.append(f"{mode.label} {mode.importance:.2f}")
+        last = unit
+    times = _times(ds)[list(rows)]
+    span = (f"t = {times[0]:g} s" if len(times) == 1 or times[0] == times[-1]
+            else f"t = {times[0]:g}–{times[-1]:g} s")
+    symbols = {mode.label.split(" ")[0]: _MEANINGS[mode.variable.rsplit(".", 1)[-1]]
+               for mode in modes if mode.variable.rsplit(".", 1)[-1] in _MEANINGS
+               and mode.label != mode.variable}
+    key = "; ".join(f"{s}: {n}" for s, n in symbols.items())
+    return (f"modes of the inputs with the largest total Sobol index over {span}: "
+            + ", ".join(parts) + (f"  ({key})" if key else ""))
+
+
+def _frame_columns(ds: xr.Dataset, modes: Sequence[FrameMode]) -> list[_Column]:
     def getter(name: str, mode: int | None = None) -> Callable[[int], np.ndarray]:
         def get(index: int) -> np.ndarray:
             da = ds[name].isel(time=index)
@@ -736,13 +1098,60 @@ def _frame_columns(ds: xr.Dataset, n_modes: int) -> list[_Column]:
         return columns
     if "std" in ds:
         columns.append(_Column(f"std{_bracket(ds['std'].attrs.get('units'))}", getter("std"), _STYLES["std"]))
-    if "coefficients" in ds and n_modes > 0:
+    if "coefficients" in ds:
         units = _bracket(ds["coefficients"].attrs.get("units"))
-        for position, kl in frame_modes(ds, n_modes):
-            columns.append(
-                _Column(f"mode ξ{kl}{units}", getter("coefficients", position), _STYLES["coefficients"])
-            )
+        for mode in modes:
+            columns.append(_Column(f"mode {mode.label}{units}", getter("coefficients", mode.position),
+                                   _STYLES["coefficients"]))
     return columns
+
+
+def _map_table(ds: xr.Dataset, rows: Sequence[int], columns: Sequence[_Column],
+               groups: Sequence[tuple[int, int]], triangulation: Triangulation | None,
+               note: str = "", title: str = "", panel: float = 2.3) -> Figure:
+    """A table of maps: one row per output time of `rows`, the `columns`; each group of
+    columns shares its colour limits and one colour bar. `title` goes above, `note`
+    below."""
+    tri = triangulation if triangulation is not None else particle_triangulation(ds)
+    xy = _positions_mm(ds)
+    extent = _extent(ds)
+    names = _axis_names(ds)
+    aspect = _aspect(ds)
+    fig_width = 0.0
+    lines: list[str] = []
+    grid: _Grid | None = None
+    for _ in range(2):  # wrap the note to the figure's width
+        grid = _grid(aspect, len(rows), len(columns), groups, panel=panel, row_labels=True,
+                     labels=names, suptitle=bool(title), titles=[c.title for c in columns],
+                     note_lines=len(lines))
+        width = float(grid.figure.get_figwidth())
+        if not note or width == fig_width:
+            break
+        fig_width = width
+        chars = max(40, int((width - 0.4) / _text_width("x", 7.5)))
+        lines = textwrap.wrap(note, chars)
+    assert grid is not None
+    for a, b in groups:
+        data = [[columns[j].values(i) for i in rows] for j in range(a, b)]
+        style = columns[a].style
+        low, high = _limits(np.concatenate([v for col in data for v in col]), style.limits)
+        for j, col in zip(range(a, b), data):
+            for r, values in enumerate(col):
+                ax = grid.axes[r, j]
+                mappable = _draw(ax, tri, xy, values, columns[j].style.cmap, low, high, extent)
+                if r == 0:
+                    ax.set_title(columns[j].title, fontsize=10)
+                if j in grid.leftmost:
+                    _row_label(grid, ax, f"{_time_label(ds, rows[r])}\n{names[1]} [mm]")
+        _colorbar(grid.figure, mappable, grid.bars[groups.index((a, b))], low, high)
+    _tidy_ticks(grid)
+    fig = grid.figure
+    if title:
+        fig.suptitle(title, y=1 - 0.08 / fig.get_figheight(), va="top", fontsize=11)
+    if lines:
+        fig.text(0.5, 0.06 / fig.get_figheight(), "\n".join(lines), ha="center", va="bottom",
+                 fontsize=7.5, color="0.25")
+    return fig
 
 
 def plot_frames(
@@ -754,15 +1163,19 @@ def plot_frames(
 ) -> Figure:
     """Table of frames: one row per output time, one column per field.
 
-    The columns are the mean, the standard deviation and the first `n_modes`
-    first-order chaos coefficients (the modes of degree 1, whose coefficient is the
-    linear response to ξ_m), as in the tables of frames of a stochastic SPH paper,
-    extended so as not to cut a cluster of tied KL eigenvalues (:func:`frame_modes`:
-    the paper's cases, M = 5 with the pair λ_4 = λ_5, show all five modes). Each
-    column has one colour bar, below it, shared by all its rows (common colour
-    limits); the chaos modes use a diverging colormap centred at 0. A deterministic
-    dataset gives the mean column only; fewer modes than `n_modes` give fewer
-    columns.
+    The columns are the mean, the standard deviation and the first-order chaos
+    coefficients (the modes of degree 1, whose coefficient is the linear response to
+    one germ) of the `n_modes` inputs with the largest total Sobol index
+    (:func:`frame_modes`: KL variables ξ_m and random scalar inputs alike, titled by
+    :func:`input_label`; a cluster of tied KL eigenvalues is shown whole, so the
+    paper's cases, M = 5 with the pairs λ_2 = λ_3 and λ_4 = λ_5, show all five modes),
+    as in the tables of frames of a stochastic SPH paper. A line under the table gives
+    each shown input's total index. Each column has one colour bar, below it, shared
+    by all its rows (common colour limits); the chaos modes use a diverging colormap
+    centred at 0. A deterministic dataset gives the mean column only; fewer modes than
+    `n_modes` give fewer columns. The layout follows the part's aspect ratio
+    (:data:`SLENDER`): a slender part's columns become blocks of stacked full-width
+    panels.
 
     Parameters
     ----------
@@ -783,30 +1196,64 @@ def plot_frames(
         ``rows x columns`` map axes, then one colour-bar axes per column.
     """
     rows = _frame_times(ds, times)
-    columns = _frame_columns(ds, n_modes)
-    tri = triangulation if triangulation is not None else particle_triangulation(ds)
-    xy = _positions_mm(ds)
-    names = _axis_names(ds)
-    plane = ds.attrs.get("slice")
-    grid = _grid(_aspect(ds), len(rows), len(columns), [(j, j + 1) for j in range(len(columns))],
-                 panel=2.3 if len(columns) > 1 else 3.0, row_labels=True, labels=names,
-                 suptitle=bool(plane))
-    for j, column in enumerate(columns):
-        data = [column.values(i) for i in rows]
-        low, high = _limits(np.concatenate(data), column.style.limits)
-        for r, values in enumerate(data):
-            ax = grid.axes[r, j]
-            mappable = _draw(ax, tri, xy, values, column.style.cmap, low, high)
-            if r == 0:
-                ax.set_title(column.title, fontsize=10)
-            if j == 0:
-                ax.set_ylabel(f"{_time_label(ds, rows[r])}\n{names[1]} [mm]", fontsize=9,
-                              labelpad=2)
-        _colorbar(grid.figure, mappable, grid.bars[j], low, high)
-    if plane:
-        grid.figure.suptitle(str(plane), y=1 - 0.08 / grid.figure.get_figheight(), va="top",
-                             fontsize=11)
-    return grid.figure
+    modes = frame_modes(ds, n_modes, rows) if _is_stochastic(ds) else []
+    columns = _frame_columns(ds, modes)
+    plane = str(ds.attrs.get("slice") or "")
+    return _map_table(ds, rows, columns, [(j, j + 1) for j in range(len(columns))],
+                      triangulation, note=_frame_note(ds, modes, rows), title=plane,
+                      panel=2.3 if len(columns) > 1 else 3.0)
+
+
+def plot_quantile_map(
+    ds: xr.Dataset,
+    times: Sequence[int | float] | None = None,
+    *,
+    triangulation: Triangulation | None = None,
+) -> Figure | None:
+    """The quantile fields of T (``quantile``, from ``output.quantile_map = true``): one
+    row per output time, one column per quantile level, on one colour scale.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Results dataset with ``quantile(time, particle, q)``.
+    times : sequence of int or float, optional
+        Rows as for :func:`plot_frames`; by default every output time except t = 0.
+    triangulation : matplotlib.tri.Triangulation, optional
+        :func:`particle_triangulation` of `ds`, to reuse.
+
+    Returns
+    -------
+    matplotlib.figure.Figure or None
+        ``rows x levels`` map axes, titled by level (``5 % quantile [°C]``,
+        ``median [°C]``), then one colour-bar axes; None without ``quantile``.
+    """
+    if "quantile" not in ds or ds["quantile"].sizes.get("q", 0) == 0:
+        return None
+    da = ds["quantile"]
+    levels = (np.asarray(ds["q"].values, dtype=np.float64) if "q" in ds.coords
+              else np.arange(1, da.sizes["q"] + 1) / (da.sizes["q"] + 1))
+    units = _bracket(da.attrs.get("units", ds["mean"].attrs.get("units") if "mean" in ds else None))
+
+    def getter(k: int) -> Callable[[int], np.ndarray]:
+        def get(index: int) -> np.ndarray:
+            return np.asarray(da.isel(time=index, q=k).transpose("particle").values,
+                              dtype=np.float64)
+
+        return get
+
+    columns = [_Column(f"{quantile_label(q)}{units}", getter(k), _STYLES["mean"])
+               for k, q in enumerate(levels)]
+    samples = da.attrs.get("samples")
+    title = "quantiles of T" + (f" ({int(samples)} samples)" if samples is not None else "") \
+        + _plane_suffix(ds)
+    return _map_table(ds, _frame_times(ds, times), columns, [(0, len(columns))], triangulation,
+                      title=title)
+
+
+def quantile_label(level: float) -> str:
+    """``median`` for 0.5, else ``5 % quantile``, ``97.5 % quantile``."""
+    return "median" if math.isclose(level, 0.5) else f"{100 * level:g} % quantile"
 
 
 def plot_std_sobol(
@@ -861,20 +1308,23 @@ def _std_and_indices(ds: xr.Dataset, index: int, maps: list[tuple[xr.DataArray, 
     count = len(maps)
     grid = _grid(_aspect(ds), 1, 1 + count, [(0, 1), (1, 1 + count)],
                  panel=2.5 if count < 5 else 2.2, bar_labels=True, suptitle=True,
-                 labels=_axis_names(ds))
+                 labels=_axis_names(ds), titles=["standard deviation"] + [m[1] for m in maps])
     tri = triangulation if triangulation is not None else particle_triangulation(ds)
     xy = _positions_mm(ds)
+    extent = _extent(ds)
     std = np.asarray(ds["std"].isel(time=index).transpose("particle").values, dtype=np.float64)
     low, high = _limits(std, "zero")
     fig, axes = grid.figure, grid.axes[0]
-    mappable = _draw(axes[0], tri, xy, std, _STYLES["std"].cmap, low, high)
+    mappable = _draw(axes[0], tri, xy, std, _STYLES["std"].cmap, low, high, extent)
     _colorbar(fig, mappable, grid.bars[0], low, high, f"std{_bracket(ds['std'].attrs.get('units'))}")
     axes[0].set_title("standard deviation", fontsize=10)
     for j, (da, label, size) in enumerate(maps):
         values = np.asarray(da.transpose("particle").values, dtype=np.float64)
-        mappable = _draw(axes[1 + j], tri, xy, values, _STYLES["sobol_first"].cmap, 0.0, 1.0)
+        mappable = _draw(axes[1 + j], tri, xy, values, _STYLES["sobol_first"].cmap, 0.0, 1.0,
+                         extent)
         axes[1 + j].set_title(label, fontsize=size)
     _colorbar(fig, mappable, grid.bars[1], 0.0, 1.0, bar)
+    _tidy_ticks(grid)
     fig.suptitle(title, y=1 - 0.08 / fig.get_figheight(), va="top", fontsize=11)
     return fig
 
@@ -952,8 +1402,10 @@ def plot_std_slices(ds: xr.Dataset, time: int | float | None = None) -> Figure:
 
     Three panels, one per plane (:func:`slice_dataset`; a plane that the particle
     layers do not reach is replaced by the middle of their range), each titled with
-    its plane, in equal aspect, on one shared colour bar (0 to the largest std of the
-    three). A dataset without ``std``, or whose std is zero at this time (a
+    its plane, in equal aspect, with axes that end at the part's faces (the plane's
+    ``extent``), on one shared colour bar (0 to the largest std of the three); side by
+    side, or one above the other for a slender part (a plane's height / width below
+    :data:`SLENDER`). A dataset without ``std``, or whose std is zero at this time (a
     deterministic run), shows the mean instead and says so in the title. Triangles
     longer than the triangulation's usual edge are masked
     (:func:`particle_triangulation`), so planes that cut through holes leave them
@@ -991,13 +1443,18 @@ def plot_std_slices(ds: xr.Dataset, time: int | float | None = None) -> Figure:
             for p in planes]
     style = _STYLES[name]
     low, high = _limits(np.concatenate(data), style.limits)
-    aspect = max(_aspect(p) for p in planes)
-    fig = Figure(figsize=(10.5, min(3.2 * aspect, 9.0) + 1.6), layout="constrained")
-    axes = fig.subplots(1, 3)
+    aspects = [_aspect(p) for p in planes]
+    if min(aspects) < SLENDER:  # a slender part: the planes one above the other
+        heights = [float(np.clip(7.0 * a, 0.8, 2.5)) + 0.6 for a in aspects]
+        fig = Figure(figsize=(8.5, sum(heights) + 1.3), layout="constrained")
+        axes = fig.subplots(3, 1, height_ratios=heights)
+    else:
+        fig = Figure(figsize=(10.5, min(3.2 * max(aspects), 9.0) + 1.6), layout="constrained")
+        axes = fig.subplots(1, 3)
     mappable: ScalarMappable | None = None
     for ax, plane, values in zip(axes, planes, data):
         mappable = _draw(ax, particle_triangulation(plane), _positions_mm(plane), values,
-                         style.cmap, low, high)
+                         style.cmap, low, high, _extent(plane))
         first, second = _axis_names(plane)
         ax.set_xlabel(f"{first} [mm]", fontsize=8.5)
         ax.set_ylabel(f"{second} [mm]", fontsize=8.5)
@@ -1020,10 +1477,12 @@ def plot_probe(ds: xr.Dataset, probe: int | str, *, samples: int = 20000,
     """A probe's temperature over time and its probability density at the last record.
 
     Left: the mean, the band between the lowest and the highest of the recorded
-    quantiles (5–95 % by default) and each quantile as a line. Right: the density of
-    T at the last record, from ``samples`` seeded samples of the probe's chaos
-    expansion (a histogram and a Gaussian kernel density estimate), with the mean and
-    the quantiles marked.
+    quantiles (5–95 % by default) and each quantile as a line of its own style
+    (:func:`quantile_styles`: the lower tail blue, the median green, the upper tail
+    red), named in the legend. Right: the density of T at the last record, from
+    ``samples`` seeded samples of the probe's chaos expansion (a histogram and a
+    Gaussian kernel density estimate), with the mean and the quantiles marked in the
+    same styles.
 
     Parameters
     ----------
@@ -1047,17 +1506,18 @@ def plot_probe(ds: xr.Dataset, probe: int | str, *, samples: int = 20000,
     pos = ds["probe_position"].values[k]
     fig = Figure(figsize=(10.0, 3.8), layout="constrained")
     ax, ax_pdf = fig.subplots(1, 2, width_ratios=[2.2, 1.0])
+    styles = quantile_styles(levels)
     if levels.size >= 2:
-        ax.fill_between(t, quant[:, 0], quant[:, -1], color="tab:blue", alpha=0.2, lw=0,
-                        label=f"{100 * levels[0]:g}–{100 * levels[-1]:g} %")
-    for j, q in enumerate(levels):
-        ax.plot(t, quant[:, j], color="tab:blue", lw=0.8, ls=":",
-                label=None if levels.size > 3 else f"q = {q:g}")
+        ax.fill_between(t, quant[:, 0], quant[:, -1], color="0.6", alpha=0.25, lw=0,
+                        label=f"{100 * levels[0]:g}–{100 * levels[-1]:g} % band")
     ax.plot(t, mean, color="black", lw=1.4, label="mean")
+    for j, q in enumerate(levels):
+        ax.plot(t, quant[:, j], color=styles[j][0], ls=styles[j][1], lw=1.1,
+                label=quantile_label(q))
     ax.set_xlabel("time [s]")
     ax.set_ylabel("T [°C]")
     ax.set_title(f"probe {name} at ({', '.join(f'{1e3 * p:.3g}' for p in pos)}) mm")
-    ax.legend(loc="best", fontsize="small")
+    ax.legend(loc="best", fontsize="small", ncols=1 if levels.size <= 5 else 2)
     # density at the last record with finite coefficients
     coef = np.asarray(ds["probe_coefficients"].values[:, k, :], np.float64)
     last = int(np.flatnonzero(np.isfinite(coef[:, 0]))[-1])
@@ -1067,17 +1527,45 @@ def plot_probe(ds: xr.Dataset, probe: int | str, *, samples: int = 20000,
         xi = basis.from_normal(np.random.default_rng(seed).standard_normal((samples,
                                                                            mi.shape[1])))
         values = basis.evaluate(xi) @ coef[last]
-        ax_pdf.hist(values, bins=60, density=True, color="tab:blue", alpha=0.35)
+        ax_pdf.hist(values, bins=60, density=True, color="0.6", alpha=0.45)
         if np.ptp(values) > 0:
             grid = np.linspace(values.min(), values.max(), 200)
-            ax_pdf.plot(grid, gaussian_kde(values)(grid), color="tab:blue", lw=1.2)
-        for q in quant[last]:
-            ax_pdf.axvline(q, color="tab:blue", lw=0.8, ls=":")
+            ax_pdf.plot(grid, gaussian_kde(values)(grid), color="0.3", lw=1.2)
+        for j, q in enumerate(quant[last]):
+            ax_pdf.axvline(q, color=styles[j][0], ls=styles[j][1], lw=1.1)
     ax_pdf.axvline(mean[last], color="black", lw=1.2)
     ax_pdf.set_xlabel("T [°C]")
     ax_pdf.set_ylabel("probability density [1/K]")
     ax_pdf.set_title(f"t = {t[last]:g} s")
     return fig
+
+
+def quantile_styles(levels: Sequence[float] | np.ndarray) -> list[tuple[str, Any]]:
+    """A (colour, line style) for each quantile level, all different: the levels below
+    the median blue, the median green (dash-dotted), those above red; in each tail the
+    line styles go dashed, dotted, dash-dot-dotted, ... from the outermost level in.
+
+    Examples
+    --------
+    >>> quantile_styles([0.05, 0.5, 0.95])
+    [('tab:blue', '--'), ('tab:green', '-.'), ('tab:red', '--')]
+    """
+    dashes: list[Any] = ["--", ":", (0, (5, 1.5, 1, 1.5, 1, 1.5)), (0, (1, 3)), (0, (8, 2)),
+                         (0, (3, 1, 1, 1))]
+    values = [float(q) for q in levels]
+    lower = sorted((q for q in values if q < 0.5 and not math.isclose(q, 0.5)))
+    upper = sorted((q for q in values if q > 0.5 and not math.isclose(q, 0.5)), reverse=True)
+    out: list[tuple[str, Any]] = []
+    for q in values:
+        if math.isclose(q, 0.5):
+            out.append(("tab:green", "-."))
+        elif q < 0.5:
+            k = lower.index(q)
+            out.append(("tab:blue" if k < len(dashes) else "tab:cyan", dashes[k % len(dashes)]))
+        else:
+            k = upper.index(q)
+            out.append(("tab:red" if k < len(dashes) else "tab:orange", dashes[k % len(dashes)]))
+    return out
 
 
 def probe_figure_names(names: Sequence[str]) -> list[str]:
@@ -1111,19 +1599,22 @@ def _temperature_figure(
 ) -> Figure:
     """Mean (and std) at output `index`, on the colour limits given per variable."""
     names = [n for n in ("mean", "std") if n in limits]
+    titles = [f"{name}, {_time_label(ds, index)}{_plane_suffix(ds)}" for name in names]
     grid = _grid(_aspect(ds), 1, len(names), [(j, j + 1) for j in range(len(names))],
-                 panel=3.4, bar_labels=True, fontsize=8, labels=_axis_names(ds))
+                 panel=3.4, bar_labels=True, fontsize=8, labels=_axis_names(ds), titles=titles)
     xy = _positions_mm(ds)
+    extent = _extent(ds)
     for j, name in enumerate(names):
         da = ds[name]
         low, high = limits[name]
         values = np.asarray(da.isel(time=index).transpose("particle").values, dtype=np.float64)
-        mappable = _draw(grid.axes[0, j], tri, xy, values, _STYLES[name].cmap, low, high)
+        mappable = _draw(grid.axes[0, j], tri, xy, values, _STYLES[name].cmap, low, high,
+                         extent)
         long_name = str(da.attrs.get("long_name", name))
         _colorbar(grid.figure, mappable, grid.bars[j], low, high,
                   f"{long_name}{_bracket(da.attrs.get('units'))}")
-        grid.axes[0, j].set_title(f"{name}, {_time_label(ds, index)}{_plane_suffix(ds)}",
-                                  fontsize=10)
+        grid.axes[0, j].set_title(titles[j], fontsize=10)
+    _tidy_ticks(grid, 8)
     return grid.figure
 
 
@@ -1141,6 +1632,8 @@ def write_figures(
     ``std_sobol.png``                   :func:`plot_std_sobol`, if Sobol indices exist
     ``input_sobol.png``                 :func:`plot_input_sobol`, with two uncertain inputs or more
     ``exceedance.png``                  :func:`plot_exceedance`, if it exists
+    ``quantile_map.png``                :func:`plot_quantile_map`, if ``quantile``
+                                        exists (``output.quantile_map = true``)
     ``probe_{name}.png``                :func:`plot_probe`, one per probe
     ==================================  =============================================
 
@@ -1186,6 +1679,9 @@ def write_figures(
     exceedance = plot_exceedance(maps, triangulation=tri)
     if exceedance is not None:
         written.append(_save(exceedance, out_dir / "exceedance.png", dpi))
+    quantiles = plot_quantile_map(maps, triangulation=tri)
+    if quantiles is not None:
+        written.append(_save(quantiles, out_dir / "quantile_map.png", dpi))
     if "probe_mean" in ds:
         names = [str(n) for n in ds["probe"].values]
         for k, fname in enumerate(probe_figure_names(names)):
