@@ -541,7 +541,9 @@ def _frame_times(ds: xr.Dataset, times: Sequence[int | float] | None) -> list[in
     return chosen or list(range(len(all_times)))
 
 
-#: Height / width of a part below which map panels are stacked at full width.
+#: A part whose height / width is below SLENDER (a wide one) gets its map panels stacked
+#: at full width, one above 1 / SLENDER (a tall one) gets them side by side at full
+#: height; the others get the table.
 SLENDER = 0.45
 
 
@@ -552,18 +554,49 @@ class _Grid:
     axes : (nrows, ncols) array of Axes, the logical table (row r, column j); bars :
     one horizontal colour-bar Axes per group of columns; gaps : the horizontal and
     vertical space between neighbouring panels [in] (:func:`_tidy_ticks` keeps tick
-    labels out of the neighbours); stacked : a slender part's layout
-    (:func:`_stacked_grid`), else the table; leftmost : the columns whose panels are
-    at the left edge (they carry the y tick labels and the row labels). The layout is computed in inches (no layout engine),
-    which keeps panels flush with their colour bars and drawing fast for large tables.
+    labels out of the neighbours); layout : ``"table"``, ``"stacked"`` (a wide part,
+    :func:`_stacked_grid`) or ``"side"`` (a tall one, :func:`_side_grid`); leftmost :
+    the columns whose panels are at the left edge (they carry the y tick labels and the
+    row labels); ylabel : the y axis's name. The layout is computed in inches (no layout
+    engine), which keeps panels flush with their colour bars and drawing fast for large
+    tables.
     """
 
     figure: Figure
     axes: np.ndarray
     bars: list[Axes]
     gaps: tuple[float, float] = (0.14, 0.1)
-    stacked: bool = False
+    layout: str = "table"
     leftmost: frozenset[int] = frozenset({0})
+    ylabel: str = "y"
+
+    def label_column(self, j: int, text: str) -> None:
+        """Title column `j`: above its first panel, or above its block of panels side
+        by side."""
+        if self.layout == "side" and self.axes.shape[0] > 1:
+            first, last = self.axes[0, j].get_position(), self.axes[-1, j].get_position()
+            self.figure.text(0.5 * (first.x0 + last.x1), first.y1 + 0.3 / self.figure.get_figheight(),
+                             text, ha="center", va="bottom", fontsize=10)
+        else:
+            self.axes[0, j].set_title(text, fontsize=10)
+
+    def label_row(self, r: int, j: int, time: str) -> None:
+        """Name row `r` (an output time) at column `j`: beside the first column of the
+        table (rotated) or of the stacked blocks (level), above each panel of a block
+        side by side."""
+        if self.layout == "side":
+            ax = self.axes[r, j]
+            room = (ax.get_position().width * self.figure.get_figwidth() + self.gaps[0]
+                    - 0.05)
+            short = time if _text_width(time, 7.5) <= room else time.removeprefix("t = ")
+            ax.set_title(short, fontsize=7.5, pad=2)
+        elif j in self.leftmost:
+            text = f"{time}\n{self.ylabel} [mm]"
+            if self.layout == "stacked":
+                self.axes[r, j].set_ylabel(text, fontsize=9, rotation=0, ha="right",
+                                           va="center", labelpad=4)
+            else:
+                self.axes[r, j].set_ylabel(text, fontsize=9, labelpad=2)
 
 
 def _text_width(text: str, fontsize: float) -> float:
@@ -589,17 +622,24 @@ def _grid(
 ) -> _Grid:
     """Lay out `nrows` x `ncols` map panels; `groups` are column ranges [a, b) sharing a bar.
 
-    A part of height / width at least :data:`SLENDER` gets the table: row r, column j,
-    the bars below the columns. A slender one gets each column as a block of `nrows`
-    full-width panels stacked one above the other (:func:`_stacked_grid`). `titles`
-    (the columns' titles, at 10 pt) widen the gaps between columns so that they do not
-    overlap; `note_lines` lines of text fit below the bars.
+    A part of height / width between :data:`SLENDER` and its inverse gets the table:
+    row r, column j, the bars below the columns. A wide one gets each column as a
+    block of `nrows` full-width panels stacked one above the other
+    (:func:`_stacked_grid`), a tall one as a block of full-height panels side by side
+    (:func:`_side_grid`). `titles` (the columns' titles, at 10 pt) widen the gaps
+    between columns so that they do not overlap; `note_lines` lines of text fit below
+    the bars.
     """
     if aspect < SLENDER:
         return _stacked_grid(aspect, nrows, ncols, groups, row_labels=row_labels,
                              title_lines=title_lines, bar_labels=bar_labels,
                              suptitle=suptitle, fontsize=fontsize, labels=labels,
                              note_lines=note_lines)
+    if aspect > 1.0 / SLENDER:
+        return _side_grid(aspect, nrows, ncols, groups, row_labels=row_labels,
+                          title_lines=title_lines, bar_labels=bar_labels, suptitle=suptitle,
+                          fontsize=fontsize, labels=labels, titles=titles,
+                          note_lines=note_lines)
     # panel size [in]: tall domains get narrower panels, but never too narrow for titles
     # (nor taller than 6 in, for the tallest parts)
     width = max(min(panel, 3.2 / aspect), min(1.5, 6.0 / aspect))
@@ -632,7 +672,7 @@ def _grid(
                       fontsize, 0.86 if b - a == 1 else 0.6) for a, b in groups]
     if suptitle:
         fig.suptitle(" ", y=1 - 0.08 / fig_h, va="top")
-    return _Grid(fig, axes, bars, (wgap, hgap))
+    return _Grid(fig, axes, bars, (wgap, hgap), ylabel=labels[1])
 
 
 def _bar_axes(fig: Figure, x0: float, y0: float, count: int, width: float, wgap: float,
@@ -722,17 +762,93 @@ def _stacked_grid(
                               b - first, width, wgap, bar_h, fontsize, 0.6))
     if suptitle:
         fig.suptitle(" ", y=1 - 0.08 / fig_h, va="top")
-    return _Grid(fig, axes, bars, (wgap, hgap), stacked=True,
-                 leftmost=frozenset(range(0, ncols, per_row)))
+    return _Grid(fig, axes, bars, (wgap, hgap), layout="stacked",
+                 leftmost=frozenset(range(0, ncols, per_row)), ylabel=labels[1])
 
 
-def _row_label(grid: _Grid, ax: Axes, text: str) -> None:
-    """Label a row of the table on its first panel: rotated beside the table, level
-    (horizontal) beside the thin panels of a stacked layout."""
-    if grid.stacked:
-        ax.set_ylabel(text, fontsize=9, rotation=0, ha="right", va="center", labelpad=4)
-    else:
-        ax.set_ylabel(text, fontsize=9, labelpad=2)
+def _side_grid(
+    aspect: float,
+    nrows: int,
+    ncols: int,
+    groups: Sequence[tuple[int, int]],
+    *,
+    row_labels: bool,
+    title_lines: int,
+    bar_labels: bool,
+    suptitle: bool,
+    fontsize: float,
+    labels: tuple[str, str],
+    titles: Sequence[str],
+    note_lines: int,
+) -> _Grid:
+    """The layout of a tall part: each column of the table is a block of `nrows` panels
+    of the full height side by side (each titled with its row, the block with its
+    column), in a cell at least as wide as its title and its colour bar; the cells fill
+    `per_row` cells a row, `per_row` chosen for a figure about 0.6 as high as wide. The
+    y tick labels are on the first panel of each row of cells; a group's colour bar
+    lies under its last block, at least 1.6 in long."""
+    height = float(np.clip(1.8 * aspect, 3.6, 5.0))
+    width = height / aspect
+    pgap, cgap = 0.14, 0.35
+    block = nrows * width + (nrows - 1) * pgap
+    ends = {b - 1 for _, b in groups}
+    cells = [max(block, (_text_width(titles[j], 10.0) if j < len(titles) else 0.0) + 0.1,
+                 1.6 if j in ends else 0.0) for j in range(ncols)]
+    for a, b in groups:  # the blocks of a group are as wide as each other
+        cells[a:b] = [max(cells[a:b])] * (b - a)
+    head = 0.1 + 0.2 * title_lines + (0.18 if row_labels and nrows > 1 else 0.0)
+    below = 0.45
+    bar_h, bar_below = 0.11, 0.3 + (0.2 if bar_labels else 0.0)
+    left, right = 0.75, 0.25
+    top = 0.05 + (0.35 if suptitle else 0.0)
+
+    def rows_of(per_row: int) -> list[list[int]]:
+        return [list(range(i, min(i + per_row, ncols))) for i in range(0, ncols, per_row)]
+
+    def size(per_row: int) -> tuple[float, list[float]]:
+        fig_w = left + right + max(sum(cells[j] for j in row) + (len(row) - 1) * cgap
+                                   for row in rows_of(per_row))
+        heights = [head + height + below + (bar_h + bar_below if ends & set(row) else 0.0)
+                   for row in rows_of(per_row)]
+        return fig_w, heights
+
+    def badness(n: int) -> float:
+        fig_w, heights = size(n)
+        return abs(math.log((top + sum(heights)) / fig_w / 0.6)) + (0.0 if fig_w < 16 else 9.0)
+
+    per_row = min(range(1, max(ncols, 1) + 1), key=badness)
+    fig_w, heights = size(per_row)
+    fig_h = top + sum(heights) + 0.16 * note_lines
+    fig = Figure(figsize=(fig_w, fig_h))
+    axes = np.empty((nrows, ncols), dtype=object)
+    start: dict[int, float] = {}
+    bottom: dict[int, float] = {}
+    for br, row in enumerate(rows_of(per_row)):
+        y0 = fig_h - top - sum(heights[:br]) - head - height
+        x = left
+        for j in row:
+            start[j], bottom[j] = x, y0 - below - bar_h
+            x0 = x + (cells[j] - block) / 2
+            for r in range(nrows):
+                ax = fig.add_axes(((x0 + r * (width + pgap)) / fig_w, y0 / fig_h,
+                                   width / fig_w, height / fig_h))
+                ax.tick_params(labelleft=j == row[0] and r == 0, labelsize=fontsize)
+                ax.set_xlabel(f"{labels[0]} [mm]", fontsize=fontsize + 0.5, labelpad=2)
+                if j == row[0] and r == 0:
+                    ax.set_ylabel(f"{labels[1]} [mm]", fontsize=fontsize + 0.5, labelpad=2)
+                axes[r, j] = ax
+            x += cells[j] + cgap
+    bars = []
+    for a, b in groups:
+        last_row = next(row for row in rows_of(per_row) if b - 1 in row)
+        members = [j for j in last_row if a <= j < b]
+        span = sum(cells[j] for j in members) + (len(members) - 1) * cgap
+        bars.append(_bar_axes(fig, start[members[0]], bottom[b - 1], 1, span, 0.0, bar_h,
+                              fontsize, 0.86 if len(members) == 1 else 0.6))
+    if suptitle:
+        fig.suptitle(" ", y=1 - 0.08 / fig_h, va="top")
+    return _Grid(fig, axes, bars, (pgap, 0.3), layout="side",
+                 leftmost=frozenset(row[0] for row in rows_of(per_row)), ylabel=labels[1])
 
 
 def _axis_ticks(low: float, high: float, length: float, fontsize: float, vertical: bool,
@@ -1140,9 +1256,8 @@ def _map_table(ds: xr.Dataset, rows: Sequence[int], columns: Sequence[_Column],
                 ax = grid.axes[r, j]
                 mappable = _draw(ax, tri, xy, values, columns[j].style.cmap, low, high, extent)
                 if r == 0:
-                    ax.set_title(columns[j].title, fontsize=10)
-                if j in grid.leftmost:
-                    _row_label(grid, ax, f"{_time_label(ds, rows[r])}\n{names[1]} [mm]")
+                    grid.label_column(j, columns[j].title)
+                grid.label_row(r, j, _time_label(ds, rows[r]))
         _colorbar(grid.figure, mappable, grid.bars[groups.index((a, b))], low, high)
     _tidy_ticks(grid)
     fig = grid.figure
