@@ -29,6 +29,13 @@ def _cloud(kind: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
         ys = (np.arange(ny) + 0.5) * dx - LY / 2
         x, y = np.meshgrid(xs, ys)
         return np.column_stack([x.ravel(), y.ravel()]), np.full(nx * ny, dx * dx)
+    if kind in ("fin", "tall"):  # a 60 x 5 mm fin (or the same stood upright), dx = 1.25 mm
+        dx, n_long, n_short = 0.00125, 48, 4
+        long = (np.arange(n_long) + 0.5) * dx - n_long * dx / 2
+        short = (np.arange(n_short) + 0.5) * dx - n_short * dx / 2
+        a, b = np.meshgrid(long, short)
+        pts = np.column_stack([a.ravel(), b.ravel()])
+        return (pts if kind == "fin" else pts[:, ::-1]), np.full(pts.shape[0], dx * dx)
     if kind == "disk":  # jittered lattice clipped to a disk, in random order
         rng = np.random.default_rng(seed)
         radius, dx = 0.05, 0.005

@@ -92,3 +92,20 @@ def test_plot_command_redraws_figures(tmp_path):
     assert list((out / "figures").glob("*.png"))
     bad = sssph("plot", str(tmp_path / "nothing"))
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
+
+
+def test_plot_redraws_the_figures_of_the_run(tmp_path):
+    """A slender stochastic part with probes and the quantile map: `sssph plot` writes
+    the files the run wrote, quantile_map.png and the probe's figure among them."""
+    out = tmp_path / "fin"
+    r = sssph("run", "cooling-fin", "--set", "domain.resolution=30", "--set", "time.dt=100",
+              "--set", "time.output_interval=300", "--set", "conductivity.kl_terms=2",
+              "--set", "output.quantile_map=true", "--set", "output.probes=[[0.0, 0.0]]",
+              "--set", "output.exceedance_samples=500", "--set", 'output.formats=["netcdf", "png"]',
+              "--out", str(out), "-q")
+    assert r.returncode == 0, r.stderr
+    ran = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert "quantile_map.png" in ran and "probe_p0.png" in ran and "frames.png" in ran
+    again = sssph("plot", str(out), "--out", str(tmp_path / "again"))
+    assert again.returncode == 0, again.stderr
+    assert sorted(p.name for p in (tmp_path / "again").glob("*.png")) == ran

@@ -269,3 +269,41 @@ def test_write_figures_of_a_2d_dataset_has_no_std_slices(tmp_path: Path) -> None
     names = [p.name for p in plots.write_figures(disk, tmp_path, dpi=40)]
     assert names == ["temperature_t0000.0s.png", "temperature_t0030.0s.png", "frames.png"]
     assert not (tmp_path / "std_slices.png").exists()
+
+
+# --------------------------------------------------------------------------- the faces
+FACES = {"x": (-LX / 2e-3, LX / 2e-3), "y": (-LY / 2e-3, LY / 2e-3), "z": (-LZ / 2e-3, LZ / 2e-3)}
+
+
+@pytest.mark.parametrize("outline", [True, False])
+def test_every_plane_axis_ends_at_the_box_faces(box: xr.Dataset, outline: bool) -> None:
+    """x = ±40, y = ±30, z = ±20 mm on every plane, not the outer particle centres
+    (±35, ±25, ±15 mm): from the outline where there is one, else from the particle
+    layers widened by half their spacing."""
+    ds = box if outline else box.drop_vars("boundary_outline")
+    fig = plots.plot_std_slices(ds)
+    for ax, (first, second) in zip(_maps(fig), [("y", "z"), ("x", "z"), ("x", "y")]):
+        assert ax.get_xlim() == pytest.approx(FACES[first])
+        assert ax.get_ylim() == pytest.approx(FACES[second])
+    for axis, (first, second) in (("x", ("y", "z")), ("y", ("x", "z")), ("z", ("x", "y"))):
+        plane = plots.slice_dataset(ds, axis, 0.0037)
+        assert np.asarray(plane.attrs["extent"]) * 1e3 == pytest.approx(
+            [*FACES[first], *FACES[second]])
+        for fig in (plots.plot_frames(plane), plots.plot_field(plane, "std")):
+            for ax in _maps(fig):
+                assert ax.get_xlim() == pytest.approx(FACES[first])
+                assert ax.get_ylim() == pytest.approx(FACES[second])
+
+
+def test_the_quantile_map_of_a_3d_dataset_is_drawn_on_the_mid_plane(tmp_path: Path,
+                                                                     box: xr.Dataset) -> None:
+    offsets = np.array([-1.645, 0.0, 1.645])
+    quantile = box["mean"].values[..., None] + box["std"].values[..., None] * offsets
+    ds = box.assign(quantile=(("time", "particle", "q"), quantile, {"units": "degC",
+                                                                    "samples": 500}))
+    ds = ds.assign_coords(q=[0.05, 0.5, 0.95])
+    fig = plots.plot_quantile_map(plots.slice_dataset(ds, "z", 0.0))
+    assert fig is not None and fig.get_suptitle() == "quantiles of T (500 samples), z = 0 mm"
+    assert all(ax.get_xlim() == pytest.approx(FACES["x"]) for ax in _maps(fig))
+    names = [p.name for p in plots.write_figures(ds, tmp_path, dpi=40)]
+    assert names[-1] == "quantile_map.png" and names[-2] == "exceedance.png"

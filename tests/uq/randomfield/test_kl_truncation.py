@@ -247,21 +247,29 @@ def test_sampling_runs_record_the_truncation_too():
 
 def test_frames_show_whole_clusters_of_first_order_modes():
     """The default case (M = 5, pairs 2-3 and 4-5): plot_frames' n_modes = 4 shows all
-    five first-order modes; n_modes = 2 shows ξ1-ξ3, n_modes = 1 only ξ1. With the rule
-    turned off (kl_cluster_tolerance = 0 in the run's case) n_modes is taken as given."""
+    five first-order modes; n_modes = 2 shows ξ1-ξ3, n_modes = 1 only ξ1 (the inputs
+    ranked by total Sobol index, a cluster one input: {1}, then {2, 3}, then {4, 5}).
+    With the rule turned off (kl_cluster_tolerance = 0 in the run's case) each ξ_m is
+    ranked alone and n_modes is taken as given."""
     import sssph
     from sssph.output import figures as plots
 
     small = ["domain.resolution=12", "time.end=15", "time.output_interval=15",
              "chaos.order=1", "time.integrator=crank-nicolson"]
     ds = sssph.run("paper-dirichlet", small, progress=False).dataset
-    assert [kl for _, kl in plots.frame_modes(ds, 4)] == [1, 2, 3, 4, 5]
-    assert [kl for _, kl in plots.frame_modes(ds, 2)] == [1, 2, 3]
-    assert [kl for _, kl in plots.frame_modes(ds, 1)] == [1]
+    assert [m.variable for m in plots.frame_modes(ds, 4)] == [f"kl{m}" for m in range(1, 6)]
+    assert [m.variable for m in plots.frame_modes(ds, 2)] == ["kl1", "kl2", "kl3"]
+    assert [m.variable for m in plots.frame_modes(ds, 1)] == ["kl1"]
     assert plots.frame_modes(ds, 0) == []
+    pair = plots.frame_modes(ds, 4)[1:3]
+    assert pair[0].importance == pair[1].importance  # the cluster's total index
     fig = plots.plot_frames(ds)
     titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
     assert titles == ["mean [°C]", "std [°C]"] + [f"mode ξ{m} [°C]" for m in range(1, 6)]
     off = sssph.run("paper-dirichlet", small + ["conductivity.kl_cluster_tolerance=0"],
                     progress=False).dataset
-    assert [kl for _, kl in plots.frame_modes(off, 4)] == [1, 2, 3, 4]
+    last = off.isel(time=-1)
+    weight = last["std"] ** 2 * last["volume"]
+    total = (last["sobol_total"].fillna(0.0) * weight).sum("particle") / weight.sum()
+    ranked = [f"kl{int(k)}" for k in total["kl"].values[np.argsort(-total.values)]]
+    assert [m.variable for m in plots.frame_modes(off, 4)] == ranked[:4]
