@@ -728,8 +728,9 @@ class OutputSpec:
         Bounds(0.0, 1.0, lo_open=True), rule="a list of levels in (0, 1]"))
     quantile_map: bool = field(default=False, metadata=_meta(
         "-", "if true, the quantiles of T at `output.quantiles` per particle and output "
-        "time (variable `quantile`), from `output.exceedance_samples` seeded samples of "
-        "the chaos surrogate (the same samples as `exceedance`)"))
+        "time (variable `quantile`, figure `quantile_map.png`), from "
+        "`output.exceedance_samples` seeded samples of the chaos surrogate (the same "
+        "samples as `exceedance`)"))
     probes: tuple[tuple[float, ...], ...] = field(default=(), metadata=_meta(
         "m", "sensor points `[[x, y], ...]` (3-D: `[[x, y, z], ...]`) inside the domain: mean, std and quantiles "
         "at every step (or `output.probe_interval`), interpolated from the particles "

@@ -847,7 +847,7 @@ def _side_grid(
                               fontsize, 0.86 if len(members) == 1 else 0.6))
     if suptitle:
         fig.suptitle(" ", y=1 - 0.08 / fig_h, va="top")
-    return _Grid(fig, axes, bars, (pgap, 0.3), layout="side",
+    return _Grid(fig, axes, bars, (pgap, 0.1), layout="side",
                  leftmost=frozenset(row[0] for row in rows_of(per_row)), ylabel=labels[1])
 
 
