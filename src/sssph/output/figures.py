@@ -575,8 +575,9 @@ class _Grid:
         by side."""
         if self.layout == "side" and self.axes.shape[0] > 1:
             first, last = self.axes[0, j].get_position(), self.axes[-1, j].get_position()
-            self.figure.text(0.5 * (first.x0 + last.x1), first.y1 + 0.3 / self.figure.get_figheight(),
-                             text, ha="center", va="bottom", fontsize=10)
+            self.figure.text(0.5 * (first.x0 + last.x1),
+                             first.y1 + 0.3 / self.figure.get_figheight(), text, ha="center",
+                             va="bottom", fontsize=10)
         else:
             self.axes[0, j].set_title(text, fontsize=10)
 
@@ -597,6 +598,22 @@ class _Grid:
                                            va="center", labelpad=4)
             else:
                 self.axes[r, j].set_ylabel(text, fontsize=9, labelpad=2)
+
+
+@dataclass(frozen=True)
+class _Look:
+    """How :func:`_grid` labels its panels: row labels (times), the lines of the column
+    titles, labelled colour bars, a figure title, the tick font size [pt], the axes'
+    names, the column titles and the lines of a note under the bars."""
+
+    row_labels: bool
+    title_lines: int
+    bar_labels: bool
+    suptitle: bool
+    fontsize: float
+    labels: tuple[str, str]
+    titles: tuple[str, ...]
+    note_lines: int
 
 
 def _text_width(text: str, fontsize: float) -> float:
@@ -630,16 +647,11 @@ def _grid(
     between columns so that they do not overlap; `note_lines` lines of text fit below
     the bars.
     """
-    if aspect < SLENDER:
-        return _stacked_grid(aspect, nrows, ncols, groups, row_labels=row_labels,
-                             title_lines=title_lines, bar_labels=bar_labels,
-                             suptitle=suptitle, fontsize=fontsize, labels=labels,
-                             note_lines=note_lines)
-    if aspect > 1.0 / SLENDER:
-        return _side_grid(aspect, nrows, ncols, groups, row_labels=row_labels,
-                          title_lines=title_lines, bar_labels=bar_labels, suptitle=suptitle,
-                          fontsize=fontsize, labels=labels, titles=titles,
-                          note_lines=note_lines)
+    if aspect < SLENDER or aspect > 1.0 / SLENDER:
+        look = _Look(row_labels, title_lines, bar_labels, suptitle, fontsize, labels,
+                     tuple(titles), note_lines)
+        return (_stacked_grid if aspect < SLENDER else _side_grid)(aspect, nrows, ncols,
+                                                                   groups, look)
     # panel size [in]: tall domains get narrower panels, but never too narrow for titles
     # (nor taller than 6 in, for the tallest parts)
     width = max(min(panel, 3.2 / aspect), min(1.5, 6.0 / aspect))
@@ -689,20 +701,8 @@ def _bar_axes(fig: Figure, x0: float, y0: float, count: int, width: float, wgap:
     return cax
 
 
-def _stacked_grid(
-    aspect: float,
-    nrows: int,
-    ncols: int,
-    groups: Sequence[tuple[int, int]],
-    *,
-    row_labels: bool,
-    title_lines: int,
-    bar_labels: bool,
-    suptitle: bool,
-    fontsize: float,
-    labels: tuple[str, str],
-    note_lines: int,
-) -> _Grid:
+def _stacked_grid(aspect: float, nrows: int, ncols: int, groups: Sequence[tuple[int, int]],
+                  look: _Look) -> _Grid:
     """The layout of a slender part: each column of the table is a block of `nrows`
     panels of the full width stacked one above the other (x tick labels under its last
     panel), and the blocks fill `per_row` block columns row by row, `per_row` (1 to 3)
@@ -710,13 +710,13 @@ def _stacked_grid(
     labels (horizontal) are on the left of the first block column; a group's colour bar
     lies under its last block."""
     hgap, wgap = 0.08, 0.35
-    title_h = 0.1 + 0.2 * title_lines
+    title_h = 0.1 + 0.2 * look.title_lines
     below = 0.45
-    bar_h, bar_below = 0.11, 0.3 + (0.2 if bar_labels else 0.0)
+    bar_h, bar_below = 0.11, 0.3 + (0.2 if look.bar_labels else 0.0)
     ends = {b - 1 for _, b in groups}
-    left = 0.4 + (0.72 if row_labels else 0.5)
+    left = 0.4 + (0.72 if look.row_labels else 0.5)
     right = 0.25
-    top = 0.05 + (0.35 if suptitle else 0.0)
+    top = 0.05 + (0.35 if look.suptitle else 0.0)
 
     def size(per_row: int) -> tuple[float, float, float, list[float]]:
         width = float(np.clip(1.8 / aspect, 3.6, {1: 7.0, 2: 5.0, 3: 4.0}[per_row]))
@@ -735,7 +735,7 @@ def _stacked_grid(
 
     per_row = min(options, key=badness)
     width, height, fig_w, rows = size(per_row)
-    fig_h = top + sum(rows) + 0.16 * note_lines
+    fig_h = top + sum(rows) + 0.16 * look.note_lines
     fig = Figure(figsize=(fig_w, fig_h))
     axes = np.empty((nrows, ncols), dtype=object)
     row_top = [fig_h - top - sum(rows[:i]) for i in range(len(rows))]
@@ -745,11 +745,11 @@ def _stacked_grid(
         for r in range(nrows):
             y0 = row_top[br] - title_h - (r + 1) * height - r * hgap
             ax = fig.add_axes((x0 / fig_w, y0 / fig_h, width / fig_w, height / fig_h))
-            ax.tick_params(labelleft=bc == 0, labelbottom=r == nrows - 1, labelsize=fontsize)
+            ax.tick_params(labelleft=bc == 0, labelbottom=r == nrows - 1, labelsize=look.fontsize)
             if r == nrows - 1:
-                ax.set_xlabel(f"{labels[0]} [mm]", fontsize=fontsize + 0.5, labelpad=2)
-            if bc == 0 and not row_labels:
-                ax.set_ylabel(f"{labels[1]} [mm]", fontsize=fontsize + 0.5, rotation=0,
+                ax.set_xlabel(f"{look.labels[0]} [mm]", fontsize=look.fontsize + 0.5, labelpad=2)
+            if bc == 0 and not look.row_labels:
+                ax.set_ylabel(f"{look.labels[1]} [mm]", fontsize=look.fontsize + 0.5, rotation=0,
                               ha="right", va="center", labelpad=4)
             axes[r, j] = ax
     bars = []
@@ -759,28 +759,15 @@ def _stacked_grid(
         bar_y = (row_top[br] - title_h - nrows * height - (nrows - 1) * hgap - below
                  - bar_h)
         bars.append(_bar_axes(fig, left + (first % per_row) * (width + wgap), bar_y,
-                              b - first, width, wgap, bar_h, fontsize, 0.6))
-    if suptitle:
+                              b - first, width, wgap, bar_h, look.fontsize, 0.6))
+    if look.suptitle:
         fig.suptitle(" ", y=1 - 0.08 / fig_h, va="top")
     return _Grid(fig, axes, bars, (wgap, hgap), layout="stacked",
-                 leftmost=frozenset(range(0, ncols, per_row)), ylabel=labels[1])
+                 leftmost=frozenset(range(0, ncols, per_row)), ylabel=look.labels[1])
 
 
-def _side_grid(
-    aspect: float,
-    nrows: int,
-    ncols: int,
-    groups: Sequence[tuple[int, int]],
-    *,
-    row_labels: bool,
-    title_lines: int,
-    bar_labels: bool,
-    suptitle: bool,
-    fontsize: float,
-    labels: tuple[str, str],
-    titles: Sequence[str],
-    note_lines: int,
-) -> _Grid:
+def _side_grid(aspect: float, nrows: int, ncols: int, groups: Sequence[tuple[int, int]],
+               look: _Look) -> _Grid:
     """The layout of a tall part: each column of the table is a block of `nrows` panels
     of the full height side by side (each titled with its row, the block with its
     column), in a cell at least as wide as its title and its colour bar; the cells fill
@@ -792,15 +779,15 @@ def _side_grid(
     pgap, cgap = 0.14, 0.35
     block = nrows * width + (nrows - 1) * pgap
     ends = {b - 1 for _, b in groups}
-    cells = [max(block, (_text_width(titles[j], 10.0) if j < len(titles) else 0.0) + 0.1,
+    cells = [max(block, (_text_width(look.titles[j], 10.0) if j < len(look.titles) else 0.0) + 0.1,
                  1.6 if j in ends else 0.0) for j in range(ncols)]
     for a, b in groups:  # the blocks of a group are as wide as each other
         cells[a:b] = [max(cells[a:b])] * (b - a)
-    head = 0.1 + 0.2 * title_lines + (0.18 if row_labels and nrows > 1 else 0.0)
+    head = 0.1 + 0.2 * look.title_lines + (0.18 if look.row_labels and nrows > 1 else 0.0)
     below = 0.45
-    bar_h, bar_below = 0.11, 0.3 + (0.2 if bar_labels else 0.0)
+    bar_h, bar_below = 0.11, 0.3 + (0.2 if look.bar_labels else 0.0)
     left, right = 0.75, 0.25
-    top = 0.05 + (0.35 if suptitle else 0.0)
+    top = 0.05 + (0.35 if look.suptitle else 0.0)
 
     def rows_of(per_row: int) -> list[list[int]]:
         return [list(range(i, min(i + per_row, ncols))) for i in range(0, ncols, per_row)]
@@ -818,7 +805,7 @@ def _side_grid(
 
     per_row = min(range(1, max(ncols, 1) + 1), key=badness)
     fig_w, heights = size(per_row)
-    fig_h = top + sum(heights) + 0.16 * note_lines
+    fig_h = top + sum(heights) + 0.16 * look.note_lines
     fig = Figure(figsize=(fig_w, fig_h))
     axes = np.empty((nrows, ncols), dtype=object)
     start: dict[int, float] = {}
@@ -832,10 +819,11 @@ def _side_grid(
             for r in range(nrows):
                 ax = fig.add_axes(((x0 + r * (width + pgap)) / fig_w, y0 / fig_h,
                                    width / fig_w, height / fig_h))
-                ax.tick_params(labelleft=j == row[0] and r == 0, labelsize=fontsize)
-                ax.set_xlabel(f"{labels[0]} [mm]", fontsize=fontsize + 0.5, labelpad=2)
+                ax.tick_params(labelleft=j == row[0] and r == 0, labelsize=look.fontsize)
+                ax.set_xlabel(f"{look.labels[0]} [mm]", fontsize=look.fontsize + 0.5, labelpad=2)
                 if j == row[0] and r == 0:
-                    ax.set_ylabel(f"{labels[1]} [mm]", fontsize=fontsize + 0.5, labelpad=2)
+                    ax.set_ylabel(f"{look.labels[1]} [mm]", fontsize=look.fontsize + 0.5,
+                                  labelpad=2)
                 axes[r, j] = ax
             x += cells[j] + cgap
     bars = []
@@ -844,11 +832,11 @@ def _side_grid(
         members = [j for j in last_row if a <= j < b]
         span = sum(cells[j] for j in members) + (len(members) - 1) * cgap
         bars.append(_bar_axes(fig, start[members[0]], bottom[b - 1], 1, span, 0.0, bar_h,
-                              fontsize, 0.86 if len(members) == 1 else 0.6))
-    if suptitle:
+                              look.fontsize, 0.86 if len(members) == 1 else 0.6))
+    if look.suptitle:
         fig.suptitle(" ", y=1 - 0.08 / fig_h, va="top")
     return _Grid(fig, axes, bars, (pgap, 0.1), layout="side",
-                 leftmost=frozenset(row[0] for row in rows_of(per_row)), ylabel=labels[1])
+                 leftmost=frozenset(row[0] for row in rows_of(per_row)), ylabel=look.labels[1])
 
 
 def _axis_ticks(low: float, high: float, length: float, fontsize: float, vertical: bool,
@@ -1348,7 +1336,8 @@ def plot_quantile_map(
     da = ds["quantile"]
     levels = (np.asarray(ds["q"].values, dtype=np.float64) if "q" in ds.coords
               else np.arange(1, da.sizes["q"] + 1) / (da.sizes["q"] + 1))
-    units = _bracket(da.attrs.get("units", ds["mean"].attrs.get("units") if "mean" in ds else None))
+    fallback = ds["mean"].attrs.get("units") if "mean" in ds else None
+    units = _bracket(da.attrs.get("units", fallback))
 
     def getter(k: int) -> Callable[[int], np.ndarray]:
         def get(index: int) -> np.ndarray:
