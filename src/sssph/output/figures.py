@@ -1,16 +1,26 @@
-"""Figures of a results dataset: fields, the table of frames, std and Sobol maps.
+"""Figures of a results dataset: fields, the table of frames, std and Sobol maps, the
+quantile map and the probes.
 
 Per-particle fields are drawn on a Delaunay triangulation of the particle positions
 with Gouraud shading (values interpolated linearly between particles); triangles
 whose longest edge exceeds ``max_edge_ratio`` times the median edge length are
 masked, so that a non-convex cloud (an annulus, an L shape) is not bridged across its
 gaps. Axes are in millimetres with equal aspect, labelled after the dataset's ``dim``
-coordinate (x and y by default).
+coordinate (x and y by default), and end at the part's boundary (its outline; on a
+plane of a 3-D part, its faces).
+
+Panels are laid out from the part's aspect ratio (:data:`SLENDER`): a table for a
+compact part, full-width panels stacked one above the other for a wide one, full-height
+panels side by side for a tall one; tick values are chosen so that no label runs into
+a neighbouring panel. The table of frames shows the first-order modes of the inputs with
+the largest total Sobol index (:func:`frame_modes`).
 
 A 3-D dataset (``position`` with three columns) is drawn plane by plane:
 :func:`slice_dataset` gives the plane ``axis = value`` as a 2-D dataset, and
 :func:`write_figures` draws its maps on the mid-plane z = 0, adding
 :func:`plot_std_slices` (the planes x = 0, y = 0 and z = 0).
+
+The figures read the dataset only (``results.nc``): ``sssph plot`` redraws them.
 
 Only matplotlib's object API is used (:class:`matplotlib.figure.Figure`, no
 ``pyplot``), so figures can be drawn headless and from several threads; PNGs are

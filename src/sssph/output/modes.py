@@ -1,9 +1,11 @@
-"""The chaos modes of a results dataset that are linear in one KL variable.
+"""The chaos modes of a results dataset that are linear in one random variable.
 
 A results dataset (:mod:`sssph.output.dataset`) labels its chaos modes by
-``multi_index(mode, kl)`` and ``mode_degree(mode)``; :func:`first_order_modes` reads
-from them which modes are first order, for the writers that show one field per KL
-variable (:mod:`sssph.output.vtk`, :mod:`sssph.output.figures`). This module imports
+``multi_index(mode, variable)`` (``(mode, kl)`` before random scalar inputs) and
+``mode_degree(mode)``; :func:`variable_modes` reads from them the first-order mode of
+each random variable (:func:`variable_names`), :func:`first_order_modes` those of the KL
+variables, for the writers that show one field per variable (:mod:`sssph.output.vtk`,
+:mod:`sssph.output.figures`). This module imports
 no other module of :mod:`sssph.output`, so that :mod:`sssph.output.dataset`, whose
 :class:`~sssph.output.dataset.Result` writes through :mod:`sssph.output.write`, sits
 above the writers.
