@@ -32,19 +32,45 @@ CN = ["boundary.left={type='dirichlet',temperature=100.0}", "time.integrator=cra
      "boundary.right={type='convection',heat_transfer_coefficient={mean=50.0,std=10.0,"
      "distribution='lognormal'},ambient_temperature=20.0}"] + CN,          # GMRES, extras
 ], ids=["stencil-cg", "explicit", "tiles", "disk", "box", "convection-gmres"])
-def test_one_and_two_threads_give_the_same_bits(keys):
+def test_one_and_two_threads_give_the_same_bits(keys, monkeypatch):
     runs = []
-    before = numba.get_num_threads()
-    try:
-        for threads in (1, 2):
-            numba.set_num_threads(threads)
-            runs.append(sssph.run({"name": "threads"}, keys + ["conductivity.std=5.0"],
-                                  progress=False).dataset["coefficients"].values)
-    finally:
-        numba.set_num_threads(before)
+    for threads in (1, 2):
+        monkeypatch.setenv("SSSPH_THREADS", str(threads))     # the team, whatever the load
+        ds = sssph.run({"name": "threads"}, keys + ["conductivity.std=5.0"],
+                       progress=False).dataset
+        assert ds.attrs["threads"] == threads
+        runs.append(ds["coefficients"].values)
     assert np.array_equal(runs[0], runs[1]), np.abs(runs[0] - runs[1]).max()
 
 
 def test_the_specialised_lattice_kernel_too(monkeypatch):
     monkeypatch.setenv("SSSPH_SPECIALIZE", "on")
-    test_one_and_two_threads_give_the_same_bits(["domain.resolution=30"] + CN)
+    test_one_and_two_threads_give_the_same_bits(["domain.resolution=30"] + CN, monkeypatch)
+
+
+def test_the_team_is_the_free_cores_or_the_setting(monkeypatch):
+    """SSSPH_THREADS sets the team (at most numba's count); with every core kept busy by
+    other processes the policy takes one thread."""
+    import os
+    import subprocess
+    import sys
+
+    from sssph.driver.threads import choose_threads
+
+    monkeypatch.setenv("SSSPH_THREADS", "1")
+    assert choose_threads().threads == 1
+    monkeypatch.setenv("SSSPH_THREADS", "64")
+    assert choose_threads().threads == numba.get_num_threads()
+    monkeypatch.delenv("SSSPH_THREADS")
+    spin = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+            for _ in range(os.cpu_count() or 1)]
+    try:
+        import time
+
+        time.sleep(0.5)
+        choice = choose_threads()
+    finally:
+        for p in spin:
+            p.kill()
+            p.wait()
+    assert choice.threads == 1 and "busy" in choice.reason, choice

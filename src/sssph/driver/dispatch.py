@@ -18,6 +18,7 @@ from sssph.config import Case, load_case
 from sssph.driver.galerkin import run_adaptive, run_galerkin
 from sssph.driver.memory import check_memory
 from sssph.driver.sampling import run_sampling
+from sssph.driver.threads import thread_team
 from sssph.output.dataset import Result
 
 __all__ = ["run"]
@@ -63,13 +64,19 @@ def run(case: Case | str | Path | Mapping[str, Any] = "paper-dirichlet",
     """
     case = load_case(case, overrides)  # type: ignore[arg-type]
     check_memory(case)
-    if case.method.name != "galerkin":
-        return run_sampling(case, progress=progress)  # type: ignore[arg-type]
-    if case.chaos.adaptive:
-        if resume:
-            from sssph.errors import CaseError
-            raise CaseError("chaos.adaptive", "an adaptive run cannot be resumed (it keeps "
-                            "no checkpoint); run it again")
-        return run_adaptive(case, progress, catch_signals=catch_signals)
-    return run_galerkin(case, progress, checkpoint=checkpoint, resume=resume,
-                        catch_signals=catch_signals)
+    if case.chaos.adaptive and resume and case.method.name == "galerkin":
+        from sssph.errors import CaseError
+        raise CaseError("chaos.adaptive", "an adaptive run cannot be resumed (it keeps "
+                        "no checkpoint); run it again")
+    # the cores free at the start (sssph.driver.threads); results do not depend on it
+    with thread_team() as team:
+        if case.method.name != "galerkin":
+            result = run_sampling(case, progress=progress)  # type: ignore[arg-type]
+        elif case.chaos.adaptive:
+            result = run_adaptive(case, progress, catch_signals=catch_signals)
+        else:
+            result = run_galerkin(case, progress, checkpoint=checkpoint, resume=resume,
+                                  catch_signals=catch_signals)
+    result.dataset.attrs["threads"] = team.threads
+    result.dataset.attrs["threads_choice"] = team.reason
+    return result

@@ -264,8 +264,12 @@ def run_galerkin(case: Case, progress: bool | str | Callable[[int, int], None] =
         warnings.warn(note, SssphWarning, stacklevel=2)
     if talk:
         why = f"; {choice.reason}" if choice.reason else ""
+        import numba
+
+        threads = numba.get_num_threads()
         print(f"{case.name}: {n_total} steps of {h:.4g} s to t = {case.time.end:g} s, "
-              f"{case.time.integrator}{why}", file=sys.stderr, flush=True)
+              f"{case.time.integrator}{why}; {threads} thread{'s' if threads > 1 else ''}",
+              file=sys.stderr, flush=True)
     if start is not None:
         from sssph.driver.checkpoint import CheckpointError
         if start.T.shape != T0.shape or abs(h - ck_dt) > 1e-12 * h:
