@@ -31,6 +31,7 @@ from sssph.operator.coupling import ModeCoupling, deterministic_coupling
 from sssph.operator.galerkin import GalerkinOperator, WellPosedness
 from sssph.solvers.timestepping import get_integrator, step_counts
 from sssph.operator.data import InputSource
+from sssph.sph.balance import GhostBalance, ghost_balance
 from sssph.sph.conduction import ConductionPattern, artificial_diffusion, build_pattern, \
     neumann_source, pair_flux_source
 from sssph.sph.domain import Wall, sides
@@ -460,7 +461,10 @@ def extruded_shape(case: Case) -> tuple[Particles, NDArray[np.int64], Particles]
     unit-wall input reuse them)."""
     d = case.domain
     assert d.thickness is not None
-    flat = shape_particles_of(case)
+    # an extrusion keeps the equal cell volumes |Ω|/N (its ghosts get no conservative
+    # correction: the 3-D kernel's pairs are not the 2-D shape's)
+    cut = shape_particles_of(case)
+    flat = Particles(cut.positions, cut.kernel_volumes, cut.h, cut.spacing)
     particles, where = extruded(flat, d.thickness, d.layers()[0], d.smoothing_ratio)
     return particles, where, flat
 
@@ -485,10 +489,36 @@ def make_ghosts(case: Case, particles: Particles, walls: Mapping[str, Wall],
     except ValueError as err:
         raise _too_coarse(d.resolution, str(err)) from None
     if where is None:
-        return ghosts
+        balance = wall_balance(case)
+        if balance is None:
+            return ghosts
+        return balance.apply(ghosts, walls, d.geometry().names, k)
     assert d.thickness is not None
     return extruded_ghosts(ghosts, where, particles, d.thickness,
                            {f: walls[f] for f in ("back", "front")}, depth, conductivity=k)
+
+
+@functools.lru_cache(maxsize=4)
+def wall_balance(case: Case) -> GhostBalance | None:
+    """The conservative change of the ghost weights of the case's 2-D shape
+    (:func:`~sssph.sph.balance.ghost_balance`), computed once per case (every set of
+    unit walls of a random input has the same wall kinds, hence the same change); None
+    for the rectangle, an extrusion (its 3-D pairs are not the 2-D shape's) and
+    disordered particles (whose consistent weights depend on the ghosts')."""
+    d = case.domain
+    if d.shape == "rectangle" or d.thickness is not None or d.jitter > 0:
+        return None
+    kernel = get_kernel(d.kernel)
+    particles = shape_particles_of(case)
+    walls = domain_walls(case)
+    depth = kernel.support * particles.h * (1 + 1e-9)
+    try:
+        ghosts = shape_ghosts(particles, d.geometry(), d.resolution, walls, depth,
+                              conductivity=case.material.conductivity)
+    except ValueError as err:
+        raise _too_coarse(d.resolution, str(err)) from None
+    return ghost_balance(particles, d.geometry(), ghosts, walls, kernel,
+                         correction=case.sph.laplacian_correction)
 
 
 def _too_coarse(resolution: int, why: str) -> CaseError:

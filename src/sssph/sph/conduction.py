@@ -312,7 +312,7 @@ def build_pattern(particles: Particles, ghosts: GhostLayer, kernel: Kernel = cub
     """
     n, dim, h = particles.n, particles.dim, particles.h
     pos_all = np.vstack([particles.positions, ghosts.positions])
-    vol_all = np.concatenate([particles.volumes, ghosts.volumes])
+    vol_all = np.concatenate([particles.kernel_volumes, ghosts.volumes])
     nbrs = find_neighbors(particles.positions, pos_all, kernel.support * h)
     F = pair_geometry(nbrs, kernel, h, dim, eta_ratio)
     j = nbrs.indices

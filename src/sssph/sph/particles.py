@@ -58,7 +58,7 @@ from sssph.sph.shapes import Shape
 __all__ = ["Particles", "GhostLayer", "lattice", "mirror_ghosts", "morton_order",
            "hilbert_order", "ORDERINGS", "shape_grid", "shape_particles",
            "shape_ghosts", "mirror_interpolation", "jittered", "extruded",
-           "extruded_ghosts"]
+           "extruded_ghosts", "cell_volumes"]
 
 
 @dataclass(frozen=True)
@@ -75,12 +75,27 @@ class Particles:
         Smoothing length [m].
     spacing : tuple of float
         Lattice spacing (dx, dy) [m] (nominal for non-lattice sets).
+    cell_volume : float or None
+        The volume of a lattice cell in the kernel sums [m^d] (V_j of the pair weights
+        :math:`w_{ij} = 2 V_j |\tilde F_{ij}|`), where it differs from the particle
+        volumes: a shape's particles carry the quadrature volumes of their cut cells
+        (:func:`shape_particles`) but sit on a lattice of equal cells. None: the
+        particle volumes are the kernel's.
     """
 
     positions: NDArray[np.float64]
     volumes: NDArray[np.float64]
     h: float
     spacing: tuple[float, ...]
+    cell_volume: float | None = None
+
+    @property
+    def kernel_volumes(self) -> NDArray[np.float64]:
+        """(N,) the volumes of the kernel sums [m^d]: ``cell_volume`` for every particle,
+        or the particle volumes."""
+        if self.cell_volume is None:
+            return self.volumes
+        return np.full(self.n, float(self.cell_volume))
 
     @property
     def n(self) -> int:
@@ -94,7 +109,8 @@ class Particles:
 
     def reordered(self, order: NDArray[np.intp]) -> "Particles":
         """The same particles in the order ``order`` (a permutation of range(N))."""
-        return Particles(self.positions[order], self.volumes[order], self.h, self.spacing)
+        return Particles(self.positions[order], self.volumes[order], self.h, self.spacing,
+                         self.cell_volume)
 
 
 @dataclass(frozen=True)
@@ -389,13 +405,15 @@ def shape_grid(shape: Shape, resolution: int, margin: int = 0) -> tuple[NDArray[
 def shape_particles(shape: Shape, resolution: int, smoothing_ratio: float = 1.3,
                     order: str = "morton") -> Particles:
     r"""The lattice cells whose centres lie inside ``shape`` (dx = width / resolution,
-    h = smoothing_ratio · dx), all with the volume :math:`V = |\Omega| / N`.
+    h = smoothing_ratio · dx), with the quadrature volumes of :func:`cell_volumes`.
 
-    The particles hold the shape's exact area (Σ V = |Ω|). The cells that the boundary cuts
-    are neither dropped nor weighted by their cut area; every particle gets the same
-    volume, so the kernel sums stay those of a complete lattice. The Laplacian correction
-    takes out the uniform factor V/dx² (it renormalises the second moments), so the
-    operator is the lattice's, and heat content Σ ρc V T is consistent with the area.
+    The particles hold the shape's exact area (Σ V = |Ω|), and :math:`\sum_i V_i f(x_i)`
+    is a second-order quadrature of :math:`\int_\Omega f` next to curved and slanted
+    walls too, so heat content :math:`\sum_i \rho c V_i T_i`, averages and powers are
+    second order. The kernel sums stay those of the complete lattice: they use the
+    equal cell volume ``cell_volume`` = |Ω|/N (:attr:`Particles.kernel_volumes`; the
+    Laplacian correction takes out its ratio to dx²), so the operator's rows are the
+    lattice's.
     """
     grid, dx = shape_grid(shape, resolution)
     inside = shape.contains(grid)
@@ -403,9 +421,97 @@ def shape_particles(shape: Shape, resolution: int, smoothing_ratio: float = 1.3,
     if pos.shape[0] == 0:
         raise ValueError("no lattice cell centre lies inside the shape")
     _check_resolved(shape, grid, inside, pos, dx, resolution)
-    vol = np.full(pos.shape[0], shape.area / pos.shape[0])
-    p = Particles(pos, vol, smoothing_length(smoothing_ratio, dx, dx), (dx, dx))
+    vol = cell_volumes(shape, grid, inside, dx)
+    p = Particles(pos, vol, smoothing_length(smoothing_ratio, dx, dx), (dx, dx),
+                  shape.area / pos.shape[0])
     return p.reordered(_ordering(pos, order))
+
+
+def cell_volumes(shape: Shape, grid: NDArray[np.float64], inside: NDArray[np.bool_],
+                 dx: float) -> NDArray[np.float64]:
+    r"""Quadrature volumes of the particles ``grid[inside]``: the cut cells' areas, each
+    given to the particles around its centroid with weights exact for linear functions.
+
+    A cell C that the boundary does not cut gives its area dx² to its own particle. A cut
+    cell gives the exact area :math:`a_C = |C \cap \Omega|` of its part inside
+    (:meth:`Shape.cell_areas`), whether its centre lies inside or not, to the particles
+    near that part's centroid z with the weights of a linear moving-least-squares fit
+    at z, :math:`\omega_j = \psi_j\, p_j^T B^{-1} p(z)`, :math:`p = (1, x - z, y - z)`,
+    :math:`B = \sum_j \psi_j p_j p_j^T`, ψ the Wendland weight over 1.5 dx (widened to
+    2.1, 2.6 and 3.2 dx where fewer than 3 particles or an ill-conditioned B), so that
+    :math:`\sum_j \omega_j = 1` and :math:`\sum_j \omega_j x_j = z`. Then
+    :math:`\sum_i V_i = |\Omega|` to round-off and
+
+    .. math:: \sum_i V_i f(x_i) - \int_\Omega f
+              = \sum_C \Big(a_C \sum_j \omega_{Cj} f(x_j) - \int_{C\cap\Omega} f\Big)
+              = \frac{\Delta x^2}{24} \int_\Omega \nabla^2 f + O(\Delta x^3):
+
+    the midpoint rule's smooth second-order error, the cut cells adding O(dx²) each over
+    a band of area O(dx). (Giving a part to the nearest particle instead moves it by
+    O(dx) and adds an O(dx²) error that changes sign with the lattice's cut.) A weight
+    may be negative where z lies outside the particles' hull (a part beyond the last
+    row); the volumes stay positive.
+
+    Returns
+    -------
+    (N,) float64 [m²], in the order of ``grid[inside]``.
+    """
+    from scipy.spatial import cKDTree
+
+    grid = np.asarray(grid, np.float64)
+    _, dist, _ = shape.closest(grid)
+    # only cells within half a diagonal of the boundary can be cut
+    cut = np.flatnonzero(dist < dx * (np.sqrt(0.5) + 1e-9))
+    vol = np.full(int(inside.sum()), dx * dx)
+    if cut.size == 0:
+        return vol
+    index = np.full(grid.shape[0], -1, np.int64)
+    index[inside] = np.arange(vol.size)
+    a, m = shape.cell_areas(grid[cut], dx)
+    a = np.clip(a, 0.0, dx * dx)
+    own = index[cut]
+    vol[own[own >= 0]] = 0.0                 # a cut cell gives its part out by weights
+    keep = a > 1e-14 * dx * dx
+    cut, a, m = cut[keep], a[keep], m[keep]
+    z = m / a[:, None]
+    pos = grid[inside]
+    tree = cKDTree(pos)
+    todo = np.arange(cut.size)
+    for rho in (1.5, 2.1, 2.6, 3.2):
+        if todo.size == 0:
+            break
+        lists = tree.query_ball_point(z[todo], rho * dx)
+        cnt = np.array([len(x) for x in lists], np.int64)
+        kmax = max(int(cnt.max()), 1)
+        J = np.zeros((todo.size, kmax), np.int64)
+        mask = np.arange(kmax)[None, :] < cnt[:, None]
+        if cnt.sum():
+            J[mask] = np.concatenate([np.sort(np.asarray(x, np.int64)) for x in lists
+                                      if len(x)])
+        rel = (pos[J] - z[todo][:, None, :]) / dx
+        basis = np.stack([np.ones(rel.shape[:2]), rel[..., 0], rel[..., 1]], axis=-1)
+        psi = _wendland(np.hypot(rel[..., 0], rel[..., 1]) / rho) * mask
+        B = np.einsum("gk,gka,gkb->gab", psi, basis, basis)
+        good = cnt >= 3
+        cond = np.full(todo.size, np.inf)
+        if np.any(good):
+            cond[good] = np.linalg.cond(B[good])
+        good &= cond < 1e8
+        if np.any(good):
+            c = np.linalg.solve(B[good], np.broadcast_to(np.eye(3)[0], (int(good.sum()), 3))
+                                [..., None])[..., 0]
+            w = psi[good] * np.einsum("gka,ga->gk", basis[good], c)
+            np.add.at(vol, J[good][mask[good]], (a[todo[good]][:, None] * w)[mask[good]])
+        todo = todo[~good]
+    if todo.size:
+        k = int(cut[todo[0]])
+        raise ValueError(f"the part of the cell at ({grid[k, 0]:.4g}, {grid[k, 1]:.4g}) m "
+                         f"inside the shape has too few particles within 3.2 dx")
+    if np.any(vol <= 0.0):
+        k = int(np.argmin(vol))
+        raise ValueError(f"the quadrature volume of the particle at ({pos[k, 0]:.4g}, "
+                         f"{pos[k, 1]:.4g}) m is not positive")
+    return vol
 
 
 def _check_resolved(shape: Shape, grid: NDArray[np.float64], inside: NDArray[np.bool_],
@@ -451,7 +557,8 @@ def extruded(particles: Particles, thickness: float, layers: int,
     pos = np.column_stack([np.repeat(particles.positions, nz, axis=0), np.tile(z, n2)])
     vol = np.repeat(particles.volumes, nz) * dz
     spacing = (*particles.spacing[:2], dz)
-    out = Particles(pos, vol, smoothing_length(smoothing_ratio, *spacing), spacing)
+    cell = None if particles.cell_volume is None else float(particles.cell_volume) * dz
+    out = Particles(pos, vol, smoothing_length(smoothing_ratio, *spacing), spacing, cell)
     perm = _ordering(pos, order)
     where = np.empty(perm.size, np.int64)
     where[perm] = np.arange(perm.size)
@@ -565,7 +672,8 @@ def jittered(particles: Particles, jitter: float, seed: int = 0,
     if inside is not None:
         out = ~np.asarray(inside(pos), bool)
         pos[out] = particles.positions[out]
-    return Particles(pos, particles.volumes, particles.h, particles.spacing)
+    return Particles(pos, particles.volumes, particles.h, particles.spacing,
+                     particles.cell_volume)
 
 
 def _wendland(q: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -704,7 +812,8 @@ def shape_ghosts(particles: Particles, shape: Shape, resolution: int,
                          f"({foot[k, 0]:.4g}, {foot[k, 1]:.4g}) m (boundary "
                          f"{shape.names[int(piece[k])]!r}): a ghost's mirror point has too "
                          f"few particles around it")
-    vol = float(particles.volumes.mean())
+    vol = (float(particles.cell_volume) if particles.cell_volume is not None
+           else float(particles.volumes.mean()))
     # per ghost: the affine map of the wall beyond it, or at a sharp convex corner the
     # composition of both edges' maps (the rectangle's corner rule, method of images)
     G = grid.shape[0]

@@ -155,6 +155,28 @@ class Shape:
                 seg[better] = -1
         return foot, dist, piece, seg, t
 
+    def piece_distances(self, points: FloatArray) -> FloatArray:
+        """(n, B) distance of each point to each boundary piece [m] (∞ for none)."""
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        n = pts.shape[0]
+        out = np.full((n, len(self.names)), np.inf)
+        for b in range(len(self.names)):
+            on = np.flatnonzero(self.seg_piece == b)
+            if on.size:
+                foot = np.zeros((n, 2))
+                dist = np.full(n, np.inf)
+                piece = np.full(n, -1, np.int64)
+                seg = np.full(n, -1, np.int64)
+                t = np.zeros(n)
+                _closest_segments(pts, np.ascontiguousarray(self.seg_a[on]),
+                                  np.ascontiguousarray(self.seg_b[on]), self.seg_piece[on],
+                                  foot, dist, piece, seg, t)
+                out[:, b] = np.minimum(out[:, b], dist)
+            for c, r in zip(self.circ_center[self.circ_piece == b],
+                            self.circ_radius[self.circ_piece == b]):
+                out[:, b] = np.minimum(out[:, b], np.abs(np.hypot(*(pts - c).T) - r))
+        return out
+
     def curvature(self, piece: NDArray[np.int64]) -> FloatArray:
         """Signed curvature of each piece at its points [1/m]: 0 on straight segments,
         −1/ρ on a circle that bounds the shape from outside (a disk, an annulus's outer
@@ -220,6 +242,75 @@ class Shape:
             out.append(c + r * np.column_stack([np.cos(t), np.sin(t)]))
         return out
 
+    def cell_areas(self, centres: FloatArray, spacing: float) -> tuple[FloatArray, FloatArray]:
+        r"""Exact area and first moments of the part of square cells inside the shape.
+
+        For the cell :math:`C = [x - \Delta/2, x + \Delta/2] \times [y - \Delta/2,
+        y + \Delta/2]` around each centre (Δ = ``spacing``), with Green's theorem on
+        each boundary loop and circle :math:`\ell` (oriented with the region on its
+        left, signed +1 for an outer loop and −1 for a hole by nesting parity):
+
+        .. math:: |C \cap \Omega| = -\sum_\ell \pm \oint_\ell P\, dx, \qquad
+                  P(x, y) = 1_{[x_0, x_1]}(x)\,(\mathrm{clamp}(y, y_0, y_1) - y_0),
+
+        since :math:`\partial P/\partial y = 1_C`; the moments
+        :math:`\int_{C \cap \Omega} x\, dA` and :math:`\int_{C \cap \Omega} y\, dA`
+        take :math:`x P` and :math:`\tfrac12(\mathrm{clamp}(y, y_0, y_1)^2 - y_0^2)`.
+        Along a segment the integrands are piecewise polynomials (integrated exactly by
+        Simpson's rule between the points where the segment crosses y0 and y1), along a
+        circle piecewise closed forms of :math:`\sqrt{r^2 - (x - c_x)^2}`.
+
+        Returns
+        -------
+        area : (n,) float64
+            :math:`|C \cap \Omega|` [m²].
+        moment : (n, 2) float64
+            :math:`\int_{C \cap \Omega} (x, y)\, dA` [m³].
+
+        Examples
+        --------
+        >>> s = disk(1.0)
+        >>> a, m = s.cell_areas(np.array([[0.9, 0.0], [0.0, 0.0]]), 0.4)
+        >>> round(float(a[1]), 12), bool(0.0 < a[0] < 0.16)
+        (0.16, True)
+        """
+        pts = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2)
+        h = 0.5 * float(spacing)
+        x0, x1 = pts[:, 0] - h, pts[:, 0] + h
+        y0, y1 = pts[:, 1] - h, pts[:, 1] + h
+        out = np.zeros((pts.shape[0], 3))
+        a, b = self.seg_a, self.seg_b
+        sign = self._loop_signs()
+        for run, sg in zip(_loop_runs(a, b), sign[:len(_loop_runs(a, b))]):
+            part = np.zeros((pts.shape[0], 3))
+            _segment_cell_integrals(np.ascontiguousarray(a[run]), np.ascontiguousarray(b[run]),
+                                    x0, x1, y0, y1, part)
+            # -∮ P dx with the loop as stored; a clockwise loop gives minus its area
+            orient = 1.0 if polygon_area(np.vstack([a[run]])) > 0 else -1.0
+            out -= sg * orient * part
+        for (c, r), sg in zip(zip(self.circ_center, self.circ_radius),
+                              sign[len(_loop_runs(a, b)):]):
+            out += sg * _circle_cell_integrals(c, float(r), x0, x1, y0, y1)
+        return out[:, 0], out[:, 1:]
+
+    def _loop_signs(self) -> FloatArray:
+        """+1 for each loop (then circle) inside an even number of the others (outer), −1
+        for one inside an odd number (a hole)."""
+        loops = [self.seg_a[run] for run in _loop_runs(self.seg_a, self.seg_b)]
+        probes = [_inner_point(lp) for lp in loops] + [
+            c + np.array([r, 0.0]) * (1 - 1e-9) for c, r in zip(self.circ_center,
+                                                             self.circ_radius)]
+        out = np.ones(len(probes))
+        for k, pr in enumerate(probes):
+            depth = sum(int(_crossings(pr[None, :], np.ascontiguousarray(lp),
+                                       np.ascontiguousarray(np.roll(lp, -1, axis=0)))[0] % 2)
+                        for m, lp in enumerate(loops) if m != k)
+            depth += sum(int(np.sum((pr - c) ** 2) < r * r)
+                         for m, (c, r) in enumerate(zip(self.circ_center, self.circ_radius))
+                         if len(loops) + m != k)
+            out[k] = -1.0 if depth % 2 else 1.0
+        return out
+
     def sample(self, spacing: float) -> tuple[FloatArray, NDArray[np.int64]]:
         """Points along the boundary at most ``spacing`` apart [m], with their pieces."""
         pts, pcs = [], []
@@ -278,6 +369,123 @@ def _closest_segments(pts, a, b, piece_of, foot, dist, piece, seg, tt):  # pragm
         piece[i] = bp
         seg[i] = bs
         tt[i] = bt
+
+
+@numba.njit(cache=True)
+def _segment_cell_integrals(a, b, x0, x1, y0, y1, out):  # pragma: no cover - compiled
+    """Add ∮ (P, x P, Q) dx along the segments a→b to out (n, 3) for each cell
+    [x0, x1] × [y0, y1] (Shape.cell_areas): P = clamp(y) − y0, Q = (clamp(y)² − y0²)/2,
+    for x in [x0, x1]; exact (Simpson's rule on the pieces where clamp(y) is linear)."""
+    n = x0.shape[0]
+    for s in range(a.shape[0]):
+        xa, ya, xb, yb = a[s, 0], a[s, 1], b[s, 0], b[s, 1]
+        if xa == xb:
+            continue
+        sgn = 1.0 if xb > xa else -1.0
+        lo_s, hi_s = min(xa, xb), max(xa, xb)
+        slope = (yb - ya) / (xb - xa)
+        for i in range(n):
+            lo = max(lo_s, x0[i])
+            hi = min(hi_s, x1[i])
+            if hi <= lo:
+                continue
+            c0, c1 = y0[i], y1[i]
+            # the points where the segment crosses y0 and y1 (if it does inside [lo, hi])
+            pts = np.empty(4)
+            pts[0], pts[1] = lo, hi
+            k = 2
+            if slope != 0.0:
+                for yc in (c0, c1):
+                    xc = xa + (yc - ya) / slope
+                    if lo < xc < hi:
+                        pts[k] = xc
+                        k += 1
+            q = np.sort(pts[:k])
+            for j in range(k - 1):
+                u, v = q[j], q[j + 1]
+                if v <= u:
+                    continue
+                m = 0.5 * (u + v)
+                f = np.empty(3)
+                g = np.empty(3)
+                e = np.empty(3)
+                for t, x in enumerate((u, m, v)):
+                    y = min(max(ya + slope * (x - xa), c0), c1)
+                    f[t] = y - c0
+                    g[t] = x * (y - c0)
+                    e[t] = 0.5 * (y * y - c0 * c0)
+                w = (v - u) / 6.0
+                out[i, 0] += sgn * w * (f[0] + 4.0 * f[1] + f[2])
+                out[i, 1] += sgn * w * (g[0] + 4.0 * g[1] + g[2])
+                out[i, 2] += sgn * w * (e[0] + 4.0 * e[1] + e[2])
+
+
+def _arc_integrals(cx: float, r: float, u: FloatArray, v: FloatArray
+                   ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """∫ s, ∫ x s and ∫ s² over [u, v] (elementwise), s = √(r² − (x − cx)²)."""
+    def prim(x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        z = np.clip(x - cx, -r, r)
+        # (r - z)(r + z) and atan2 rather than asin(z/r): accurate next to z = ±r
+        s = np.sqrt(np.maximum((r - z) * (r + z), 0.0))
+        f1 = 0.5 * (z * s + r * r * np.arctan2(z, s))
+        f2 = -(s ** 3) / 3.0 + cx * f1
+        f3 = r * r * z - z ** 3 / 3.0
+        return f1, f2, f3
+    p, q = prim(u), prim(v)
+    return q[0] - p[0], q[1] - p[1], q[2] - p[2]
+
+
+def _circle_cell_integrals(c: FloatArray, r: float, x0: FloatArray, x1: FloatArray,
+                           y0: FloatArray, y1: FloatArray) -> FloatArray:
+    """(n, 3): area and first moments of each cell [x0, x1] × [y0, y1] inside the disk
+    |x − c| < r, in closed form: ∫ (h⁺ − h⁻), ∫ x (h⁺ − h⁻), ∫ ((h⁺)² − (h⁻)²)/2 over x,
+    h± = clamp(c_y ± s(x), y0, y1)."""
+    cx, cy = float(c[0]), float(c[1])
+    n = x0.size
+    out = np.zeros((n, 3))
+    lo = np.maximum(x0, cx - r)
+    hi = np.minimum(x1, cx + r)
+    on = np.flatnonzero(hi > lo)
+    if on.size == 0:
+        return out
+    lo, hi, a0, a1 = lo[on], hi[on], y0[on], y1[on]
+    # breakpoints: where c_y ± s = y0 or y1, i.e. x = cx ± √(r² − (y − c_y)²)
+    cand = [lo, hi]
+    for yc in (a0, a1):
+        d2 = r * r - (yc - cy) ** 2
+        root = np.sqrt(np.maximum(d2, 0.0))
+        for sg in (-1.0, 1.0):
+            xc = cx + sg * root
+            cand.append(np.where((d2 > 0) & (xc > lo) & (xc < hi), xc, lo))
+    q = np.sort(np.column_stack(cand), axis=1)
+    res = np.zeros((on.size, 3))
+    for j in range(q.shape[1] - 1):
+        u, v = q[:, j], q[:, j + 1]
+        ok = v > u
+        if not np.any(ok):
+            continue
+        mid = 0.5 * (u + v)
+        s_mid = np.sqrt(np.maximum((r - (mid - cx)) * (r + (mid - cx)), 0.0))
+        i1, ix, i2 = _arc_integrals(cx, r, u, v)
+        length, xm, x2 = v - u, 0.5 * (v * v - u * u), (v ** 3 - u ** 3) / 3.0
+        tol = 1e-12 * r
+        for sg in (1.0, -1.0):
+            # the piece's regime from its midpoint; where the arc only touches y0 or y1
+            # there (its top or bottom, no breakpoint), it lies on the centre's side
+            ym = cy + sg * s_mid
+            below = (ym < a0 - tol) | ((np.abs(ym - a0) <= tol) & (cy < a0))
+            above = (ym > a1 + tol) | ((np.abs(ym - a1) <= tol) & (cy > a1))
+            # h = y0, y1 or c_y ± s on this piece
+            h0 = np.where(below, a0 * length, np.where(above, a1 * length,
+                                                       cy * length + sg * i1))
+            h1 = np.where(below, a0 * xm, np.where(above, a1 * xm, cy * xm + sg * ix))
+            sq = np.where(below, a0 * a0 * length, np.where(above, a1 * a1 * length,
+                          cy * cy * length + 2 * sg * cy * i1 + i2))
+            res[ok, 0] += sg * h0[ok]
+            res[ok, 1] += sg * h1[ok]
+            res[ok, 2] += sg * 0.5 * sq[ok]
+    out[on] = res
+    return out
 
 
 def _loop_runs(a: FloatArray, b: FloatArray) -> list[NDArray[np.int64]]:

@@ -1,0 +1,342 @@
+r"""The heat balance of a shape's walls: ghost weights that conserve heat, exact wall flux.
+
+A shape's ghost g (:func:`sssph.sph.particles.shape_ghosts`) takes its value through the
+moving-least-squares weights :math:`\theta_{gj}` of its mirror point. Row i then gains
+:math:`w_{ig}(\sum_j \theta_{gj} T_j - T_i)`, and nothing takes that heat from the
+particles j: with the quadrature volumes :math:`V_i` (:func:`~sssph.sph.particles.
+cell_volumes`), :math:`\sum_i V_i (L T)_i = c^T T \ne 0` for an insulated shape, with
+O(1) entries in the column defect c that do not shrink with refinement. And the flux
+levers :math:`2 d q` sum to :math:`q |\Gamma|` only to within 6 to 20 % on a disk.
+
+The weights are not unique: only the values of the fields that satisfy the wall
+condition matter. At a wall with :math:`\partial_n T = g` (a flux or convection wall),
+with t and n the tangential and inward normal coordinates at the ghost's foot point and
+κ the wall's signed curvature, those are, to second order, the constants, :math:`t -
+\kappa t n`, :math:`t^2`, :math:`n^2` (the even space) and :math:`g\, n`. So every such
+ghost may take a change :math:`\delta_{gj}` over its interpolation particles with
+
+.. math:: \sum_j \delta_{gj}\, \phi(x_j) = 0, \qquad \phi \in \{1,\ t - \kappa t n,\
+          t^2,\ n^2\},
+
+and its flux lever takes the change of its odd part, :math:`f_g = 2 d q + q \sum_j
+\delta_{gj} n_j` (a convection lever likewise), so that every row stays exact for the
+fields of the wall condition. Among those changes, :func:`ghost_balance` takes the one of
+least :math:`\sum_g W_g \sum_j \delta_{gj}^2` (:math:`W_g = \sum_i V_i w_{ig}`) for which
+the even operator is conservative in the volumes V,
+
+.. math:: c_m + \sum_g W_g\, \delta_{gm} = 0 \quad \text{for every particle } m,
+
+a sparse least-norm problem, solved once per shape and set of wall kinds. It is
+solvable because c annihilates the constants exactly and, with second-order volumes,
+the fields of the wall conditions to O(dx²) (with equal volumes only to O(dx), which is
+why the volumes come first). Then :math:`\sum_i V_i (L T)_i` is the power of the walls
+alone, for every T: the levers of the flux walls, the convection levers, and the
+exchange with the ghosts of the Dirichlet walls (which keep their weights: their odd
+part carries the unknown wall gradient). Last, each flux wall's levers are scaled so
+that they inject exactly :math:`q |\Gamma_b|` (the scale is :math:`1 + O(\mathrm{dx}^2)`:
+−8e-6 to 1.7e-4 on a disk, 0.05 on a hole only 2.4 dx in radius), unless the wall meets
+a Dirichlet wall at a sharp corner, whose image sink takes its share by design.
+
+The correction holds for a conductivity uniform in space (a deterministic run, the mean
+of a random one); the pair conductivities of a non-uniform field are not symmetric
+between a row and its ghosts' particles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from sssph.sph.conduction import build_pattern
+from sssph.sph.domain import Wall
+from sssph.sph.particles import GhostLayer, Particles
+from sssph.sph.shapes import Shape
+from sssph.sph.smoothing import Kernel, cubic_spline
+
+__all__ = ["GhostBalance", "ghost_balance", "piece_shares"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class GhostBalance:
+    r"""The conservative change of a shape's ghost weights (module docstring).
+
+    Attributes
+    ----------
+    delta : (G',) float64
+        :math:`\delta_{gj}` of each sub-ghost (0 where the ghost is not changed: beyond a
+        Dirichlet wall, at a sharp corner, on the boundary itself).
+    odd : (G',) float64
+        :math:`\sum_j \delta_{gj} n_j` of each sub-ghost's ghost [m].
+    distance : (G',) float64
+        d, the ghost's distance to its wall [m].
+    piece : (G',) int64
+        The boundary piece of each sub-ghost's ghost (its closest).
+    changed : (G',) bool
+        The sub-ghosts whose ghost takes the change.
+    scale : (B,) float64
+        λ_b, the scale of each piece's flux levers (1 where not scaled).
+    kinds : tuple of str
+        The wall kind of each piece the change was computed for.
+    cell_volume : float
+        The kernel volume of a lattice cell [m²] (a sub-ghost's volume is θ times it).
+    residual : float
+        The largest column defect left, relative to the largest before.
+    parent, source : (G',) int64
+        The ghost and the particle of each sub-ghost of the changed layer: the given
+        layer's ``n_given`` sub-ghosts first, then the particles the change adds to a
+        ghost (weight 0 before the change). The other arrays are over these G'.
+    n_given : int
+        G, the number of sub-ghosts of the layers it applies to.
+    """
+
+    delta: FloatArray
+    odd: FloatArray
+    distance: FloatArray
+    piece: NDArray[np.int64]
+    changed: NDArray[np.bool_]
+    scale: FloatArray
+    kinds: tuple[str, ...]
+    cell_volume: float
+    residual: float
+    parent: NDArray[np.int64]
+    source: NDArray[np.int64]
+    n_given: int
+
+    def apply(self, ghosts: GhostLayer, walls: Mapping[str, Wall], names: tuple[str, ...],
+              conductivity: float | None = None) -> GhostLayer:
+        r"""The ghosts with the changed weights :math:`\theta + \delta` and the levers
+        that carry the change of their odd part: :math:`f = \lambda_b (2 d q + q\, o)`
+        beyond a flux wall, and beyond a convection wall
+        :math:`c' = c + h o (1 - c/\bar k)/(1 + \beta + h o/\bar k)`, β = hd/k̄, with
+        :math:`o = \sum_j \delta_{gj} n_j` (both exact for a linear profile that
+        satisfies the wall condition). ``walls`` may hold other values than the ones the
+        change was computed for (the unit walls of random inputs), not other kinds.
+        """
+        if ghosts.n != self.n_given or not np.array_equal(ghosts.parent,
+                                                           self.parent[:self.n_given]):
+            raise ValueError(f"the balance is for other ghosts ({self.n_given} sub-ghosts, "
+                             f"not {ghosts.n})")
+        kinds = tuple(walls[n].kind == "dirichlet" for n in names)
+        if kinds != tuple(k == "dirichlet" for k in self.kinds):
+            raise ValueError("the balance was computed for other wall kinds")
+        # every added sub-ghost takes its ghost's map (the same for all its sub-ghosts)
+        rep = np.full(int(self.parent.max()) + 1, -1, np.int64)
+        rep[ghosts.parent[::-1]] = np.arange(ghosts.n)[::-1]
+        take = np.concatenate([np.arange(ghosts.n), rep[self.parent[self.n_given:]]])
+        base = np.concatenate([ghosts.volumes, np.zeros(self.parent.size - self.n_given)])
+        vol = base + self.cell_volume * self.delta
+        flux = ghosts.flux[take].copy()
+        robin = ghosts.robin[take].copy()
+        robin_off = ghosts.robin_offset[take].copy()
+        for b, name in enumerate(names):
+            w = walls[name]
+            on = self.changed & (self.piece == b)
+            if not np.any(on):
+                continue
+            if w.kind == "neumann":
+                q = w.ghost_map()[2]
+                flux[on] = self.scale[b] * (flux[on] + q * self.odd[on])
+            elif w.kind == "convection":
+                if conductivity is None:
+                    raise ValueError("a convection wall needs the conductivity k")
+                h, k = w.heat_transfer_coefficient, float(conductivity)
+                o, c = self.odd[on], robin[on]
+                beta = h * self.distance[on] / k
+                robin[on] = c + h * o * (1.0 - c / k) / (1.0 + beta + h * o / k)
+                robin_off[on] = robin[on] * w.ambient_temperature
+        return GhostLayer(ghosts.positions[take], vol, self.source, ghosts.sign[take],
+                          ghosts.offset[take], flux, robin, robin_off, self.parent)
+
+
+def piece_shares(shape: Shape, points: FloatArray, tolerance: float) -> sp.csr_matrix:
+    """(n, B) the share of each point's closest boundary pieces: 1 for the closest, split
+    equally among the pieces within ``tolerance`` [m] of the closest distance (no
+    tie-break)."""
+    pts = np.asarray(points, np.float64).reshape(-1, 2)
+    dist = shape.piece_distances(pts)
+    near = dist <= dist.min(axis=1, keepdims=True) + tolerance
+    share = near / near.sum(axis=1, keepdims=True)
+    return sp.csr_matrix(share)
+
+
+def ghost_balance(particles: Particles, shape: Shape, ghosts: GhostLayer,
+                  walls: Mapping[str, Wall], kernel: Kernel = cubic_spline, *,
+                  correction: bool = True) -> GhostBalance:
+    r"""The least change of a shape's ghost weights that makes its even operator
+    conservative in the particle volumes, and the flux levers' scales (module docstring).
+
+    Parameters
+    ----------
+    particles : Particles
+        The shape's particles, with their quadrature volumes and ``cell_volume``.
+    shape : Shape
+    ghosts : GhostLayer
+        Their ghosts (:func:`~sssph.sph.particles.shape_ghosts`, sub-ghosts with
+        ``parent``), built for wall kinds ``walls``.
+    walls : mapping
+        The wall of each piece (only the kinds matter).
+    kernel, correction
+        As the run's :func:`~sssph.sph.conduction.build_pattern`.
+
+    Returns
+    -------
+    GhostBalance
+    """
+    import scipy.sparse.linalg as spla
+    from scipy.sparse.csgraph import connected_components
+
+    if ghosts.parent is None:
+        raise ValueError("ghost_balance needs a shape's sub-ghosts (parent)")
+    names = shape.names
+    kinds = tuple(walls[n].kind for n in names)
+    dirichlet = np.array([k == "dirichlet" for k in kinds])
+    dx = float(particles.spacing[0])
+    cell = (float(particles.cell_volume) if particles.cell_volume is not None
+            else float(particles.volumes.mean()))
+    G = ghosts.n
+    parent = ghosts.parent
+    n_ghost = int(parent.max()) + 1 if G else 0
+    gpos = np.zeros((n_ghost, 2))
+    gpos[parent] = ghosts.positions[:, :2]
+    foot, dist, piece = shape.closest(gpos)
+    c1, c2 = shape.corners(gpos)
+    corner = c1 >= 0
+    # a ghost is of the even kind when its wall (both walls at a corner) is not Dirichlet
+    seg_piece = np.append(shape.seg_piece, -1)          # index -1: no segment
+    other = np.where(corner, seg_piece[c2], piece)
+    first = np.where(corner, seg_piece[c1], piece)
+    even_ghost = ~dirichlet[first] & ~dirichlet[other]
+    change = even_ghost & ~corner & (dist > 1e-9 * dx)
+    sub_piece = piece[parent].astype(np.int64)
+    sub_dist = dist[parent]
+    zeros = np.zeros(G)
+    changed = change[parent]
+    scale = np.ones(len(names))
+    if not np.any(changed):
+        return GhostBalance(zeros, zeros.copy(), sub_dist, sub_piece, changed, scale, kinds,
+                            cell, 0.0, parent.copy(), ghosts.source.copy(), G)
+
+    # the even operator with every ghost's weights (k = 1): its pairs' weights are the
+    # run's (they do not depend on the ghosts' maps)
+    even = GhostLayer(ghosts.positions, ghosts.volumes, ghosts.source, np.ones(G),
+                      np.zeros(G), parent=parent)
+    pat = build_pattern(particles, even, kernel, correction=correction)
+    V = particles.volumes
+    rows = pat.rows()
+    gp = pat.ghost
+    is_ghost = gp >= 0
+    vw = V[rows] * pat.weight
+    # which pairs the change must make conservative: the real pairs next to the even
+    # walls (their volumes differ between the two ends) and the even ghosts' pairs
+    chi = np.zeros(pat.nnz)
+    chi[is_ghost] = even_ghost[parent[gp[is_ghost]]]
+    real = ~is_ghost
+    if np.any(dirichlet):
+        mid = 0.5 * (particles.positions[rows[real]] + particles.positions[pat.col[real]])
+        chi[real] = piece_shares(shape, mid, 1e-9 * dx) @ (~dirichlet).astype(float)
+    else:
+        chi[real] = 1.0
+    n = particles.n
+    cdef = (np.bincount(pat.col, weights=chi * vw, minlength=n)
+            - np.bincount(rows, weights=chi * vw, minlength=n))
+    # W_g = Σ_i V_i w_ig (the sub-ghosts' weights sum to the ghost's: Σ_j θ_gj = 1)
+    Wg = np.bincount(parent[gp[is_ghost]], weights=vw[is_ghost], minlength=n_ghost)
+
+    # the change's support: each changed ghost's interpolation particles and every
+    # particle within 2h + 2 dx of its mirror point (the defect reaches 2h beyond the
+    # particles whose volumes differ from dx², up to 2 dx deep), new ones as sub-ghosts
+    # of weight 0
+    from scipy.spatial import cKDTree
+
+    mirror = 2.0 * foot - gpos
+    reach = float(particles.h) * kernel.support + 2.0 * dx
+    todo = np.flatnonzero(change)
+    near = cKDTree(particles.positions[:, :2]).query_ball_point(mirror[todo], reach)
+    have = set(zip(parent.tolist(), ghosts.source.tolist()))
+    extra_g, extra_j = [], []
+    for g, lst in zip(todo, near):
+        for j in sorted(lst):
+            if (int(g), int(j)) not in have:
+                extra_g.append(int(g))
+                extra_j.append(int(j))
+    ext_parent = np.concatenate([parent, np.asarray(extra_g, np.int64)])
+    ext_source = np.concatenate([ghosts.source, np.asarray(extra_j, np.int64)])
+    ext_changed = change[ext_parent]
+    # the even space of each changed ghost at its foot, in units of dx
+    var = np.flatnonzero(ext_changed)
+    g_of = ext_parent[var]
+    j_of = ext_source[var]
+    nrm = (foot - gpos) / np.where(dist > 0, dist, 1.0)[:, None]
+    tan = np.column_stack([-nrm[:, 1], nrm[:, 0]])
+    kappa = shape.curvature(piece) * dx
+    rel = (particles.positions[j_of, :2] - foot[g_of]) / dx
+    t = np.einsum("ij,ij->i", rel, tan[g_of])
+    nn = np.einsum("ij,ij->i", rel, nrm[g_of])
+    fields = np.stack([np.ones_like(t), t - kappa[g_of] * t * nn, t * t, nn * nn])
+    nf = fields.shape[0]
+    ghosts_used, gmap = np.unique(g_of, return_inverse=True)
+    nr = nf * ghosts_used.size
+    root = np.sqrt(Wg[g_of])                 # δ = u / √W: least Σ W δ²
+    A = sp.csr_matrix(
+        (np.concatenate([(fields / root[None, :]).ravel(), root]),
+         (np.concatenate([(gmap[None, :] * nf + np.arange(nf)[:, None]).ravel(),
+                          nr + j_of]),
+          np.concatenate([np.tile(np.arange(var.size), nf), np.arange(var.size)]))),
+        shape=(nr + n, var.size))
+    rhs = np.concatenate([np.zeros(nr), -cdef])
+    used = np.flatnonzero(np.diff(A.indptr) > 0)
+    # one constraint per connected group is implied by the others (Σ_m over the group's
+    # columns is Σ_g W_g Σ_j δ_gj = 0): drop the group's last column row
+    M = (A[used] @ A[used].T).tocsr()
+    _, label = connected_components(M != 0, directed=False)
+    col_rows = used >= nr
+    last = np.full(label.max() + 1, -1, np.int64)
+    for k in np.flatnonzero(col_rows):
+        last[label[k]] = k
+    keep = np.ones(used.size, bool)
+    keep[last[last >= 0]] = False
+    rows_k = used[keep]
+    Ak = A[rows_k].tocsr()
+    lu = spla.splu((Ak @ Ak.T).tocsc())
+    u = np.zeros(var.size)
+    r = rhs[rows_k].copy()
+    for _ in range(3):                       # iterative refinement
+        u += Ak.T @ lu.solve(r)
+        r = rhs[rows_k] - Ak @ u
+    delta = np.zeros(ext_parent.size)
+    delta[var] = u / root
+    left = cdef + np.bincount(j_of, weights=Wg[g_of] * delta[var], minlength=n)
+    residual = float(np.abs(left).max() / max(np.abs(cdef).max(), 1e-300))
+    odd_g = np.bincount(g_of, weights=delta[var] * nn * dx, minlength=n_ghost)
+    odd = np.where(ext_changed, odd_g[ext_parent], 0.0)
+    sub_piece = piece[ext_parent].astype(np.int64)
+    sub_dist = dist[ext_parent]
+
+    # the flux levers per unit q of each piece: 2d + o (changed ghosts), and at a sharp
+    # corner the piece's own lever seen through the other wall's mirror
+    unit = np.zeros(len(names))
+    fixed = np.zeros(len(names))
+    sink = np.zeros(len(names), bool)
+    np.add.at(unit, piece[ghosts_used], Wg[ghosts_used] * (2.0 * dist[ghosts_used]
+                                                           + odd_g[ghosts_used]))
+    for kk in np.flatnonzero(corner):
+        for sa, sb in ((c1[kk], c2[kk]), (c2[kk], c1[kk])):
+            pa, pb = int(shape.seg_piece[sa]), int(shape.seg_piece[sb])
+            if dirichlet[pb]:
+                sink[pa] = True
+                continue
+            a, b = shape.seg_a[sa], shape.seg_b[sa]
+            e = b - a
+            d = abs(e[0] * (gpos[kk, 1] - a[1]) - e[1] * (gpos[kk, 0] - a[0])) / np.hypot(*e)
+            fixed[pa] += Wg[kk] * 2.0 * d
+    for b, k in enumerate(kinds):
+        if k == "neumann" and not sink[b] and unit[b] > 0:
+            scale[b] = (shape.lengths[b] - fixed[b]) / unit[b]
+    return GhostBalance(delta, odd, sub_dist, sub_piece, ext_changed, scale, kinds, cell,
+                        residual, ext_parent, ext_source, G)
