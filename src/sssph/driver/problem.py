@@ -731,7 +731,7 @@ def _film_sources(case: Case, particles: Particles, ghosts: GhostLayer,
         R = sp.csr_matrix((-pattern.weight * c, (rows, pattern.col)),
                           shape=(pattern.n, pattern.n))
         R.sum_duplicates()
-        out.append(InputSource(volume=pair_flux_source(pattern, c), matrix=R))
+        out.append(InputSource(volume=pair_flux_source(pattern, c), matrix=R, lever=c))
     return tuple(out)
 
 

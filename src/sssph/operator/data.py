@@ -38,11 +38,14 @@ class InputSource:
     as a volumetric source (a heat flux's levers, a heat source: ``volume`` (N,)
     [W/m^3 per unit]); an input that multiplies the temperature (a film coefficient)
     also has a ``matrix`` (N, N) [W/(m^3 K)], applied to the state and coupled across
-    the modes by the coupling's ``input_couplings``."""
+    the modes by the coupling's ``input_couplings``; ``lever`` (nnz,) [W/(m K) per unit],
+    where given, the per-pair levers c_p that ``volume`` (Σ_p w_p c_p) and ``matrix``
+    (−w_p c_p at (i, j_p)) are made of (a film coefficient's; for the wall powers)."""
 
     offset: FloatArray | None = None
     volume: FloatArray | None = None
     matrix: sp.csr_matrix | None = None
+    lever: FloatArray | None = None
 
 
 @dataclass(frozen=True, eq=False)

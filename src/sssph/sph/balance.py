@@ -57,7 +57,8 @@ from sssph.sph.particles import GhostLayer, Particles
 from sssph.sph.shapes import Shape
 from sssph.sph.smoothing import Kernel, cubic_spline
 
-__all__ = ["GhostBalance", "ghost_balance", "piece_shares"]
+__all__ = ["GhostBalance", "ghost_balance", "piece_shares", "ghost_pieces",
+           "exchange_shares"]
 
 FloatArray = NDArray[np.float64]
 
@@ -154,6 +155,34 @@ class GhostBalance:
                           ghosts.offset[take], flux, robin, robin_off, self.parent)
 
 
+def ghost_pieces(shape: Shape, points: FloatArray) -> FloatArray:
+    """(n, B) the boundary pieces each ghost position lies beyond: the piece of its
+    closest boundary point (the one whose wall gives the ghost its map), or at a sharp
+    convex corner (:meth:`Shape.corners`) the two pieces that meet there; zero rows for
+    points inside the shape."""
+    pts = np.asarray(points, np.float64).reshape(-1, 2)
+    member = np.zeros((pts.shape[0], len(shape.names)))
+    out = np.flatnonzero(~shape.contains(pts))
+    if out.size == 0:
+        return member
+    _, _, piece = shape.closest(pts[out])
+    c1, c2 = shape.corners(pts[out])
+    corner = c1 >= 0
+    member[out[~corner], piece[~corner]] = 1.0
+    member[out[corner], shape.seg_piece[c1[corner]]] = 1.0
+    member[out[corner], shape.seg_piece[c2[corner]]] = 1.0
+    return member
+
+
+def exchange_shares(member: FloatArray, dirichlet: NDArray[np.bool_]) -> FloatArray:
+    """(n, B) the shares of a ghost's exchange among the walls it lies beyond
+    (``member``, :func:`ghost_pieces`): its Dirichlet walls in equal parts if it has any
+    (the odd part of its map is theirs), else all its walls in equal parts."""
+    dmem = member * np.asarray(dirichlet, float)[None, :]
+    share = np.where(dmem.sum(axis=1, keepdims=True) > 0, dmem, member)
+    return np.asarray(share / np.maximum(share.sum(axis=1, keepdims=True), 1e-300))
+
+
 def piece_shares(shape: Shape, points: FloatArray, tolerance: float) -> sp.csr_matrix:
     """(n, B) the share of each point's closest boundary pieces: 1 for the closest, split
     equally among the pieces within ``tolerance`` [m] of the closest distance (no
@@ -189,7 +218,6 @@ def ghost_balance(particles: Particles, shape: Shape, ghosts: GhostLayer,
     GhostBalance
     """
     import scipy.sparse.linalg as spla
-    from scipy.sparse.csgraph import connected_components
 
     if ghosts.parent is None:
         raise ValueError("ghost_balance needs a shape's sub-ghosts (parent)")
@@ -232,17 +260,23 @@ def ghost_balance(particles: Particles, shape: Shape, ghosts: GhostLayer,
     gp = pat.ghost
     is_ghost = gp >= 0
     vw = V[rows] * pat.weight
-    # which pairs the change must make conservative: the real pairs next to the even
-    # walls (their volumes differ between the two ends) and the even ghosts' pairs
-    chi = np.zeros(pat.nnz)
-    chi[is_ghost] = even_ghost[parent[gp[is_ghost]]]
-    real = ~is_ghost
-    if np.any(dirichlet):
-        mid = 0.5 * (particles.positions[rows[real]] + particles.positions[pat.col[real]])
-        chi[real] = piece_shares(shape, mid, 1e-9 * dx) @ (~dirichlet).astype(float)
-    else:
-        chi[real] = 1.0
+    # each even wall's share of the pairs (as its wall power counts them,
+    # sssph.driver.power): its ghosts' pairs (at a corner in equal parts with the other
+    # wall), and the real pairs closest to it whose two ends' volumes differ (the others
+    # cancel with their reverse)
+    B = len(names)
+    share = np.zeros((pat.nnz, B))
+    share[is_ghost] = exchange_shares(ghost_pieces(shape, gpos), dirichlet)[
+        parent[gp[is_ghost]]]
+    real = np.flatnonzero(~is_ghost & (V[rows] != V[pat.col]))
+    if real.size:
+        mid = 0.5 * (particles.positions[rows[real], :2] + particles.positions[pat.col[real], :2])
+        share[real] = piece_shares(shape, mid, 1e-9 * dx).toarray()
+    # their sum over the even walls (one condition per column for all of them: the
+    # tangential fields of one straight wall alone would be a null space its defect
+    # does not annihilate exactly)
     n = particles.n
+    chi = share @ (~dirichlet).astype(float)
     cdef = (np.bincount(pat.col, weights=chi * vw, minlength=n)
             - np.bincount(rows, weights=chi * vw, minlength=n))
     # W_g = Σ_i V_i w_ig (the sub-ghosts' weights sum to the ghost's: Σ_j θ_gj = 1)
@@ -291,24 +325,27 @@ def ghost_balance(particles: Particles, shape: Shape, ghosts: GhostLayer,
         shape=(nr + n, var.size))
     rhs = np.concatenate([np.zeros(nr), -cdef])
     used = np.flatnonzero(np.diff(A.indptr) > 0)
-    # one constraint per connected group is implied by the others (Σ_m over the group's
-    # columns is Σ_g W_g Σ_j δ_gj = 0): drop the group's last column row
-    M = (A[used] @ A[used].T).tocsr()
-    _, label = connected_components(M != 0, directed=False)
-    col_rows = used >= nr
-    last = np.full(label.max() + 1, -1, np.int64)
-    for k in np.flatnonzero(col_rows):
-        last[label[k]] = k
-    keep = np.ones(used.size, bool)
-    keep[last[last >= 0]] = False
-    rows_k = used[keep]
-    Ak = A[rows_k].tocsr()
-    lu = spla.splu((Ak @ Ak.T).tocsc())
+    Ak = A[used].tocsr()
+    rk = rhs[used]
+    # the least-norm solution of the (compatible, rank-deficient: one dependency per
+    # group of overlapping supports, four along a lone straight wall) system by iterated
+    # Tikhonov steps u += Aᵀ (A Aᵀ + ε I)⁻¹ (b − A u), ε = 1e-12 of A Aᵀ's largest
+    # diagonal entry: each step divides the error by (σ² + ε)/ε along every singular
+    # direction σ and leaves the null space alone
+    M = (Ak @ Ak.T).tocsc()
+    eps = 1e-12 * float(M.diagonal().max())
+    lu = spla.splu((M + eps * sp.identity(M.shape[0], format="csc")).tocsc())
     u = np.zeros(var.size)
-    r = rhs[rows_k].copy()
-    for _ in range(3):                       # iterative refinement
+    r = rk.copy()
+    target = 1e-14 * max(float(np.abs(rk).max()), 1e-300)
+    best = np.inf
+    for _ in range(60):
         u += Ak.T @ lu.solve(r)
-        r = rhs[rows_k] - Ak @ u
+        r = rk - Ak @ u
+        now = float(np.abs(r).max())
+        if now <= target or now > 0.9 * best:
+            break
+        best = now
     delta = np.zeros(ext_parent.size)
     delta[var] = u / root
     left = cdef + np.bincount(j_of, weights=Wg[g_of] * delta[var], minlength=n)

@@ -435,7 +435,9 @@ def cell_volumes(shape: Shape, grid: NDArray[np.float64], inside: NDArray[np.boo
     A cell C that the boundary does not cut gives its area dx² to its own particle. A cut
     cell gives the exact area :math:`a_C = |C \cap \Omega|` of its part inside
     (:meth:`Shape.cell_areas`), whether its centre lies inside or not, to the particles
-    near that part's centroid z with the weights of a linear moving-least-squares fit
+    around that part's centroid z: with the bilinear weights of z on the lattice square
+    around it where its four corners are particles (so a cell that the boundary only
+    touches keeps its area), else with the weights of a linear moving-least-squares fit
     at z, :math:`\omega_j = \psi_j\, p_j^T B^{-1} p(z)`, :math:`p = (1, x - z, y - z)`,
     :math:`B = \sum_j \psi_j p_j p_j^T`, ψ the Wendland weight over 1.5 dx (widened to
     2.1, 2.6 and 3.2 dx where fewer than 3 particles or an ill-conditioned B), so that
@@ -475,8 +477,29 @@ def cell_volumes(shape: Shape, grid: NDArray[np.float64], inside: NDArray[np.boo
     cut, a, m = cut[keep], a[keep], m[keep]
     z = m / a[:, None]
     pos = grid[inside]
+    # bilinear weights on the lattice square around z where its four corners are
+    # particles (δ for a whole cell; exact for linear functions, positive)
+    x0, y0 = shape.bounds[:2]
+    nx = int(round((shape.bounds[2] - x0) / dx))
+    ny = grid.shape[0] // nx
+    u = (z - np.array([x0, y0])) / dx - 0.5
+    i0 = np.floor(u + 1e-9).astype(np.int64)          # a centre on a node: that node
+    f = np.clip(u - i0, 0.0, 1.0)
+    f[f < 1e-9] = 0.0
+    corners, weights = [], []
+    for ox, oy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        ix, iy = i0[:, 0] + ox, i0[:, 1] + oy
+        valid = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+        k = np.where(valid, np.clip(ix, 0, nx - 1) * ny + np.clip(iy, 0, ny - 1), 0)
+        corners.append(np.where(valid, index[k], -1))
+        weights.append((f[:, 0] if ox else 1 - f[:, 0]) * (f[:, 1] if oy else 1 - f[:, 1]))
+    corners_a, weights_a = np.array(corners).T, np.array(weights).T
+    whole = np.all((corners_a >= 0) | (weights_a == 0.0), axis=1)
+    for c_, w_ in zip(corners_a[whole].T, weights_a[whole].T):
+        ok = w_ != 0.0
+        np.add.at(vol, c_[ok], a[whole][ok] * w_[ok])
     tree = cKDTree(pos)
-    todo = np.arange(cut.size)
+    todo = np.flatnonzero(~whole)
     for rho in (1.5, 2.1, 2.6, 3.2):
         if todo.size == 0:
             break
