@@ -329,23 +329,27 @@ def ghost_balance(particles: Particles, shape: Shape, ghosts: GhostLayer,
     rk = rhs[used]
     # the least-norm solution of the (compatible, rank-deficient: one dependency per
     # group of overlapping supports, four along a lone straight wall) system by iterated
-    # Tikhonov steps u += Aᵀ (A Aᵀ + ε I)⁻¹ (b − A u), ε = 1e-12 of A Aᵀ's largest
+    # Tikhonov steps u += Aᵀ (A Aᵀ + ε I)⁻¹ (b − A u), ε = 1e-14 of A Aᵀ's largest
     # diagonal entry: each step divides the error by (σ² + ε)/ε along every singular
-    # direction σ and leaves the null space alone
+    # direction σ and leaves the null space alone (b has no part in it); until the
+    # residual is round-off or stops falling
     M = (Ak @ Ak.T).tocsc()
-    eps = 1e-12 * float(M.diagonal().max())
+    eps = 1e-14 * float(M.diagonal().max())
     lu = spla.splu((M + eps * sp.identity(M.shape[0], format="csc")).tocsc())
     u = np.zeros(var.size)
     r = rk.copy()
     target = 1e-14 * max(float(np.abs(rk).max()), 1e-300)
-    best = np.inf
-    for _ in range(60):
+    best, stalled = np.inf, 0
+    for _ in range(100):
         u += Ak.T @ lu.solve(r)
         r = rk - Ak @ u
         now = float(np.abs(r).max())
-        if now <= target or now > 0.9 * best:
+        if now <= target:
             break
-        best = now
+        stalled = stalled + 1 if now > 0.9 * best else 0
+        if stalled >= 5:
+            break
+        best = min(best, now)
     delta = np.zeros(ext_parent.size)
     delta[var] = u / root
     left = cdef + np.bincount(j_of, weights=Wg[g_of] * delta[var], minlength=n)

@@ -475,7 +475,8 @@ def cell_volumes(shape: Shape, grid: NDArray[np.float64], inside: NDArray[np.boo
     vol[own[own >= 0]] = 0.0                 # a cut cell gives its part out by weights
     keep = a > 1e-14 * dx * dx
     cut, a, m = cut[keep], a[keep], m[keep]
-    z = m / a[:, None]
+    # the centroid lies in its cell (a tiny part's quotient may not, by round-off)
+    z = np.clip(m / a[:, None], grid[cut] - 0.5 * dx, grid[cut] + 0.5 * dx)
     pos = grid[inside]
     # bilinear weights on the lattice square around z where its four corners are
     # particles (δ for a whole cell; exact for linear functions, positive)
