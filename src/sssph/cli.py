@@ -315,6 +315,13 @@ def _run_locked(args: argparse.Namespace, case: "Case", out: Path, ckpt: Path, r
                                      key=lambda x: -x[1]) if a > 0)
             print(f"  inputs: share of the domain where each has the largest total Sobol "
                   f"index: {parts}")
+        if "wall_power" in ds:
+            power = ds["wall_power"].isel(time=-1).values
+            unit = ds["wall_power"].attrs.get("units", "W")
+            names = [str(b) for b in ds["boundary"].values]
+            shown = ", ".join(f"{b} {p:.4g}" for b, p in zip(names, power))
+            print(f"  wall power at t = {t:g} s ({unit.replace(' m-1', '/m')}, into the "
+                  f"body): {shown}; total {float(power.sum()):.4g}")
         if "chaos_error_estimate_max" in ds:
             print(f"  chaos truncation: estimated std error at most "
                   f"{float(ds['chaos_error_estimate_max'].max()):.3g} °C (order "

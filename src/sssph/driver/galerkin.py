@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from sssph._version import __version__
 from sssph.config import Case
 from sssph.driver.guard import TemperatureGuard
+from sssph.driver.power import wall_power_variables
 from sssph.driver.problem import (Problem, build_problem, check_well_posed, geometry_variables,
                                   output_times, time_step, warn_negative_conductivity)
 from sssph.errors import RunError, RunInterrupted
@@ -490,7 +491,8 @@ def _galerkin_result(case: Case, problem: Problem, out: Any, timings: dict[str, 
     attrs["wall_time_s"] = timings["total"]
     attrs["memory_estimate_bytes"] = memory_estimate
     attrs["peak_rss_bytes"] = peak_rss()
-    extra = {**(extra or {}), **geometry_variables(problem)}
+    extra = {**(extra or {}), **geometry_variables(problem),
+             **wall_power_variables(problem, out.snapshots)}
     ds = build_dataset(case=case, positions=problem.particles.positions,
                        volumes=problem.particles.volumes, times=out.times,
                        coefficients=out.snapshots, multi_index=problem.multi_index,

@@ -124,9 +124,9 @@ def _ghost_walls(problem: Problem) -> tuple[tuple[str, ...], NDArray[np.float64]
     geo = d.geometry()
     member[:, :len(geo.names)] = ghost_pieces(geo, pos[:, :2])
     if d.thickness is not None:
-        half = 0.5 * float(d.thickness)
-        member[:, index["back"]] = pos[:, 2] < -half
-        member[:, index["front"]] = pos[:, 2] > half
+        t_half = 0.5 * float(d.thickness)
+        member[:, index["back"]] = pos[:, 2] < -t_half
+        member[:, index["front"]] = pos[:, 2] > t_half
     return names, member
 
 
@@ -145,57 +145,70 @@ def _unit_walls(walls: dict[str, Wall], name: str) -> dict[str, Wall]:
     return out
 
 
+def _subpattern(pat: ConductionPattern, keep: NDArray[np.int64]) -> ConductionPattern:
+    """The pattern's pairs ``keep`` (sorted) alone, in the same rows."""
+    rows = pat.rows()[keep]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=pat.n))])
+    take = (lambda a: None if a is None else np.ascontiguousarray(a[keep]))
+    return ConductionPattern(indptr.astype(np.int64), pat.col[keep], pat.weight[keep],
+                             pat.sign[keep], pat.offset[keep], pat.diffusion_weight[keep],
+                             pat.flux[keep], take(pat.ghost), take(pat.robin),
+                             take(pat.robin_offset), symmetric=False)
+
+
 def wall_power_terms(problem: Problem) -> WallPower:
-    """The :class:`WallPower` of a problem (module docstring)."""
-    from sssph.driver.problem import (_is_film, _is_source, domain_walls, make_ghosts)
+    """The :class:`WallPower` of a problem (module docstring). Only the pairs with a
+    ghost and the real pairs whose two directions do not cancel take part."""
+    from sssph.driver.problem import domain_walls, make_ghosts
     from sssph.operator.galerkin import GalerkinOperator
+    from sssph.sph.balance import exchange_shares, piece_shares
     from sssph.sph.smoothing import get_kernel
-    from sssph.uq.variables import FILM_TERMS
 
     case = problem.case
-    pat: ConductionPattern = problem.pattern
+    full: ConductionPattern = problem.pattern
     op = problem.operator
     coupling = problem.coupling.source_coupling or problem.coupling
-    V = problem.particles.volumes
+    parts_ = problem.particles
+    V = parts_.volumes
     n, K = op.n, problem.kappa.shape[1]
-    rows = pat.rows()
     walls = domain_walls(case)
     names, member = _ghost_walls(problem)
     B = len(names)
+    rows_f = full.rows()
+    gp_f = full.ghost if full.ghost is not None else np.full(full.nnz, -1, np.int64)
+    # real pairs whose two directions do not cancel: the ends' volumes differ (a shape's
+    # cut cells), or their weights (the consistent weights of disordered particles)
+    real = np.flatnonzero(gp_f < 0)
+    if case.domain.jitter > 0:
+        vw_r = V[rows_f[real]] * full.weight[real]
+        M = sp.csr_matrix((vw_r, (rows_f[real], full.col[real])), shape=(n, n))
+        gap = np.asarray(abs(M - M.T)[rows_f[real], full.col[real]]).ravel()
+        odd = real[gap > 1e-13 * max(float(np.abs(vw_r).max(initial=0.0)), 1e-300)]
+    else:
+        odd = real[V[rows_f[real]] != V[full.col[real]]]
+    keep = np.sort(np.concatenate([np.flatnonzero(gp_f >= 0), odd]))
+    pat = _subpattern(full, keep)
+    rows = pat.rows()
     gp = pat.ghost if pat.ghost is not None else np.full(pat.nnz, -1, np.int64)
     on = gp >= 0
-    from sssph.sph.balance import exchange_shares, piece_shares
-
     dirichlet = np.array([walls[nm].kind == "dirichlet" for nm in names])
-    # the exchange's share of each ghost: its Dirichlet walls if any, else all its walls
+    # the exchange's share of each ghost: its Dirichlet walls if any, else all its walls;
+    # of a real pair: the walls closest to its midpoint
     share = np.zeros((pat.nnz, B))
     share[on] = exchange_shares(member, dirichlet)[gp[on]]
-    # real pairs whose two directions do not cancel (the ends' volumes or weights differ)
-    real = np.flatnonzero(~on)
-    vw = V[rows] * pat.weight
-    M = sp.csr_matrix((vw[real], (rows[real], pat.col[real])), shape=(n, n))
-    gap = abs(M - M.T).tocsr()
-    lop = np.asarray(gap[rows[real], pat.col[real]]).ravel()
-    odd = real[lop > 1e-13 * max(float(np.abs(vw).max()), 1e-300)]
-    if odd.size and case.domain.shape != "rectangle":
-        geo = case.domain.geometry()
-        mid = 0.5 * (problem.particles.positions[rows[odd], :2]
-                     + problem.particles.positions[pat.col[odd], :2])
-        sh = piece_shares(geo, mid, 1e-9 * problem.particles.spacing[0]).toarray()
-        share[odd, :sh.shape[1]] = sh
-    elif odd.size:
-        # a rectangle's real pairs cancel unless jittered: the closest wall(s)
-        from sssph.sph.shapes import rectangle
+    if np.any(~on):
+        geo = case.domain.geometry() if case.domain.shape != "rectangle" else None
+        if geo is None:
+            from sssph.sph.shapes import rectangle
 
-        geo = rectangle(case.domain.box[:2])
-        mid = 0.5 * (problem.particles.positions[rows[odd], :2]
-                     + problem.particles.positions[pat.col[odd], :2])
-        share[odd, :4] = piece_shares(geo, mid, 1e-9 * problem.particles.spacing[0]
-                                      ).toarray()
+            geo = rectangle(case.domain.box[:2])
+        mid = 0.5 * (parts_.positions[rows[~on], :2] + parts_.positions[pat.col[~on], :2])
+        share[np.flatnonzero(~on), :len(geo.names)] = piece_shares(
+            geo, mid, 1e-9 * parts_.spacing[0]).toarray()
 
     # each wall's own offsets, levers and convection levers: the ghosts of unit walls
     kernel = get_kernel(case.domain.kernel)
-    depth = kernel.support * problem.particles.h * (1 + 1e-9)
+    depth = kernel.support * parts_.h * (1 + 1e-9)
     offset = np.zeros((B, pat.nnz))
     flux = np.zeros((B, pat.nnz))
     robin = np.zeros((B, pat.nnz))
@@ -205,7 +218,7 @@ def wall_power_terms(problem: Problem) -> WallPower:
     unit_robin_off: dict[str, FloatArray] = {}
     for b, nm in enumerate(names):
         w = walls[nm]
-        g = make_ghosts(case, problem.particles, _unit_walls(walls, nm), depth)
+        g = make_ghosts(case, parts_, _unit_walls(walls, nm), depth)
         if g.n != problem.ghosts.n or not np.array_equal(g.source, problem.ghosts.source):
             raise AssertionError("the unit-wall ghosts differ from the run's")  # pragma: no cover
         unit_offset[nm] = pat.ghost_pair_values(g.offset)
@@ -227,51 +240,44 @@ def wall_power_terms(problem: Problem) -> WallPower:
                           share.T)
 
     # the random inputs' parts, in the operator's order
-    inputs = list(problem.inputs)
     parts: list[list[InputSource]] = [[] for _ in range(B)]
     levers: list[FloatArray] = []
-    k_in = 0
-    for s in problem.scalars:
-        if not _is_source(s.name):
-            continue
-        count = FILM_TERMS if _is_film(s.name) else 1
-        key = s.name.split(".")
+    for key_s, inp in zip(problem.input_keys, problem.inputs):
+        key = key_s.split(".")
         mine = set(case.boundary.pieces(key[1])) if key[0] == "boundary" else set()
-        for inp in inputs[k_in:k_in + count]:
-            for b, nm in enumerate(names):
-                if key[0] != "boundary":           # the heat source: its offsets only
-                    off = None if inp.offset is None else inp.offset * share[:, b]
-                    parts[b].append(InputSource(offset=off))
-                elif nm not in mine:
-                    parts[b].append(InputSource())
-                elif key[2] == "temperature":
-                    parts[b].append(InputSource(offset=unit_offset[nm]))
-                elif key[2] == "heat_flux":
-                    parts[b].append(InputSource(volume=pair_flux_source(pat, unit_flux[nm])))
-                elif key[2] == "ambient_temperature":
-                    parts[b].append(InputSource(volume=pair_flux_source(pat,
-                                                                        unit_robin_off[nm])))
-                else:                              # a film coefficient's sub-input
-                    lev = (np.zeros(pat.nnz) if inp.lever is None
-                           else inp.lever * film_share[b])
-                    parts[b].append(InputSource(volume=pair_flux_source(pat, lev)))
-            levers.append(np.zeros(pat.nnz) if inp.lever is None else inp.lever)
-        k_in += count
+        lever = None if inp.lever is None else inp.lever[keep]
+        for b, nm in enumerate(names):
+            if key[0] != "boundary":           # the heat source: its offsets only
+                off = None if inp.offset is None else inp.offset[keep] * share[:, b]
+                parts[b].append(InputSource(offset=off))
+            elif nm not in mine:
+                parts[b].append(InputSource())
+            elif key[2] == "temperature":
+                parts[b].append(InputSource(offset=unit_offset[nm]))
+            elif key[2] == "heat_flux":
+                parts[b].append(InputSource(volume=pair_flux_source(pat, unit_flux[nm])))
+            elif key[2] == "ambient_temperature":
+                parts[b].append(InputSource(volume=pair_flux_source(pat, unit_robin_off[nm])))
+            else:                              # a film coefficient's sub-input
+                lev = np.zeros(pat.nnz) if lever is None else lever * film_share[b]
+                parts[b].append(InputSource(volume=pair_flux_source(pat, lev)))
+        levers.append(np.zeros(pat.nnz) if lever is None else lever)
 
     # the linear functionals: Σ_i V_i (pair term) as column weights
+    vw = V[rows] * pat.weight
     cond = np.zeros((B, K, n))
     mode = np.zeros((B, n))
-    R = len(inputs)
-    film = np.zeros((B, R, n)) if any(np.any(x) for x in levers) else None
+    film = (np.zeros((B, len(levers), n)) if any(np.any(x) for x in levers) else None)
     kappa = problem.kappa
     half = (0.5, 0.5) if op.form == "arithmetic" else (0.0, 1.0)
     diffusion = op.diffusion
+    for k in range(K):
+        kp = half[0] * kappa[rows, k] + half[1] * kappa[pat.col, k]
+        for b in range(B):
+            wv = vw * share[:, b] * kp
+            cond[b, k] = (np.bincount(pat.col, weights=wv * pat.sign, minlength=n)
+                          - np.bincount(rows, weights=wv, minlength=n))
     for b in range(B):
-        wv = vw * share[:, b]
-        for k in range(K):
-            kp = half[0] * kappa[rows, k] + half[1] * kappa[pat.col, k]
-            cond[b, k] = (np.bincount(pat.col, weights=wv * kp * pat.sign, minlength=n)
-                          - np.bincount(rows, weights=wv * kp, minlength=n))
         if diffusion > 0.0:
             dv = V[rows] * pat.diffusion_weight * diffusion * share[:, b]
             mode[b] += (np.bincount(pat.col, weights=dv * pat.sign, minlength=n)
@@ -286,7 +292,7 @@ def wall_power_terms(problem: Problem) -> WallPower:
         pb = dataclasses.replace(pat, offset=offset[b],
                                  robin=robin[b] if np.any(robin[b]) else None,
                                  robin_offset=robin_off[b] if np.any(robin[b]) else None)
-        ob = GalerkinOperator(pb, kappa, coupling, problem.case.material.rho_c, V,
+        ob = GalerkinOperator(pb, kappa, coupling, case.material.rho_c, V,
                               pair_flux_source(pat, flux[b]), form=op.form,
                               diffusion=diffusion, backend="scipy", inputs=tuple(parts[b]))
         source[b] = (V @ ob.source) / coupling.norms

@@ -175,6 +175,15 @@ class Problem:
                    for m in range(self.n_kl))
         return kl + tuple(s.variable for s in self.scalars)
 
+    @property
+    def input_keys(self) -> tuple[str, ...]:
+        """The case key of the random scalar of each of :attr:`inputs` (a film
+        coefficient's key once for each of its FILM_TERMS sub-inputs)."""
+        from sssph.uq.variables import FILM_TERMS
+
+        return tuple(key for s in self.scalars if _is_source(s.name)
+                     for key in (s.name,) * (FILM_TERMS if _is_film(s.name) else 1))
+
     def input_modes(self, basis: Any = None) -> NDArray[np.float64] | None:
         """(R, P) chaos coefficients of each source input's fluctuation X_r − μ_r in
         ``basis`` (default the problem's); None without source inputs."""

@@ -119,8 +119,8 @@ class GhostBalance:
         satisfies the wall condition). ``walls`` may hold other values than the ones the
         change was computed for (the unit walls of random inputs), not other kinds.
         """
-        if ghosts.n != self.n_given or not np.array_equal(ghosts.parent,
-                                                           self.parent[:self.n_given]):
+        if ghosts.parent is None or ghosts.n != self.n_given or not np.array_equal(
+                ghosts.parent, self.parent[:self.n_given]):
             raise ValueError(f"the balance is for other ghosts ({self.n_given} sub-ghosts, "
                              f"not {ghosts.n})")
         kinds = tuple(walls[n].kind == "dirichlet" for n in names)
@@ -221,6 +221,7 @@ def ghost_balance(particles: Particles, shape: Shape, ghosts: GhostLayer,
 
     if ghosts.parent is None:
         raise ValueError("ghost_balance needs a shape's sub-ghosts (parent)")
+    parent: NDArray[np.int64] = ghosts.parent
     names = shape.names
     kinds = tuple(walls[n].kind for n in names)
     dirichlet = np.array([k == "dirichlet" for k in kinds])
@@ -228,7 +229,6 @@ def ghost_balance(particles: Particles, shape: Shape, ghosts: GhostLayer,
     cell = (float(particles.cell_volume) if particles.cell_volume is not None
             else float(particles.volumes.mean()))
     G = ghosts.n
-    parent = ghosts.parent
     n_ghost = int(parent.max()) + 1 if G else 0
     gpos = np.zeros((n_ghost, 2))
     gpos[parent] = ghosts.positions[:, :2]
@@ -257,7 +257,8 @@ def ghost_balance(particles: Particles, shape: Shape, ghosts: GhostLayer,
     pat = build_pattern(particles, even, kernel, correction=correction)
     V = particles.volumes
     rows = pat.rows()
-    gp = pat.ghost
+    assert pat.ghost is not None
+    gp: NDArray[np.int64] = pat.ghost
     is_ghost = gp >= 0
     vw = V[rows] * pat.weight
     # each even wall's share of the pairs (as its wall power counts them,

@@ -528,13 +528,13 @@ def cell_volumes(shape: Shape, grid: NDArray[np.float64], inside: NDArray[np.boo
             np.add.at(vol, J[good][mask[good]], (a[todo[good]][:, None] * w)[mask[good]])
         todo = todo[~good]
     if todo.size:
-        k = int(cut[todo[0]])
-        raise ValueError(f"the part of the cell at ({grid[k, 0]:.4g}, {grid[k, 1]:.4g}) m "
+        c0 = int(cut[todo[0]])
+        raise ValueError(f"the part of the cell at ({grid[c0, 0]:.4g}, {grid[c0, 1]:.4g}) m "
                          f"inside the shape has too few particles within 3.2 dx")
     if np.any(vol <= 0.0):
-        k = int(np.argmin(vol))
-        raise ValueError(f"the quadrature volume of the particle at ({pos[k, 0]:.4g}, "
-                         f"{pos[k, 1]:.4g}) m is not positive")
+        i0 = int(np.argmin(vol))
+        raise ValueError(f"the quadrature volume of the particle at ({pos[i0, 0]:.4g}, "
+                         f"{pos[i0, 1]:.4g}) m is not positive")
     return vol
 
 
