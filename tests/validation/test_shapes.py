@@ -16,6 +16,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.special import j0, j1, jn_zeros
 
+from sssph.sph.balance import balanced_ghosts
 from sssph.sph.conduction import build_pattern, laplacian_matrix, neumann_source
 from sssph.sph.domain import Wall
 from sssph.sph.particles import mirror_interpolation, shape_ghosts, shape_particles
@@ -26,9 +27,11 @@ R = 0.05
 
 
 def _operator(shape, resolution, walls, smoothing_ratio=1.3, source=0.0):
+    """The run's operator on a shape: its particles with their quadrature volumes and the
+    ghosts with the conservative change of their weights (sssph.sph.balance)."""
     p = shape_particles(shape, resolution, smoothing_ratio)
-    g = shape_ghosts(p, shape, resolution, walls, 2 * p.h * (1 + 1e-9), conductivity=K,
-                     source=source)
+    g = balanced_ghosts(p, shape, resolution, walls, 2 * p.h * (1 + 1e-9), conductivity=K,
+                        source=source)
     pat = build_pattern(p, g)
     L, b = laplacian_matrix(pat, np.full(pat.nnz, K))
     return p, L, b + neumann_source(pat)
@@ -143,7 +146,7 @@ def test_disk_heated_by_a_uniform_flux_against_the_bessel_series():
     q, t0, t = 1e5, 20.0, 30.0
     lam = jn_zeros(1, 400)
     a = K / RHO_C
-    rms, mx, heat = [], [], []
+    rms, mx = [], []
     for res in RES:
         p, T = _transient(disk(R), res, {"outer": Wall.neumann(q)}, t, t0)
         x = np.hypot(*p.positions.T) / R
@@ -153,17 +156,11 @@ def test_disk_heated_by_a_uniform_flux_against_the_bessel_series():
         e = T - exact
         rms.append(_norms(e)[0])
         mx.append(_norms(e)[1])
-        # the discrete heat content against q 2πR t, next to the same sum of the exact field
-        scale = q * 2 * np.pi * R * t
-        heat.append((p.volumes @ (T - t0) * RHO_C / scale - 1,
-                     p.volumes @ (exact - t0) * RHO_C / scale - 1))
-    # measured max 0.219, 0.0550, 0.0146 K (rms 0.125, 0.0309, 0.0091) on a rise of 31 K
-    assert _orders(RES, rms) >= 1.8 and _orders(RES, mx) >= 1.5, (rms, mx)
-    # the heat content is not exactly q 2πR t (issue 14 asks 1e-8): it follows the
-    # lattice quadrature of the exact field (7.9e-3 vs 4.1e-3, 5.3e-3 vs 4.4e-3,
-    # -1.2e-4 vs -4.1e-4), the particles' uniform volumes being a first-order quadrature
-    for scheme, quadrature in heat:
-        assert abs(scheme) < 1e-2 and abs(scheme - quadrature) < 4e-3, heat
+    # measured max 0.205, 0.0528, 0.0134 K (rms 0.0910, 0.0239, 0.0061) on a rise of
+    # 31 K (before the conservative walls, issue 26: 0.219, 0.0550, 0.0146; rms 0.125,
+    # 0.0309, 0.0091); the heat balance: tests/validation/test_heat_balance.py
+    assert _orders(RES, rms) >= 1.8 and _orders(RES, mx) >= 1.8, (rms, mx)
+    assert mx[-1] < 0.015, mx
 
 
 @pytest.fixture(scope="module")

@@ -20,9 +20,11 @@ ghost may take a change :math:`\delta_{gj}` over its interpolation particles wit
 
 and its flux lever takes the change of its odd part, :math:`f_g = 2 d q + q \sum_j
 \delta_{gj} n_j` (a convection lever likewise), so that every row stays exact for the
-fields of the wall condition. Among those changes, :func:`ghost_balance` takes the one of
-least :math:`\sum_g W_g \sum_j \delta_{gj}^2` (:math:`W_g = \sum_i V_i w_{ig}`) for which
-the even operator is conservative in the volumes V,
+fields of the wall condition. Among those changes over the particles within 2h + 2 dx of the
+mirror point, :func:`ghost_balance` takes the one of least :math:`\sum_g W_g \sum_j (1 +
+\rho_{gj}^2/\Delta x^2)\, \delta_{gj}^2` (:math:`W_g = \sum_i V_i w_{ig}`, ρ the
+distance to the mirror point) for which the even operator is conservative in the
+volumes V,
 
 .. math:: c_m + \sum_g W_g\, \delta_{gm} = 0 \quad \text{for every particle } m,
 
@@ -57,8 +59,8 @@ from sssph.sph.particles import GhostLayer, Particles
 from sssph.sph.shapes import Shape
 from sssph.sph.smoothing import Kernel, cubic_spline
 
-__all__ = ["GhostBalance", "ghost_balance", "piece_shares", "ghost_pieces",
-           "exchange_shares"]
+__all__ = ["GhostBalance", "ghost_balance", "balanced_ghosts", "piece_shares",
+           "ghost_pieces", "exchange_shares"]
 
 FloatArray = NDArray[np.float64]
 
@@ -317,9 +319,13 @@ def ghost_balance(particles: Particles, shape: Shape, ghosts: GhostLayer,
     nf = fields.shape[0]
     ghosts_used, gmap = np.unique(g_of, return_inverse=True)
     nr = nf * ghosts_used.size
-    root = np.sqrt(Wg[g_of])                 # δ = u / √W: least Σ W δ²
+    # δ = u / √ω, least Σ ω δ² with ω = W_g (1 + ρ²/dx²), ρ the distance to the mirror
+    # point: a change is cheapest where it enters most rows and where a particle's
+    # cubic terms are small
+    far = np.hypot(*((particles.positions[j_of, :2] - mirror[g_of]) / dx).T)
+    root = np.sqrt(Wg[g_of] * (1.0 + far * far))
     A = sp.csr_matrix(
-        (np.concatenate([(fields / root[None, :]).ravel(), root]),
+        (np.concatenate([(fields / root[None, :]).ravel(), Wg[g_of] / root]),
          (np.concatenate([(gmap[None, :] * nf + np.arange(nf)[:, None]).ravel(),
                           nr + j_of]),
           np.concatenate([np.tile(np.arange(var.size), nf), np.arange(var.size)]))),
@@ -382,3 +388,19 @@ def ghost_balance(particles: Particles, shape: Shape, ghosts: GhostLayer,
             scale[b] = (shape.lengths[b] - fixed[b]) / unit[b]
     return GhostBalance(delta, odd, sub_dist, sub_piece, ext_changed, scale, kinds, cell,
                         residual, ext_parent, ext_source, G)
+
+
+def balanced_ghosts(particles: Particles, shape: Shape, resolution: int,
+                    walls: Mapping[str, Wall], depth: float,
+                    conductivity: float | None = None, source: float = 0.0,
+                    kernel: Kernel = cubic_spline, *, correction: bool = True) -> GhostLayer:
+    """A shape's ghosts (:func:`~sssph.sph.particles.shape_ghosts`, same arguments) with
+    the conservative change of :func:`ghost_balance` applied: the ghosts a run on the
+    shape uses (the driver computes the change once per case,
+    :func:`sssph.driver.problem.wall_balance`)."""
+    from sssph.sph.particles import shape_ghosts
+
+    ghosts = shape_ghosts(particles, shape, resolution, walls, depth,
+                          conductivity=conductivity, source=source)
+    balance = ghost_balance(particles, shape, ghosts, walls, kernel, correction=correction)
+    return balance.apply(ghosts, walls, shape.names, conductivity)
