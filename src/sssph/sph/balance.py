@@ -35,9 +35,11 @@ why the volumes come first). Then :math:`\sum_i V_i (L T)_i` is the power of the
 alone, for every T: the levers of the flux walls, the convection levers, and the
 exchange with the ghosts of the Dirichlet walls (which keep their weights: their odd
 part carries the unknown wall gradient). Last, each flux wall's levers are scaled so
-that they inject exactly :math:`q |\Gamma_b|` (the scale is :math:`1 + O(\mathrm{dx}^2)`:
-−8e-6 to 1.7e-4 on a disk, 0.05 on a hole only 2.4 dx in radius), unless the wall meets
-a Dirichlet wall at a sharp corner, whose image sink takes its share by design.
+that they inject exactly :math:`q |\Gamma_b|`: the scale is 1 to round-off where the
+wall's ghosts are apart from the other walls' (a disk; an annulus from 60 across), and
+measured within 0.5 % on an annulus at 20 and 24 across and 3.6 % on a hole 2.9 dx in
+radius; a wall that meets a Dirichlet wall at a sharp corner is not scaled (the corner's
+image sink takes its share by design).
 
 The correction holds for a conductivity uniform in space (a deterministic run, the mean
 of a random one); the pair conductivities of a non-uniform field are not symmetric
