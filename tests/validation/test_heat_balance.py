@@ -355,3 +355,27 @@ formats = ["netcdf"]
     np.testing.assert_allclose(heat[1:], Q * 2 * np.pi * R * t[1:], rtol=1e-8)
     assert float(np.abs(ds["wall_power_std"]).max()) == 0.0
     ds.close()
+
+
+@pytest.mark.parametrize("name", ["annulus", "plate-hole"])
+def test_the_balanced_operator_does_not_depend_on_the_particle_order(name):
+    """The same shape with its particles in the lattice's row order, along a Morton
+    curve and shuffled: the volumes, the operator and the sources agree (up to the
+    permutation) to round-off (measured 2e-13 of the largest entry)."""
+    shape, walls, _ = _shapes()[name]
+    ops = {}
+    for order in ("lattice", "morton", "random"):
+        p = shape_particles(shape, 30, order=order)
+        g = balanced_ghosts(p, shape, 30, walls, 2 * p.h * (1 + 1e-9), conductivity=K)
+        pat = build_pattern(p, g)
+        L, b = laplacian_matrix(pat, np.full(pat.nnz, K))
+        key = np.lexsort(np.round(p.positions / p.spacing[0], 6).T[::-1])
+        perm = sp.csr_matrix((np.ones(p.n), (np.arange(p.n), key)), shape=(p.n, p.n))
+        ops[order] = (p.volumes[key], (perm @ L @ perm.T).toarray(),
+                      (b + neumann_source(pat))[key])
+    va, la, sa = ops["lattice"]
+    for order in ("morton", "random"):
+        vb, lb, sb = ops[order]
+        np.testing.assert_allclose(vb, va, rtol=1e-14)
+        assert np.abs(lb - la).max() <= 1e-11 * np.abs(la).max(), order
+        assert np.abs(sb - sa).max() <= 1e-11 * np.abs(sa).max(), order
