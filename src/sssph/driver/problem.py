@@ -526,8 +526,19 @@ def wall_balance(case: Case) -> GhostBalance | None:
                               conductivity=case.material.conductivity)
     except ValueError as err:
         raise _too_coarse(d.resolution, str(err)) from None
-    return ghost_balance(particles, d.geometry(), ghosts, walls, kernel,
-                         correction=case.sph.laplacian_correction)
+    balance = ghost_balance(particles, d.geometry(), ghosts, walls, kernel,
+                            correction=case.sph.laplacian_correction)
+    if balance.residual > 1e-8:
+        import warnings
+
+        from sssph.errors import SssphWarning
+
+        warnings.warn(f"the walls of this shape conserve heat only to {balance.residual:.2g} "
+                      f"of their ghosts' defect at domain.resolution = {d.resolution} (some "
+                      f"particle is beyond the reach of every ghost that could correct "
+                      f"it); the heat content then differs from the walls' energy by "
+                      f"about that share", SssphWarning, stacklevel=2)
+    return balance
 
 
 def _too_coarse(resolution: int, why: str) -> CaseError:
