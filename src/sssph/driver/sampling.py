@@ -219,11 +219,13 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
         extra.update(exceedance_variables(p, err, threshold=thr, samples=samples,
                                           method=how_p))
     extra = {**(extra or {}), **geometry_variables(problem)}
-    if coef.shape[-1] == problem.operator.P:
-        # the walls' powers from the projected coefficients (the problem's chaos basis)
-        from sssph.driver.power import wall_power_variables
+    # the walls' powers from the projected coefficients; chaos.order = 0 projects on the
+    # mean alone, the first mode of the problem's order-1 basis (the others zero)
+    from sssph.driver.power import wall_power_variables
 
-        extra.update(wall_power_variables(problem, coef))
+    full = np.zeros(coef.shape[:-1] + (problem.operator.P,))
+    full[..., :coef.shape[-1]] = coef
+    extra.update(wall_power_variables(problem, full))
     ds = build_dataset(case=case, positions=problem.particles.positions,
                        volumes=problem.particles.volumes, times=times, coefficients=coef,
                        multi_index=np.asarray(basis.multi_indices, np.int64),
