@@ -236,7 +236,8 @@ def test_the_dirichlet_wall_power_converges_to_the_bessel_series():
         terms = wall_power_terms(prob)
         for t_i, (t, T) in enumerate(zip(times, _states(L, s, op.n, times, 20.0))):
             power = terms.coefficients(T[:, None])[0, 0]
-            assert power == pytest.approx(op.volumes @ (L @ T + s), rel=1e-12)
+            V = prob.particles.volumes
+            assert power == pytest.approx(V @ (L @ T + s), rel=1e-12)
             exact = 4 * np.pi * K * 80.0 * np.sum(np.exp(-lam ** 2 * a * t / R ** 2))
             err[r_i, t_i] = abs(power / exact - 1)
     for t_i, t in enumerate(times):
@@ -285,8 +286,9 @@ def test_the_walls_powers_add_up_to_the_heat_rate_in_every_mode(case, overrides)
     op = prob.operator
     T = np.random.default_rng(3).standard_normal((op.n, op.P)) + 20.0
     P = wall_power_terms(prob).coefficients(T)
-    total = (op.volumes @ op.rhs(T)) / op.norms
-    heat = 1e5 * op.volumes.sum() if "source.power_density=1e5" in overrides else 0.0
+    V = prob.particles.volumes
+    total = (V @ op.rhs(T)) / op.norms
+    heat = 1e5 * V.sum() if "source.power_density=1e5" in overrides else 0.0
     total[0] -= heat
     assert np.abs(P.sum(axis=0) - total).max() <= 1e-11 * np.abs(total).max()
 

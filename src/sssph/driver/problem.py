@@ -213,7 +213,8 @@ class Problem:
         case = self.case
         rho_c = case.material.rho_c
         return GalerkinOperator(self.pattern, kappa, coupling or deterministic_coupling(),
-                                rho_c, self.particles.volumes, self.flux_source,
+                                rho_c, solver_volumes(case, self.particles),
+                                self.flux_source,
                                 form=case.sph.conductivity_mean,
                                 diffusion=_diffusion(case, self.particles.h),
                                 backend=backend or case.sph.operator,
@@ -382,7 +383,7 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
                                             float(mean_of(m.specific_heat) or 0.0))
         if transform is not None:
             coupling = coupling.transformed(transform[0])
-    op = GalerkinOperator(pattern, kappa, coupling, rho_c, particles.volumes, flux,
+    op = GalerkinOperator(pattern, kappa, coupling, rho_c, solver_volumes(case, particles), flux,
                           form=case.sph.conductivity_mean,
                           diffusion=_diffusion(case, particles.h), backend=case.sph.operator,
                           positions=particles.positions, spacing=particles.spacing,
@@ -505,6 +506,19 @@ def make_ghosts(case: Case, particles: Particles, walls: Mapping[str, Wall],
     assert d.thickness is not None
     return extruded_ghosts(ghosts, where, particles, d.thickness,
                            {f: walls[f] for f in ("back", "front")}, depth, conductivity=k)
+
+
+def solver_volumes(case: Case, particles: Particles) -> FloatArray:
+    """The volumes V of the operator's V-weighted form (the implicit solves, their
+    preconditioner): a 2-D shape's quadrature volumes where its ghosts take the
+    conservative change (its columns then sum to zero in them: V·G is nearer symmetric,
+    and CG takes about half the iterations), else the kernel's equal cell volumes (the
+    real pairs' V·G is then symmetric: a shape with Dirichlet walls only solves as
+    before). Either weighting has the same solution."""
+    balance = wall_balance(case)
+    if balance is not None and np.any(balance.changed):
+        return particles.volumes
+    return particles.kernel_volumes
 
 
 @functools.lru_cache(maxsize=4)
