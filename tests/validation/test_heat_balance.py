@@ -204,7 +204,7 @@ def test_a_pure_flux_annulus_has_its_exact_logarithmic_steady_state():
         e = T - exact
         rms.append(float(np.sqrt(np.mean(e * e))))
         mx.append(float(np.abs(e).max()))
-    # measured max 0.21, 0.050, 0.012 K on a rise of 18 K
+    # measured max 0.11, 0.036, 0.0044 K (rms 0.034, 0.0072, 0.00076) on a rise of 37 K
     assert _order(res_list, rms) >= 1.8 and _order(res_list, mx) >= 1.8, (rms, mx)
 
 
@@ -222,8 +222,8 @@ def _disk_case(res, wall, **extra):
 def test_the_dirichlet_wall_power_converges_to_the_bessel_series():
     """A disk at 20 °C, its wall at 100 °C from t = 0: the power in through the wall is
     4πk(T_w − T0) Σ exp(−λ_n² a t/R²), λ_n the roots of J0. ``wall_power`` of the run's
-    problem against it at t = 1, 3, 10, 30 s; the issue asks order ≥ 1 (measured 2.0 to
-    2.4). It is also d/dt of the heat content, to round-off."""
+    problem against it at t = 1, 3, 10, 30 s; the issue asks order ≥ 1 (measured 2.2 at
+    every time). It is also d/dt of the heat content, to round-off."""
     lam = jn_zeros(0, 400)
     a = K / RHO_C
     times = (1.0, 3.0, 10.0, 30.0)
@@ -264,7 +264,7 @@ def test_each_dirichlet_wall_of_an_annulus_reports_its_own_power():
         assert terms.names == ("inner", "outer")
         inner, outer = terms.coefficients(T)[:, 0]
         err.append(max(abs(inner / exact - 1), abs(outer / exact + 1)))
-    # measured 2.0e-3, 2.8e-4, 6.6e-5
+    # measured 1.3e-3, 5.7e-4, 6.1e-5
     assert _order(res_list, err) >= 1.0 and err[-1] < 1e-3, err
 
 
