@@ -208,6 +208,34 @@ def test_a_pure_flux_annulus_has_its_exact_logarithmic_steady_state():
     assert _order(res_list, rms) >= 1.8 and _order(res_list, mx) >= 1.8, (rms, mx)
 
 
+def test_a_convection_wall_takes_the_change_with_its_lever():
+    """A disk with a source s = 1 MW/m³ and a convection wall (h = 500 W/(m² K), T∞ =
+    20 °C): T = T∞ + sR/(2h) + s(R² − r²)/(4k), steady. The convection levers carry the
+    change of the ghosts' odd part, so every particle converges at second order, and the
+    steady convection loss is the source's power to round-off (conservation)."""
+    from sssph.sph.conduction import robin_matrix
+
+    s, h, t_inf = 1e6, 500.0, 20.0
+    res_list = (20, 40, 80)
+    mx = []
+    for res in res_list:
+        shape = disk(R)
+        p = shape_particles(shape, res)
+        walls = {"outer": Wall.convection(h, t_inf)}
+        g = balanced_ghosts(p, shape, res, walls, 2 * p.h * (1 + 1e-9), conductivity=K)
+        pat = build_pattern(p, g)
+        L, b = laplacian_matrix(pat, np.full(pat.nnz, K))
+        Rm, r_src = robin_matrix(pat)
+        T = spla.spsolve((L + Rm).tocsc(), -(b + r_src + s))
+        r = np.hypot(*p.positions.T)
+        mx.append(float(np.abs(T - (t_inf + s * R / (2 * h) + s * (R * R - r * r) / (4 * K)))
+                        .max()))
+        loss = p.volumes @ (Rm @ T + r_src)
+        assert loss == pytest.approx(-s * np.pi * R ** 2, rel=1e-11)
+    # measured 0.093, 0.024, 0.0055 K (the previous closure: 0.103, 0.026, 0.0061)
+    assert _order(res_list, mx) >= 1.8 and mx[-1] < 0.01, mx
+
+
 # --------------------------------------------------------------------------- wall power
 def _disk_case(res, wall, **extra):
     raw = {"name": "disk", "domain": {"shape": "disk", "radius": R, "resolution": res},
