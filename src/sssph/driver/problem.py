@@ -31,6 +31,7 @@ from sssph.operator.coupling import ModeCoupling, deterministic_coupling
 from sssph.operator.galerkin import GalerkinOperator, WellPosedness
 from sssph.solvers.timestepping import get_integrator, step_counts
 from sssph.operator.data import InputSource
+from sssph.sph.balance import GhostBalance, ghost_balance
 from sssph.sph.conduction import ConductionPattern, artificial_diffusion, build_pattern, \
     neumann_source, pair_flux_source
 from sssph.sph.domain import Wall, sides
@@ -177,6 +178,15 @@ class Problem:
                    for m in range(self.n_kl))
         return kl + tuple(s.variable for s in self.scalars)
 
+    @property
+    def input_keys(self) -> tuple[str, ...]:
+        """The case key of the random scalar of each of :attr:`inputs` (a film
+        coefficient's key once for each of its FILM_TERMS sub-inputs)."""
+        from sssph.uq.variables import FILM_TERMS
+
+        return tuple(key for s in self.scalars if _is_source(s.name)
+                     for key in (s.name,) * (FILM_TERMS if _is_film(s.name) else 1))
+
     def input_modes(self, basis: Any = None) -> NDArray[np.float64] | None:
         """(R, P) chaos coefficients of each source input's fluctuation X_r − μ_r in
         ``basis`` (default the problem's); None without source inputs."""
@@ -206,7 +216,8 @@ class Problem:
         case = self.case
         rho_c = case.material.rho_c
         return GalerkinOperator(self.pattern, kappa, coupling or deterministic_coupling(),
-                                rho_c, self.particles.volumes, self.flux_source,
+                                rho_c, solver_volumes(case, self.particles),
+                                self.flux_source,
                                 form=case.sph.conductivity_mean,
                                 diffusion=_diffusion(case, self.particles.h),
                                 backend=backend or case.sph.operator,
@@ -357,7 +368,8 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
         kappa = kbar[:, None]
     t0 = _time.perf_counter()
     rho_c = case.material.rho_c
-    op = GalerkinOperator(pattern, kappa, coupling, rho_c, particles.volumes, flux,
+    op = GalerkinOperator(pattern, kappa, coupling, rho_c, solver_volumes(case, particles),
+                          flux,
                           form=case.sph.conductivity_mean,
                           diffusion=_diffusion(case, particles.h), backend=case.sph.operator,
                           positions=particles.positions, spacing=particles.spacing,
@@ -445,7 +457,10 @@ def extruded_shape(case: Case) -> tuple[Particles, NDArray[np.int64], Particles]
     unit-wall input reuse them)."""
     d = case.domain
     assert d.thickness is not None
-    flat = shape_particles_of(case)
+    # an extrusion keeps the equal cell volumes |Ω|/N (its ghosts get no conservative
+    # correction: the 3-D kernel's pairs are not the 2-D shape's)
+    cut = shape_particles_of(case)
+    flat = Particles(cut.positions, cut.kernel_volumes, cut.h, cut.spacing)
     particles, where = extruded(flat, d.thickness, d.layers()[0], d.smoothing_ratio)
     return particles, where, flat
 
@@ -470,10 +485,60 @@ def make_ghosts(case: Case, particles: Particles, walls: Mapping[str, Wall],
     except ValueError as err:
         raise _too_coarse(d.resolution, str(err)) from None
     if where is None:
-        return ghosts
+        balance = wall_balance(case)
+        if balance is None:
+            return ghosts
+        return balance.apply(ghosts, walls, d.geometry().names, k)
     assert d.thickness is not None
     return extruded_ghosts(ghosts, where, particles, d.thickness,
                            {f: walls[f] for f in ("back", "front")}, depth, conductivity=k)
+
+
+def solver_volumes(case: Case, particles: Particles) -> FloatArray:
+    """The volumes V of the operator's V-weighted form (the implicit solves, their
+    preconditioner): a 2-D shape's quadrature volumes where its ghosts take the
+    conservative change (its columns then sum to zero in them: V·G is nearer symmetric,
+    and CG takes about half the iterations), else the kernel's equal cell volumes (the
+    real pairs' V·G is then symmetric: a shape with Dirichlet walls only solves as
+    before). Either weighting has the same solution."""
+    balance = wall_balance(case)
+    if balance is not None and np.any(balance.changed):
+        return particles.volumes
+    return particles.kernel_volumes
+
+
+@functools.lru_cache(maxsize=4)
+def wall_balance(case: Case) -> GhostBalance | None:
+    """The conservative change of the ghost weights of the case's 2-D shape
+    (:func:`~sssph.sph.balance.ghost_balance`), computed once per case (every set of
+    unit walls of a random input has the same wall kinds, hence the same change); None
+    for the rectangle, an extrusion (its 3-D pairs are not the 2-D shape's) and
+    disordered particles (whose consistent weights depend on the ghosts')."""
+    d = case.domain
+    if d.shape == "rectangle" or d.thickness is not None or d.jitter > 0:
+        return None
+    kernel = get_kernel(d.kernel)
+    particles = shape_particles_of(case)
+    walls = domain_walls(case)
+    depth = kernel.support * particles.h * (1 + 1e-9)
+    try:
+        ghosts = shape_ghosts(particles, d.geometry(), d.resolution, walls, depth,
+                              conductivity=case.material.conductivity)
+    except ValueError as err:
+        raise _too_coarse(d.resolution, str(err)) from None
+    balance = ghost_balance(particles, d.geometry(), ghosts, walls, kernel,
+                            correction=case.sph.laplacian_correction)
+    if balance.residual > 1e-8:
+        import warnings
+
+        from sssph.errors import SssphWarning
+
+        warnings.warn(f"the walls of this shape conserve heat only to {balance.residual:.2g} "
+                      f"of their ghosts' defect at domain.resolution = {d.resolution} (some "
+                      f"particle is beyond the reach of every ghost that could correct "
+                      f"it); the heat content then differs from the walls' energy by "
+                      f"about that share", SssphWarning, stacklevel=2)
+    return balance
 
 
 def _too_coarse(resolution: int, why: str) -> CaseError:
@@ -728,7 +793,7 @@ def _film_sources(case: Case, particles: Particles, ghosts: GhostLayer,
         R = sp.csr_matrix((-pattern.weight * c, (rows, pattern.col)),
                           shape=(pattern.n, pattern.n))
         R.sum_duplicates()
-        out.append(InputSource(volume=pair_flux_source(pattern, c), matrix=R))
+        out.append(InputSource(volume=pair_flux_source(pattern, c), matrix=R, lever=c))
     return tuple(out)
 
 
