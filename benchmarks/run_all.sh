@@ -5,7 +5,7 @@ set -e
 export PYTHONPATH="${PYTHONPATH:-src}"
 PY="${PYTHON:-python}"
 mkdir -p benchmarks/out
-for b in bench_bandwidth bench_profile bench_preconditioner bench_lognormal bench_heat_capacity bench_film; do
+for b in bench_bandwidth bench_profile bench_preconditioner bench_lognormal bench_heat_capacity bench_film bench_threads; do
     "$PY" "benchmarks/$b.py" 2>&1 | tee "benchmarks/out/$b.log"
 done
 "$PY" benchmarks/bench_operator.py --lattice-tiles 2>&1 | tee benchmarks/out/bench_operator.log
