@@ -1,6 +1,6 @@
 """A random heat capacity (issue 15): the Galerkin mass E[ρc Ψ_α Ψ_β] is not diagonal in
 the modes; the run goes through the change of variables T = U Qᵀ that makes it so
-(:func:`sssph.driver.problem.heat_capacity_transform`). With a deterministic
+(:meth:`sssph.operator.stochastic.StochasticModel.heat_capacity_transform`). With a deterministic
 conductivity and a uniform ρc the solution is a time rescaling of the deterministic one,
 T(x, t; ξ) = T_det(x, t ρc̄/ρc(ξ)): the reference is Gauss quadrature over ξ of
 independent deterministic runs, each with its own plain number for the specific heat."""

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Sequence
 
 
+from sssph.inputs import InputKind, InputSpec
 from sssph.operator.choices import CONDUCTIVITY_FORMS
 from sssph.sph.domain import FACES, SHAPES, SIDES, Wall, box_lattice
 from sssph.config.geometry import domain_shape
@@ -91,6 +92,14 @@ _BOUNDARY_RANDOM = ("temperature", "heat_flux", "ambient_temperature",
                     "heat_transfer_coefficient")
 _OTHER_RANDOM = ("initial.temperature", "source.power_density", "material.density",
                  "material.specific_heat")
+#: The kind of each random key (a boundary table's by its field).
+_INPUT_KINDS = {"temperature": InputKind.WALL_TEMPERATURE, "heat_flux": InputKind.HEAT_FLUX,
+                "ambient_temperature": InputKind.AMBIENT_TEMPERATURE,
+                "heat_transfer_coefficient": InputKind.FILM_COEFFICIENT,
+                "initial.temperature": InputKind.INITIAL_TEMPERATURE,
+                "source.power_density": InputKind.HEAT_SOURCE,
+                "material.density": InputKind.DENSITY,
+                "material.specific_heat": InputKind.SPECIFIC_HEAT}
 RANDOM_INPUT_KEYS = tuple([f"boundary.{s}.{k}" for s in SIDES for k in _BOUNDARY_RANDOM]
                           + list(_OTHER_RANDOM))
 
@@ -892,6 +901,18 @@ class Case:
             if isinstance(obj, Uncertain) and obj.random:
                 out.append((key, obj))
         return out
+
+    def input_specs(self) -> tuple[InputSpec, ...]:
+        """The random scalar inputs as typed records (:class:`~sssph.inputs.InputSpec`:
+        key, kind, wall, law), in the order of :meth:`random_inputs` (their germs)."""
+        out = []
+        for key, u in self.random_inputs():
+            parts = key.split(".")
+            wall = parts[1] if parts[0] == "boundary" else None
+            kind = _INPUT_KINDS[parts[2] if wall is not None else key]
+            out.append(InputSpec(key, kind, wall, float(u.mean), float(u.std),
+                                 u.distribution))
+        return tuple(out)
 
     def boundary_labels(self) -> tuple[str, ...]:
         """The boundary tables' names: the rectangle's four edges, or the tables given for

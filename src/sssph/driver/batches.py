@@ -25,12 +25,11 @@ from sssph.operator.coupling import ModeCoupling
 from sssph.operator.galerkin import GalerkinOperator
 from sssph.solvers.timestepping import get_integrator, step_counts
 from sssph.uq.statistics import BatchStats, batch_statistics
-from sssph.uq.variables import FILM_TERMS, germ_polynomials
+from sssph.operator.stochastic import StochasticModel
 
 __all__ = ["SampleBatch", "batch_operator", "field_operator", "sample_fields",
-           "sample_heat_capacity", "sample_input_couplings",
            "sample_operator", "sample_dt",
-           "solve_samples", "sample_inputs",
+           "solve_samples",
            "sample_conductivity_range", "SamplingSetup", "solve_batch", "default_batch_size",
            "sampling_dt"]
 
@@ -54,7 +53,8 @@ def batch_operator(op: GalerkinOperator, xi: FloatArray,
                    modes: FloatArray | None = None) -> GalerkinOperator:
     """The operator of S deterministic runs at the KL germs ``xi`` (S, M), sharing
     the pair data of ``op`` (whose conductivity terms are (N, M+1)), with the random
-    source inputs' values ``modes`` (R, S) (:func:`sample_inputs`; None: at their means)."""
+    source inputs' values ``modes`` (R, S) (:meth:`StochasticModel.sample_source_modes`;
+    None: at their means)."""
     xi = np.atleast_2d(np.asarray(xi, np.float64))
     if xi.shape[1] != op.kappa.shape[1] - 1:
         raise ValueError(f"samples have {xi.shape[1]} variables, the conductivity has "
@@ -116,78 +116,15 @@ def sample_dt(op: GalerkinOperator, xi: FloatArray, h: float, courant: float,
     return courant * float(op.rho_c.min()) * h * h / kmax
 
 
-def sample_inputs(scalars: tuple[Any, ...], xi: FloatArray,
-                  ambient: dict[str, float] | None = None
-                  ) -> tuple[FloatArray | None, FloatArray | None]:
-    """The random scalar inputs at the samples: ``(input_modes, initial)``, the
-    fluctuations X_r(ξ_s) − μ_r (R, S) of the source inputs (wall temperatures, fluxes,
-    the heat source, in ``scalars`` order; None without) and the initial temperature
-    per sample (S,) (None when it is not random). ``xi`` (S, len(scalars)) are the
-    scalars' germs."""
-    xi = np.atleast_2d(np.asarray(xi, np.float64))
-    names = [sc.name for sc in scalars]
-    rows: list[Any] = []
-    initial = None
-    for j, sc in enumerate(scalars):
-        v = np.asarray(sc.value(xi[:, j]), np.float64)
-        if sc.name == "initial.temperature":
-            initial = v
-        elif sc.name.endswith(".heat_transfer_coefficient"):
-            # the FILM_TERMS sub-inputs ψ_n(ξ_h) T∞ (:func:`sssph.driver.problem._input_modes`)
-            t_key = sc.name.replace("heat_transfer_coefficient", "ambient_temperature")
-            t_inf = (scalars[names.index(t_key)].value(xi[:, names.index(t_key)])
-                     if t_key in names else float((ambient or {}).get(t_key, 0.0)))
-            psi = germ_polynomials(sc.family, xi[:, j], FILM_TERMS - 1)      # (S, n)
-            rows.extend(psi.T * t_inf)
-        elif not sc.name.startswith("material."):
-            rows.append(v - sc.mean)
-    return (np.array(rows) if rows else None), initial
-
-
-def sample_input_couplings(scalars: tuple[Any, ...], xi: FloatArray) -> FloatArray | None:
-    """(R, S, S) mode couplings of the source inputs' matrices at the samples: for a film
-    coefficient's sub-input n, diag(ψ_n(ξ_s)) (its lever's expansion evaluated at the
-    sample), zeros for the other inputs; None without a random film coefficient."""
-    xi = np.atleast_2d(np.asarray(xi, np.float64))
-    sources = [(j, sc) for j, sc in enumerate(scalars) if sc.name != "initial.temperature"
-               and not sc.name.startswith("material.")]
-    if not any(sc.name.endswith(".heat_transfer_coefficient") for _, sc in sources):
-        return None
-    S = xi.shape[0]
-    blocks = []
-    for j, sc in sources:
-        if not sc.name.endswith(".heat_transfer_coefficient"):
-            blocks.append(np.zeros((1, S, S)))
-            continue
-        psi = germ_polynomials(sc.family, xi[:, j], FILM_TERMS - 1)          # (S, n)
-        blocks.append(np.einsum("sn,st->nst", psi, np.eye(S)))
-    return np.concatenate(blocks)
-
-
-def sample_heat_capacity(scalars: tuple[Any, ...], xi: FloatArray, rho_c: float
-                         ) -> FloatArray | None:
-    """ρc(ξ_s) / ρc̄ (S,) of the samples' random density and specific heat (``xi`` their
-    scalars' germs, ``rho_c`` the mean ρc̄), None when neither is random."""
-    xi = np.atleast_2d(np.asarray(xi, np.float64))
-    ratio = np.ones(xi.shape[0])
-    found = False
-    for j, sc in enumerate(scalars):
-        if sc.name.startswith("material."):
-            ratio = ratio * np.asarray(sc.value(xi[:, j]), np.float64) / sc.mean
-            found = True
-    return ratio if found else None
-
-
 def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: float,
                   initial: float, integrator: str = "predictor-corrector",
                   tolerance: float = 1e-10, startup_steps: int = 4,
                   progress: Callable[[int], None] | None = None,
-                  guard: Any = None, scalars: tuple[Any, ...] = (),
-                  log_kappa: FloatArray | None = None,
-                  ambient: dict[str, float] | None = None) -> SampleBatch:
-    """Integrate the deterministic runs at ``xi`` (S, M + len(scalars)) together: the
-    first M columns the KL germs, then those of the random ``scalars``
-    (:class:`~sssph.uq.variables.RandomScalar`, :func:`sample_inputs`). With
+                  guard: Any = None, model: StochasticModel | None = None,
+                  log_kappa: FloatArray | None = None) -> SampleBatch:
+    """Integrate the deterministic runs at ``xi`` (S, M + R) together: the first M
+    columns the KL germs, then those of the ``model``'s random scalars (their values at
+    the samples: :meth:`StochasticModel.sample_source_modes` and the others). With
     ``log_kappa`` (N, M+1), the conductivity is lognormal, exp of that Gaussian field
     (:func:`sample_fields`).
 
@@ -196,17 +133,19 @@ def solve_samples(op: GalerkinOperator, xi: FloatArray, times: FloatArray, dt: f
     temperature at an output time is not finite or breaks the maximum principle.
     """
     xi = np.atleast_2d(np.asarray(xi, np.float64))
-    M = xi.shape[1] - len(scalars)
-    modes, t_init = sample_inputs(scalars, xi[:, M:], ambient)
+    model = model or StochasticModel(n_kl=xi.shape[1])
+    M = model.n_kl
+    scalar_xi = xi[:, M:]
+    modes, t_init = model.sample_source_modes(scalar_xi), model.sample_initial(scalar_xi)
     bop = sample_operator(op, xi[:, :M], modes, log_kappa)
-    couplings = sample_input_couplings(scalars, xi[:, M:])
+    couplings = model.sample_couplings(scalar_xi)
     if couplings is not None:
         bop = bop.with_coupling(bop.coupling.with_inputs(modes, couplings))
-    ratio = sample_heat_capacity(scalars, xi[:, M:], float(op.rho_c.mean()))
+    ratio = model.sample_heat_capacity(scalar_xi)
     q = None
     if ratio is not None:
         # each sample's own ρc through the change of variables T = U Qᵀ, Q = diag(q):
-        # Qᵀ diag(ρc_s) Q = ρc̄ (:func:`sssph.driver.problem.heat_capacity_transform`)
+        # Qᵀ diag(ρc_s) Q = ρc̄ (:meth:`sssph.operator.stochastic.StochasticModel.heat_capacity_transform`)
         q = 1.0 / np.sqrt(ratio)
         bop = bop.with_coupling(bop.coupling.transformed(np.diag(q)))
     wp = bop.well_posedness()
@@ -259,10 +198,9 @@ class SamplingSetup:
     integrator, tolerance, startup_steps : as ``time.*``; kind : ``monte-carlo``
     (equal weights, moment sums) or ``collocation`` (quadrature weights);
     threshold : [°C] or None, for exceedance counts (Monte Carlo); guard : the
-    temperature guard; scalars : the random scalar inputs (germs after the M KL ones);
-    log_kappa : (N, M+1) [μ_g, a_m] of ln k for a lognormal conductivity, else None;
-    ambient : the convection walls' mean ambient temperatures (a random film
-    coefficient's source).
+    temperature guard; model : the germs and random inputs (the random scalars' germs
+    after the M KL ones); log_kappa : (N, M+1) [μ_g, a_m] of ln k for a lognormal
+    conductivity, else None.
     """
 
     operator: GalerkinOperator
@@ -276,9 +214,8 @@ class SamplingSetup:
     kind: str
     threshold: float | None = None
     guard: Any = None
-    scalars: tuple[Any, ...] = ()
+    model: StochasticModel | None = None
     log_kappa: FloatArray | None = None
-    ambient: dict[str, float] | None = None
 
 
 def solve_batch(setup: SamplingSetup, xi: FloatArray,
@@ -289,8 +226,7 @@ def solve_batch(setup: SamplingSetup, xi: FloatArray,
     batch = solve_samples(setup.operator, xi, setup.times, setup.dt, setup.initial,
                           integrator=setup.integrator, tolerance=setup.tolerance,
                           startup_steps=setup.startup_steps, guard=setup.guard,
-                          scalars=setup.scalars, log_kappa=setup.log_kappa,
-                          ambient=setup.ambient)
+                          model=setup.model, log_kappa=setup.log_kappa)
     seconds = _time.perf_counter() - t0
     stats = batch_statistics(batch.values, batch.xi, weights, setup.basis, setup.kind,
                              shift=setup.initial, threshold=setup.threshold)

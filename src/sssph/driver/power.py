@@ -35,6 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from sssph.inputs import InputKind
 from sssph.operator.data import InputSource
 from sssph.sph.conduction import ConductionPattern, pair_flux_source
 from sssph.sph.domain import Wall
@@ -242,21 +243,21 @@ def wall_power_terms(problem: Problem) -> WallPower:
     # the random inputs' parts, in the operator's order
     parts: list[list[InputSource]] = [[] for _ in range(B)]
     levers: list[FloatArray] = []
-    for key_s, inp in zip(problem.input_keys, problem.inputs):
-        key = key_s.split(".")
-        mine = set(case.boundary.pieces(key[1])) if key[0] == "boundary" else set()
+    for row, inp in zip(problem.model.source_rows, problem.inputs):
+        wall = row.spec.wall
+        mine = set(case.boundary.pieces(wall)) if wall is not None else set()
         lever = None if inp.lever is None else inp.lever[keep]
         for b, nm in enumerate(names):
-            if key[0] != "boundary":           # the heat source: its offsets only
+            if wall is None:                   # the heat source: its offsets only
                 off = None if inp.offset is None else inp.offset[keep] * share[:, b]
                 parts[b].append(InputSource(offset=off))
             elif nm not in mine:
                 parts[b].append(InputSource())
-            elif key[2] == "temperature":
+            elif row.kind is InputKind.WALL_TEMPERATURE:
                 parts[b].append(InputSource(offset=unit_offset[nm]))
-            elif key[2] == "heat_flux":
+            elif row.kind is InputKind.HEAT_FLUX:
                 parts[b].append(InputSource(volume=pair_flux_source(pat, unit_flux[nm])))
-            elif key[2] == "ambient_temperature":
+            elif row.kind is InputKind.AMBIENT_TEMPERATURE:
                 parts[b].append(InputSource(volume=pair_flux_source(pat, unit_robin_off[nm])))
             else:                              # a film coefficient's sub-input
                 lev = np.zeros(pat.nnz) if lever is None else lever * film_share[b]

@@ -38,7 +38,10 @@ from sssph.sph.domain import Wall, sides
 from sssph.sph.particles import GhostLayer, Particles, extruded, extruded_ghosts, jittered, \
     lattice, mirror_ghosts, shape_ghosts, shape_particles
 from sssph.sph.smoothing import get_kernel
-from sssph.uq.variables import RandomScalar, RandomVariable, product_modes, univariate_modes
+from sssph.driver.input_sources import input_sources
+from sssph.inputs import InputKind
+from sssph.operator.stochastic import StochasticModel
+from sssph.uq.variables import RandomScalar, RandomVariable
 
 if TYPE_CHECKING:
     from sssph.solvers.truncation import NextOrderSystem
@@ -76,11 +79,10 @@ class Problem:
     operator : GalerkinOperator
     timings : dict
         Setup wall time per phase [s].
-    scalars : tuple of RandomScalar
-        The random scalar inputs (germs M+1.. after the KL terms), in
-        :data:`~sssph.config.schema.RANDOM_INPUT_KEYS` order.
+    model : StochasticModel
+        The germs and the random inputs (:mod:`sssph.operator.stochastic`).
     inputs : tuple of InputSource
-        Where each scalar acts, per unit value (none for the initial temperature).
+        Where each source input acts, per unit value (:mod:`sssph.driver.input_sources`).
     """
 
     case: Case
@@ -94,8 +96,13 @@ class Problem:
     flux_source: FloatArray
     operator: GalerkinOperator
     timings: dict[str, float]
-    scalars: tuple[RandomScalar, ...] = ()
+    model: StochasticModel = StochasticModel()
     inputs: tuple[InputSource, ...] = ()
+
+    @property
+    def scalars(self) -> tuple[RandomScalar, ...]:
+        """The random scalar inputs' laws, in germ order (after the M KL ones)."""
+        return tuple(i.law for i in self.model.inputs)
 
     @property
     def multi_index(self) -> NDArray[np.int64]:
@@ -131,7 +138,7 @@ class Problem:
     @property
     def transform(self) -> NDArray[np.float64] | None:
         """Q of a random heat capacity's change of variables T = U Qᵀ
-        (:func:`heat_capacity_transform`), None without one."""
+        (:meth:`StochasticModel.heat_capacity_transform`), None without one."""
         return self.coupling.transform
 
     def to_state(self, T: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -166,48 +173,35 @@ class Problem:
     @property
     def n_variables(self) -> int:
         """Number of germs: the M KL variables and the S random scalars."""
-        return self.n_kl + len(self.scalars) if self.basis is not None else 0
+        return self.model.dim if self.basis is not None else 0
 
     @property
     def variables(self) -> tuple[RandomVariable, ...]:
         """Every germ: ``kl1``… (group ``conductivity``), then the random scalars."""
         if self.basis is None:
             return ()
-        dist = self.case.conductivity.distribution
-        kl = tuple(RandomVariable(f"kl{m + 1}", dist, "hermite", "conductivity")
-                   for m in range(self.n_kl))
-        return kl + tuple(s.variable for s in self.scalars)
+        return self.model.variables(self.case.conductivity.distribution)
 
     @property
     def input_keys(self) -> tuple[str, ...]:
         """The case key of the random scalar of each of :attr:`inputs` (a film
         coefficient's key once for each of its FILM_TERMS sub-inputs)."""
-        from sssph.uq.variables import FILM_TERMS
-
-        return tuple(key for s in self.scalars if _is_source(s.name)
-                     for key in (s.name,) * (FILM_TERMS if _is_film(s.name) else 1))
+        return self.model.source_keys
 
     def input_modes(self, basis: Any = None) -> NDArray[np.float64] | None:
         """(R, P) chaos coefficients of each source input's fluctuation X_r − μ_r in
         ``basis`` (default the problem's); None without source inputs."""
-        return _input_modes(self.basis if basis is None else basis, self.scalars, self.n_kl,
-                            ambient_means(self.case))
+        return self.model.source_modes(self.basis if basis is None else basis)
 
     def initial_state(self, basis: Any = None) -> NDArray[np.float64]:
-        """(N, P) initial chaos coefficients: the initial temperature's expansion
-        (:meth:`RandomScalar.coefficients`) in every particle, or its value in mode 0."""
+        """(N, P) initial chaos coefficients: the initial temperature's expansion in every
+        particle, or its mean in mode 0."""
         basis = self.basis if basis is None else basis
-        P = 1 if basis is None else basis.size
-        T0 = np.zeros((self.operator.n, P))
-        t0 = self.case.initial.temperature
-        names = [s.name for s in self.scalars]
-        if basis is not None and "initial.temperature" in names:
-            j = names.index("initial.temperature")
-            c = self.scalars[j].coefficients(basis.order)
-            T0[:] = univariate_modes(basis.multi_indices, self.n_kl + j, c)[None, :]
-        else:
-            T0[:, 0] = mean_of(t0)
-        return T0
+        if basis is None:
+            T0 = np.zeros((self.operator.n, 1))
+            T0[:, 0] = self.model.initial
+            return T0
+        return np.tile(self.model.initial_modes(basis), (self.operator.n, 1))
 
     def operator_for(self, kappa: FloatArray, coupling: ModeCoupling | None = None,
                      backend: str | None = None) -> GalerkinOperator:
@@ -323,45 +317,41 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
                             consistent=d.jitter > 0)
     # edge fluxes (levers) and the uniform volumetric source at their means [W/m^3]
     flux = neumann_source(pattern) + float(mean_of(case.source.power_density) or 0.0)
-    scalars = tuple(RandomScalar(key, u.mean, u.std, u.distribution)
-                    for key, u in case.random_inputs()) if case.stochastic else ()
     depth = kernel.support * particles.h * (1 + 1e-9)
-    inputs = tuple(inp for s in scalars if _is_source(s.name)
-                   for inp in (_film_sources(case, particles, ghosts, pattern, s, depth)
-                               if _is_film(s.name) else
-                               (_input_source(case, particles, ghosts, pattern, s.name,
-                                              depth),)))
     timings["neighbours"] = _time.perf_counter() - t0
 
     t0 = _time.perf_counter()
     kbar = mean_conductivity(case, particles.positions)
     kl = basis = None
+    if case.stochastic and case.random_conductivity:
+        from sssph.uq.randomfield.kl import compute_kl
+
+        c = case.conductivity
+        field_std = _log_parameters(case)[1] if c.distribution == "lognormal" else c.std
+        try:
+            kl = compute_kl(c.kl_method, covariance=c.covariance, std=field_std,
+                            correlation_length=c.correlation_length, nu=c.nu,
+                            positions=particles.positions, volumes=particles.volumes,
+                            size=d.box, n_terms=c.kl_terms, energy=c.kl_energy,
+                            quadrature_size=c.kl_quadrature,
+                            cluster_tolerance=c.kl_cluster_tolerance)
+        except ValueError as err:     # KLTruncationError names its key (kl_terms, ...)
+            raise CaseError(getattr(err, "key", "conductivity"), str(err)) from None
+        timings["kl"] = _time.perf_counter() - t0
+        t0 = _time.perf_counter()
+    model = stochastic_model(case, kl.n_terms if kl is not None else 0)
+    walls = domain_walls(case)
+    inputs = input_sources(model, pattern, ghosts, walls, case.boundary.pieces,
+                           lambda w, q: make_ghosts(case, particles, w, depth, q),
+                           particles.n, case.domain.shape != "rectangle")
     if case.stochastic:
         from sssph.uq.chaos.basis import ChaosBasis
 
-        if case.random_conductivity:
-            from sssph.uq.randomfield.kl import compute_kl
-
-            c = case.conductivity
-            field_std = _log_parameters(case)[1] if c.distribution == "lognormal" else c.std
-            try:
-                kl = compute_kl(c.kl_method, covariance=c.covariance, std=field_std,
-                                correlation_length=c.correlation_length, nu=c.nu,
-                                positions=particles.positions, volumes=particles.volumes,
-                                size=d.box, n_terms=c.kl_terms, energy=c.kl_energy,
-                                quadrature_size=c.kl_quadrature,
-                                cluster_tolerance=c.kl_cluster_tolerance)
-            except ValueError as err:     # KLTruncationError names its key (kl_terms, ...)
-                raise CaseError(getattr(err, "key", "conductivity"), str(err)) from None
-            timings["kl"] = _time.perf_counter() - t0
-            t0 = _time.perf_counter()
-        n_kl = kl.n_terms if kl is not None else 0
-        families = ("hermite",) * n_kl + tuple(s.family for s in scalars)
         if multi_indices is None:
-            basis = ChaosBasis.create(len(families), case.chaos.order, families)
+            basis = ChaosBasis.create(model.dim, case.chaos.order, model.families)
         else:
-            basis = ChaosBasis.from_indices(multi_indices, families)
-        coupling, kappa = galerkin_coupling(case, basis, scalars, kl, kbar)
+            basis = ChaosBasis.from_indices(multi_indices, model.families)
+        coupling, kappa = model.coupling(basis, kl.terms if kl is not None else None, kbar)
         timings["tensors"] = _time.perf_counter() - t0
     else:
         coupling = deterministic_coupling()
@@ -376,7 +366,24 @@ def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
                           inputs=inputs, diffusion_scales=case.sph.signal_velocity is not None)
     timings["operator"] = _time.perf_counter() - t0
     return Problem(case, particles, ghosts, pattern, kl, basis, coupling, kappa, flux, op,
-                   timings, scalars, inputs)
+                   timings, model, inputs)
+
+
+def stochastic_model(case: Case, n_kl: int) -> StochasticModel:
+    """The case's germs and random inputs (:class:`~sssph.operator.stochastic.StochasticModel`):
+    M = ``n_kl`` KL variables, then the random scalars of :meth:`Case.input_specs`."""
+    m = case.material
+    lognormal = case.random_conductivity and case.conductivity.distribution == "lognormal"
+    ambient = {side: float(mean_of(case.boundary.side(side).ambient_temperature) or 0.0)
+               for side in case.boundary_labels()
+               if case.boundary.side(side).type == "convection"}
+    return StochasticModel.of(case.input_specs() if case.stochastic else (), n_kl,
+                              lognormal=lognormal,
+                              log_mean=_log_parameters(case)[0] if lognormal else 0.0,
+                              density=float(mean_of(m.density) or 0.0),
+                              specific_heat=float(mean_of(m.specific_heat) or 0.0),
+                              ambient=ambient,
+                              initial=float(mean_of(case.initial.temperature) or 0.0))
 
 
 def geometry_variables(problem: "Problem") -> dict[str, Any]:
@@ -547,296 +554,12 @@ def _too_coarse(resolution: int, why: str) -> CaseError:
                      "domain.resolution")
 
 
-def _lognormal_coupling(basis: Any, log_terms: FloatArray, mu: float
-                        ) -> tuple[ModeCoupling, FloatArray]:
-    """The coupling E[Ψ_γ Ψ_α Ψ_β] and the terms κ_γ (N, K) of a lognormal field's chaos
-    to total degree 2p in its M KL variables (:mod:`sssph.uq.randomfield.lognormal`):
-    exact Galerkin matrices E[k Ψ_α Ψ_β]."""
-    from sssph.uq.chaos.basis import ChaosBasis, total_degree_indices
-    from sssph.uq.chaos.tensors import triple_tensor
-    from sssph.uq.randomfield.lognormal import lognormal_terms
-
-    M = log_terms.shape[1]
-    gamma = total_degree_indices(M, 2 * basis.order)
-    padded = np.zeros((gamma.shape[0], basis.dim), np.int64)
-    padded[:, :M] = gamma
-    tensor = triple_tensor(basis, ChaosBasis.of(padded, basis.families))
-    kappa = np.ascontiguousarray(lognormal_terms(log_terms, mu, gamma))
-    return ModeCoupling.from_tensor(tensor, basis.norms, 0.0, expansion=True), kappa
-
-
-def galerkin_coupling(case: Case, basis: Any, scalars: tuple[RandomScalar, ...], kl: Any,
-                      kbar: FloatArray) -> tuple[ModeCoupling, FloatArray]:
-    r"""The Galerkin coupling of the chaos ``basis`` and the conductivity terms κ (N, K)
-    it multiplies, for a run or for the truncation estimate's order-(p+1) system
-    (``kbar``: the mean conductivity k̄ (N,) [W/(m K)] of a Gaussian or deterministic
-    field; a lognormal field's terms come from its KL).
-
-    The conductivity's part: :math:`c_{k\alpha\beta} = E[\xi_k \Psi_\alpha \Psi_\beta]`
-    with κ = [k̄, √λ_m φ_m] for a Gaussian field (c_0 = diag E[Ψ²] alone for a
-    deterministic one), :math:`E[\Psi_\gamma \Psi_\alpha \Psi_\beta]` with the chaos
-    terms κ_γ of a lognormal field to degree 2p (:func:`_lognormal_coupling`); then
-    the random scalars' modes and mode couplings (:func:`_input_modes`,
-    :func:`_input_couplings`) and a random heat capacity's change of variables
-    (:func:`heat_capacity_transform`), all projected on ``basis``.
-
-    Raises
-    ------
-    CaseError
-        When a random heat capacity's Galerkin mass is not positive definite.
-    """
-    from sssph.uq.chaos.bounds import galerkin_radius
-    from sssph.uq.chaos.tensors import linear_tensor
-
-    n_kl = kl.n_terms if kl is not None else 0
-    if kl is not None and case.conductivity.distribution == "lognormal":
-        coupling, kappa = _lognormal_coupling(basis, kl.terms, _log_parameters(case)[0])
-    else:
-        # an index set inside the total-degree set of order p: the same (conservative)
-        # radius
-        coupling = ModeCoupling.from_tensor(linear_tensor(basis, n_kl), basis.norms,
-                                            galerkin_radius(basis.order) if n_kl else 0.0)
-        kappa = (np.column_stack([kbar, kl.terms]) if kl is not None else kbar[:, None])
-    coupling = coupling.with_inputs(_input_modes(basis, scalars, n_kl, ambient_means(case)),
-                                    _input_couplings(basis, scalars, n_kl))
-    m = case.material
-    transform = heat_capacity_transform(basis, scalars, n_kl, float(mean_of(m.density) or 0.0),
-                                        float(mean_of(m.specific_heat) or 0.0))
-    if transform is not None:
-        coupling = coupling.transformed(transform[0])
-    return coupling, kappa
-
-
-#: Random scalars that are not sources: the initial state (initial modes) and the heat
-#: capacity (the mass matrix, :func:`heat_capacity_transform`).
-NOT_SOURCES = ("initial.temperature", "material.density", "material.specific_heat")
-
-
-def ambient_means(case: Case) -> dict[str, float]:
-    """``boundary.<side>.ambient_temperature`` → its mean, for every convection wall."""
-    out = {}
-    for side in case.boundary_labels():
-        b = case.boundary.side(side)
-        if b.type == "convection":
-            out[f"boundary.{side}.ambient_temperature"] = float(
-                mean_of(b.ambient_temperature) or 0.0)
-    return out
-
-
-def _is_source(name: str) -> bool:
-    return name not in NOT_SOURCES
-
-
-def heat_capacity_transform(basis: Any, scalars: tuple[RandomScalar, ...], n_kl: int,
-                            rho: float, c: float) -> tuple[FloatArray, float] | None:
-    r"""The change of chaos variables of a random heat capacity ρc(ξ) = ρ(ξ_a) c(ξ_b).
-
-    The Galerkin mass is :math:`V_i B` with :math:`B_{\alpha\beta} = E[\rho c\,
-    \Psi_\alpha \Psi_\beta]` (exact from the inputs' chaos to order 2p: the same at
-    every particle). With :math:`W = \overline{\rho c}\, D`, D = diag E[Ψ²],
-    :math:`K = W^{-1/2} B W^{-1/2}` and :math:`Q = W^{-1/2} K^{-1/2} W^{1/2}`,
-    :math:`Q^T B Q = W`: the state U of T = U Qᵀ obeys the Galerkin equations with the
-    coupling :math:`Q^T C_k Q`, the sources S Q and the diagonal mass W, so every
-    integrator and solver carries over, symmetric where they were (Q → I as the spread
-    vanishes). Returns (Q, smallest eigenvalue of K) or None without a random ρ or c.
-
-    Raises
-    ------
-    CaseError
-        When B is not positive definite (a Gaussian ρ or c too wide for the order).
-    """
-    from sssph.uq.chaos.basis import ChaosBasis
-    from sssph.uq.chaos.tensors import triple_tensor
-
-    names = [s.name for s in scalars]
-    parts = []
-    for key, mean in (("material.density", rho), ("material.specific_heat", c)):
-        if key in names:
-            j = names.index(key)
-            parts.append((n_kl + j, scalars[j].coefficients(2 * basis.order)))
-        else:
-            parts.append((-1, np.array([mean])))
-    if parts[0][0] < 0 and parts[1][0] < 0:
-        return None
-    rows, vals = [], []
-    for n, x in enumerate(parts[0][1]):
-        for m, y in enumerate(parts[1][1]):
-            if x * y == 0.0 or n + m > 2 * basis.order:
-                continue
-            g = np.zeros(basis.dim, np.int64)
-            if parts[0][0] >= 0:
-                g[parts[0][0]] += n
-            if parts[1][0] >= 0:
-                g[parts[1][0]] += m
-            rows.append(g)
-            vals.append(x * y)
-    t = triple_tensor(basis, ChaosBasis.of(np.array(rows), basis.families)).to_dense()
-    B = np.einsum("g,gab->ab", np.array(vals), t)
-    w = parts[0][1][0] * parts[1][1][0] * np.asarray(basis.norms)      # W = E[ρc] D
-    K = B / np.sqrt(np.outer(w, w))
-    lam, V = np.linalg.eigh(0.5 * (K + K.T))
-    if lam.min() <= 0.0:
-        key = "material.density" if parts[0][0] >= 0 else "material.specific_heat"
-        raise CaseError(key, f"the Galerkin heat capacity is not positive definite at this "
-                        f"std and chaos order (smallest relative eigenvalue {lam.min():.3g}); "
-                        f"lower the std, lower chaos.order, or use distribution = "
-                        f"\"lognormal\"")
-    k_inv_half = (V / np.sqrt(lam)) @ V.T
-    Q = (k_inv_half * np.sqrt(w)[None, :]) / np.sqrt(w)[:, None]
-    return Q, float(lam.min())
-
-
-def _is_film(name: str) -> bool:
-    return name.endswith(".heat_transfer_coefficient")
-
-
-def _ambient_factor(scalars: tuple[RandomScalar, ...], n_kl: int, key: str,
-                    order: int) -> list[tuple[int, Any]]:
-    """A film coefficient's T∞ as a product factor: its own expansion when it is random,
-    else no factor (the caller scales by the mean)."""
-    names = [s.name for s in scalars]
-    t_key = key.replace("heat_transfer_coefficient", "ambient_temperature")
-    if t_key in names:
-        jt = names.index(t_key)
-        return [(n_kl + jt, scalars[jt].coefficients(order))]
-    return []
-
-
-def _input_modes(basis: Any, scalars: tuple[RandomScalar, ...], n_kl: int,
-                 ambient: dict[str, float] | None = None) -> NDArray[np.float64] | None:
-    """(R, P) chaos coefficients of the source inputs (every scalar but the initial
-    temperature and the heat capacity; scalar j is germ n_kl + j): of its fluctuation
-    X_r − μ_r, or for a film coefficient's FILM_TERMS sub-inputs n, of ψ_n(ξ_h) T∞ (the
-    lever's n-th expansion term per unit T∞ is the sub-input's volume; T∞'s own
-    expansion when it is random, else its mean ``ambient[key]``)."""
-    from sssph.uq.variables import FILM_TERMS
-
-    rows = []
-    for j, s in enumerate(scalars):
-        if not _is_source(s.name):
-            continue
-        if not _is_film(s.name):
-            c = s.coefficients(basis.order)
-            c[0] = 0.0
-            rows.append(univariate_modes(basis.multi_indices, n_kl + j, c))
-            continue
-        t_key = s.name.replace("heat_transfer_coefficient", "ambient_temperature")
-        factor = _ambient_factor(scalars, n_kl, s.name, basis.order)
-        scale = 1.0 if factor else float((ambient or {}).get(t_key, 0.0))
-        for n in range(FILM_TERMS):
-            e = np.zeros(n + 1)
-            e[n] = 1.0
-            rows.append(scale * product_modes(basis.multi_indices, [(n_kl + j, e), *factor]))
-    return np.array(rows) if rows else None
-
-
-def _input_couplings(basis: Any, scalars: tuple[RandomScalar, ...], n_kl: int
-                     ) -> NDArray[np.float64] | None:
-    r"""(R, P, P) mode couplings of the source inputs' matrices: for the n-th sub-input
-    of a film coefficient :math:`E[\psi_n(\xi_h) \Psi_\alpha \Psi_\beta]` (zero for
-    n > 2p: the Galerkin projection of the lever is exact), zeros for the other inputs;
-    None without a random film coefficient."""
-    from sssph.uq.chaos.basis import ChaosBasis
-    from sssph.uq.chaos.tensors import triple_tensor
-    from sssph.uq.variables import FILM_TERMS
-
-    if not any(_is_film(s.name) for s in scalars):
-        return None
-    blocks = []
-    for j, s in enumerate(scalars):
-        if not _is_source(s.name):
-            continue
-        if not _is_film(s.name):
-            blocks.append(np.zeros((1, basis.size, basis.size)))
-            continue
-        gamma = np.zeros((FILM_TERMS, basis.dim), np.int64)
-        gamma[:, n_kl + j] = np.arange(FILM_TERMS)
-        blocks.append(triple_tensor(basis, ChaosBasis.of(gamma, basis.families)).to_dense())
-    return np.concatenate(blocks)
-
-
-#: Gauss points of the projection of a film coefficient's lever on its germ polynomials.
-FILM_POINTS = 24
-
-
-def _film_sources(case: Case, particles: Particles, ghosts: GhostLayer,
-                  pattern: ConductionPattern, scalar: RandomScalar, depth: float
-                  ) -> tuple[InputSource, ...]:
-    r"""The FILM_TERMS sub-inputs of a random film coefficient h of one wall: its lever
-    :math:`c_p(h) = 2 h d/(1 + h d/\bar k)` projected per pair on the germ's
-    polynomials, :math:`c_{p,n} = E[c_p(h(\xi)) \psi_n]/E[\psi_n^2]` (Gauss quadrature),
-    less, for n = 0, the lever at the mean h that the run's pattern holds; each as a
-    matrix (−w_p c_{p,n} at (i, j_p)) and a volume per unit T∞ (Σ_p w_p c_{p,n})."""
-    from sssph.uq.variables import FILM_TERMS, germ_polynomials, germ_rule
-
-    side = scalar.name.split(".")[1]
-    walls = domain_walls(case)
-    mine = set(case.boundary.pieces(side))
-
-    def levers(h: float) -> NDArray[np.float64]:
-        one = {name: (Wall.convection(h if name in mine else 0.0, 0.0)
-                      if w.kind == "convection" else w) for name, w in walls.items()}
-        g = make_ghosts(case, particles, one, depth)
-        if g.n != ghosts.n or not np.array_equal(g.source, ghosts.source):
-            raise AssertionError("the film ghosts differ from the run's")  # pragma: no cover
-        return pattern.ghost_pair_values(g.robin)
-
-    x, w = germ_rule(scalar.family, FILM_POINTS)
-    psi = germ_polynomials(scalar.family, x, FILM_TERMS - 1)              # (Q, n)
-    norms = np.einsum("q,qn->n", w, psi * psi)
-    lev = np.array([levers(float(h)) for h in scalar.value(x)])           # (Q, nnz)
-    coef = np.einsum("q,qn,qp->np", w, psi, lev) / norms[:, None]         # (n, nnz)
-    coef[0] -= levers(scalar.mean)
-    rows = pattern.rows()
-    out = []
-    for c in coef:
-        R = sp.csr_matrix((-pattern.weight * c, (rows, pattern.col)),
-                          shape=(pattern.n, pattern.n))
-        R.sum_duplicates()
-        out.append(InputSource(volume=pair_flux_source(pattern, c), matrix=R, lever=c))
-    return tuple(out)
-
-
-def _input_source(case: Case, particles: Particles, ghosts: GhostLayer,
-                  pattern: ConductionPattern, key: str, depth: float) -> InputSource:
-    """Where the random scalar ``key`` acts per unit value: a wall temperature through the
-    offsets of ghosts whose walls are all 0 but this one at 1 °C, a heat flux through its
-    levers at 1 W/m², an ambient temperature through the convection levers' constant
-    part at T∞ = 1 °C, a heat source as 1 W/m³ everywhere."""
-    source = key == "source.power_density"
-    if source and case.domain.shape == "rectangle":
-        return InputSource(volume=np.ones(particles.n))
-    # a shape's Dirichlet ghosts see the source too (shape_ghosts): with every wall at 0
-    _, side, what = ("", "", "") if source else key.split(".")
-    mine = set() if source else set(case.boundary.pieces(side))
-
-    def unit(name: str, w: Wall) -> Wall:
-        one = 1.0 if name in mine else 0.0
-        if w.kind == "dirichlet":
-            return Wall.dirichlet(one)
-        if w.kind == "convection":
-            return Wall.convection(w.heat_transfer_coefficient, one)
-        return Wall.neumann(one)
-
-    walls = {name: unit(name, w) for name, w in domain_walls(case).items()}
-    g = make_ghosts(case, particles, walls, depth, 1.0 if source else 0.0)
-    if g.n != ghosts.n or not np.array_equal(g.source, ghosts.source):
-        raise AssertionError("the unit-wall ghosts differ from the run's")  # pragma: no cover
-    if source:                                  # per 1 W/m³
-        return InputSource(offset=pattern.ghost_pair_values(g.offset),
-                           volume=np.ones(particles.n))
-    if what == "temperature":
-        return InputSource(offset=pattern.ghost_pair_values(g.offset))
-    lever = g.robin_offset if what == "ambient_temperature" else g.flux
-    return InputSource(volume=pair_flux_source(pattern, pattern.ghost_pair_values(lever)))
-
-
 def next_order(problem: Problem) -> NextOrderSystem:
     """The truncation estimate's order-(p+1) system (:mod:`sssph.solvers.truncation`):
     the Galerkin operator of the same particles and inputs on the problem's chaos basis
     followed by its reduced margin (for total degree p: every index of degree p + 1), so
     that its first P modes are the problem's, with every input projected on that basis
-    (:func:`galerkin_coupling`: the conductivity's coupling, the random scalars' modes
+    (:meth:`StochasticModel.coupling`: the conductivity's coupling, the random scalars' modes
     and a film coefficient's lever coupling, a random heat capacity's transform Q'), and
     the margin part of the initial state, C(0) = T_{p+1}(0) − (T_p(0), 0).
 
@@ -858,20 +581,20 @@ def next_order(problem: Problem) -> NextOrderSystem:
                           problem.basis.families)
     p = basis.order
     run = problem.operator
-    for j, s in enumerate(problem.scalars):
-        degree = int(basis.multi_indices[:, problem.n_kl + j].max())
-        if _is_film(s.name) and 2 * degree > FILM_TERMS - 1:
+    for s in problem.model.inputs:
+        degree = int(basis.multi_indices[:, s.germ].max())
+        if s.kind is InputKind.FILM_COEFFICIENT and 2 * degree > FILM_TERMS - 1:
             # the margin rows need E[ψ_n Ψ_α Ψ_β] up to n = 2 × that degree
-            raise CaseError(key, f"needs {s.name}'s lever expansion to degree "
+            raise CaseError(key, f"needs {s.key}'s lever expansion to degree "
                             f"{2 * degree} for its order {degree} margin, beyond the "
                             f"{FILM_TERMS - 1} it has; lower chaos.order (or "
                             f"chaos.max_terms) or set {key} = false")
     try:
         # column 0 of the run's terms is k̄ for a Gaussian or deterministic field (a
         # lognormal one's terms are rebuilt from its KL)
-        coupling, kappa = galerkin_coupling(case, basis, problem.scalars, problem.kl,
-                                            problem.kappa[:, 0])
-    except CaseError as err:       # heat_capacity_transform: the mass is not definite
+        coupling, kappa = problem.model.coupling(
+            basis, problem.kl.terms if problem.kl is not None else None, problem.kappa[:, 0])
+    except CaseError as err:       # the heat capacity transform: the mass is not definite
         raise CaseError(key, f"needs the order {p} Galerkin system, whose heat capacity is "
                         f"not positive definite at this {err.key} std; lower it, use "
                         f"distribution = \"lognormal\" for it, or set {key} = false") from None

@@ -98,7 +98,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     from sssph.operator.coupling import deterministic_coupling
     from sssph.output.dataset import Result, build_dataset, exceedance_variables
     from sssph.uq.statistics import exceedance_probability
-    from sssph.driver.problem import (ambient_means, build_problem, geometry_variables,
+    from sssph.driver.problem import (build_problem, geometry_variables,
                                       output_times, warn_negative_conductivity)
 
     case = load_case(case)
@@ -128,9 +128,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
             f"field of std {case.conductivity.std:g} is too wide for these points: reduce "
             f"conductivity.std{other}")
     warn_negative_conductivity(problem)
-    from sssph.driver.batches import sample_heat_capacity
-
-    ratio = sample_heat_capacity(problem.scalars, xi[:, M:], case.material.rho_c)
+    ratio = problem.model.sample_heat_capacity(xi[:, M:])
     rho_min = None if ratio is None else case.material.rho_c * float(ratio.min())
 
     def sample_dt(c: Any) -> float:
@@ -162,7 +160,7 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     setup = SamplingSetup(op, basis, times, dt, float(mean_of(case.initial.temperature) or 0.0),
                           case.time.integrator, case.time.tolerance, case.time.startup_steps,
                           kind, case.output.threshold if kind == "monte-carlo" else None,
-                          guard, problem.scalars, log_kappa, ambient_means(case))
+                          guard, problem.model, log_kappa)
     n = xi.shape[0]
     workers = case.method.workers or (os.cpu_count() or 1)
     bs = case.method.batch_size or default_batch_size(n, workers)

@@ -77,14 +77,14 @@ def _solve_task(setup: "_Setup", xi: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Setup:
-    """What the plain runs of a batch need: the case, the step, the random scalars (in
-    germ order after the M KL ones), the conductivity's terms (N, M+1): κ of a Gaussian
+    """What the plain runs of a batch need: the case, the step, the stochastic model (its
+    random scalars' germs after the M KL ones), the conductivity's terms (N, M+1): κ of a Gaussian
     field, or [μ_g, a_m] of ln k for a lognormal one (``lognormal``), and the particle
     positions (for the field files)."""
 
     case: Any
     dt: float
-    scalars: tuple[Any, ...]
+    model: Any
     terms: np.ndarray | None
     lognormal: bool
     positions: np.ndarray
@@ -96,7 +96,7 @@ def _solve(setup: _Setup, xi: np.ndarray, done: Any = None) -> np.ndarray:
     from sssph.driver.plain import plain_runs
 
     M = 0 if setup.terms is None else setup.terms.shape[1] - 1
-    values = [{sc.name: float(sc.value(x[M + j])) for j, sc in enumerate(setup.scalars)}
+    values = [{s.key: float(s.law.value(x[s.germ])) for s in setup.model.inputs}
               for x in xi]
     fields = None
     if setup.terms is not None:
@@ -150,7 +150,7 @@ def verify_results(path: str | Path, samples: int = 20, seed: int = 0,
     terms = None
     if problem.kl is not None:
         terms = problem.log_kappa if problem.lognormal else problem.kappa
-    setup = _Setup(case, float(ds.attrs["dt"]), problem.scalars,
+    setup = _Setup(case, float(ds.attrs["dt"]), problem.model,
                    None if terms is None else np.ascontiguousarray(terms),
                    bool(problem.lognormal), pos)
     from sssph.driver.runtime import progress_reporter
