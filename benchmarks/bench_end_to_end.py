@@ -35,7 +35,8 @@ import numba
 import numpy as np
 
 from sssph.config import load_case
-from sssph.driver.problem import build_problem, time_step
+from sssph.driver.problem import build_problem
+from sssph.driver.schedule import time_step
 from sssph.driver.dispatch import run
 
 

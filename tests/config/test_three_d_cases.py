@@ -141,7 +141,8 @@ def test_3d_messages_give_three_coordinates():
     import warnings
 
     from sssph.driver.memory import admissible_kl_terms
-    from sssph.driver.problem import build_problem, warn_negative_conductivity
+    from sssph.driver.checks import warn_negative_conductivity
+    from sssph.driver.problem import build_problem
     from sssph.errors import SssphWarning
 
     prob = build_problem(load_case("heated-block", ["domain.resolution=12",

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from sssph.config import load_case
-from sssph.driver.problem import (NEGATIVE_PROBABILITY_WARNING, build_problem,
-                                  warn_negative_conductivity)
+from sssph.driver.checks import NEGATIVE_PROBABILITY_WARNING, warn_negative_conductivity
+from sssph.driver.problem import build_problem
 from sssph.uq.statistics import negative_conductivity_probability
 from sssph.errors import SssphWarning
 

@@ -9,7 +9,9 @@ from sssph.errors import IllPosedError
 from sssph.solvers.timestepping import get_integrator
 from sssph.uq.quadrature import pseudo_spectral, tensor_gauss_hermite
 from sssph.driver.batches import solve_samples
-from sssph.driver.problem import build_problem, check_well_posed, output_times, time_step
+from sssph.driver.checks import check_well_posed
+from sssph.driver.problem import build_problem
+from sssph.driver.schedule import output_times, time_step
 from sssph.driver.dispatch import run
 
 RES = ["domain.resolution=16"]

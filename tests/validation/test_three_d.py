@@ -10,7 +10,8 @@ import scipy.linalg as sla
 import sssph
 from sssph.config import load_case
 from sssph.driver.dispatch import run
-from sssph.driver.problem import build_problem, check_well_posed
+from sssph.driver.checks import check_well_posed
+from sssph.driver.problem import build_problem
 from sssph.errors import IllPosedError
 from sssph.sph.analytic import heated_slab, hot_face_box
 from sssph.uq.randomfield.covariance import make_covariance

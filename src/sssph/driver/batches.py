@@ -249,7 +249,7 @@ def sampling_dt(problem: Any, op: GalerkinOperator, xi: FloatArray,
     the stability limit 2/ρ of the stiffest sample); else for explicit schemes
     :math:`C \rho c h^2 / k_{max}` with k_max the largest sampled pair conductivity
     (plus the artificial diffusion's equivalent), for implicit ones
-    output_interval / 30 (as :func:`sssph.driver.problem.time_step`)."""
+    output_interval / 30 (as :func:`sssph.driver.schedule.time_step`)."""
     from sssph.errors import CaseError
 
     case = problem.case

@@ -25,9 +25,9 @@ from sssph._version import __version__
 from sssph.config import Case
 from sssph.driver.guard import TemperatureGuard
 from sssph.driver.power import wall_power_variables
-from sssph.driver.schedule import choose_integrator, explicit_note
-from sssph.driver.problem import (Problem, build_problem, check_well_posed, geometry_variables,
-                                  output_times, time_step, warn_negative_conductivity)
+from sssph.driver.schedule import choose_integrator, explicit_note, output_times, time_step
+from sssph.driver.checks import check_well_posed, warn_negative_conductivity
+from sssph.driver.problem import Problem, build_problem, geometry_variables
 from sssph.errors import RunError, RunInterrupted
 from sssph.output.dataset import Result, build_dataset, exceedance_variables
 from sssph.solvers.timestepping import IntegratorState, get_integrator, step_counts
@@ -96,7 +96,7 @@ class _TruncationRecords:
 
     def __init__(self, problem: Problem, n_sub: int, h: float, n_out: int,
                  T0: FloatArray) -> None:
-        from sssph.driver.problem import next_order
+        from sssph.driver.estimate import next_order
         from sssph.solvers.truncation import TruncationEstimator
 
         self.n_sub, self.h = max(n_sub, 1), h

@@ -10,7 +10,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sssph.config import Case
-from sssph.driver.problem import Problem, point_text
+from sssph.driver.checks import point_text
+from sssph.driver.problem import Problem
 from sssph.errors import RunError
 from sssph.solvers.timestepping import get_integrator
 

@@ -1,10 +1,12 @@
 """From a case to the discrete problem: particles, ghosts, pair pattern, KL terms, chaos
 tensors and the Galerkin operator — the only place that turns a case into numerics.
 
-:func:`build_problem` assembles everything that does not change in time; it is reused
-by the non-intrusive methods, for which a sample is a P = 1 run. :func:`time_step` and
-:func:`output_times` give the time grid, :func:`check_well_posed` refuses a Galerkin
-system that is not definite.
+:func:`build_problem` assembles everything that does not change in time: the domain's
+particles, ghosts and pair pattern, the conductivity's KL, the stochastic model
+(:func:`stochastic_model`, :mod:`sssph.operator.stochastic`) with where its inputs act
+(:mod:`sssph.driver.input_sources`), and the Galerkin operator; it is reused by the
+non-intrusive methods, for which a sample is a P = 1 run. The time grid is
+:mod:`sssph.driver.schedule`'s, the physical checks :mod:`sssph.driver.checks`'.
 
 Examples
 --------
@@ -18,37 +20,29 @@ from __future__ import annotations
 import functools
 import time as _time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from sssph.config import Case, load_case
 from sssph.config.schema import mean_of
-from sssph.errors import CaseError, IllPosedError
+from sssph.errors import CaseError
 from sssph.operator.coupling import ModeCoupling, deterministic_coupling
-from sssph.operator.galerkin import GalerkinOperator, WellPosedness
-from sssph.solvers.timestepping import get_integrator, step_counts
+from sssph.operator.galerkin import GalerkinOperator
 from sssph.operator.data import InputSource
 from sssph.sph.balance import GhostBalance, ghost_balance
 from sssph.sph.conduction import ConductionPattern, artificial_diffusion, build_pattern, \
-    neumann_source, pair_flux_source
+    neumann_source
 from sssph.sph.domain import Wall, sides
 from sssph.sph.particles import GhostLayer, Particles, extruded, extruded_ghosts, jittered, \
     lattice, mirror_ghosts, shape_ghosts, shape_particles
 from sssph.sph.smoothing import get_kernel
 from sssph.driver.input_sources import input_sources
-from sssph.inputs import InputKind
 from sssph.operator.stochastic import StochasticModel
 from sssph.uq.variables import RandomScalar, RandomVariable
 
-if TYPE_CHECKING:
-    from sssph.solvers.truncation import NextOrderSystem
-
-__all__ = ["Problem", "build_problem", "check_well_posed", "output_times", "time_step",
-           "warn_negative_conductivity",
-           "NEGATIVE_PROBABILITY_WARNING"]
+__all__ = ["Problem", "build_problem", "stochastic_model"]
 
 FloatArray = NDArray[np.float64]
 
@@ -233,17 +227,6 @@ def _diffusion(case: Case, h: float) -> float:
                                 m.conductivity, case.domain.extent, case.sph.signal_velocity)
 
 
-#: A Gaussian conductivity negative with a larger probability than this at some particle
-#: gets a warning.
-NEGATIVE_PROBABILITY_WARNING = 1e-6
-
-
-def point_text(point: Any) -> str:
-    """A particle's position as ``x = … m, y = … m`` (and ``z = … m`` in 3-D), for
-    messages."""
-    return ", ".join(f"{axis} = {float(v):.4g} m" for axis, v in zip("xyz", point))
-
-
 def mean_conductivity(case: Case, positions: FloatArray) -> FloatArray:
     """k̄ (N,) [W/(m K)] at the particle ``positions``: ``material.conductivity``, or the
     ``material.conductivity_field`` file interpolated to them
@@ -257,33 +240,6 @@ def mean_conductivity(case: Case, positions: FloatArray) -> FloatArray:
     points, values = read_point_values(path, positions.shape[1],
                                        "material.conductivity_field")
     return scattered_values(points, values, positions)
-
-
-def warn_negative_conductivity(problem: Problem) -> float:
-    """Warn (:class:`~sssph.errors.SssphWarning`) when the truncated Gaussian conductivity
-    is negative with a probability above :data:`NEGATIVE_PROBABILITY_WARNING` at some
-    particle; returns the largest probability (0 for a deterministic problem)."""
-    import warnings
-
-    from sssph.errors import SssphWarning
-
-    if problem.kl is None or problem.lognormal:
-        return 0.0
-    case, positions = problem.case, problem.particles.positions
-    kbar, terms = problem.kappa[:, 0], problem.kappa[:, 1:]
-    from sssph.uq.statistics import negative_conductivity_probability
-
-    p = negative_conductivity_probability(kbar, terms)
-    i = int(np.argmax(p))
-    if p[i] <= NEGATIVE_PROBABILITY_WARNING:
-        return float(p[i])
-    warnings.warn(
-        f"the Gaussian conductivity is negative with probability up to {p[i]:.3g} "
-        f"({100 * p[i]:.2g} %) at a particle (particle {i}, {point_text(positions[i])}): "
-        f"so many of its realisations are not physical; lower conductivity.std (now "
-        f"{case.conductivity.std:g}) for a physically meaningful spread",
-        SssphWarning, stacklevel=3)
-    return float(p[i])
 
 
 def build_problem(case: Case | str, overrides: Sequence[str] = (), *,
@@ -554,135 +510,3 @@ def _too_coarse(resolution: int, why: str) -> CaseError:
                      "domain.resolution")
 
 
-def next_order(problem: Problem) -> NextOrderSystem:
-    """The truncation estimate's order-(p+1) system (:mod:`sssph.solvers.truncation`):
-    the Galerkin operator of the same particles and inputs on the problem's chaos basis
-    followed by its reduced margin (for total degree p: every index of degree p + 1), so
-    that its first P modes are the problem's, with every input projected on that basis
-    (:meth:`StochasticModel.coupling`: the conductivity's coupling, the random scalars' modes
-    and a film coefficient's lever coupling, a random heat capacity's transform Q'), and
-    the margin part of the initial state, C(0) = T_{p+1}(0) − (T_p(0), 0).
-
-    Raises
-    ------
-    CaseError
-        On ``chaos.error_estimate`` (``chaos.adaptive``) when the order-(p+1) system is
-        not well posed or its heat capacity is not positive definite.
-    """
-    from sssph.solvers.truncation import NextOrderSystem
-    from sssph.uq.chaos.basis import ChaosBasis, reduced_margin
-    from sssph.uq.variables import FILM_TERMS
-
-    assert problem.basis is not None
-    case = problem.case
-    key = "chaos.adaptive" if case.chaos.adaptive else "chaos.error_estimate"
-    margin = reduced_margin(problem.basis.multi_indices)
-    basis = ChaosBasis.of(np.concatenate([problem.basis.multi_indices, margin]),
-                          problem.basis.families)
-    p = basis.order
-    run = problem.operator
-    for s in problem.model.inputs:
-        degree = int(basis.multi_indices[:, s.germ].max())
-        if s.kind is InputKind.FILM_COEFFICIENT and 2 * degree > FILM_TERMS - 1:
-            # the margin rows need E[ψ_n Ψ_α Ψ_β] up to n = 2 × that degree
-            raise CaseError(key, f"needs {s.key}'s lever expansion to degree "
-                            f"{2 * degree} for its order {degree} margin, beyond the "
-                            f"{FILM_TERMS - 1} it has; lower chaos.order (or "
-                            f"chaos.max_terms) or set {key} = false")
-    try:
-        # column 0 of the run's terms is k̄ for a Gaussian or deterministic field (a
-        # lognormal one's terms are rebuilt from its KL)
-        coupling, kappa = problem.model.coupling(
-            basis, problem.kl.terms if problem.kl is not None else None, problem.kappa[:, 0])
-    except CaseError as err:       # the heat capacity transform: the mass is not definite
-        raise CaseError(key, f"needs the order {p} Galerkin system, whose heat capacity is "
-                        f"not positive definite at this {err.key} std; lower it, use "
-                        f"distribution = \"lognormal\" for it, or set {key} = false") from None
-    op = (run.with_coupling(coupling) if kappa.shape == run.kappa.shape
-          else run.with_conductivity(kappa, coupling))
-    wp = op.well_posedness()
-    if not wp.ok:
-        raise CaseError(key, f"the order {p} Galerkin system it solves is not well posed at "
-                        f"this conductivity.std (smallest Galerkin conductivity "
-                        f"{wp.minimum:.4g} W/(m K)); lower conductivity.std or set {key} = "
-                        f"false")
-    start = problem.initial_state(basis)
-    start[:, :run.P] -= problem.initial_state()
-    return NextOrderSystem(op, margin, start, run, coupling.transform, problem.transform)
-
-
-def check_well_posed(problem: Problem) -> WellPosedness:
-    """Refuse a Galerkin system whose conductivity is not definite (docs/theory.md,
-    section 2, "Well-posedness").
-
-    Raises
-    ------
-    IllPosedError
-        With the smallest Galerkin conductivity, where it occurs, and what to change.
-    """
-    wp = problem.operator.well_posedness()
-    if wp.ok:
-        return wp
-    case = problem.case
-    where = point_text(problem.particles.positions[wp.argmin])
-    std_max = case.conductivity.std * wp.std_limit_factor
-    from sssph.uq.chaos.bounds import galerkin_radius
-
-    # order p' is well posed when r_{p'+1} < min_p k0/(r sigma) * r
-    lower = [p for p in range(case.chaos.order - 1, 0, -1)
-             if galerkin_radius(p) < wp.std_limit_factor * wp.radius]
-    hint_order = f", or lower chaos.order to {lower[0]}" if lower else ""
-    raise IllPosedError(
-        f"ill-posed stochastic Galerkin system: the smallest Galerkin conductivity is "
-        f"{wp.minimum:.4g} W/(m K) (k - r_{case.chaos.order + 1}*sigma with r = {wp.radius:.4g}) "
-        f"at particle {wp.argmin} ({where}); it must be > 0. "
-        f"Reduce conductivity.std (now {case.conductivity.std:g}) below "
-        f"{0.999 * std_max:.4g}{hint_order} (now chaos.order = {case.chaos.order})")
-
-
-def output_times(case: Case) -> FloatArray:
-    """0, interval, 2 interval, ..., end [s]."""
-    n = int(round(case.time.end / case.time.output_interval))
-    return np.linspace(0.0, case.time.end, n + 1)
-
-
-#: Courant factors up to this are below the explicit stability limit for the kernels and
-#: cases measured (the limit is at 0.347 for the cubic spline, benchmarks/README.md);
-#: above it :func:`time_step` checks the actual limit by power iteration.
-_SAFE_COURANT = 0.25
-
-
-def time_step(problem: Problem) -> float:
-    r"""The time step [s]: ``time.dt`` if given, else for explicit schemes
-    :math:`C \rho c h^2 / k_{max}` with k_max the largest Galerkin pair conductivity
-    (k̄ + r_{p+1} σ_M, docs/theory.md section 2) and C = ``time.courant``; for implicit schemes
-    output_interval / 30. An explicit dt beyond the stability limit 2/ρ(M⁻¹G) is refused.
-    """
-    case = problem.case
-    op = problem.operator
-    integ = get_integrator(case.time.integrator)
-    rho_c = case.material.rho_c
-    if not integ.explicit:
-        return case.time.dt or case.time.output_interval / 30.0
-    h = problem.particles.h
-    dt_default = case.time.courant * rho_c * h * h / op.max_conductivity()
-    if case.time.dt is None:
-        if case.time.courant > _SAFE_COURANT:
-            # above the factor that is stable for every kernel and case we measured:
-            # check against the scheme's actual limit
-            limit = 2.0 / op.spectral_radius()
-            if dt_default > limit:
-                raise CaseError("time.courant", f"{case.time.courant:g} gives dt = "
-                                f"{dt_default:.4g} s, above the stability limit {limit:.4g} s "
-                                f"of the explicit '{case.time.integrator}' scheme; use "
-                                f"time.courant <= {case.time.courant * limit / dt_default:.3g} "
-                                f"or time.integrator = \"crank-nicolson\"")
-        return dt_default
-    limit = 2.0 / op.spectral_radius()
-    # the step actually taken: each output interval split into equal steps <= dt
-    used = step_counts(output_times(case), case.time.dt)[1]
-    if used > limit:
-        raise CaseError("time.dt", f"{case.time.dt:g} s is above the stability limit "
-                        f"{limit:.4g} s of the explicit '{case.time.integrator}' scheme; use "
-                        f"time.dt <= {limit:.3g} or time.integrator = \"crank-nicolson\"")
-    return case.time.dt

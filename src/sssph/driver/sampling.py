@@ -98,8 +98,9 @@ def run_sampling(case: Any, progress: bool | Callable[[int, int], None] = True, 
     from sssph.operator.coupling import deterministic_coupling
     from sssph.output.dataset import Result, build_dataset, exceedance_variables
     from sssph.uq.statistics import exceedance_probability
-    from sssph.driver.problem import (build_problem, geometry_variables,
-                                      output_times, warn_negative_conductivity)
+    from sssph.driver.checks import warn_negative_conductivity
+    from sssph.driver.problem import build_problem, geometry_variables
+    from sssph.driver.schedule import output_times
 
     case = load_case(case)
     kind = case.method.name

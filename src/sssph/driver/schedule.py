@@ -4,7 +4,7 @@ before its first step.
 The rule (docs/cli.md, "What a run says before it starts"):
 
 * the explicit ``predictor-corrector`` scheme when its stable step
-  :math:`C \rho c h^2 / k_{max}` (:func:`~sssph.driver.problem.time_step`) reaches
+  :math:`C \rho c h^2 / k_{max}` (:func:`time_step`) reaches
   ``time.end`` in at most :data:`AUTO_EXPLICIT_STEPS` steps;
 * otherwise ``crank-nicolson`` with the step ``output_interval / 30`` (or ``time.dt``):
   the outputs' spacing sets the time resolution. Measured against explicit runs of the
@@ -23,11 +23,18 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
+import numpy as np
+from numpy.typing import NDArray
+
 from sssph.config import Case
+from sssph.driver.problem import Problem
+from sssph.errors import CaseError
 from sssph.solvers.timestepping import get_integrator, step_counts
 
+FloatArray = NDArray[np.float64]
+
 __all__ = ["AUTO_EXPLICIT_STEPS", "IntegratorChoice", "choose_integrator", "explicit_steps",
-           "explicit_note", "with_integrator"]
+           "explicit_note", "with_integrator", "output_times", "time_step"]
 
 #: The most steps ``auto`` takes with the explicit scheme.
 AUTO_EXPLICIT_STEPS = 10_000
@@ -46,8 +53,6 @@ class IntegratorChoice:
 
 def explicit_steps(case: Case, dt: float) -> int:
     """Steps [1] to reach ``time.end`` with steps of at most ``dt`` [s]."""
-    from sssph.driver.problem import output_times
-
     return int(step_counts(output_times(case), dt)[0].sum())
 
 
@@ -111,3 +116,51 @@ def explicit_note(case: Case, steps: int, dt: float) -> str | None:
             f"{dt:.3g} s (more than {AUTO_EXPLICIT_STEPS}); time.integrator = "
             f"\"crank-nicolson\" (or \"auto\") would take {n_i} steps of "
             f"output_interval / 30 = {case.time.output_interval / 30.0:.3g} s")
+
+
+def output_times(case: Case) -> FloatArray:
+    """0, interval, 2 interval, ..., end [s]."""
+    n = int(round(case.time.end / case.time.output_interval))
+    return np.linspace(0.0, case.time.end, n + 1)
+
+
+#: Courant factors up to this are below the explicit stability limit for the kernels and
+#: cases measured (the limit is at 0.347 for the cubic spline, benchmarks/README.md);
+#: above it :func:`time_step` checks the actual limit by power iteration.
+_SAFE_COURANT = 0.25
+
+
+def time_step(problem: Problem) -> float:
+    r"""The time step [s]: ``time.dt`` if given, else for explicit schemes
+    :math:`C \rho c h^2 / k_{max}` with k_max the largest Galerkin pair conductivity
+    (k̄ + r_{p+1} σ_M, docs/theory.md section 2) and C = ``time.courant``; for implicit schemes
+    output_interval / 30. An explicit dt beyond the stability limit 2/ρ(M⁻¹G) is refused.
+    """
+    case = problem.case
+    op = problem.operator
+    integ = get_integrator(case.time.integrator)
+    rho_c = case.material.rho_c
+    if not integ.explicit:
+        return case.time.dt or case.time.output_interval / 30.0
+    h = problem.particles.h
+    dt_default = case.time.courant * rho_c * h * h / op.max_conductivity()
+    if case.time.dt is None:
+        if case.time.courant > _SAFE_COURANT:
+            # above the factor that is stable for every kernel and case we measured:
+            # check against the scheme's actual limit
+            limit = 2.0 / op.spectral_radius()
+            if dt_default > limit:
+                raise CaseError("time.courant", f"{case.time.courant:g} gives dt = "
+                                f"{dt_default:.4g} s, above the stability limit {limit:.4g} s "
+                                f"of the explicit '{case.time.integrator}' scheme; use "
+                                f"time.courant <= {case.time.courant * limit / dt_default:.3g} "
+                                f"or time.integrator = \"crank-nicolson\"")
+        return dt_default
+    limit = 2.0 / op.spectral_radius()
+    # the step actually taken: each output interval split into equal steps <= dt
+    used = step_counts(output_times(case), case.time.dt)[1]
+    if used > limit:
+        raise CaseError("time.dt", f"{case.time.dt:g} s is above the stability limit "
+                        f"{limit:.4g} s of the explicit '{case.time.integrator}' scheme; use "
+                        f"time.dt <= {limit:.3g} or time.integrator = \"crank-nicolson\"")
+    return case.time.dt

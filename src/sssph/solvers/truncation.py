@@ -109,7 +109,8 @@ class TruncationEstimator:
     t = 0 the correction is the order-2 mode of T(0), μ s²/2 He_2 (s² = ln 1.64), and
     the estimate is the std it adds to the order-1 one, √(μ²s² + μ²s⁴/2) − μ s:
 
-    >>> from sssph.driver.problem import build_problem, next_order
+    >>> from sssph.driver.estimate import next_order
+    >>> from sssph.driver.problem import build_problem
     >>> prob = build_problem("paper-dirichlet", ["domain.resolution=8",
     ...     "conductivity.std=0", "chaos.order=1",
     ...     "initial.temperature={mean=100.0, std=80.0, distribution='lognormal'}"])
